@@ -1,0 +1,86 @@
+cmake_minimum_required(VERSION 3.18)
+project(elmcal VERSION 0.1.0 LANGUAGES CXX)
+
+option(ELMCAL_BUILD_TESTS "Build the C++ tests (GoogleTest, ctest)" OFF)
+option(ELMCAL_BUILD_PYTHON "Build the Python module elmcal._core" OFF)
+option(ELMCAL_BUILD_TOOLS "Build the command-line tools (elmcal-ik)" ON)
+option(ELMCAL_BUILD_BENCHMARKS "Build the C++ benchmarks" OFF)
+option(ELMCAL_FORBID_MALLOC_CHECKS "Compile the tests' no-heap-allocation checks" ON)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# Dependencies: Debian packages libeigen3-dev, liborocos-kdl-dev, liburdfdom-dev.
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(orocos_kdl REQUIRED)
+find_package(urdfdom REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_library(ELMCAL_KDL_LIBRARY NAMES orocos-kdl REQUIRED)
+
+# Robot presets: URDF text compiled into the library (same files as the Python package data).
+set(ELMCAL_ROBOT_DIR ${CMAKE_CURRENT_SOURCE_DIR}/python/elmcal/robots)
+file(GLOB ELMCAL_URDFS CONFIGURE_DEPENDS ${ELMCAL_ROBOT_DIR}/*.urdf)
+set(ELMCAL_PRESET_ENTRIES "")
+foreach(urdf ${ELMCAL_URDFS})
+  get_filename_component(preset ${urdf} NAME_WE)
+  file(READ ${urdf} text)
+  string(APPEND ELMCAL_PRESET_ENTRIES "    {\"${preset}\", R\"elmcal_urdf(${text})elmcal_urdf\"},\n")
+endforeach()
+configure_file(cpp/src/presets.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp @ONLY)
+
+add_library(elmcal
+  cpp/src/robot_model.cpp
+  cpp/src/comau.cpp
+  cpp/src/ik.cpp
+  ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp)
+add_library(elmcal::elmcal ALIAS elmcal)
+target_include_directories(elmcal PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
+  $<INSTALL_INTERFACE:include>)
+target_include_directories(elmcal SYSTEM PUBLIC ${orocos_kdl_INCLUDE_DIRS})
+target_link_libraries(elmcal
+  PUBLIC Eigen3::Eigen ${ELMCAL_KDL_LIBRARY}
+  PRIVATE urdfdom::urdfdom_model nlohmann_json::nlohmann_json)
+target_compile_options(elmcal PRIVATE -Wall -Wextra -Wpedantic)
+set_target_properties(elmcal PROPERTIES EXPORT_NAME elmcal)
+
+if(ELMCAL_BUILD_TOOLS)
+  add_subdirectory(cpp/tools)
+endif()
+if(ELMCAL_BUILD_BENCHMARKS)
+  add_subdirectory(cpp/bench)
+endif()
+if(ELMCAL_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests/cpp)
+endif()
+if(ELMCAL_BUILD_PYTHON)
+  find_package(Python 3.8 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG REQUIRED)
+  pybind11_add_module(_core MODULE cpp/python/bindings.cpp)
+  target_link_libraries(_core PRIVATE elmcal::elmcal)
+  install(TARGETS _core LIBRARY DESTINATION elmcal COMPONENT python)
+endif()
+
+# Installed CMake package: find_package(elmcal) + target elmcal::elmcal.
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+install(TARGETS elmcal EXPORT elmcalTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev)
+install(DIRECTORY cpp/include/elmcal DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} COMPONENT dev)
+install(EXPORT elmcalTargets NAMESPACE elmcal:: FILE elmcalTargets.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/elmcal COMPONENT dev)
+configure_package_config_file(cmake/elmcalConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/elmcalConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/elmcal)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/elmcalConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/elmcalConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/elmcalConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/elmcal COMPONENT dev)

@@ -1,0 +1,17 @@
+#pragma once
+//! \file types.hpp
+//! Fixed-size Eigen types used across elmcal. All quantities are SI (m, rad).
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace elmcal {
+
+using Vector3 = Eigen::Vector3d;
+using Vector6 = Eigen::Matrix<double, 6, 1>;
+using VectorX = Eigen::VectorXd;
+using Matrix3 = Eigen::Matrix3d;
+using Matrix6X = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+using Transform = Eigen::Isometry3d;  //!< rigid transform, translation [m]
+
+}  // namespace elmcal

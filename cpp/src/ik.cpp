@@ -1,0 +1,458 @@
+#include <elmcal/error.hpp>
+#include <elmcal/ik.hpp>
+
+#include <Eigen/QR>
+#include <kdl/chainfksolverpos_recursive.hpp>
+#include <kdl/chainiksolverpos_lma.hpp>
+
+#include <cmath>
+#include <complex>
+#include <random>
+#include <sstream>
+
+namespace elmcal {
+
+namespace {
+
+using cplx = std::complex<double>;
+constexpr double kPi = M_PI;
+constexpr double kTwoPi = 2.0 * M_PI;
+constexpr double kLimitTol = 1e-9;
+
+inline double wrap(double a) noexcept {  // to (-pi, pi]
+  a = std::remainder(a, kTwoPi);
+  return a <= -kPi ? a + kTwoPi : a;
+}
+
+inline cplx zx(const Vector3& v) noexcept { return {v.z(), v.x()}; }  // (z, x) as z + i x
+
+bool finite(const Transform& T) noexcept { return T.matrix().allFinite(); }
+
+std::string deg(double rad) {
+  std::ostringstream os;
+  os.setf(std::ios::fixed);
+  os.precision(3);
+  os << rad * 180.0 / kPi;
+  return os.str();
+}
+
+}  // namespace
+
+const char* to_string(IkStatus s) noexcept {
+  switch (s) {
+    case IkStatus::Ok: return "ok";
+    case IkStatus::OutOfReach: return "out_of_reach";
+    case IkStatus::JointLimit: return "joint_limit";
+    case IkStatus::Singular: return "singular";
+    case IkStatus::NotConverged: return "not_converged";
+    case IkStatus::InvalidInput: return "invalid_input";
+  }
+  return "unknown";
+}
+
+// ---------------------------------------------------------------------------
+// AnalyticIK
+
+AnalyticIK::AnalyticIK(const RobotModel& model, double tol) : model_(model) {
+  const std::string who = "analytic IK for '" + model.name() + "': ";
+  if (model.dof() != 6)
+    throw KinematicsError(who + "needs 6 joints, the chain has " + std::to_string(model.dof()));
+  for (int i = 0; i < 6; ++i)
+    if (model.joint(i).type == JointType::Prismatic)
+      throw KinematicsError(who + "joint " + std::to_string(i + 1) + " ('" +
+                            model.joint(i).joint_name + "') is prismatic; all six must be revolute");
+
+  // Joint axes and points at q = 0 in the base-link frame (product of exponentials).
+  std::array<Vector3, 6> w, p;
+  Transform T = Transform::Identity();
+  for (const Segment& s : model.segments()) {
+    T = T * s.T_parent_joint;
+    if (s.q_index >= 0) {
+      w[static_cast<std::size_t>(s.q_index)] = (T.linear() * s.axis).normalized();
+      p[static_cast<std::size_t>(s.q_index)] = T.translation();
+      T.linear() = T.linear() * Eigen::AngleAxisd(s.zero_offset, s.axis).toRotationMatrix();
+    }
+  }
+  const Transform M = model.fk_chain(Vector6::Zero());
+  const Vector3 ez = Vector3::UnitZ();
+  const double tl = std::max(tol, 1e-12);
+  auto mm = [](double m) { return std::to_string(m * 1000.0) + " mm"; };
+
+  if (w[0].cross(ez).norm() > tol)
+    throw KinematicsError(who + "axis 1 is not along the z axis of link '" + model.base_link() + "'");
+  if (Eigen::Vector2d(p[0].x(), p[0].y()).norm() > tl)
+    throw KinematicsError(who + "axis 1 does not pass through the origin of '" + model.base_link() +
+                          "' (off by " + mm(Eigen::Vector2d(p[0].x(), p[0].y()).norm()) + ")");
+  if (std::abs(w[1].dot(ez)) > tol)
+    throw KinematicsError(who + "axis 2 is not perpendicular to axis 1 (not ortho-parallel)");
+  const Vector3 yO = w[1];
+  const Vector3 xO = yO.cross(ez);
+  p_.R_base_O.col(0) = xO;
+  p_.R_base_O.col(1) = yO;
+  p_.R_base_O.col(2) = ez;
+  p_.s1 = w[0].dot(ez) > 0 ? 1.0 : -1.0;
+  if (w[2].cross(yO).norm() > tol)
+    throw KinematicsError(who + "axes 2 and 3 are not parallel (not ortho-parallel)");
+  p_.s3 = w[2].dot(yO) > 0 ? 1.0 : -1.0;
+  if (std::abs(w[3].dot(w[4])) > tol || std::abs(w[4].dot(w[5])) > tol)
+    throw KinematicsError(who + "axis 5 is not perpendicular to axes 4 and 6 (no spherical wrist)");
+  if (w[3].cross(w[5]).norm() > tol)
+    throw KinematicsError(who + "axes 4 and 6 are not parallel at zero (no spherical wrist)");
+  p_.s6 = w[3].dot(w[5]) > 0 ? 1.0 : -1.0;
+  const Vector3 d = p[4] - p[3];
+  const Vector3 c4 = p[3] + d.dot(w[3]) * w[3];
+  const Vector3 c5 = p[4] - d.dot(w[4]) * w[4];
+  if ((c4 - c5).norm() > tl)
+    throw KinematicsError(who + "axes 4 and 5 do not intersect (gap " + mm((c4 - c5).norm()) +
+                          "; no spherical wrist)");
+  const Vector3 c = 0.5 * (c4 + c5);
+  const Vector3 e6 = c - p[5];
+  if ((e6 - e6.dot(w[5]) * w[5]).norm() > tl)
+    throw KinematicsError(who + "axis 6 misses the wrist centre (no spherical wrist)");
+
+  const Matrix3 RT = p_.R_base_O.transpose();
+  const Vector3 P2 = RT * p[1], P3 = RT * p[2], C = RT * c;
+  p_.a1 = P2.x();
+  p_.c1 = P2.z();
+  p_.b = C.y();
+  p_.u = Eigen::Vector2d(P3.z() - P2.z(), P3.x() - P2.x());
+  p_.w = Eigen::Vector2d(C.z() - P3.z(), C.x() - P3.x());
+  if (p_.u.norm() < tl || p_.w.norm() < tl)
+    throw KinematicsError(who + "zero-length upper arm or forearm");
+  p_.B.col(2) = w[3];
+  p_.B.col(1) = w[4];
+  p_.B.col(0) = w[4].cross(w[3]);
+  p_.R_M = M.linear();
+  p_.d_tip = M.linear().transpose() * (M.translation() - c);
+
+  for (int i = 0; i < 6; ++i) {
+    lower_[i] = model.joint(i).lower;
+    upper_[i] = model.joint(i).upper;
+  }
+  T_base_world_ = model.T_world_base().inverse();
+  T_tcp_flange_ = model.T_flange_tcp().inverse();
+}
+
+void AnalyticIK::raw_branches(const Transform& T_world_tcp, std::array<Vector6, 8>& qs,
+                              std::array<bool, 8>& valid, std::array<bool, 8>& singular) const noexcept {
+  valid.fill(false);
+  singular.fill(false);
+  for (auto& q : qs) q.setConstant(std::numeric_limits<double>::quiet_NaN());
+  const Transform T = T_base_world_ * T_world_tcp * T_tcp_flange_;  // base link -> tip link
+  const Matrix3& Rt = T.linear();
+  const Vector3 C = p_.R_base_O.transpose() * (T.translation() - Rt * p_.d_tip);  // wrist centre in O
+
+  const double r2 = C.x() * C.x() + C.y() * C.y() - p_.b * p_.b;
+  if (!(r2 >= 0.0)) return;  // inside the lateral-offset cylinder (or NaN)
+  const cplx u(p_.u.x(), p_.u.y()), w(p_.w.x(), p_.w.y());
+  const cplx uw = std::conj(u) * w;
+  const double rho = std::abs(uw), alpha = std::arg(uw);
+  const Vector3 w1 = p_.s1 * Vector3::UnitZ();
+  const Vector3 w2 = p_.R_base_O.col(1);
+  const Vector3 w3 = p_.s3 * w2;
+
+  for (int sh = 0; sh < 2; ++sh) {
+    const double X = sh ? -std::sqrt(r2) : std::sqrt(r2);
+    const double phi1 = std::atan2(C.y(), C.x()) - std::atan2(p_.b, X);
+    const cplx D(C.z() - p_.c1, X - p_.a1);
+    const double kappa = 0.5 * (std::norm(D) - std::norm(u) - std::norm(w));
+    double ratio = kappa / rho;
+    if (std::abs(ratio) > 1.0 + 1e-12) continue;
+    ratio = std::max(-1.0, std::min(1.0, ratio));
+    const bool sing_shoulder = std::abs(X) < singularity_tol;
+    const bool sing_elbow = std::abs(ratio) > 1.0 - singularity_tol;
+    for (int el = 0; el < 2; ++el) {
+      const double phi3 = -alpha + (el ? -1.0 : 1.0) * std::acos(ratio);
+      const double phi2 = std::arg(D) - std::arg(u + std::polar(1.0, phi3) * w);
+      const double q1 = p_.s1 * phi1, q2 = phi2, q3 = p_.s3 * phi3;
+      const Matrix3 R123 = (Eigen::AngleAxisd(q1, w1) * Eigen::AngleAxisd(q2, w2) *
+                            Eigen::AngleAxisd(q3, w3)).toRotationMatrix();
+      const Matrix3 E = p_.B.transpose() * R123.transpose() * Rt * p_.R_M.transpose() * p_.B;
+      const double s5 = std::hypot(E(0, 2), E(1, 2));
+      for (int fl = 0; fl < 2; ++fl) {
+        double q4, q5, psi;
+        if (s5 > 1e-12) {
+          q5 = std::atan2(s5, E(2, 2));
+          if (fl) {
+            q5 = -q5;
+            q4 = std::atan2(-E(1, 2), -E(0, 2));
+            psi = std::atan2(-E(2, 1), E(2, 0));
+          } else {
+            q4 = std::atan2(E(1, 2), E(0, 2));
+            psi = std::atan2(E(2, 1), -E(2, 0));
+          }
+        } else if (E(2, 2) > 0) {  // A5 = 0: only q4 + q6 is defined; keep q4 = 0
+          q5 = 0.0;
+          q4 = 0.0;
+          psi = std::atan2(E(1, 0), E(0, 0));
+        } else {  // A5 = +-180
+          q5 = fl ? -kPi : kPi;
+          q4 = 0.0;
+          psi = -std::atan2(-E(0, 1), E(1, 1));
+        }
+        const int k = 4 * sh + 2 * el + fl;
+        qs[static_cast<std::size_t>(k)] << wrap(q1), wrap(q2), wrap(q3), wrap(q4), wrap(q5),
+            wrap(p_.s6 * psi);
+        valid[static_cast<std::size_t>(k)] = true;
+        singular[static_cast<std::size_t>(k)] =
+            sing_shoulder || sing_elbow || std::abs(std::sin(q5)) < singularity_tol;
+      }
+    }
+  }
+}
+
+bool AnalyticIK::fit_limits(Vector6& q, const Vector6& ref) const noexcept {
+  for (int i = 0; i < 6; ++i) {
+    const double kmin = std::ceil((lower_[i] - kLimitTol - q[i]) / kTwoPi);
+    const double kmax = std::floor((upper_[i] + kLimitTol - q[i]) / kTwoPi);
+    if (kmin > kmax) return false;
+    const double k = std::max(kmin, std::min(kmax, std::round((ref[i] - q[i]) / kTwoPi)));
+    q[i] += k * kTwoPi;
+  }
+  return true;
+}
+
+IkSolutions AnalyticIK::solve_all(const Transform& T) const noexcept {
+  IkSolutions out;
+  std::array<Vector6, 8> qs;
+  std::array<bool, 8> valid, singular;
+  if (!finite(T)) return out;
+  raw_branches(T, qs, valid, singular);
+  for (std::size_t k = 0; k < 8; ++k) {
+    out[k].singular = singular[k];
+    if (!valid[k]) continue;
+    Vector6 q = qs[k];
+    const bool ok = fit_limits(q, Vector6::Zero());
+    out[k].q = ok ? q : qs[k];
+    out[k].status = ok ? IkStatus::Ok : IkStatus::JointLimit;
+  }
+  return out;
+}
+
+IkStatus AnalyticIK::solve(const Transform& T, const comau::Config& cfg, Vector6& q) const noexcept {
+  if (!finite(T)) return IkStatus::InvalidInput;
+  std::array<Vector6, 8> qs;
+  std::array<bool, 8> valid, singular;
+  raw_branches(T, qs, valid, singular);
+  const auto k = static_cast<std::size_t>(cfg.branch());
+  if (!valid[k]) return IkStatus::OutOfReach;
+  Vector6 ref = Vector6::Zero();
+  if (cfg.has_turn4) ref[3] = kTwoPi * cfg.turn4;
+  if (cfg.has_turn6) ref[5] = kTwoPi * cfg.turn6;
+  Vector6 s = qs[k];
+  if (!fit_limits(s, ref)) return IkStatus::JointLimit;
+  if ((cfg.has_turn4 && comau::turn_of(s[3]) != cfg.turn4) ||
+      (cfg.has_turn6 && comau::turn_of(s[5]) != cfg.turn6))
+    return IkStatus::JointLimit;
+  q = s;
+  return IkStatus::Ok;
+}
+
+IkStatus AnalyticIK::solve_nearest(const Transform& T, const Vector6& seed, Vector6& q) const noexcept {
+  if (!finite(T) || !seed.allFinite()) return IkStatus::InvalidInput;
+  std::array<Vector6, 8> qs;
+  std::array<bool, 8> valid, singular;
+  raw_branches(T, qs, valid, singular);
+  bool any = false, found = false;
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < 8; ++k) {
+    if (!valid[k]) continue;
+    any = true;
+    Vector6 s = qs[k];
+    if (!fit_limits(s, seed)) continue;
+    const double dist = (s - seed).squaredNorm();
+    if (dist < best) {
+      best = dist;
+      q = s;
+      found = true;
+    }
+  }
+  return found ? IkStatus::Ok : any ? IkStatus::JointLimit : IkStatus::OutOfReach;
+}
+
+comau::Config AnalyticIK::config_of(const Vector6& q) const noexcept {
+  comau::Config c;
+  const double phi3 = p_.s3 * q[2];
+  const cplx u(p_.u.x(), p_.u.y()), w(p_.w.x(), p_.w.y());
+  const cplx D = std::polar(1.0, q[1]) * (u + std::polar(1.0, phi3) * w);
+  c.shoulder_back = p_.a1 + D.imag() < 0.0;
+  c.elbow_down = wrap(phi3 + std::arg(std::conj(u) * w)) < 0.0;
+  c.wrist_flip = q[4] < 0.0;
+  if (upper_[3] - lower_[3] > kTwoPi) {
+    c.has_turn4 = true;
+    c.turn4 = comau::turn_of(q[3]);
+  }
+  if (upper_[5] - lower_[5] > kTwoPi) {
+    c.has_turn6 = true;
+    c.turn6 = comau::turn_of(q[5]);
+  }
+  return c;
+}
+
+Reachability check_reachability(const AnalyticIK& ik, const Transform& T, const comau::Config& cfg) {
+  Reachability r;
+  if (!T.matrix().allFinite()) {
+    r.status = IkStatus::InvalidInput;
+    r.reason = "target has non-finite values";
+    return r;
+  }
+  const IkSolutions all = ik.solve_all(T);
+  const IkSolution& want = all[static_cast<std::size_t>(cfg.branch())];
+  std::string reachable_in;
+  bool any_geometric = false;
+  for (int k = 0; k < 8; ++k) {
+    if (all[static_cast<std::size_t>(k)].status != IkStatus::OutOfReach) any_geometric = true;
+    if (all[static_cast<std::size_t>(k)].is_valid()) {
+      const std::string f = comau::format_cnfg(comau::Config::from_branch(k));
+      reachable_in += (reachable_in.empty() ? "'" : ", '") + f + "'";
+    }
+  }
+  const std::string name = "'" + comau::format_cnfg(cfg) + "'";
+  Vector6 q;
+  const IkStatus st = ik.solve(T, cfg, q);
+  if (st == IkStatus::Ok) {
+    r.q = q;
+    r.status = want.singular ? IkStatus::Singular : IkStatus::Ok;
+    r.reason = want.singular ? "reachable in configuration " + name + " but within the singularity tolerance"
+                             : "reachable in configuration " + name;
+    return r;
+  }
+  if (!any_geometric) {
+    r.status = IkStatus::OutOfReach;
+    r.reason = "out of reach: no configuration reaches the wrist centre";
+    return r;
+  }
+  if (want.status == IkStatus::OutOfReach) {
+    r.status = IkStatus::OutOfReach;
+    r.reason = "out of reach in configuration " + name +
+               (reachable_in.empty() ? std::string(" (geometrically reachable only outside the joint limits)")
+                                     : " (reachable in " + reachable_in + ")");
+    return r;
+  }
+  // A geometric solution exists but violates a limit (or the turn asked for): name the joint.
+  r.status = IkStatus::JointLimit;
+  const RobotModel& m = ik.model();
+  for (int i = 0; i < 6; ++i) {
+    const Segment& s = m.joint(i);
+    const double v = want.q[i];
+    const double kmin = std::ceil((s.lower - kLimitTol - v) / kTwoPi);
+    const double kmax = std::floor((s.upper + kLimitTol - v) / kTwoPi);
+    if (kmin > kmax) {
+      r.reason = "joint limit in configuration " + name + ": joint " + std::to_string(i + 1) +
+                 " ('" + s.joint_name + "') needs " + deg(wrap(v)) + " deg, limits [" +
+                 deg(s.lower) + ", " + deg(s.upper) + "] deg";
+      return r;
+    }
+  }
+  r.reason = "joint limit in configuration " + name + ": the turn asked for lies outside the A4/A6 limits";
+  return r;
+}
+
+// ---------------------------------------------------------------------------
+// NumericIK
+
+struct NumericIK::Impl {
+  KDL::Chain chain;
+  std::unique_ptr<KDL::ChainIkSolverPos_LMA> lma;
+};
+
+NumericIK::NumericIK(const RobotModel& model, NumericIkOptions options)
+    : model_(model), opt_(options), impl_(new Impl) {
+  if (!(opt_.tol_position_m > 0) || !(opt_.tol_orientation_rad > 0))
+    throw InputError("numeric IK: tolerances must be positive");
+  impl_->chain = model_.kdl_chain(true);
+  // LMA stops when |L .* twist| < eps. With L = (1,1,1,r,r,r), r = tol_p / tol_r and
+  // eps = tol_p, a stop implies |dp| < tol_p and |dr| < tol_r.
+  Eigen::Matrix<double, 6, 1> L;
+  const double r = opt_.tol_position_m / opt_.tol_orientation_rad;
+  L << 1, 1, 1, r, r, r;
+  impl_->lma = std::make_unique<KDL::ChainIkSolverPos_LMA>(impl_->chain, L, opt_.tol_position_m,
+                                                           opt_.max_iterations, 1e-15);
+}
+
+NumericIK::~NumericIK() { delete impl_; }
+
+NumericIkResult NumericIK::solve(const Transform& T_world_tcp, const Eigen::Ref<const VectorX>& seed) const {
+  const int n = model_.dof();
+  if (seed.size() != n)
+    throw InputError("numeric IK seed: expected " + std::to_string(n) + " values, got " +
+                     std::to_string(seed.size()));
+  NumericIkResult res;
+  res.q = seed;
+  if (!seed.allFinite() || !T_world_tcp.matrix().allFinite()) {
+    res.status = IkStatus::InvalidInput;
+    return res;
+  }
+  const Transform T = model_.T_world_base().inverse() * T_world_tcp;  // chain root -> TCP
+  const Matrix3& R = T.linear();
+  const KDL::Frame target(KDL::Rotation(R(0, 0), R(0, 1), R(0, 2), R(1, 0), R(1, 1), R(1, 2),
+                                        R(2, 0), R(2, 1), R(2, 2)),
+                          KDL::Vector(T.translation().x(), T.translation().y(), T.translation().z()));
+  const VectorX lo = model_.lower_limits(), hi = model_.upper_limits();
+  std::mt19937_64 rng(opt_.random_seed);
+  KDL::JntArray q_init(static_cast<unsigned>(n)), q_out(static_cast<unsigned>(n));
+  double best = std::numeric_limits<double>::infinity();
+  for (int start = 0; start <= opt_.restarts; ++start) {
+    for (int i = 0; i < n; ++i) {
+      if (start == 0) {
+        q_init(static_cast<unsigned>(i)) = seed[i];
+      } else {
+        const double a = std::isfinite(lo[i]) ? lo[i] : -kPi;
+        const double b = std::isfinite(hi[i]) ? hi[i] : kPi;
+        q_init(static_cast<unsigned>(i)) =
+            std::uniform_real_distribution<double>(std::max(a, -kPi * 2), std::min(b, kPi * 2))(rng);
+      }
+    }
+    res.starts = start + 1;
+    impl_->lma->CartToJnt(q_init, target, q_out);  // return code not trusted: verified below
+    // Polish: a few Gauss-Newton steps with elmcal's FK and Jacobian take LMA's
+    // answer to tolerances tighter than its own stopping rule reaches.
+    VectorX qp(n);
+    for (int i = 0; i < n; ++i) qp[i] = q_out(static_cast<unsigned>(i));
+    for (int it = 0; it < 10 && qp.allFinite(); ++it) {
+      const Transform F = model_.fk_unchecked(qp);
+      Vector6 e;
+      e.head<3>() = T_world_tcp.translation() - F.translation();
+      const Eigen::AngleAxisd aa(T_world_tcp.linear() * F.linear().transpose());
+      e.tail<3>() = aa.angle() * aa.axis();
+      if (e.head<3>().norm() < 0.1 * opt_.tol_position_m && e.tail<3>().norm() < 0.1 * opt_.tol_orientation_rad) break;
+      const Matrix6X J = model_.jacobian(qp);
+      qp += J.completeOrthogonalDecomposition().solve(e);
+    }
+    for (int i = 0; i < n; ++i) q_out(static_cast<unsigned>(i)) = qp[i];
+    VectorX q(n);
+    bool in_limits = true;
+    for (int i = 0; i < n; ++i) {
+      double v = q_out(static_cast<unsigned>(i));
+      const JointType t = model_.joint(i).type;
+      if (t != JointType::Prismatic && std::isfinite(v)) {
+        // Bring a revolute joint into its limits by whole turns, nearest the seed.
+        const double kmin = std::ceil((lo[i] - kLimitTol - v) / kTwoPi);
+        const double kmax = std::floor((hi[i] + kLimitTol - v) / kTwoPi);
+        if (kmin <= kmax) v += std::max(kmin, std::min(kmax, std::round((seed[i] - v) / kTwoPi))) * kTwoPi;
+      }
+      q[i] = v;
+      if (!(v >= lo[i] - kLimitTol && v <= hi[i] + kLimitTol)) in_limits = false;
+    }
+    if (!q.allFinite()) continue;
+    const Transform F = model_.fk_unchecked(q);
+    const double ep = (F.translation() - T_world_tcp.translation()).norm();
+    const double er = Eigen::AngleAxisd(F.linear().transpose() * T_world_tcp.linear()).angle();
+    const bool ok = in_limits && ep <= opt_.tol_position_m && er <= opt_.tol_orientation_rad;
+    const double score = ep / opt_.tol_position_m + er / opt_.tol_orientation_rad;
+    if (ok || (in_limits && score < best)) {
+      best = score;
+      res.q = q;
+      res.position_error_m = ep;
+      res.orientation_error_rad = er;
+    }
+    if (ok) {
+      res.status = IkStatus::Ok;
+      return res;
+    }
+  }
+  res.status = IkStatus::NotConverged;
+  return res;
+}
+
+}  // namespace elmcal

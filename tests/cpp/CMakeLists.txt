@@ -1,0 +1,30 @@
+find_package(GTest REQUIRED)
+add_executable(elmcal_tests
+  test_robot_model.cpp
+  test_comau.cpp
+  test_ik.cpp)
+target_link_libraries(elmcal_tests PRIVATE elmcal::elmcal GTest::gtest_main ${ELMCAL_KDL_LIBRARY})
+target_compile_definitions(elmcal_tests PRIVATE
+  ELMCAL_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/../data"
+  ELMCAL_ROBOT_DIR="${ELMCAL_ROBOT_DIR}")
+if(ELMCAL_FORBID_MALLOC_CHECKS)
+  target_compile_definitions(elmcal_tests PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+endif()
+include(GoogleTest)
+gtest_discover_tests(elmcal_tests DISCOVERY_TIMEOUT 60)
+
+# A tiny downstream project: install elmcal into a scratch prefix, then
+# find_package(elmcal) and link elmcal::elmcal from a separate CMake project.
+set(_prefix ${CMAKE_CURRENT_BINARY_DIR}/consumer-prefix)
+add_test(NAME consumer_install
+  COMMAND ${CMAKE_COMMAND} --install ${PROJECT_BINARY_DIR} --prefix ${_prefix} --component dev)
+add_test(NAME consumer_configure
+  COMMAND ${CMAKE_COMMAND} -S ${CMAKE_CURRENT_SOURCE_DIR}/../consumer
+          -B ${CMAKE_CURRENT_BINARY_DIR}/consumer-build -DCMAKE_PREFIX_PATH=${_prefix})
+add_test(NAME consumer_build
+  COMMAND ${CMAKE_COMMAND} --build ${CMAKE_CURRENT_BINARY_DIR}/consumer-build)
+add_test(NAME consumer_run COMMAND ${CMAKE_CURRENT_BINARY_DIR}/consumer-build/elmcal_consumer)
+set_tests_properties(consumer_install PROPERTIES FIXTURES_SETUP consumer_installed)
+set_tests_properties(consumer_configure PROPERTIES FIXTURES_REQUIRED consumer_installed FIXTURES_SETUP consumer_configured)
+set_tests_properties(consumer_build PROPERTIES FIXTURES_REQUIRED consumer_configured FIXTURES_SETUP consumer_built)
+set_tests_properties(consumer_run PROPERTIES FIXTURES_REQUIRED consumer_built PASS_REGULAR_EXPRESSION "POS\\(1354\\.00, -18\\.00, 764\\.00")
