@@ -76,7 +76,8 @@ py::array make_transforms(py::ssize_t N) {
 
 void put_transform(py::array& out, py::ssize_t i, const Transform& T) {
   auto* d = static_cast<double*>(out.mutable_data()) + 16 * i;
-  Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(d) = T.matrix();
+  Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> M(d);
+  M = T.matrix();
 }
 
 comau::Config to_config(const py::object& c) {
@@ -95,23 +96,12 @@ Vector6 vec6(const Array& q, const char* what) {
 PYBIND11_MODULE(_core, m) {
   m.doc() = "elmcal C++ core: robot model (URDF/KDL), Comau conventions, IK";
 
-  static py::exception<Error> error(m, "Error", PyExc_RuntimeError);
-  static py::exception<UrdfError> urdf_error(m, "UrdfError", error.ptr());
-  static py::exception<InputError> input_error(m, "InputError", error.ptr());
-  static py::exception<KinematicsError> kin_error(m, "KinematicsError", error.ptr());
-  py::register_exception_translator([](std::exception_ptr p) {
-    try {
-      if (p) std::rethrow_exception(p);
-    } catch (const UrdfError& e) {
-      urdf_error(e.what());
-    } catch (const InputError& e) {
-      input_error(e.what());
-    } catch (const KinematicsError& e) {
-      kin_error(e.what());
-    } catch (const Error& e) {
-      error(e.what());
-    }
-  });
+  // Base registered first: pybind11 tries translators newest first, so the
+  // derived types below win for their own exceptions.
+  const auto& error = py::register_exception<Error>(m, "Error", PyExc_RuntimeError);
+  py::register_exception<UrdfError>(m, "UrdfError", error.ptr());
+  py::register_exception<InputError>(m, "InputError", error.ptr());
+  py::register_exception<KinematicsError>(m, "KinematicsError", error.ptr());
 
   py::enum_<JointType>(m, "JointType")
       .value("revolute", JointType::Revolute)

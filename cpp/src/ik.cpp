@@ -278,14 +278,11 @@ comau::Config AnalyticIK::config_of(const Vector6& q) const noexcept {
   c.shoulder_back = p_.a1 + D.imag() < 0.0;
   c.elbow_down = wrap(phi3 + std::arg(std::conj(u) * w)) < 0.0;
   c.wrist_flip = q[4] < 0.0;
-  if (upper_[3] - lower_[3] > kTwoPi) {
-    c.has_turn4 = true;
-    c.turn4 = comau::turn_of(q[3]);
-  }
-  if (upper_[5] - lower_[5] > kTwoPi) {
-    c.has_turn6 = true;
-    c.turn6 = comau::turn_of(q[5]);
-  }
+  // Turn tokens only where the turn is not 0 (turn 0 is what solve() picks by default).
+  c.turn4 = comau::turn_of(q[3]);
+  c.turn6 = comau::turn_of(q[5]);
+  c.has_turn4 = c.turn4 != 0;
+  c.has_turn6 = c.turn6 != 0;
   return c;
 }
 

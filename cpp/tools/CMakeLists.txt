@@ -1,1 +1,1 @@
-# Command-line tools are added with the controller loop (elmcal-controller).
+# Command-line tools.

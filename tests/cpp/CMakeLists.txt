@@ -5,7 +5,7 @@ add_executable(elmcal_tests
   test_ik.cpp)
 target_link_libraries(elmcal_tests PRIVATE elmcal::elmcal GTest::gtest_main ${ELMCAL_KDL_LIBRARY})
 target_compile_definitions(elmcal_tests PRIVATE
-  ELMCAL_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/../data"
+  ELMCAL_TEST_DATA="${PROJECT_SOURCE_DIR}/python/elmcal/data"
   ELMCAL_ROBOT_DIR="${ELMCAL_ROBOT_DIR}")
 if(ELMCAL_FORBID_MALLOC_CHECKS)
   target_compile_definitions(elmcal_tests PRIVATE EIGEN_RUNTIME_NO_MALLOC)

@@ -74,7 +74,7 @@ class AnalyticIK {
   IkStatus solve(const Transform& T_world_tcp, const comau::Config& cfg, Vector6& q) const noexcept;
   //! The valid solution nearest `seed` (multi-turn joints put at the turn nearest the seed).
   IkStatus solve_nearest(const Transform& T_world_tcp, const Vector6& seed, Vector6& q) const noexcept;
-  //! The configuration (branch flags and A4/A6 turns) of a joint vector.
+  //! The configuration of a joint vector: branch flags, and A4/A6 turn tokens where the turn is not 0.
   comau::Config config_of(const Vector6& q) const noexcept;
 
  private:

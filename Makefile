@@ -1,0 +1,67 @@
+# elmcal: two commands set everything up on a fresh Debian machine.
+#   make demo   install what is missing, build, run the main job on the built-in NS 12-1.85
+#   make test   the same set-up, then ctest (C++) and pytest (Python)
+# Second runs are incremental: nothing is reinstalled unless its inputs changed.
+
+PYTHON   ?= python3
+VENV     := .venv
+VPY      := $(VENV)/bin/python
+STAMPS   := .stamps
+CPP_BUILD := build/cpp
+JOBS     ?= 2
+DEB_PKGS := g++ make libeigen3-dev liborocos-kdl-dev liburdfdom-dev libgtest-dev nlohmann-json3-dev
+PY_TOOLS := pip scikit-build-core pybind11 cmake ninja
+SOURCES  := $(shell find cpp python -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' \) 2>/dev/null) CMakeLists.txt pyproject.toml cmake/elmcalConfig.cmake.in
+
+.PHONY: demo test bench deps python cpp clean
+.DEFAULT_GOAL := demo
+
+demo: python cpp
+	$(VENV)/bin/elmcal demo
+	$(CPP_BUILD)/cpp/bench/elmcal-bench-kinematics --quick
+
+test: python cpp
+	cd $(CPP_BUILD) && ctest --output-on-failure -j$(JOBS)
+	$(VPY) -m pytest -q
+
+bench: python cpp
+	$(CPP_BUILD)/cpp/bench/elmcal-bench-kinematics
+	$(VPY) benchmarks/bench_kinematics.py
+
+deps: $(STAMPS)/deb
+
+# Debian packages: installed only when missing (apt-get as root, else sudo).
+$(STAMPS)/deb:
+	@mkdir -p $(STAMPS)
+	@missing=$$(for p in $(DEB_PKGS); do dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "Installing Debian packages: $$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; elif command -v sudo >/dev/null; then SUDO=sudo; \
+	  else echo "error: need root (or sudo) to install: $$missing" >&2; exit 1; fi; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+	@touch $@
+
+$(STAMPS)/venv: $(STAMPS)/deb
+	@mkdir -p $(STAMPS)
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install -q --upgrade $(PY_TOOLS)
+	@touch $@
+
+# The Python package (C++ core + bindings) with its test extras; incremental
+# CMake build in build/py, rebuilt only when a source changed.
+$(STAMPS)/python: $(STAMPS)/venv $(SOURCES)
+	$(VPY) -m pip install -q --no-build-isolation ".[test]"
+	@touch $@
+
+python: $(STAMPS)/python
+
+# The C++ library, tests, tools and benchmarks (ninja decides what is stale).
+cpp: $(STAMPS)/venv
+	@test -f $(CPP_BUILD)/build.ninja || $(VENV)/bin/cmake -S . -B $(CPP_BUILD) -G Ninja \
+	  -DCMAKE_MAKE_PROGRAM=$(abspath $(VENV))/bin/ninja \
+	  -DCMAKE_BUILD_TYPE=Release -DELMCAL_BUILD_TESTS=ON -DELMCAL_BUILD_BENCHMARKS=ON -DELMCAL_BUILD_TOOLS=ON
+	$(VENV)/bin/cmake --build $(CPP_BUILD) -j$(JOBS)
+
+clean:
+	rm -rf build $(STAMPS)

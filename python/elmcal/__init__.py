@@ -1,0 +1,64 @@
+"""elmcal: absolute calibration of industrial robot arms.
+
+The C++ core (``elmcal._core``) holds the robot model, the Comau conventions
+and the IK solvers; this package re-exports it and adds the data, the CLI and
+NumPy conveniences. Units: SI (m, rad) in the API, mm and degrees in files,
+CLI and reports.
+"""
+from __future__ import annotations
+
+import os
+from importlib import resources
+
+from ._core import (
+    AnalyticIK,
+    Error,
+    GeometricPerturbation,
+    IkSolution,
+    IkStatus,
+    InputError,
+    JointPerturbation,
+    JointType,
+    KinematicsError,
+    NumericIK,
+    NumericIkResult,
+    Reachability,
+    RobotModel,
+    Segment,
+    UrdfError,
+    check_reachability,
+    rpy_to_matrix,
+)
+from . import comau
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AnalyticIK", "Error", "GeometricPerturbation", "IkSolution", "IkStatus", "InputError",
+    "JointPerturbation", "JointType", "KinematicsError", "NumericIK", "NumericIkResult",
+    "Reachability", "RobotModel", "Segment", "UrdfError", "check_reachability", "comau",
+    "load_robot", "preset_names", "preset_path", "rpy_to_matrix",
+]
+
+
+def preset_names() -> list[str]:
+    """Names of the robot URDFs shipped as package data (e.g. ``"ns12-185"``)."""
+    folder = resources.files(__name__) / "robots"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".urdf"))
+
+
+def preset_path(name: str) -> str:
+    """File path of a shipped robot URDF. Raises InputError for an unknown name."""
+    if name not in preset_names():
+        raise InputError(f"unknown robot preset '{name}' (known: {', '.join(preset_names())})")
+    return str(resources.files(__name__) / "robots" / f"{name}.urdf")
+
+
+def load_robot(robot: str, base_link: str = "", tip_link: str = "") -> RobotModel:
+    """A RobotModel from a preset name (``"ns12-185"``) or a URDF file path."""
+    if robot in preset_names():
+        return RobotModel.from_urdf_file(preset_path(robot), base_link, tip_link)
+    if os.path.sep in robot or robot.endswith(".urdf") or os.path.exists(robot):
+        return RobotModel.from_urdf_file(robot, base_link, tip_link)
+    raise InputError(
+        f"robot '{robot}' is neither a preset ({', '.join(preset_names())}) nor a URDF file")
