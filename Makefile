@@ -58,7 +58,7 @@ python: $(STAMPS)/python
 
 # The C++ library, tests, tools and benchmarks (ninja decides what is stale).
 cpp: $(STAMPS)/venv
-	@test -f $(CPP_BUILD)/build.ninja || $(VENV)/bin/cmake -S . -B $(CPP_BUILD) -G Ninja \
+	@$(VENV)/bin/cmake -S . -B $(CPP_BUILD) -G Ninja --log-level=WARNING \
 	  -DCMAKE_MAKE_PROGRAM=$(abspath $(VENV))/bin/ninja \
 	  -DCMAKE_BUILD_TYPE=Release -DELMCAL_BUILD_TESTS=ON -DELMCAL_BUILD_BENCHMARKS=ON -DELMCAL_BUILD_TOOLS=ON
 	$(VENV)/bin/cmake --build $(CPP_BUILD) -j$(JOBS)

@@ -19,9 +19,12 @@ constexpr double kPi = M_PI;
 constexpr double kTwoPi = 2.0 * M_PI;
 constexpr double kLimitTol = 1e-9;
 
-inline double wrap(double a) noexcept {  // to (-pi, pi]
-  a = std::remainder(a, kTwoPi);
-  return a <= -kPi ? a + kTwoPi : a;
+inline double wrap(double a) noexcept {  // [-3 pi, 3 pi] to (-pi, pi]
+  if (a > kPi) a -= kTwoPi;
+  else if (a <= -kPi) a += kTwoPi;
+  if (a > kPi) a -= kTwoPi;
+  else if (a <= -kPi) a += kTwoPi;
+  return a;
 }
 
 inline cplx zx(const Vector3& v) noexcept { return {v.z(), v.x()}; }  // (z, x) as z + i x
@@ -125,6 +128,14 @@ AnalyticIK::AnalyticIK(const RobotModel& model, double tol) : model_(model) {
   p_.R_M = M.linear();
   p_.d_tip = M.linear().transpose() * (M.translation() - c);
 
+  RB_ = p_.R_M.transpose() * p_.B;
+  BO_T_ = (p_.R_base_O.transpose() * p_.B).transpose();
+  u_ = cplx(p_.u.x(), p_.u.y());
+  w_ = cplx(p_.w.x(), p_.w.y());
+  uu_ = std::norm(u_);
+  ww_ = std::norm(w_);
+  rho_ = std::abs(std::conj(u_) * w_);
+  alpha_ = std::arg(std::conj(u_) * w_);
   for (int i = 0; i < 6; ++i) {
     lower_[i] = model.joint(i).lower;
     upper_[i] = model.joint(i).upper;
@@ -133,43 +144,53 @@ AnalyticIK::AnalyticIK(const RobotModel& model, double tol) : model_(model) {
   T_tcp_flange_ = model.T_flange_tcp().inverse();
 }
 
-void AnalyticIK::raw_branches(const Transform& T_world_tcp, std::array<Vector6, 8>& qs,
+void AnalyticIK::raw_branches(const Transform& T_world_tcp, unsigned mask, std::array<Vector6, 8>& qs,
                               std::array<bool, 8>& valid, std::array<bool, 8>& singular) const noexcept {
   valid.fill(false);
   singular.fill(false);
-  for (auto& q : qs) q.setConstant(std::numeric_limits<double>::quiet_NaN());
   const Transform T = T_base_world_ * T_world_tcp * T_tcp_flange_;  // base link -> tip link
   const Matrix3& Rt = T.linear();
-  const Vector3 C = p_.R_base_O.transpose() * (T.translation() - Rt * p_.d_tip);  // wrist centre in O
+  const Matrix3 RT_O = p_.R_base_O.transpose();
+  const Vector3 C = RT_O * (T.translation() - Rt * p_.d_tip);  // wrist centre in frame O
+  // With R123 = R_O Rz(phi1) Ry(phi2 + phi3) R_O^T (axes 2 and 3 parallel, axis 1 = z_O):
+  // E = B^T R123^T Rt R_M^T B = B_O^T Ry(-phi23) Rz(-phi1) G,  G = R_O^T Rt R_M^T B.
+  const Matrix3 G = RT_O * Rt * RB_;
 
   const double r2 = C.x() * C.x() + C.y() * C.y() - p_.b * p_.b;
   if (!(r2 >= 0.0)) return;  // inside the lateral-offset cylinder (or NaN)
-  const cplx u(p_.u.x(), p_.u.y()), w(p_.w.x(), p_.w.y());
-  const cplx uw = std::conj(u) * w;
-  const double rho = std::abs(uw), alpha = std::arg(uw);
-  const Vector3 w1 = p_.s1 * Vector3::UnitZ();
-  const Vector3 w2 = p_.R_base_O.col(1);
-  const Vector3 w3 = p_.s3 * w2;
-
+  const double base_angle = std::atan2(C.y(), C.x());
   for (int sh = 0; sh < 2; ++sh) {
+    if (((mask >> (4 * sh)) & 0xFu) == 0) continue;
     const double X = sh ? -std::sqrt(r2) : std::sqrt(r2);
-    const double phi1 = std::atan2(C.y(), C.x()) - std::atan2(p_.b, X);
+    const double phi1 = wrap(base_angle - std::atan2(p_.b, X));
     const cplx D(C.z() - p_.c1, X - p_.a1);
-    const double kappa = 0.5 * (std::norm(D) - std::norm(u) - std::norm(w));
-    double ratio = kappa / rho;
+    double ratio = (0.5 * (std::norm(D) - uu_ - ww_)) / rho_;
     if (std::abs(ratio) > 1.0 + 1e-12) continue;
     ratio = std::max(-1.0, std::min(1.0, ratio));
-    const bool sing_shoulder = std::abs(X) < singularity_tol;
-    const bool sing_elbow = std::abs(ratio) > 1.0 - singularity_tol;
+    const bool sing_arm = std::abs(X) < singularity_tol || std::abs(ratio) > 1.0 - singularity_tol;
+    const double c1 = std::cos(phi1), s1 = std::sin(phi1);
+    Matrix3 H;
+    H.row(0) = c1 * G.row(0) + s1 * G.row(1);
+    H.row(1) = -s1 * G.row(0) + c1 * G.row(1);
+    H.row(2) = G.row(2);
+    const double acos_r = std::acos(ratio);
+    const double argD = std::arg(D);
     for (int el = 0; el < 2; ++el) {
-      const double phi3 = -alpha + (el ? -1.0 : 1.0) * std::acos(ratio);
-      const double phi2 = std::arg(D) - std::arg(u + std::polar(1.0, phi3) * w);
-      const double q1 = p_.s1 * phi1, q2 = phi2, q3 = p_.s3 * phi3;
-      const Matrix3 R123 = (Eigen::AngleAxisd(q1, w1) * Eigen::AngleAxisd(q2, w2) *
-                            Eigen::AngleAxisd(q3, w3)).toRotationMatrix();
-      const Matrix3 E = p_.B.transpose() * R123.transpose() * Rt * p_.R_M.transpose() * p_.B;
+      if (((mask >> (4 * sh + 2 * el)) & 0x3u) == 0) continue;
+      const double phi3 = wrap(-alpha_ + (el ? -acos_r : acos_r));
+      const double c3 = std::cos(phi3), s3 = std::sin(phi3);
+      const cplx V = u_ + cplx(c3, s3) * w_;
+      const double phi2 = wrap(argD - std::arg(V));
+      const double c23 = std::cos(phi2 + phi3), s23 = std::sin(phi2 + phi3);
+      Matrix3 K;
+      K.row(0) = c23 * H.row(0) - s23 * H.row(2);
+      K.row(1) = H.row(1);
+      K.row(2) = s23 * H.row(0) + c23 * H.row(2);
+      const Matrix3 E = BO_T_ * K;  // = Rz(q4) Ry(q5) Rz(s6 q6)
       const double s5 = std::hypot(E(0, 2), E(1, 2));
       for (int fl = 0; fl < 2; ++fl) {
+        const int k = 4 * sh + 2 * el + fl;
+        if (((mask >> k) & 1u) == 0) continue;
         double q4, q5, psi;
         if (s5 > 1e-12) {
           q5 = std::atan2(s5, E(2, 2));
@@ -190,12 +211,10 @@ void AnalyticIK::raw_branches(const Transform& T_world_tcp, std::array<Vector6, 
           q4 = 0.0;
           psi = -std::atan2(-E(0, 1), E(1, 1));
         }
-        const int k = 4 * sh + 2 * el + fl;
-        qs[static_cast<std::size_t>(k)] << wrap(q1), wrap(q2), wrap(q3), wrap(q4), wrap(q5),
-            wrap(p_.s6 * psi);
+        Vector6& q = qs[static_cast<std::size_t>(k)];
+        q << p_.s1 * phi1, phi2, p_.s3 * phi3, q4, q5, wrap(p_.s6 * psi);
         valid[static_cast<std::size_t>(k)] = true;
-        singular[static_cast<std::size_t>(k)] =
-            sing_shoulder || sing_elbow || std::abs(std::sin(q5)) < singularity_tol;
+        singular[static_cast<std::size_t>(k)] = sing_arm || std::abs(std::sin(q5)) < singularity_tol;
       }
     }
   }
@@ -217,7 +236,8 @@ IkSolutions AnalyticIK::solve_all(const Transform& T) const noexcept {
   std::array<Vector6, 8> qs;
   std::array<bool, 8> valid, singular;
   if (!finite(T)) return out;
-  raw_branches(T, qs, valid, singular);
+  for (auto& q : qs) q.setConstant(std::numeric_limits<double>::quiet_NaN());
+  raw_branches(T, 0xFFu, qs, valid, singular);
   for (std::size_t k = 0; k < 8; ++k) {
     out[k].singular = singular[k];
     if (!valid[k]) continue;
@@ -233,8 +253,8 @@ IkStatus AnalyticIK::solve(const Transform& T, const comau::Config& cfg, Vector6
   if (!finite(T)) return IkStatus::InvalidInput;
   std::array<Vector6, 8> qs;
   std::array<bool, 8> valid, singular;
-  raw_branches(T, qs, valid, singular);
   const auto k = static_cast<std::size_t>(cfg.branch());
+  raw_branches(T, 1u << k, qs, valid, singular);
   if (!valid[k]) return IkStatus::OutOfReach;
   Vector6 ref = Vector6::Zero();
   if (cfg.has_turn4) ref[3] = kTwoPi * cfg.turn4;
@@ -252,7 +272,7 @@ IkStatus AnalyticIK::solve_nearest(const Transform& T, const Vector6& seed, Vect
   if (!finite(T) || !seed.allFinite()) return IkStatus::InvalidInput;
   std::array<Vector6, 8> qs;
   std::array<bool, 8> valid, singular;
-  raw_branches(T, qs, valid, singular);
+  raw_branches(T, 0xFFu, qs, valid, singular);
   bool any = false, found = false;
   double best = std::numeric_limits<double>::infinity();
   for (std::size_t k = 0; k < 8; ++k) {
@@ -273,10 +293,9 @@ IkStatus AnalyticIK::solve_nearest(const Transform& T, const Vector6& seed, Vect
 comau::Config AnalyticIK::config_of(const Vector6& q) const noexcept {
   comau::Config c;
   const double phi3 = p_.s3 * q[2];
-  const cplx u(p_.u.x(), p_.u.y()), w(p_.w.x(), p_.w.y());
-  const cplx D = std::polar(1.0, q[1]) * (u + std::polar(1.0, phi3) * w);
+  const cplx D = std::polar(1.0, q[1]) * (u_ + std::polar(1.0, phi3) * w_);
   c.shoulder_back = p_.a1 + D.imag() < 0.0;
-  c.elbow_down = wrap(phi3 + std::arg(std::conj(u) * w)) < 0.0;
+  c.elbow_down = std::remainder(phi3 + alpha_, kTwoPi) < 0.0;
   c.wrist_flip = q[4] < 0.0;
   // Turn tokens only where the turn is not 0 (turn 0 is what solve() picks by default).
   c.turn4 = comau::turn_of(q[3]);

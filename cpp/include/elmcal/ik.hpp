@@ -8,6 +8,7 @@
 #include <elmcal/robot_model.hpp>
 
 #include <array>
+#include <complex>
 #include <limits>
 #include <memory>
 #include <cstdint>
@@ -78,8 +79,9 @@ class AnalyticIK {
   comau::Config config_of(const Vector6& q) const noexcept;
 
  private:
-  // Raw branch angles in (-pi, pi]; valid[k] false where no geometric solution.
-  void raw_branches(const Transform& T_world_tcp, std::array<Vector6, 8>& q,
+  // Raw angles in (-pi, pi] of the branches whose bit is set in `mask`;
+  // valid[k] false where branch k has no geometric solution (q[k] untouched).
+  void raw_branches(const Transform& T_world_tcp, unsigned mask, std::array<Vector6, 8>& q,
                     std::array<bool, 8>& valid, std::array<bool, 8>& singular) const noexcept;
   // Moves every joint by 2 pi k to lie within limits, nearest ref; false if none.
   bool fit_limits(Vector6& q, const Vector6& ref) const noexcept;
@@ -87,6 +89,9 @@ class AnalyticIK {
   RobotModel model_;
   OrthoParallelParams p_;
   Vector6 lower_, upper_;
+  Matrix3 RB_, BO_T_;           // R_M^T B and (R_O^T B)^T
+  std::complex<double> u_, w_;  // arm vectors as z + i x
+  double uu_ = 0, ww_ = 0, rho_ = 0, alpha_ = 0;
   Transform T_base_world_, T_tcp_flange_;
 };
 
