@@ -68,7 +68,7 @@ def cmd_pos_to_jnt(args) -> int:
         q = res.q
     q_deg = np.degrees(q)
     if args.json:
-        print(json.dumps({"joints_deg": [round(float(v), 9) for v in q_deg]}))
+        print(json.dumps({"joints_deg": [round(float(v), 9) + 0.0 for v in q_deg]}))
     else:
         print(f"JNT({_fmt(q_deg)})")
         if ik is not None and verdict.status == IkStatus.singular:
@@ -88,7 +88,7 @@ def cmd_jnt_to_pos(args) -> int:
     except KinematicsError:
         cnfg = ""
     if args.json:
-        print(json.dumps({"pos": [round(float(v), 9) for v in pos], "cnfg": cnfg}))
+        print(json.dumps({"pos": [round(float(v), 9) + 0.0 for v in pos], "cnfg": cnfg}))
     else:
         print(f"POS({_fmt(pos)}, '{cnfg}')")
     return 0
