@@ -37,6 +37,8 @@ add_library(elmcal
   cpp/src/robot_model.cpp
   cpp/src/comau.cpp
   cpp/src/ik.cpp
+  cpp/src/elm.cpp
+  cpp/src/model_file.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp)
 add_library(elmcal::elmcal ALIAS elmcal)
 target_include_directories(elmcal PUBLIC

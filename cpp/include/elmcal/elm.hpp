@@ -1,0 +1,158 @@
+#pragma once
+//! \file elm.hpp
+//! Extreme Learning Machine (Huang, Zhu, Siew 2006): one hidden layer with
+//! random input weights and biases, output weights by least squares.
+//! Regression and classification (one-hot +-1 targets, label = argmax), as in
+//! the thesis's Appendix B (elm_train / elm_predict).
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace elmcal {
+
+using MatrixX = Eigen::MatrixXd;  // rows are samples
+
+//! Hidden-neuron activation.
+enum class Activation {
+  Sigmoid,   //!< 1 / (1 + exp(-a))     ("sig", the thesis's)
+  Sine,      //!< sin(a)                ("sin")
+  HardLimit, //!< a >= 0 ? 1 : 0        ("hardlim")
+  Tanh,      //!< tanh(a)               ("tanh")
+  Gaussian,  //!< exp(-a^2)             ("rbf")
+};
+
+//! How input weights are drawn and inputs preprocessed.
+enum class Init {
+  Huang,        //!< W ~ U[-1, 1], b ~ U[0, 1], raw inputs (the thesis's MATLAB code)
+  Standardized, //!< inputs z-scored on the training set, W ~ N(0, 1), b ~ U[-1, 1]
+};
+
+//! How output weights are solved.
+enum class Solver {
+  Cod,   //!< complete orthogonal decomposition of H: Moore-Penrose solution, MATLAB pinv tolerance
+  Ridge, //!< (H^T H + lambda I) beta = H^T T by Cholesky (fallback: COD of the normal matrix); H^T H built in chunks
+};
+
+enum class Task { Regression, Classification };
+
+const char* to_string(Activation a) noexcept;
+const char* to_string(Init i) noexcept;
+const char* to_string(Solver s) noexcept;
+const char* to_string(Task t) noexcept;
+//! Parse "sig"/"sigmoid", "sin"/"sine", "hardlim", "tanh", "rbf"/"gaussian". \throws InputError
+Activation parse_activation(const std::string& s);
+Init parse_init(const std::string& s);
+Solver parse_solver(const std::string& s);
+Task parse_task(const std::string& s);
+
+struct ElmOptions {
+  int hidden = 20;                          //!< number of hidden neurons L
+  Activation activation = Activation::Sigmoid;
+  Init init = Init::Huang;
+  Solver solver = Solver::Cod;
+  double lambda = 1e-8;                     //!< ridge parameter (Solver::Ridge)
+  std::uint64_t seed = 1;                   //!< weights generator (std::mt19937_64)
+  Task task = Task::Regression;
+  std::size_t chunk_rows = 4096;            //!< rows of H formed at once (Ridge)
+};
+
+//! What fit() measured.
+struct FitReport {
+  double train_time_s = 0;      //!< weights + H + output weights (the thesis's TrainingTime)
+  double train_rmse = 0;        //!< RMSE over all outputs (regression)
+  Eigen::VectorXd train_rmse_per_output;
+  double train_accuracy = 0;    //!< correct rate (classification)
+  int rank = 0;                 //!< numerical rank of H (Cod) or L (Ridge)
+  bool underdetermined = false; //!< fewer samples than neurons: minimum-norm solution
+  std::string warning;          //!< non-empty when something deserves a look
+};
+
+class Elm {
+ public:
+  Elm() = default;
+  explicit Elm(const ElmOptions& options);
+
+  //! Regression fit, X: N x n_in, Y: N x n_out. \throws InputError on NaN/inf,
+  //! constant input columns (Standardized init), mismatched shapes or hidden < 1.
+  FitReport fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y);
+  //! Classification fit with integer labels (one output neuron per distinct label).
+  FitReport fit_labels(const Eigen::Ref<const MatrixX>& X, const std::vector<long>& labels);
+
+  //! Outputs for many samples (N x n_out). \throws InputError before fit / on shape mismatch.
+  MatrixX predict(const Eigen::Ref<const MatrixX>& X) const;
+  //! Labels (argmax of the outputs) for a classifier.
+  std::vector<long> predict_labels(const Eigen::Ref<const MatrixX>& X) const;
+  //! One sample, allocation-free and noexcept: x has n_inputs, y has n_outputs entries.
+  //! Uses internal buffers: one Elm per thread.
+  void predict_one(const double* x, double* y) const noexcept;
+
+  //! Draw the random weights and fit the input scaler for X without solving
+  //! (what fit() does first); hidden_output() works after it.
+  void initialize(const Eigen::Ref<const MatrixX>& X);
+  //! Hidden-layer output H (N x L) for X, as used in the fit.
+  MatrixX hidden_output(const Eigen::Ref<const MatrixX>& X) const;
+
+  bool is_fitted() const noexcept { return fitted_; }
+  const ElmOptions& options() const noexcept { return opt_; }
+  int n_inputs() const noexcept { return static_cast<int>(W_.cols()); }
+  int n_outputs() const noexcept { return static_cast<int>(beta_.cols()); }
+  const MatrixX& input_weights() const noexcept { return W_; }     //!< L x n_in
+  const Eigen::VectorXd& biases() const noexcept { return b_; }    //!< L
+  const MatrixX& output_weights() const noexcept { return beta_; } //!< L x n_out
+  const Eigen::VectorXd& input_mean() const noexcept { return mean_; }
+  const Eigen::VectorXd& input_scale() const noexcept { return scale_; }
+  const std::vector<long>& labels() const noexcept { return labels_; }
+
+  //! Rebuild from stored parameters (model files). \throws InputError on inconsistent sizes.
+  static Elm from_parameters(const ElmOptions& options, MatrixX W, Eigen::VectorXd b, MatrixX beta,
+                             Eigen::VectorXd mean, Eigen::VectorXd scale, std::vector<long> labels = {});
+
+ private:
+  void hidden_into(const Eigen::Ref<const MatrixX>& X, Eigen::Ref<MatrixX> H) const;
+  void check_fitted(const char* what) const;
+  void prepare_buffers();
+
+  ElmOptions opt_;
+  bool fitted_ = false;
+  bool initialized_ = false;
+  MatrixX W_;              // L x n_in
+  Eigen::VectorXd b_;      // L
+  MatrixX beta_;           // L x n_out
+  MatrixX betaT_;          // n_out x L (for predict_one)
+  Eigen::VectorXd mean_, scale_;  // input scaler (identity for Huang)
+  std::vector<long> labels_;
+  mutable Eigen::VectorXd xs_buf_, h_buf_, y_buf_;
+};
+
+//! One row of a model-selection table.
+struct SelectionRow {
+  int hidden = 0;
+  double lambda = 0;
+  double loo_rmse = 0;  //!< leave-one-out RMSE by the PRESS statistic (or k-fold RMSE)
+};
+
+//! Hidden size and lambda chosen by the closed-form leave-one-out error (PRESS)
+//! of ridge ELMs: e_loo_i = e_i / (1 - h_ii), h_ii = H_i (H^T H + lambda I)^-1 H_i^T.
+//! One eigendecomposition of H^T H per hidden size serves every lambda.
+struct Selection {
+  int hidden = 0;
+  double lambda = 0;
+  double loo_rmse = 0;
+  std::vector<SelectionRow> table;
+};
+Selection select_by_loo(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
+                        const std::vector<int>& hidden_grid, const std::vector<double>& lambda_grid,
+                        ElmOptions base);
+
+//! Leave-one-out residuals (N x n_out) of a ridge ELM with the given options, by PRESS.
+MatrixX loo_residuals(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
+                      const ElmOptions& options);
+
+//! k-fold cross-validated RMSE (folds in order of the rows after a seeded shuffle).
+double kfold_rmse(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y, int k,
+                  const ElmOptions& options, std::uint64_t shuffle_seed = 1);
+
+}  // namespace elmcal

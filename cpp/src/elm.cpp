@@ -1,0 +1,398 @@
+#include <elmcal/elm.hpp>
+#include <elmcal/error.hpp>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+namespace elmcal {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+template <class Derived>
+void apply_activation(Activation a, Eigen::ArrayBase<Derived>&& z) noexcept {
+  switch (a) {
+    case Activation::Sigmoid: z = 1.0 / (1.0 + (-z).exp()); break;
+    case Activation::Sine: z = z.sin(); break;
+    case Activation::HardLimit: z = (z >= 0.0).template cast<double>(); break;
+    case Activation::Tanh: z = z.tanh(); break;
+    case Activation::Gaussian: z = (-z.square()).exp(); break;
+  }
+}
+
+void check_finite(const Eigen::Ref<const MatrixX>& M, const char* what) {
+  for (Eigen::Index j = 0; j < M.cols(); ++j)
+    for (Eigen::Index i = 0; i < M.rows(); ++i)
+      if (!std::isfinite(M(i, j))) {
+        std::ostringstream os;
+        os << what << ": non-finite value " << M(i, j) << " at row " << i << ", column " << j;
+        throw InputError(os.str());
+      }
+}
+
+void check_xy(const Eigen::Ref<const MatrixX>& X, Eigen::Index y_rows, int hidden) {
+  if (hidden < 1) throw InputError("ELM: the number of hidden neurons must be at least 1, got " + std::to_string(hidden));
+  if (X.rows() < 1 || X.cols() < 1)
+    throw InputError("ELM: X must have at least one row and one column, got " + std::to_string(X.rows()) +
+                     " x " + std::to_string(X.cols()));
+  if (X.rows() != y_rows)
+    throw InputError("ELM: X has " + std::to_string(X.rows()) + " rows but the targets have " +
+                     std::to_string(y_rows));
+  check_finite(X, "ELM inputs X");
+}
+
+double rmse_of(const MatrixX& E) { return E.size() ? std::sqrt(E.squaredNorm() / static_cast<double>(E.size())) : 0.0; }
+
+}  // namespace
+
+const char* to_string(Activation a) noexcept {
+  switch (a) {
+    case Activation::Sigmoid: return "sig";
+    case Activation::Sine: return "sin";
+    case Activation::HardLimit: return "hardlim";
+    case Activation::Tanh: return "tanh";
+    case Activation::Gaussian: return "rbf";
+  }
+  return "?";
+}
+const char* to_string(Init i) noexcept { return i == Init::Huang ? "huang" : "standardized"; }
+const char* to_string(Solver s) noexcept { return s == Solver::Cod ? "cod" : "ridge"; }
+const char* to_string(Task t) noexcept { return t == Task::Regression ? "regression" : "classification"; }
+
+Activation parse_activation(const std::string& s) {
+  if (s == "sig" || s == "sigmoid") return Activation::Sigmoid;
+  if (s == "sin" || s == "sine") return Activation::Sine;
+  if (s == "hardlim") return Activation::HardLimit;
+  if (s == "tanh") return Activation::Tanh;
+  if (s == "rbf" || s == "gaussian") return Activation::Gaussian;
+  throw InputError("unknown activation '" + s + "' (expected sig, sin, hardlim, tanh or rbf)");
+}
+Init parse_init(const std::string& s) {
+  if (s == "huang") return Init::Huang;
+  if (s == "standardized" || s == "standardised" || s == "recommended") return Init::Standardized;
+  throw InputError("unknown init '" + s + "' (expected huang or standardized)");
+}
+Solver parse_solver(const std::string& s) {
+  if (s == "cod" || s == "pinv") return Solver::Cod;
+  if (s == "ridge") return Solver::Ridge;
+  throw InputError("unknown solver '" + s + "' (expected cod or ridge)");
+}
+Task parse_task(const std::string& s) {
+  if (s == "regression" || s == "0") return Task::Regression;
+  if (s == "classification" || s == "1") return Task::Classification;
+  throw InputError("unknown task '" + s + "' (expected regression or classification)");
+}
+
+Elm::Elm(const ElmOptions& o) : opt_(o) {
+  if (o.hidden < 1) throw InputError("ELM: the number of hidden neurons must be at least 1, got " + std::to_string(o.hidden));
+  if (o.solver == Solver::Ridge && !(o.lambda >= 0.0)) throw InputError("ELM: ridge lambda must be >= 0");
+  if (o.chunk_rows < 1) throw InputError("ELM: chunk_rows must be at least 1");
+}
+
+void Elm::initialize(const Eigen::Ref<const MatrixX>& X) {
+  check_xy(X, X.rows(), opt_.hidden);
+  const Eigen::Index n_in = X.cols();
+  const Eigen::Index L = opt_.hidden;
+  // Input scaler.
+  mean_ = Eigen::VectorXd::Zero(n_in);
+  scale_ = Eigen::VectorXd::Ones(n_in);
+  const Eigen::VectorXd mu = X.colwise().mean().transpose();
+  for (Eigen::Index j = 0; j < n_in; ++j) {
+    const double sd = std::sqrt((X.col(j).array() - mu[j]).square().mean());
+    if (!(sd > 1e-12 * std::max(1.0, std::abs(mu[j]))) && X.rows() > 1) {
+      std::ostringstream os;
+      os << "ELM inputs X: column " << j << " is constant (" << mu[j]
+         << "): it carries no information; drop it";
+      throw InputError(os.str());
+    }
+    if (opt_.init == Init::Standardized && X.rows() > 1) {
+      mean_[j] = mu[j];
+      scale_[j] = sd;
+    }
+  }
+  // Random hidden layer, drawn row by row (neuron by neuron).
+  std::mt19937_64 rng(opt_.seed);
+  W_.resize(L, n_in);
+  b_.resize(L);
+  std::uniform_real_distribution<double> u11(-1.0, 1.0), u01(0.0, 1.0);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  for (Eigen::Index i = 0; i < L; ++i) {
+    for (Eigen::Index j = 0; j < n_in; ++j) W_(i, j) = opt_.init == Init::Huang ? u11(rng) : n01(rng);
+    b_[i] = opt_.init == Init::Huang ? u01(rng) : u11(rng);
+  }
+  initialized_ = true;
+}
+
+void Elm::hidden_into(const Eigen::Ref<const MatrixX>& X, Eigen::Ref<MatrixX> H) const {
+  const MatrixX Xs = (X.rowwise() - mean_.transpose()).array().rowwise() / scale_.transpose().array();
+  H.noalias() = Xs * W_.transpose();
+  H.rowwise() += b_.transpose();
+  apply_activation(opt_.activation, H.array());
+}
+
+MatrixX Elm::hidden_output(const Eigen::Ref<const MatrixX>& X) const {
+  if (!initialized_) throw InputError("ELM: hidden_output() before initialize() or fit()");
+  if (X.cols() != W_.cols())
+    throw InputError("ELM: X has " + std::to_string(X.cols()) + " columns, expected " + std::to_string(W_.cols()));
+  MatrixX H(X.rows(), W_.rows());
+  hidden_into(X, H);
+  return H;
+}
+
+FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y) {
+  check_xy(X, Y.rows(), opt_.hidden);
+  if (Y.cols() < 1) throw InputError("ELM: targets need at least one column");
+  check_finite(Y, "ELM targets Y");
+  FitReport rep;
+  fitted_ = false;
+  const auto t0 = Clock::now();
+  initialize(X);
+  const Eigen::Index N = X.rows(), L = opt_.hidden;
+  MatrixX Yhat(N, Y.cols());
+  if (opt_.solver == Solver::Cod) {
+    MatrixX H(N, L);
+    hidden_into(X, H);
+    Eigen::CompleteOrthogonalDecomposition<MatrixX> cod;
+    // MATLAB pinv: singular values below max(N, L) * eps * sigma_max count as zero.
+    cod.setThreshold(static_cast<double>(std::max(N, L)) * std::numeric_limits<double>::epsilon());
+    cod.compute(H);
+    beta_ = cod.solve(Y);
+    rep.rank = static_cast<int>(cod.rank());
+    rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
+    Yhat.noalias() = H * beta_;
+  } else {
+    // Normal equations accumulated over row chunks: memory L^2 + chunk * L.
+    MatrixX A = MatrixX::Zero(L, L), B = MatrixX::Zero(L, Y.cols());
+    const Eigen::Index chunk = static_cast<Eigen::Index>(opt_.chunk_rows);
+    MatrixX Hc;
+    for (Eigen::Index r = 0; r < N; r += chunk) {
+      const Eigen::Index m = std::min(chunk, N - r);
+      Hc.resize(m, L);
+      hidden_into(X.middleRows(r, m), Hc);
+      A.selfadjointView<Eigen::Lower>().rankUpdate(Hc.transpose());
+      B.noalias() += Hc.transpose() * Y.middleRows(r, m);
+    }
+    A.triangularView<Eigen::StrictlyUpper>() = A.transpose();
+    A.diagonal().array() += opt_.lambda;
+    Eigen::LLT<MatrixX> llt(A);
+    if (llt.info() == Eigen::Success) {
+      beta_ = llt.solve(B);
+    } else {
+      Eigen::CompleteOrthogonalDecomposition<MatrixX> cod(A);
+      beta_ = cod.solve(B);
+      rep.warning = "ridge: H^T H + lambda I is not positive definite (lambda too small?); solved by COD";
+    }
+    rep.rank = static_cast<int>(L);
+    rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
+    for (Eigen::Index r = 0; r < N; r += chunk) {
+      const Eigen::Index m = std::min(chunk, N - r);
+      Hc.resize(m, L);
+      hidden_into(X.middleRows(r, m), Hc);
+      Yhat.middleRows(r, m).noalias() = Hc * beta_;
+    }
+  }
+  if (N < L) {
+    rep.underdetermined = true;
+    std::string w = "fewer samples (" + std::to_string(N) + ") than hidden neurons (" + std::to_string(L) +
+                    "): the fit interpolates; " +
+                    (opt_.solver == Solver::Cod ? "minimum-norm solution" : "ridge-regularised solution");
+    rep.warning = rep.warning.empty() ? w : rep.warning + "; " + w;
+  }
+  const MatrixX E = Y - Yhat;
+  rep.train_rmse = rmse_of(E);
+  rep.train_rmse_per_output = (E.colwise().squaredNorm() / static_cast<double>(N)).array().sqrt().transpose();
+  fitted_ = true;
+  prepare_buffers();
+  return rep;
+}
+
+FitReport Elm::fit_labels(const Eigen::Ref<const MatrixX>& X, const std::vector<long>& labels) {
+  if (static_cast<Eigen::Index>(labels.size()) != X.rows())
+    throw InputError("ELM: X has " + std::to_string(X.rows()) + " rows but there are " +
+                     std::to_string(labels.size()) + " labels");
+  std::vector<long> classes = labels;
+  std::sort(classes.begin(), classes.end());
+  classes.erase(std::unique(classes.begin(), classes.end()), classes.end());
+  if (classes.size() < 2) throw InputError("ELM classification needs at least 2 distinct labels");
+  MatrixX T = MatrixX::Constant(X.rows(), static_cast<Eigen::Index>(classes.size()), -1.0);
+  for (std::size_t i = 0; i < labels.size(); ++i) {
+    const auto k = std::lower_bound(classes.begin(), classes.end(), labels[i]) - classes.begin();
+    T(static_cast<Eigen::Index>(i), k) = 1.0;
+  }
+  const Task saved = opt_.task;
+  opt_.task = Task::Classification;
+  FitReport rep;
+  try {
+    rep = fit(X, T);
+  } catch (...) {
+    opt_.task = saved;
+    throw;
+  }
+  labels_ = classes;
+  const std::vector<long> pred = predict_labels(X);
+  std::size_t correct = 0;
+  for (std::size_t i = 0; i < labels.size(); ++i) correct += pred[i] == labels[i];
+  rep.train_accuracy = static_cast<double>(correct) / static_cast<double>(labels.size());
+  return rep;
+}
+
+void Elm::prepare_buffers() {
+  betaT_ = beta_.transpose();
+  xs_buf_.resize(W_.cols());
+  h_buf_.resize(W_.rows());
+  y_buf_.resize(beta_.cols());
+}
+
+void Elm::check_fitted(const char* what) const {
+  if (!fitted_) throw InputError(std::string("ELM: ") + what + " before fit (no model)");
+}
+
+MatrixX Elm::predict(const Eigen::Ref<const MatrixX>& X) const {
+  check_fitted("predict");
+  if (X.cols() != W_.cols())
+    throw InputError("ELM predict: X has " + std::to_string(X.cols()) + " columns, the model expects " +
+                     std::to_string(W_.cols()));
+  check_finite(X, "ELM predict X");
+  MatrixX Y(X.rows(), beta_.cols());
+  const Eigen::Index chunk = static_cast<Eigen::Index>(opt_.chunk_rows);
+  MatrixX Hc;
+  for (Eigen::Index r = 0; r < X.rows(); r += chunk) {
+    const Eigen::Index m = std::min(chunk, X.rows() - r);
+    Hc.resize(m, W_.rows());
+    hidden_into(X.middleRows(r, m), Hc);
+    Y.middleRows(r, m).noalias() = Hc * beta_;
+  }
+  return Y;
+}
+
+std::vector<long> Elm::predict_labels(const Eigen::Ref<const MatrixX>& X) const {
+  if (labels_.empty()) throw InputError("ELM: predict_labels on a model that is not a classifier");
+  const MatrixX Y = predict(X);
+  std::vector<long> out(static_cast<std::size_t>(Y.rows()));
+  for (Eigen::Index i = 0; i < Y.rows(); ++i) {
+    Eigen::Index k;
+    Y.row(i).maxCoeff(&k);
+    out[static_cast<std::size_t>(i)] = labels_[static_cast<std::size_t>(k)];
+  }
+  return out;
+}
+
+void Elm::predict_one(const double* x, double* y) const noexcept {
+  const Eigen::Index n = W_.cols();
+  xs_buf_ = (Eigen::Map<const Eigen::VectorXd>(x, n) - mean_).cwiseQuotient(scale_);
+  h_buf_.noalias() = W_ * xs_buf_;
+  h_buf_ += b_;
+  apply_activation(opt_.activation, h_buf_.array());
+  Eigen::Map<Eigen::VectorXd>(y, beta_.cols()).noalias() = betaT_ * h_buf_;
+}
+
+Elm Elm::from_parameters(const ElmOptions& options, MatrixX W, Eigen::VectorXd b, MatrixX beta,
+                         Eigen::VectorXd mean, Eigen::VectorXd scale, std::vector<long> labels) {
+  Elm e(options);
+  const auto L = static_cast<Eigen::Index>(options.hidden);
+  auto bad = [](const std::string& what, Eigen::Index got, Eigen::Index want) {
+    throw InputError("ELM parameters: " + what + " is " + std::to_string(got) + ", expected " + std::to_string(want));
+  };
+  if (W.rows() != L) bad("input_weights rows", W.rows(), L);
+  if (b.size() != L) bad("biases length", b.size(), L);
+  if (beta.rows() != L) bad("output_weights rows", beta.rows(), L);
+  if (W.cols() < 1) bad("input_weights columns", W.cols(), 1);
+  if (beta.cols() < 1) bad("output_weights columns", beta.cols(), 1);
+  if (mean.size() != W.cols()) bad("scaler mean length", mean.size(), W.cols());
+  if (scale.size() != W.cols()) bad("scaler scale length", scale.size(), W.cols());
+  if (!labels.empty() && static_cast<Eigen::Index>(labels.size()) != beta.cols())
+    bad("number of labels", static_cast<Eigen::Index>(labels.size()), beta.cols());
+  if (!(scale.array() > 0).all()) throw InputError("ELM parameters: scaler scale must be positive");
+  e.W_ = std::move(W);
+  e.b_ = std::move(b);
+  e.beta_ = std::move(beta);
+  e.mean_ = std::move(mean);
+  e.scale_ = std::move(scale);
+  e.labels_ = std::move(labels);
+  e.initialized_ = e.fitted_ = true;
+  e.prepare_buffers();
+  return e;
+}
+
+Selection select_by_loo(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
+                        const std::vector<int>& hidden_grid, const std::vector<double>& lambda_grid,
+                        ElmOptions base) {
+  if (hidden_grid.empty() || lambda_grid.empty()) throw InputError("select_by_loo: empty grid");
+  check_xy(X, Y.rows(), 1);
+  check_finite(Y, "ELM targets Y");
+  Selection best;
+  best.loo_rmse = std::numeric_limits<double>::infinity();
+  for (int L : hidden_grid) {
+    base.hidden = L;
+    Elm e(base);
+    e.initialize(X);
+    const MatrixX H = e.hidden_output(X);
+    Eigen::SelfAdjointEigenSolver<MatrixX> eig(H.transpose() * H);
+    const MatrixX P = H * eig.eigenvectors();     // N x L
+    const MatrixX Q = P.transpose() * Y;          // L x n_out
+    const Eigen::ArrayXXd P2 = P.array().square();
+    const Eigen::VectorXd s = eig.eigenvalues().cwiseMax(0.0);
+    for (double lam : lambda_grid) {
+      if (!(lam > 0)) throw InputError("select_by_loo: lambda must be > 0, got " + std::to_string(lam));
+      const Eigen::VectorXd d = (s.array() + lam).inverse();
+      const MatrixX Yhat = P * d.asDiagonal() * Q;
+      const Eigen::VectorXd h = (P2.matrix() * d);
+      const MatrixX Eloo = ((Y - Yhat).array().colwise() / (1.0 - h.array())).matrix();
+      const double r = rmse_of(Eloo);
+      best.table.push_back({L, lam, r});
+      if (r < best.loo_rmse) {
+        best.loo_rmse = r;
+        best.hidden = L;
+        best.lambda = lam;
+      }
+    }
+  }
+  return best;
+}
+
+MatrixX loo_residuals(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
+                      const ElmOptions& options) {
+  check_xy(X, Y.rows(), options.hidden);
+  Elm e(options);
+  e.initialize(X);
+  const MatrixX H = e.hidden_output(X);
+  MatrixX A = H.transpose() * H;
+  A.diagonal().array() += options.lambda;
+  Eigen::LDLT<MatrixX> ldlt(A);
+  const MatrixX Z = ldlt.solve(H.transpose());  // L x N = A^-1 H^T
+  const MatrixX Yhat = H * (Z * Y);
+  const Eigen::VectorXd h = (H.array() * Z.transpose().array()).rowwise().sum();
+  return ((Y - Yhat).array().colwise() / (1.0 - h.array())).matrix();
+}
+
+double kfold_rmse(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y, int k,
+                  const ElmOptions& options, std::uint64_t shuffle_seed) {
+  check_xy(X, Y.rows(), options.hidden);
+  const Eigen::Index N = X.rows();
+  if (k < 2 || k > N) throw InputError("kfold: k must be in [2, " + std::to_string(N) + "], got " + std::to_string(k));
+  std::vector<Eigen::Index> idx(static_cast<std::size_t>(N));
+  std::iota(idx.begin(), idx.end(), 0);
+  std::mt19937_64 rng(shuffle_seed);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  double sse = 0;
+  for (int f = 0; f < k; ++f) {
+    std::vector<Eigen::Index> tr, te;
+    for (Eigen::Index i = 0; i < N; ++i) (i % k == f ? te : tr).push_back(idx[static_cast<std::size_t>(i)]);
+    Elm e(options);
+    e.fit(X(tr, Eigen::all), Y(tr, Eigen::all));
+    sse += (Y(te, Eigen::all) - e.predict(X(te, Eigen::all))).squaredNorm();
+  }
+  return std::sqrt(sse / static_cast<double>(N * Y.cols()));
+}
+
+}  // namespace elmcal
