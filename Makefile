@@ -16,9 +16,12 @@ SOURCES  := $(shell find cpp python -type f \( -name '*.cpp' -o -name '*.hpp' -o
 .PHONY: demo test bench deps python cpp clean
 .DEFAULT_GOAL := demo
 
+DEMO_OUT ?= demo-out
+
 demo: python cpp
 	$(VENV)/bin/elmcal demo
 	$(CPP_BUILD)/cpp/bench/elmcal-bench-kinematics --quick
+	$(VENV)/bin/elmcal thesis --seeds 20 --plots $(DEMO_OUT)/thesis
 
 test: python cpp
 	cd $(CPP_BUILD) && ctest --output-on-failure -j$(JOBS)
@@ -27,6 +30,8 @@ test: python cpp
 bench: python cpp
 	$(CPP_BUILD)/cpp/bench/elmcal-bench-kinematics
 	$(VPY) benchmarks/bench_kinematics.py
+	$(CPP_BUILD)/cpp/bench/elmcal-bench-elm
+	$(VPY) -m pip install -q hpelm && $(VPY) benchmarks/bench_elm.py
 
 deps: $(STAMPS)/deb
 

@@ -194,7 +194,9 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
     }
     rep.rank = static_cast<int>(L);
     rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
-    for (Eigen::Index r = 0; r < N; r += chunk) {
+    if (N <= chunk) {  // one chunk: H is still in Hc, no second pass
+      Yhat.noalias() = Hc * beta_;
+    } else for (Eigen::Index r = 0; r < N; r += chunk) {
       const Eigen::Index m = std::min(chunk, N - r);
       Hc.resize(m, L);
       hidden_into(X.middleRows(r, m), Hc);
