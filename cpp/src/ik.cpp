@@ -31,6 +31,16 @@ inline cplx zx(const Vector3& v) noexcept { return {v.z(), v.x()}; }  // (z, x) 
 
 bool finite(const Transform& T) noexcept { return T.matrix().allFinite(); }
 
+// Moves a revolute angle by whole turns into [lo, hi] (with kLimitTol), at the
+// turn nearest `ref`. Returns false (v unchanged) when no turn fits.
+inline bool turns_into_limits(double& v, double lo, double hi, double ref) noexcept {
+  const double kmin = std::ceil((lo - kLimitTol - v) / kTwoPi);
+  const double kmax = std::floor((hi + kLimitTol - v) / kTwoPi);
+  if (kmin > kmax) return false;
+  v += std::max(kmin, std::min(kmax, std::round((ref - v) / kTwoPi))) * kTwoPi;
+  return true;
+}
+
 std::string deg(double rad) {
   std::ostringstream os;
   os.setf(std::ios::fixed);
@@ -221,13 +231,8 @@ void AnalyticIK::raw_branches(const Transform& T_world_tcp, unsigned mask, std::
 }
 
 bool AnalyticIK::fit_limits(Vector6& q, const Vector6& ref) const noexcept {
-  for (int i = 0; i < 6; ++i) {
-    const double kmin = std::ceil((lower_[i] - kLimitTol - q[i]) / kTwoPi);
-    const double kmax = std::floor((upper_[i] + kLimitTol - q[i]) / kTwoPi);
-    if (kmin > kmax) return false;
-    const double k = std::max(kmin, std::min(kmax, std::round((ref[i] - q[i]) / kTwoPi)));
-    q[i] += k * kTwoPi;
-  }
+  for (int i = 0; i < 6; ++i)
+    if (!turns_into_limits(q[i], lower_[i], upper_[i], ref[i])) return false;
   return true;
 }
 
@@ -351,9 +356,8 @@ Reachability check_reachability(const AnalyticIK& ik, const Transform& T, const 
   for (int i = 0; i < 6; ++i) {
     const Segment& s = m.joint(i);
     const double v = want.q[i];
-    const double kmin = std::ceil((s.lower - kLimitTol - v) / kTwoPi);
-    const double kmax = std::floor((s.upper + kLimitTol - v) / kTwoPi);
-    if (kmin > kmax) {
+    double shifted = v;
+    if (!turns_into_limits(shifted, s.lower, s.upper, 0.0)) {
       r.reason = "joint limit in configuration " + name + ": joint " + std::to_string(i + 1) +
                  " ('" + s.joint_name + "') needs " + deg(wrap(v)) + " deg, limits [" +
                  deg(s.lower) + ", " + deg(s.upper) + "] deg";
@@ -441,12 +445,8 @@ NumericIkResult NumericIK::solve(const Transform& T_world_tcp, const Eigen::Ref<
     for (int i = 0; i < n; ++i) {
       double v = q_out(static_cast<unsigned>(i));
       const JointType t = model_.joint(i).type;
-      if (t != JointType::Prismatic && std::isfinite(v)) {
-        // Bring a revolute joint into its limits by whole turns, nearest the seed.
-        const double kmin = std::ceil((lo[i] - kLimitTol - v) / kTwoPi);
-        const double kmax = std::floor((hi[i] + kLimitTol - v) / kTwoPi);
-        if (kmin <= kmax) v += std::max(kmin, std::min(kmax, std::round((seed[i] - v) / kTwoPi))) * kTwoPi;
-      }
+      if (t != JointType::Prismatic && std::isfinite(v))
+        turns_into_limits(v, lo[i], hi[i], seed[i]);  // a revolute joint, by whole turns nearest the seed
       q[i] = v;
       if (!(v >= lo[i] - kLimitTol && v <= hi[i] + kLimitTol)) in_limits = false;
     }

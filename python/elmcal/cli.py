@@ -170,10 +170,6 @@ def cmd_thesis(args) -> int:
     return 0
 
 
-def _model_io_names(n_in):
-    return [f"x{i}" for i in range(n_in)], ["target"]
-
-
 def cmd_elm_train(args) -> int:
     from . import io
     from .elm import ELMClassifier, ELMRegressor, save
