@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._core import InputError
+from .io import parse_number
 from ._core.comau import (
     Config,
     Frames,
@@ -28,19 +29,10 @@ THESIS_UFRAME = (0.0, 0.0, 0.0, 0.0, 0.0, 30.0)
 
 def parse_pos(text: str, what: str = "POS") -> tuple[float, ...]:
     """Parse ``"X,Y,Z,E1,E2,E3"`` (mm, deg) into six floats; names the bad field."""
-    parts = [p for p in text.replace(" ", "").split(",")]
+    parts = text.replace(" ", "").split(",")
     if len(parts) != 6:
         raise InputError(f"{what}: expected 6 comma-separated values X,Y,Z,E1,E2,E3, got {len(parts)} in '{text}'")
-    out = []
-    for name, p in zip(("X", "Y", "Z", "E1", "E2", "E3"), parts):
-        try:
-            v = float(p)
-        except ValueError:
-            raise InputError(f"{what}: {name} = '{p}' is not a number") from None
-        if not np.isfinite(v):
-            raise InputError(f"{what}: {name} = '{p}' is not finite")
-        out.append(v)
-    return tuple(out)
+    return tuple(parse_number(p, f"{what}: {name} = ") for name, p in zip(("X", "Y", "Z", "E1", "E2", "E3"), parts))
 
 
 def frames(base=None, uframe=None, tool=None) -> Frames:

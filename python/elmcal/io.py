@@ -34,6 +34,17 @@ def write_text_atomic(path, text: str):
             f.write(text)
 
 
+def parse_number(token: str, where: str) -> float:
+    """A finite float from text; the error names `where` and the token."""
+    try:
+        v = float(token)
+    except ValueError:
+        raise InputError(f"{where}'{token}' is not a number") from None
+    if not np.isfinite(v):
+        raise InputError(f"{where}'{token}' is not finite")
+    return v
+
+
 def read_elm_text(path):
     """(targets (N,), inputs (N, d)) from a whitespace text file; errors name the line."""
     try:
@@ -46,15 +57,7 @@ def read_elm_text(path):
         s = line.split("#", 1)[0].strip()
         if not s:
             continue
-        vals = []
-        for tok in s.split():
-            try:
-                v = float(tok)
-            except ValueError:
-                raise InputError(f"{path}: line {no}: '{tok}' is not a number") from None
-            if not np.isfinite(v):
-                raise InputError(f"{path}: line {no}: '{tok}' is not finite")
-            vals.append(v)
+        vals = [parse_number(tok, f"{path}: line {no}: ") for tok in s.split()]
         if width is None:
             width = len(vals)
             if width < 2:

@@ -145,9 +145,7 @@ def study(n_seeds: int = 20, first_seed: int = 1) -> dict:
     """All six simulations over n_seeds seeds (each seed draws a new dataset and new
     ELM weights). Returns per simulation the mean and spread over seeds, and the
     per-instance residuals of the first seed (for the plots)."""
-    import time as _t
-
-    t0 = _t.perf_counter()
+    t0 = time.perf_counter()
     specs = _simulation_specs()
     runs = {k: [] for k, *_ in specs}
     unreachable = []
@@ -181,4 +179,4 @@ def study(n_seeds: int = 20, first_seed: int = 1) -> dict:
         }
     return {"seeds": n_seeds, "first_seed": first_seed, "n_poses": N_POSES, "n_train": N_TRAIN,
             "unreachable_per_seed_max": int(max(unreachable)), "simulations": sims,
-            "elapsed_s": _t.perf_counter() - t0, "_first": first}
+            "elapsed_s": time.perf_counter() - t0, "_first": first}
