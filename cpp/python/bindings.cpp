@@ -1,6 +1,7 @@
 // Python bindings of the elmcal C++ core (module elmcal._core).
 // Names mirror the C++ API one-to-one; arrays are NumPy float64.
 #include <elmcal/comau.hpp>
+#include <elmcal/compensator.hpp>
 #include <elmcal/elm.hpp>
 #include <elmcal/model_file.hpp>
 #include <elmcal/error.hpp>
@@ -12,6 +13,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <optional>
 #include <sstream>
 
 namespace py = pybind11;
@@ -466,4 +468,95 @@ PYBIND11_MODULE(_core, m) {
   m.def("loo_residuals", &loo_residuals, py::arg("X"), py::arg("Y"), py::arg("options"));
   m.def("kfold_rmse", &kfold_rmse, py::arg("X"), py::arg("Y"), py::arg("k"), py::arg("options"),
         py::arg("shuffle_seed") = 1);
+
+  // --- Compensation -----------------------------------------------------------------
+  py::enum_<CompStatus>(m, "CompStatus")
+      .value("ok", CompStatus::Ok).value("clamped", CompStatus::Clamped)
+      .value("outside_domain", CompStatus::OutsideDomain).value("not_converged", CompStatus::NotConverged)
+      .value("unreachable", CompStatus::Unreachable).value("invalid_input", CompStatus::InvalidInput);
+  py::enum_<ModelInputs>(m, "ModelInputs").value("xyz", ModelInputs::Xyz).value("joints", ModelInputs::Joints);
+  py::enum_<DomainPolicy>(m, "DomainPolicy").value("skip", DomainPolicy::Skip).value("clamp", DomainPolicy::Clamp);
+  py::class_<Domain>(m, "Domain")
+      .def(py::init<>())
+      .def_static("from_samples", &Domain::from_samples, py::arg("X"), py::arg("margin") = 0.02,
+                  py::arg("distance_factor") = 2.0)
+      .def_readwrite("lower", &Domain::lower)
+      .def_readwrite("upper", &Domain::upper)
+      .def_readwrite("samples", &Domain::samples)
+      .def_readwrite("max_distance", &Domain::max_distance);
+  py::class_<CompensatorOptions>(m, "CompensatorOptions")
+      .def(py::init([](double tol, int iters, double maxc, DomainPolicy pol) {
+             CompensatorOptions o;
+             o.tolerance_m = tol;
+             o.max_iterations = iters;
+             o.max_correction_m = maxc;
+             o.policy = pol;
+             return o;
+           }),
+           py::arg("tolerance_m") = 1e-7, py::arg("max_iterations") = 20, py::arg("max_correction_m") = 0.01,
+           py::arg("policy") = DomainPolicy::Skip)
+      .def_readwrite("tolerance_m", &CompensatorOptions::tolerance_m)
+      .def_readwrite("max_iterations", &CompensatorOptions::max_iterations)
+      .def_readwrite("max_correction_m", &CompensatorOptions::max_correction_m)
+      .def_readwrite("policy", &CompensatorOptions::policy);
+  py::class_<Compensator>(m, "Compensator")
+      .def(py::init([](const Elm& e, ModelInputs in, double a, double b, const Domain& d, const CompensatorOptions& o,
+                       std::optional<RobotModel> robot, const Eigen::Matrix4d& Twf, const py::object& cnfg) {
+             auto r = robot ? std::make_shared<const RobotModel>(*robot) : nullptr;
+             return std::make_unique<Compensator>(e, in, a, b, d, o, r, to_transform(Twf), to_config(cnfg));
+           }),
+           py::arg("model"), py::arg("inputs"), py::arg("input_to_model"), py::arg("model_to_m"), py::arg("domain"),
+           py::arg("options"), py::arg("robot") = py::none(), py::arg("T_world_frame") = Eigen::Matrix4d::Identity(),
+           py::arg("cnfg") = "")
+      .def_static("from_model_file", [](const std::string& path, const CompensatorOptions& o, std::optional<RobotModel> robot,
+                                        const Eigen::Matrix4d& Twf, const py::object& cnfg) {
+             auto r = robot ? std::make_shared<const RobotModel>(*robot) : nullptr;
+             return Compensator::from_model_file(path, o, r, to_transform(Twf), to_config(cnfg));
+           },
+           py::arg("path"), py::arg("options") = CompensatorOptions(), py::arg("robot") = py::none(),
+           py::arg("T_world_frame") = Eigen::Matrix4d::Identity(), py::arg("cnfg") = "")
+      .def_property_readonly("inputs", &Compensator::inputs)
+      .def_property_readonly("has_robot", &Compensator::has_robot)
+      .def_property_readonly("domain", &Compensator::domain)
+      .def("predict_error", &Compensator::predict_error, py::arg("input_si"))
+      .def("update", [](const Compensator& c, const Eigen::Matrix4d& T, const Array& seed) {
+             CompensatorInput in;
+             in.T_frame_target = to_transform(T);
+             in.q_seed = vec6(seed, "q_seed");
+             CompensatorOutput out;
+             const CompStatus s = c.update(in, out);
+             py::dict d;
+             d["status"] = s;
+             d["T_frame_command"] = Eigen::Matrix4d(out.T_frame_command.matrix());
+             d["q_command"] = out.q_command;
+             d["predicted_error_m"] = out.predicted_error_m;
+             d["iterations"] = out.iterations;
+             d["in_domain"] = out.in_domain;
+             d["calculation_duration_us"] = out.calculation_duration_us;
+             return d;
+           }, py::arg("T_frame_target"), py::arg("q_seed") = Vector6::Zero())
+      .def("compensate", [](const Compensator& c, const Array& T, const Array& seed) {
+             const py::ssize_t N = check_transform_array(T, "T_frame_target");
+             if (N == 0) throw InputError("compensate: expected (N, 4, 4) targets");
+             Array cmd({N, py::ssize_t(4), py::ssize_t(4)}), Q({N, py::ssize_t(6)}), E({N, py::ssize_t(3)});
+             py::array_t<int> st(N), it(N);
+             Vector6 q = vec6(seed, "q_seed");
+             for (py::ssize_t i = 0; i < N; ++i) {
+               CompensatorInput in;
+               in.T_frame_target = transform_at(T, i);
+               in.q_seed = q;
+               CompensatorOutput out;
+               const CompStatus s = c.update(in, out);
+               st.mutable_data()[i] = static_cast<int>(s);
+               it.mutable_data()[i] = out.iterations;
+               Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(cmd.mutable_data() + 16 * i) = out.T_frame_command.matrix();
+               Eigen::Map<Vector6>(Q.mutable_data() + 6 * i) = out.q_command;
+               Eigen::Map<Vector3>(E.mutable_data() + 3 * i) = out.predicted_error_m;
+               if (c.has_robot() && s != CompStatus::Unreachable && s != CompStatus::InvalidInput) q = out.q_command;
+             }
+             return py::make_tuple(cmd, Q, st, it, E);
+           }, py::arg("T_frame_target"), py::arg("q_seed") = Vector6::Zero(),
+           "Compensate N targets in order (each IK seeded by the previous command): "
+           "(commands (N,4,4), joints (N,6), status codes (N,), iterations (N,), predicted errors [m] (N,3)).");
+  m.def("comp_status_name", [](CompStatus s) { return std::string(to_string(s)); });
 }

@@ -216,6 +216,222 @@ def cmd_elm_predict(args) -> int:
     return 0
 
 
+def _box(text):
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--box: '{text}' is not six numbers x0,x1,y0,y1,z0,z1") from None
+    if len(v) != 6:
+        raise argparse.ArgumentTypeError(f"--box: expected x0,x1,y0,y1,z0,z1 [mm], got {len(v)} values")
+    return tuple(v)
+
+
+def _triple(what):
+    def parse(text):
+        try:
+            v = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what}: '{text}' is not three numbers") from None
+        if len(v) != 3:
+            raise argparse.ArgumentTypeError(f"{what}: expected 3 comma-separated values, got {len(v)}")
+        return v
+    return parse
+
+
+def _add_cell_args(p, twin=True):
+    p.add_argument("--robot", default="ns12-185", help="preset name or URDF path (default: ns12-185)")
+    p.add_argument("--uframe", type=_pos_arg("--uframe"), default=comau.THESIS_UFRAME, metavar="X,Y,Z,E1,E2,E3",
+                   help="user frame of targets and measurements (default: the thesis's 0,0,0,0,0,30)")
+    p.add_argument("--cnfg", default="W", help="arm configuration for IK (default: W)")
+    p.add_argument("--orientation", type=_triple("--orientation"), default=(0.0, 90.0, 0.0), metavar="E1,E2,E3",
+                   help="TCP orientation of the poses, ZYZ deg (default: 0,90,0)")
+    if twin:
+        p.add_argument("--twin", default="realistic", help="twin preset (thesis, realistic) or TOML file")
+        p.add_argument("--twin-seed", type=int, default=1)
+    p.add_argument("--box", type=_box, default=None, metavar="X0,X1,Y0,Y1,Z0,Z1",
+                   help="measurement volume [mm] in the user frame (default: the thesis's box)")
+
+
+def _cell(args):
+    from . import workflow as W
+
+    return W.Cell(load_robot(args.robot), args.uframe, args.cnfg, args.orientation)
+
+
+def _twin(args, cell):
+    from .twin import Twin
+
+    return Twin.from_preset(args.twin, cell.robot, seed=args.twin_seed)
+
+
+def _print_stats(label, st):
+    print(f"  {label:<8} mean {st['mean_mm']:.4f}  rms {st['rms_mm']:.4f}  p95 {st['p95_mm']:.4f}  "
+          f"max {st['max_mm']:.4f} mm")
+
+
+def cmd_simulate(args) -> int:
+    from . import measurements as M
+    from . import workflow as W
+
+    cell = _cell(args)
+    twin = _twin(args, cell)
+    d = W.simulate(cell, twin, args.poses, args.box or W.THESIS_BOX, seed=args.seed, dropout=args.dropout)
+    M.write(args.output, joints_deg=d["joints_deg"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
+            measured_mm=d["measured_mm"],
+            comments=[f"elmcal simulate: robot {args.robot}, twin {args.twin} (seed {args.twin_seed}), "
+                      f"uframe {','.join(f'{v:g}' for v in args.uframe)}, cnfg '{args.cnfg}'",
+                      f"programmed {d['n_programmed']}, unreachable {d['n_unreachable']}, dropped {d['n_dropped']}"])
+    summary = {"n": int(len(d["xyz_mm"])), "n_programmed": d["n_programmed"], "n_unreachable": d["n_unreachable"],
+               "n_dropped": d["n_dropped"], "output": args.output}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"wrote {args.output}: {summary['n']} poses ({d['n_unreachable']} unreachable, "
+              f"{d['n_dropped']} dropped of {d['n_programmed']} programmed)")
+    return 0
+
+
+def cmd_fit(args) -> int:
+    import warnings
+
+    from . import measurements as M
+    from . import workflow as W
+
+    data = M.read(args.data)
+    robot = load_robot(args.robot) if args.robot else None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        est, X, names = W.fit(data, inputs=args.inputs, hidden=args.hidden, solver=args.solver, seed=args.seed,
+                              path=args.data)
+    W.save_fit(args.output, est, X, names, robot=robot)
+    E = W.errors_mm(data, args.data)
+    res = {"n": int(len(X)), "inputs": names, "hidden": int(est.hidden_), "lambda": float(est.alpha_),
+           "train": W.error_stats(E - est.predict(X)), "before": W.error_stats(E),
+           "train_time_s": est.fit_report_.train_time_s, "output": args.output,
+           "warnings": [str(w.message) for w in caught]}
+    if est.selection_ is not None:
+        res["loo_rmse_mm"] = float(est.selection_.loo_rmse)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    for w in res["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"fitted {args.inputs} -> (dx, dy, dz) on {res['n']} poses: {res['hidden']} neurons, lambda {res['lambda']:.1e}"
+          + (f", LOO RMSE {res['loo_rmse_mm']:.4f} mm per axis" if "loo_rmse_mm" in res else ""))
+    _print_stats("before", res["before"])
+    _print_stats("train", res["train"])
+    print(f"wrote {args.output}")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from . import measurements as M
+    from . import workflow as W
+
+    res = W.evaluate(args.model, M.read(args.data), args.data)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(f"{args.data}: {res['n']} poses; error |e| before and |e - e_hat| after the model")
+    _print_stats("before", res["before"])
+    _print_stats("after", res["after"])
+    return 0
+
+
+def cmd_compensate(args) -> int:
+    from . import measurements as M
+    from . import workflow as W
+
+    data = M.read(args.targets)
+    xyz = M.require(data, "xyz_mm", args.targets, "compensation")
+    ori = data.get("orientation_deg")
+    cell = _cell(args) if args.robot else None
+    comp = W.compensator(args.model, cell, args.max_correction, args.policy)
+    if ori is not None and not np.allclose(ori, ori[0]):
+        raise InputError(f"{args.targets}: compensate takes one TCP orientation for all targets")
+    out = W.compensate(comp, cell, xyz, tuple(ori[0]) if ori is not None else args.orientation)
+    M.write(args.output, xyz_mm=out["xyz_mm"], joints_deg=out["joints_deg"] if cell else None,
+            orientation_deg=ori, pose=data["pose"],
+            comments=[f"elmcal compensate: model {args.model}; commands for {args.targets}",
+                      "status: " + json.dumps(W.status_counts(out["status"]))])
+    counts = W.status_counts(out["status"])
+    if args.json:
+        print(json.dumps({"n": int(len(xyz)), "status": counts, "output": args.output,
+                          "max_correction_mm": float(np.linalg.norm(out["xyz_mm"] - xyz, axis=1).max())}))
+    else:
+        print(f"wrote {args.output}: {len(xyz)} commands; status {counts}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    import os
+    import tempfile
+
+    from . import workflow as W
+
+    cell = _cell(args)
+    twin = _twin(args, cell)
+    model = args.model or os.path.join(tempfile.mkdtemp(prefix="elmcal-validate-"), "model.json")
+    res = W.krypton_validate(cell, twin, model, n_programmed=args.poses, n_validation=args.validation,
+                             box_mm=args.box or W.THESIS_BOX, inputs=args.inputs, dropout=args.dropout,
+                             seed=args.seed)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(f"Krypton protocol on twin '{args.twin}': {res['n_programmed']} programmed, {res['n_dropped']} dropped, "
+          f"{res['n_unreachable']} unreachable -> identification on {res['n_identification']}, validation on "
+          f"{res['n_validation']} other poses ({args.inputs} model, {res['hidden']} neurons)")
+    _print_stats("pre", res["pre"])
+    _print_stats("post", res["post"])
+    print(f"  mean error {res['pre']['mean_mm'] / res['post']['mean_mm']:.0f}x smaller; compensation status "
+          f"{res['compensation_status']}; model {res['model']}")
+    return 0
+
+
+def cmd_iso9283(args) -> int:
+    from . import workflow as W
+
+    cell = _cell(args)
+    twin = _twin(args, cell)
+    box = args.box or W.THESIS_BOX
+    before = W.iso9283(cell, twin, None, args.cycles, box)
+    res = {"before": before}
+    if args.model:
+        res["after"] = W.iso9283(cell, twin, W.compensator(args.model, cell), args.cycles, box)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(f"ISO 9283 on twin '{args.twin}': 5 poses, {args.cycles} cycles")
+    for k, r in res.items():
+        print(f"  {k:<7} " + "  ".join(f"{p['pose']}: AP {p['AP_mm']:.4f} RP {p['RP_mm']:.4f}" for p in r["poses"]))
+        print(f"          max AP {r['AP_max_mm']:.4f} mm, max RP {r['RP_max_mm']:.4f} mm")
+    return 0
+
+
+def cmd_export_pdl(args) -> int:
+    from . import measurements as M
+    from . import workflow as W
+
+    cell = _cell(args)
+    data = M.read(args.targets)
+    xyz = M.require(data, "xyz_mm", args.targets, "export-pdl")
+    comp = W.compensator(args.model, cell, args.max_correction)
+    out = W.compensate(comp, cell, xyz, cell.orientation)
+    bad = ~np.isin(out["status"], [int(_core_status("ok")), int(_core_status("clamped"))])
+    if bad.any():
+        raise InputError(f"{args.targets}: {int(bad.sum())} target(s) could not be compensated "
+                         f"({W.status_counts(out['status'])}); nothing written")
+    W.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], cell.orientation, args.cnfg, args.uframe)
+    print(f"wrote {args.output}: {len(xyz)} compensated POS and JNTP")
+    return 0
+
+
+def _core_status(name):
+    from . import _core
+
+    return getattr(_core.CompStatus, name)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="elmcal", description="Absolute calibration of industrial robot arms.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -260,6 +476,70 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file")
     p.add_argument("-o", "--output", metavar="OUT", help="write one prediction per line")
     p.set_defaults(func=cmd_elm_predict)
+
+    p = sub.add_parser("simulate", help="plan poses, measure them on a twin, write a measurement CSV")
+    _add_cell_args(p)
+    p.add_argument("--poses", type=int, default=150)
+    p.add_argument("--dropout", type=float, default=0.0, help="fraction of poses the tracker misses")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("fit", help="fit an error model from a measurement CSV (no URDF needed)")
+    p.add_argument("data")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL")
+    p.add_argument("--inputs", choices=["xyz", "joints"], default="xyz")
+    p.add_argument("--hidden", type=lambda v: v if v == "auto" else int(v), default="auto")
+    p.add_argument("--solver", choices=["cod", "ridge"], default="ridge")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--robot", help="tie the model to this robot (preset or URDF): its digest is stored")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser("evaluate", help="error before (|e|) and after (|e - e_hat|) a model on a measurement CSV")
+    p.add_argument("model")
+    p.add_argument("data")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("compensate", help="compensated commands for the targets of a CSV (x_mm,y_mm,z_mm)")
+    p.add_argument("model")
+    p.add_argument("targets")
+    p.add_argument("-o", "--output", required=True)
+    _add_cell_args(p, twin=False)
+    p.set_defaults(robot=None)
+    p.add_argument("--max-correction", type=float, default=10.0, help="bound on each correction [mm]")
+    p.add_argument("--policy", choices=["skip", "clamp"], default="skip", help="outside the model's domain")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_compensate)
+
+    p = sub.add_parser("validate", help="the Krypton protocol on a twin: identify, then validate closed loop")
+    _add_cell_args(p)
+    p.add_argument("--poses", type=int, default=150, help="programmed identification poses")
+    p.add_argument("--validation", type=int, default=50)
+    p.add_argument("--dropout", type=float, default=0.25, help="fraction of poses the camera misses")
+    p.add_argument("--inputs", choices=["xyz", "joints"], default="xyz")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--model", help="where to keep the identified model (default: a temporary folder)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("iso9283", help="ISO 9283 AP and RP on a twin, before and (with --model) after")
+    _add_cell_args(p)
+    p.add_argument("--model")
+    p.add_argument("--cycles", type=int, default=30)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_iso9283)
+
+    p = sub.add_parser("export-pdl", help="a PDL2 program with the compensated POS/JNTP arrays (C5G)")
+    p.add_argument("model")
+    p.add_argument("targets")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--name", default="elmcal_compensated")
+    p.add_argument("--max-correction", type=float, default=10.0)
+    _add_cell_args(p, twin=False)
+    p.set_defaults(func=cmd_export_pdl)
 
     p = sub.add_parser("demo", help="the main job on the built-in NS 12-1.85 (what `make demo` runs)")
     p.set_defaults(func=cmd_demo)

@@ -1,0 +1,123 @@
+"""The measurement CSV: comma separated, one header line, '#' comments.
+
+Columns (units in the names):
+- ``pose`` (optional): an identifier;
+- ``j1_deg`` ... ``jN_deg``: commanded joints;
+- ``x_mm, y_mm, z_mm``: commanded TCP position;
+- ``mx_mm, my_mm, mz_mm``: measured TCP position, in the same frame;
+- optional ``e1_deg, e2_deg, e3_deg``: commanded TCP orientation (ZYZ, as POS).
+Either the joints or the commanded XYZ may be absent when the model does not
+need them; the measured XYZ is always required for fitting and evaluation.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._core import InputError
+from .io import atomic_path, parse_number
+
+XYZ = ["x_mm", "y_mm", "z_mm"]
+MEAS = ["mx_mm", "my_mm", "mz_mm"]
+ORI = ["e1_deg", "e2_deg", "e3_deg"]
+
+
+def write(path, *, joints_deg=None, xyz_mm=None, measured_mm=None, orientation_deg=None, pose=None,
+          comments=()):
+    """Write a measurement CSV atomically. Arrays have one row per pose."""
+    cols, data = [], []
+    n = None
+    for names, arr in ((None, joints_deg), (XYZ, xyz_mm), (ORI, orientation_deg), (MEAS, measured_mm)):
+        if arr is None:
+            continue
+        a = np.atleast_2d(np.asarray(arr, float))
+        if names is None:
+            names = [f"j{i + 1}_deg" for i in range(a.shape[1])]
+        if a.shape[1] != len(names):
+            raise InputError(f"measurements.write: {names[0]}...: expected {len(names)} columns, got {a.shape[1]}")
+        if n is not None and len(a) != n:
+            raise InputError(f"measurements.write: column groups have {n} and {len(a)} rows")
+        n = len(a)
+        cols += names
+        data.append(a)
+    if n is None:
+        raise InputError("measurements.write: nothing to write")
+    body = np.hstack(data)
+    ids = list(pose) if pose is not None else list(range(1, n + 1))
+    lines = [f"# {c}" for c in comments] + [",".join(["pose"] + cols)]
+    lines += [",".join([str(ids[i])] + [f"{v:.6f}" for v in body[i]]) for i in range(n)]
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as f:
+            f.write("\n".join(lines) + "\n")
+
+
+def read(path) -> dict:
+    """Read a measurement CSV; errors name the file, the line and the column.
+    Returns a dict with 'pose', and where present 'joints_deg' (N, n), 'xyz_mm',
+    'measured_mm', 'orientation_deg' (N, 3)."""
+    try:
+        with open(path) as f:
+            lines = f.read().splitlines()
+    except OSError as e:
+        raise InputError(f"cannot read measurement file '{path}': {e.strerror}") from None
+    header, rows = None, []
+    for no, line in enumerate(lines, 1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        fields = [t.strip() for t in s.split(",")]
+        if header is None:
+            header = fields
+            if len(set(header)) != len(header):
+                raise InputError(f"{path}: line {no}: duplicate column names in the header")
+            hline = no
+            continue
+        if len(fields) != len(header):
+            raise InputError(f"{path}: line {no}: {len(fields)} fields, the header has {len(header)}")
+        rows.append((no, fields))
+    if header is None:
+        raise InputError(f"{path}: no header line")
+    if not rows:
+        raise InputError(f"{path}: no data lines after the header (line {hline})")
+    idx = {c: i for i, c in enumerate(header)}
+    known = {"pose"} | set(XYZ) | set(MEAS) | set(ORI)
+    jcols = sorted((c for c in header if c.startswith("j") and c.endswith("_deg") and c[1:-4].isdigit()),
+                   key=lambda c: int(c[1:-4]))
+    unknown = [c for c in header if c not in known and c not in jcols]
+    if unknown:
+        raise InputError(f"{path}: line {hline}: unknown column(s) {unknown} "
+                         "(expected pose, j1_deg.., x_mm,y_mm,z_mm, mx_mm,my_mm,mz_mm, e1_deg,e2_deg,e3_deg)")
+    if jcols and [int(c[1:-4]) for c in jcols] != list(range(1, len(jcols) + 1)):
+        raise InputError(f"{path}: line {hline}: joint columns must be j1_deg .. j{len(jcols)}_deg, got {jcols}")
+
+    def block(names):
+        present = [c for c in names if c in idx]
+        if not present:
+            return None
+        if len(present) != len(names):
+            raise InputError(f"{path}: line {hline}: columns {names} must come together, found only {present}")
+        out = np.empty((len(rows), len(names)))
+        for r, (no, fields) in enumerate(rows):
+            for k, c in enumerate(names):
+                out[r, k] = parse_number(fields[idx[c]], f"{path}: line {no}, column {c}: ")
+        return out
+
+    res = {"pose": [f[idx["pose"]] if "pose" in idx else str(r + 1) for r, (no, f) in enumerate(rows)]}
+    for key, names in (("joints_deg", jcols), ("xyz_mm", XYZ), ("measured_mm", MEAS), ("orientation_deg", ORI)):
+        if names:
+            b = block(names)
+            if b is not None:
+                res[key] = b
+    for key in ("xyz_mm", "measured_mm"):
+        if key in res:
+            big = np.abs(res[key]).max()
+            if big < 5.0 and np.ptp(res[key], axis=0).max() < 5.0:
+                raise InputError(f"{path}: {key[:-3]} columns look like metres (largest |value| {big:.3g}); "
+                                 "elmcal measurement files are in millimetres")
+    return res
+
+
+def require(data: dict, key: str, path: str, why: str):
+    if key not in data:
+        cols = {"joints_deg": "j1_deg..", "xyz_mm": "x_mm,y_mm,z_mm", "measured_mm": "mx_mm,my_mm,mz_mm"}[key]
+        raise InputError(f"{path}: no {cols} columns, which {why} needs")
+    return data[key]

@@ -1,0 +1,232 @@
+"""The calibration workflow on top of the core: plan poses, measure them on a
+twin (or read a measurement file), fit an error model, evaluate it, compensate
+targets, and validate the result the way the industry does (Krypton protocol,
+ISO 9283). Positions in files and reports are mm in the user frame."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from . import AnalyticIK, IkStatus, InputError, _core
+from . import comau
+from . import measurements as M
+from .elm import ELMRegressor, save
+
+#: Default measurement volume [mm] in the user frame: the thesis's box.
+THESIS_BOX = (800.0, 1400.0, -600.0, 399.0, 312.0, 1311.0)
+THESIS_ORIENTATION = (0.0, 90.0, 0.0)
+
+
+def error_stats(E_mm) -> dict:
+    """mean / rms / p95 / max of the error norms [mm]."""
+    E = np.asarray(E_mm, float)
+    d = np.linalg.norm(E, axis=1) if E.ndim == 2 else np.abs(E)
+    return {"mean_mm": float(d.mean()), "rms_mm": float(np.sqrt(np.mean(d ** 2))),
+            "p95_mm": float(np.percentile(d, 95)), "max_mm": float(d.max())}
+
+
+def sample_targets(n: int, box_mm=THESIS_BOX, rng=None) -> np.ndarray:
+    """n positions [mm] uniform in the box (x0, x1, y0, y1, z0, z1)."""
+    rng = rng if rng is not None else np.random.default_rng(0)
+    b = np.asarray(box_mm, float)
+    if b.shape != (6,) or np.any(b[1::2] <= b[0::2]):
+        raise InputError(f"box: expected x0,x1,y0,y1,z0,z1 with each max > min, got {list(b)}")
+    return rng.uniform(b[0::2], b[1::2], size=(n, 3))
+
+
+def pose_matrices(xyz_mm, orientation_deg=THESIS_ORIENTATION) -> np.ndarray:
+    """(N, 4, 4) TCP poses [m] from positions [mm] and one ZYZ orientation [deg]."""
+    xyz = np.atleast_2d(np.asarray(xyz_mm, float))
+    T = np.repeat(comau.pos_to_transform(0, 0, 0, *orientation_deg)[None], len(xyz), axis=0)
+    T[:, :3, 3] = xyz / 1000.0
+    return T
+
+
+class Cell:
+    """A robot in its cell: model, user frame (where targets and measurements
+    live) and the arm configuration used for IK."""
+
+    def __init__(self, robot, uframe=comau.THESIS_UFRAME, cnfg="W", orientation_deg=THESIS_ORIENTATION):
+        self.robot = robot
+        self.uframe = comau.pos_to_transform(*uframe) if uframe is not None else np.eye(4)
+        self.cnfg = cnfg
+        self.orientation = tuple(orientation_deg)
+        self.ik = AnalyticIK(robot)
+
+    def joints_for(self, xyz_mm):
+        """Nominal IK of positions [mm] in the user frame -> (Q [rad], reachable mask)."""
+        Q, st = self.ik.solve(self.uframe @ pose_matrices(xyz_mm, self.orientation), self.cnfg)
+        return Q, st == int(IkStatus.ok)
+
+    def to_uframe_mm(self, p_world_m):
+        p = np.atleast_2d(p_world_m)
+        Tinv = np.linalg.inv(self.uframe)
+        return (p @ Tinv[:3, :3].T + Tinv[:3, 3]) * 1000.0
+
+
+def simulate(cell: Cell, twin, n: int, box_mm=THESIS_BOX, seed: int = 0, dropout: float = 0.0) -> dict:
+    """Plan n targets, command them to the twin in order, measure. Unreachable
+    poses and measurement drop-outs (probability `dropout`) are dropped and counted."""
+    rng = np.random.default_rng(seed)
+    xyz = sample_targets(n, box_mm, rng)
+    Q, ok = cell.joints_for(xyz)
+    xyz, Q = xyz[ok], Q[ok]
+    measured = cell.to_uframe_mm(twin.measure(Q))
+    seen = rng.random(len(xyz)) >= dropout
+    return {"xyz_mm": xyz[seen], "joints_deg": np.degrees(Q[seen]), "measured_mm": measured[seen],
+            "orientation_deg": np.tile(cell.orientation, (int(seen.sum()), 1)),
+            "n_programmed": n, "n_unreachable": int((~ok).sum()), "n_dropped": int((~seen).sum())}
+
+
+def model_inputs(data: dict, inputs: str, path="data") -> tuple[np.ndarray, list[str]]:
+    if inputs == "xyz":
+        return M.require(data, "xyz_mm", path, "an XYZ model"), list(M.XYZ)
+    if inputs == "joints":
+        J = M.require(data, "joints_deg", path, "a joint-space model")
+        return J, [f"j{i + 1}_deg" for i in range(J.shape[1])]
+    raise InputError(f"inputs must be 'xyz' or 'joints', got '{inputs}'")
+
+
+def errors_mm(data: dict, path="data") -> np.ndarray:
+    """e = measured - commanded [mm]."""
+    return M.require(data, "measured_mm", path, "an error model") - M.require(data, "xyz_mm", path, "an error model")
+
+
+def fit(data: dict, inputs="xyz", hidden="auto", solver="ridge", seed=0, path="data"):
+    """An error model e(inputs) from measurements. Returns (estimator, X, input names)."""
+    X, names = model_inputs(data, inputs, path)
+    E = errors_mm(data, path)
+    if len(X) < 10:
+        raise InputError(f"{path}: {len(X)} poses are too few to fit an error model (need at least 10)")
+    est = ELMRegressor(n_hidden=hidden, init="standardized", solver=solver, random_state=seed)
+    est.fit(X, E)
+    return est, X, names
+
+
+def save_fit(path, est, X, names, robot=None, margin=0.02, distance_factor=2.0):
+    """Save the model with its domain of validity (ranges + nearest-sample distance)."""
+    dom = _core.Domain.from_samples(X, margin, distance_factor)
+    extra = {"domain": {"lower": dom.lower.tolist(), "upper": dom.upper.tolist(),
+                        "samples": dom.samples.tolist(), "max_distance": dom.max_distance}}
+    save(path, est, inputs=names, outputs=["dx_mm", "dy_mm", "dz_mm"], robot=robot, extra=extra)
+
+
+def evaluate(model_path, data: dict, path="data") -> dict:
+    """before = |e|, after = |e - e_hat| on a measurement set."""
+    elm, meta = _core.load_model(str(model_path))
+    inputs = "joints" if meta.inputs[0].startswith("j") else "xyz"
+    X, names = model_inputs(data, inputs, path)
+    if names != list(meta.inputs):
+        raise InputError(f"{path}: the model takes {list(meta.inputs)}, the file has {names}")
+    E = errors_mm(data, path)
+    return {"n": int(len(E)), "before": error_stats(E), "after": error_stats(E - elm.predict(X))}
+
+
+def compensator(model_path, cell: Cell | None, max_correction_mm=10.0, policy="skip"):
+    opts = _core.CompensatorOptions(max_correction_m=max_correction_mm / 1000.0,
+                                    policy=getattr(_core.DomainPolicy, policy))
+    if cell is None:
+        return _core.Compensator.from_model_file(str(model_path), opts)
+    return _core.Compensator.from_model_file(str(model_path), opts, cell.robot, cell.uframe, cell.cnfg)
+
+
+def compensate(comp, cell: Cell | None, xyz_mm, orientation_deg=THESIS_ORIENTATION) -> dict:
+    """Compensated commands for targets [mm] in the user frame."""
+    T = pose_matrices(xyz_mm, orientation_deg)
+    seed = np.zeros(6)
+    if cell is not None:
+        Q0, ok = cell.joints_for(np.atleast_2d(xyz_mm)[:1])
+        seed = Q0[0] if ok[0] else seed
+    cmd, Q, st, it, E = comp.compensate(T, seed)
+    return {"xyz_mm": cmd[:, :3, 3] * 1000.0, "joints_deg": np.degrees(Q), "status": st, "iterations": it,
+            "predicted_error_mm": E * 1000.0}
+
+
+STATUS_NAMES = {int(v): k for k, v in _core.CompStatus.__members__.items()}
+
+
+def status_counts(st) -> dict:
+    u, c = np.unique(np.asarray(st), return_counts=True)
+    return {STATUS_NAMES[int(k)]: int(n) for k, n in zip(u, c)}
+
+
+def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validation=50, box_mm=THESIS_BOX,
+                     inputs="xyz", dropout=0.25, seed=0, hidden="auto") -> dict:
+    """The Krypton protocol on a twin: program n_programmed poses, measure (drop-outs
+    dropped and counted), identify on the survivors, then on n_validation other poses
+    measure before (nominal commands) and after (compensated commands): closed loop."""
+    ident = simulate(cell, twin, n_programmed, box_mm, seed=seed, dropout=dropout)
+    est, X, names = fit(ident, inputs=inputs, hidden=hidden, seed=seed)
+    save_fit(model_path, est, X, names, robot=cell.robot)
+    rng = np.random.default_rng(seed + 10_000)
+    targets = sample_targets(4 * n_validation, box_mm, rng)
+    Q, ok = cell.joints_for(targets)
+    targets, Q = targets[ok][:n_validation], Q[ok][:n_validation]
+    pre = cell.to_uframe_mm(twin.measure(Q)) - targets
+    comp = compensator(model_path, cell)
+    out = compensate(comp, cell, targets, cell.orientation)
+    good = np.isin(out["status"], [int(_core.CompStatus.ok), int(_core.CompStatus.clamped)])
+    Qc = np.where(good[:, None], np.radians(out["joints_deg"]), Q)
+    post = cell.to_uframe_mm(twin.measure(Qc)) - targets
+    return {"pre": error_stats(pre), "post": error_stats(post), "n_identification": int(len(X)),
+            "n_validation": int(len(targets)), "n_programmed": n_programmed,
+            "n_dropped": ident["n_dropped"], "n_unreachable": ident["n_unreachable"],
+            "compensation_status": status_counts(out["status"]), "model": str(model_path),
+            "hidden": int(est.hidden_), "inputs": inputs}
+
+
+def iso_cube_poses(box_mm=THESIS_BOX) -> np.ndarray:
+    """ISO 9283 P1..P5 [mm]: P1 the centre of the largest cube in the box, P2..P5
+    on the diagonal plane at 10 % of the diagonal from its corners."""
+    b = np.asarray(box_mm, float)
+    c = 0.5 * (b[0::2] + b[1::2])
+    a = np.min(b[1::2] - b[0::2])
+    h = a / 2
+    corners = np.array([[h, h, h], [h, -h, -h], [-h, -h, h], [-h, h, -h]])  # diagonal plane corners
+    return np.vstack([c, c + 0.8 * corners])
+
+
+def iso9283(cell: Cell, twin, comp=None, cycles=30, box_mm=THESIS_BOX) -> dict:
+    """Positional accuracy AP and repeatability RP [mm] per ISO 9283 (5 poses,
+    `cycles` cycles P1..P5), uncompensated or with a compensator."""
+    P = iso_cube_poses(box_mm)
+    Q, ok = cell.joints_for(P)
+    if not ok.all():
+        raise InputError(f"ISO 9283: pose(s) {list(np.where(~ok)[0] + 1)} of the cube are not reachable")
+    if comp is not None:
+        out = compensate(comp, cell, P, cell.orientation)
+        Q = np.radians(out["joints_deg"])
+    seq = np.tile(Q, (cycles, 1))
+    meas = cell.to_uframe_mm(twin.measure(seq)).reshape(cycles, len(P), 3)
+    res = []
+    for k in range(len(P)):
+        m = meas[:, k]
+        bar = m.mean(axis=0)
+        l = np.linalg.norm(m - bar, axis=1)
+        res.append({"pose": f"P{k + 1}", "AP_mm": float(np.linalg.norm(bar - P[k])),
+                    "RP_mm": float(l.mean() + 3 * l.std(ddof=1))})
+    return {"poses": res, "AP_max_mm": max(r["AP_mm"] for r in res), "RP_max_mm": max(r["RP_mm"] for r in res),
+            "cycles": cycles}
+
+
+def export_pdl(path, name, xyz_mm, joints_deg, orientation_deg, cnfg, uframe):
+    """A PDL2 program in the style of the thesis's Appendix A with the compensated
+    POS and JNTP arrays; written atomically."""
+    from .io import write_text_atomic
+
+    n = len(xyz_mm)
+    e = orientation_deg
+    u = ", ".join(f"{v:g}" for v in uframe)
+    lines = [f"PROGRAM {name} &PA", "VAR vi_Idx : INTEGER", f"VAR wr_Pos : ARRAY[{n}] OF POSITION",
+             f"VAR wr_JointPos : ARRAY[{n}] OF JOINTPOS FOR ARM[1]", "BEGIN", "  -- References",
+             "  $TOOL := POS(0, 0, 0, 0, 0, 0, '')", "  $BASE := POS(0, 0, 0, 0, 0, 0, '')",
+             f"  $UFRAME := POS({u}, '')", "  -- compensated cartesian targets (elmcal)"]
+    for i, p in enumerate(xyz_mm, 1):
+        lines.append(f"  wr_Pos[{i}] := POS({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}, {e[0]:g}, {e[1]:g}, {e[2]:g}, '{cnfg}')")
+    lines.append("  -- compensated joint targets (elmcal)")
+    for i, q in enumerate(joints_deg, 1):
+        lines.append(f"  JNT(wr_JointPos[{i}], " + ", ".join(f"{v:.3f}" for v in q) + ")")
+    lines += [f"  FOR vi_Idx := 1 TO {n} DO", "    MOVE TO wr_JointPos[vi_Idx]", "    DELAY 500", "  ENDFOR",
+              f"END {name}"]
+    write_text_atomic(path, "\n".join(lines) + "\n")
