@@ -478,7 +478,7 @@ PYBIND11_MODULE(_core, m) {
   py::enum_<DomainPolicy>(m, "DomainPolicy").value("skip", DomainPolicy::Skip).value("clamp", DomainPolicy::Clamp);
   py::class_<Domain>(m, "Domain")
       .def(py::init<>())
-      .def_static("from_samples", &Domain::from_samples, py::arg("X"), py::arg("margin") = 0.02,
+      .def_static("from_samples", &Domain::from_samples, py::arg("X"), py::arg("margin") = 0.05,
                   py::arg("distance_factor") = 2.0)
       .def_readwrite("lower", &Domain::lower)
       .def_readwrite("upper", &Domain::upper)

@@ -104,7 +104,7 @@ def fit(data: dict, inputs="xyz", hidden="auto", solver="ridge", seed=0, path="d
     return est, X, names
 
 
-def save_fit(path, est, X, names, robot=None, margin=0.02, distance_factor=2.0):
+def save_fit(path, est, X, names, robot=None, margin=0.05, distance_factor=2.0):
     """Save the model with its domain of validity (ranges + nearest-sample distance)."""
     dom = _core.Domain.from_samples(X, margin, distance_factor)
     extra = {"domain": {"lower": dom.lower.tolist(), "upper": dom.upper.tolist(),

@@ -47,7 +47,7 @@ struct Domain {
   bool empty() const noexcept { return lower.size() == 0; }
   //! Build from training inputs: ranges widened by `margin` x range, max_distance =
   //! `distance_factor` x the largest nearest-neighbour distance among the samples.
-  static Domain from_samples(const Eigen::Ref<const MatrixX>& X, double margin = 0.02,
+  static Domain from_samples(const Eigen::Ref<const MatrixX>& X, double margin = 0.05,
                              double distance_factor = 2.0);
 };
 

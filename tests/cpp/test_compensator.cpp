@@ -1,0 +1,147 @@
+#include "test_support.hpp"
+
+#include <elmcal/compensator.hpp>
+#include <elmcal/error.hpp>
+#include <elmcal/model_file.hpp>
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+using namespace elmcal;
+
+namespace {
+
+// A known error field e(p) [m] of a few mm with gradients up to ~0.03 (so that a
+// one-shot correction is off by tens of um), learned by an XYZ model in mm units.
+Vector3 field(const Vector3& p) {
+  return 1e-3 * Vector3(2.0 + 3.0 * std::sin(6 * p.y()) - 0.8 * p.z(), -1.0 + 2.5 * std::cos(5 * p.x()) * p.z(),
+                        0.5 + 0.9 * p.x() - 2.0 * std::sin(4 * p.z()));
+}
+
+struct Fixture {
+  std::shared_ptr<const RobotModel> robot = std::make_shared<const RobotModel>(RobotModel::preset("ns12-185"));
+  Transform uf = comau::pos_to_transform({0, 0, 0, 0, 0, 30, ""});
+  MatrixX X_mm;
+  Elm elm;
+  Fixture() {
+    std::mt19937_64 rng(4);
+    std::uniform_real_distribution<double> ux(0.8, 1.4), uy(-0.6, 0.4), uz(0.3, 1.3);
+    const int n = 800;
+    X_mm.resize(n, 3);
+    MatrixX E_mm(n, 3);
+    for (int i = 0; i < n; ++i) {
+      const Vector3 p(ux(rng), uy(rng), uz(rng));
+      X_mm.row(i) = 1000.0 * p.transpose();
+      E_mm.row(i) = 1000.0 * field(p).transpose();
+    }
+    ElmOptions o;
+    o.hidden = 60;
+    o.init = Init::Standardized;
+    o.solver = Solver::Ridge;
+    o.lambda = 1e-8;
+    elm = Elm(o);
+    elm.fit(X_mm, E_mm);
+  }
+  Compensator make(CompensatorOptions opt = {}) const {
+    return Compensator(elm, ModelInputs::Xyz, 1000.0, 1e-3, Domain::from_samples(X_mm), opt, robot, uf,
+                       comau::parse_cnfg("W"));
+  }
+  Transform target(double x, double y, double z) const {
+    return comau::pos_to_transform({x, y, z, 0, 90, 0, ""});
+  }
+};
+
+}  // namespace
+
+TEST(Compensator, FixedPointLandsOnTarget) {
+  const Fixture f;
+  const Compensator c = f.make();
+  for (const Vector3 p : {Vector3(1000, -100, 800), Vector3(1300, 300, 500), Vector3(900, -500, 1200)}) {
+    CompensatorInput in;
+    in.T_frame_target = f.target(p.x(), p.y(), p.z());
+    CompensatorOutput out;
+    ASSERT_EQ(c.update(in, out), CompStatus::Ok);
+    // The command is the model's fixed point: command + e_hat(command) = target.
+    const Vector3 cmd = out.T_frame_command.translation();
+    EXPECT_LT((cmd + c.predict_error(cmd) - p / 1000.0).norm(), 1e-6) << "iterations " << out.iterations;
+    EXPECT_GT(out.iterations, 1);
+    // Take the model as the real robot's error: the fixed point lands on the target
+    // (checked above, <= 1 um), a one-shot correction target - e_hat(target) does not.
+    const Vector3 one = p / 1000.0 - c.predict_error(p / 1000.0);
+    EXPECT_GT((one + c.predict_error(one) - p / 1000.0).norm(), 10e-6);
+    // The joints reach the command pose.
+    EXPECT_LT(((f.uf.inverse() * f.robot->fk(out.q_command)).translation() - cmd).norm(), 1e-9);
+    EXPECT_GT(out.calculation_duration_us, 0.0);
+  }
+}
+
+TEST(Compensator, UpdateDoesNotAllocate) {
+  const Fixture f;
+  const Compensator c = f.make();
+  CompensatorInput in;
+  in.T_frame_target = f.target(1100, 0, 900);
+  CompensatorOutput out;
+  int ok = 0;
+  const long before = elmcal_test::allocation_count();
+  for (int i = 0; i < 200; ++i) {
+    in.T_frame_target.translation().x() = 1.0 + 0.001 * i;
+    ok += c.update(in, out) == CompStatus::Ok;
+    in.q_seed = out.q_command;
+  }
+  EXPECT_EQ(elmcal_test::allocation_count() - before, 0);
+  EXPECT_EQ(ok, 200);
+}
+
+TEST(Compensator, GuardAndBounds) {
+  const Fixture f;
+  CompensatorOutput out;
+  CompensatorInput in;
+  // Far outside the training box: Skip sends the target unchanged.
+  in.T_frame_target = f.target(300, 900, 1700);
+  const Compensator skip = f.make();
+  EXPECT_EQ(skip.update(in, out), CompStatus::OutsideDomain);
+  EXPECT_FALSE(out.in_domain);
+  EXPECT_LT((out.T_frame_command.translation() - in.T_frame_target.translation()).norm(), 1e-15);
+  // Clamp evaluates at the box edge; the correction stays bounded.
+  CompensatorOptions o;
+  o.policy = DomainPolicy::Clamp;
+  o.max_correction_m = 0.001;
+  const Compensator clamp = f.make(o);
+  EXPECT_EQ(clamp.update(in, out), CompStatus::OutsideDomain);
+  EXPECT_LE((out.T_frame_command.translation() - in.T_frame_target.translation()).norm(), 0.001 + 1e-12);
+  // Inside, but the bound is below the error: Clamped.
+  in.T_frame_target = f.target(1000, -100, 800);
+  EXPECT_EQ(clamp.update(in, out), CompStatus::Clamped);
+  EXPECT_NEAR((out.T_frame_command.translation() - in.T_frame_target.translation()).norm(), 0.001, 1e-12);
+  // Non-finite input
+  in.T_frame_target.translation().x() = std::nan("");
+  EXPECT_EQ(skip.update(in, out), CompStatus::InvalidInput);
+}
+
+TEST(Compensator, SetUpErrors) {
+  const Fixture f;
+  EXPECT_THROW(Compensator(f.elm, ModelInputs::Joints, 1, 1, Domain{}, {}, nullptr), InputError);  // joints need a robot
+  ElmOptions o;
+  o.hidden = 5;
+  Elm one_output(o);
+  one_output.fit(f.X_mm, f.X_mm.col(0));
+  EXPECT_THROW(Compensator(one_output, ModelInputs::Xyz, 1, 1, Domain{}, {}), InputError);
+  // A model file of another robot is refused.
+  ModelMeta meta;
+  meta.inputs = {"x_mm", "y_mm", "z_mm"};
+  meta.outputs = {"dx_mm", "dy_mm", "dz_mm"};
+  meta.robot_name = "other";
+  meta.robot_urdf_digest = "0123456789abcdef";
+  const std::string path = ::testing::TempDir() + "/elmcal_comp_model.json";
+  save_model(path, f.elm, meta);
+  try {
+    Compensator::from_model_file(path, {}, f.robot, f.uf);
+    ADD_FAILURE() << "accepted a model of another robot";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("belongs to robot 'other'"), std::string::npos) << e.what();
+  }
+  const Compensator no_robot = Compensator::from_model_file(path, {});
+  EXPECT_EQ(no_robot.inputs(), ModelInputs::Xyz);
+  std::remove(path.c_str());
+}
