@@ -1,0 +1,113 @@
+// Timing of one compensation step (ELM predict + fixed point + analytic IK) on the
+// NS 12-1.85 with an XYZ error model of 20 sigmoid neurons trained on the thesis
+// twin's errors: median, p99 and worst over N steps.
+// Usage: elmcal-bench-compensator [--quick] [--hidden L]
+#include <elmcal/compensator.hpp>
+
+#include <sched.h>
+#include <sys/mman.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+using namespace elmcal;
+
+int main(int argc, char** argv) {
+  bool quick = false, rt = false;
+  int hidden = 20;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--quick")) quick = true;
+    else if (!std::strcmp(argv[i], "--rt")) rt = true;
+    else if (!std::strcmp(argv[i], "--hidden") && i + 1 < argc) hidden = std::atoi(argv[++i]);
+    else {
+      std::fprintf(stderr, "usage: %s [--quick] [--hidden L] [--rt]\n", argv[0]);
+      return 2;
+    }
+  }
+  auto robot = std::make_shared<const RobotModel>(RobotModel::preset("ns12-185"));
+  const RobotModel real = robot->perturbed(GeometricPerturbation::thesis());
+  const AnalyticIK ik(*robot);
+  const Transform uf = comau::pos_to_transform({0, 0, 0, 0, 0, 30, ""});
+  const comau::Config W = comau::parse_cnfg("W");
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> ux(800, 1400), uy(-600, 399), uz(312, 1311);
+  auto sample = [&](int n, MatrixX& X, MatrixX& E, std::vector<Transform>* T) {
+    X.resize(n, 3);
+    E.resize(n, 3);
+    int k = 0;
+    while (k < n) {
+      const Transform t = comau::pos_to_transform({ux(rng), uy(rng), uz(rng), 0, 90, 0, ""});
+      Vector6 q;
+      if (ik.solve(uf * t, W, q) != IkStatus::Ok) continue;
+      const Vector3 m = (uf.inverse() * real.fk(q)).translation();
+      X.row(k) = 1000.0 * t.translation().transpose();
+      E.row(k) = 1000.0 * (m - t.translation()).transpose();
+      if (T) T->push_back(t);
+      ++k;
+    }
+  };
+  MatrixX X, E, Xt, Et;
+  sample(800, X, E, nullptr);
+  ElmOptions o;
+  o.hidden = hidden;
+  o.init = Init::Standardized;
+  o.solver = Solver::Ridge;
+  o.lambda = 1e-8;
+  Elm elm(o);
+  elm.fit(X, E);
+  const Compensator comp(elm, ModelInputs::Xyz, 1000.0, 1e-3, Domain::from_samples(X), {}, robot, uf, W);
+  const int n = quick ? 20000 : 200000;
+  std::vector<Transform> targets;
+  sample(n, Xt, Et, &targets);
+  std::vector<double> t(static_cast<std::size_t>(n));
+  std::vector<int> iters(static_cast<std::size_t>(n));
+  CompensatorInput in;
+  CompensatorOutput out;
+  ik.solve(uf * targets[0], W, in.q_seed);
+  std::string sched = "normal scheduling";
+  if (rt) {  // as a controller would run: SCHED_FIFO, memory locked
+    sched_param sp{};
+    sp.sched_priority = 80;
+    const bool fifo = sched_setscheduler(0, SCHED_FIFO, &sp) == 0;
+    const bool locked = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
+    sched = std::string(fifo ? "SCHED_FIFO 80" : "SCHED_FIFO refused") + (locked ? ", mlockall" : ", mlockall refused");
+  }
+  int ok = 0;
+  for (int i = 0; i < n; ++i) {
+    in.T_frame_target = targets[static_cast<std::size_t>(i)];
+    const auto t0 = std::chrono::steady_clock::now();
+    ok += comp.update(in, out) == CompStatus::Ok;
+    t[static_cast<std::size_t>(i)] = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    iters[static_cast<std::size_t>(i)] = out.iterations;
+    in.q_seed = out.q_command;
+  }
+  // The machine's own jitter: the same loop timing nothing but the two clock reads
+  // and a fixed 2 us of arithmetic-free spinning is measured right after.
+  std::vector<double> idle(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    while (std::chrono::steady_clock::now() - t0 < std::chrono::microseconds(2)) {
+    }
+    idle[static_cast<std::size_t>(i)] = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+  }
+  std::sort(idle.begin(), idle.end());
+  const long over50 = std::count_if(t.begin(), t.end(), [](double v) { return v > 50.0; });
+  std::sort(t.begin(), t.end());
+  std::sort(iters.begin(), iters.end());
+  std::printf("elmcal C++ compensation step benchmark: XYZ model, %d sigmoid neurons, analytic IK, %d steps, %s\n",
+              hidden, n, sched.c_str());
+  std::printf("  step (predict + fixed point + IK): median %.3f us, p99 %.3f us, worst %.2f us; "
+              "fixed-point iterations median %d, max %d; status ok %d/%d\n",
+              t[t.size() / 2], t[static_cast<std::size_t>(0.99 * (t.size() - 1))], t.back(), iters[iters.size() / 2],
+              iters.back(), ok, n);
+  std::printf("  steps over 50 us: %ld of %d (%.4f %%)\n", over50, n, 100.0 * static_cast<double>(over50) / n);
+  std::printf("  machine jitter, a 2 us busy-wait timed the same way: median %.3f us, p99 %.3f us, worst %.2f us, over 50 us: %ld\n",
+              idle[idle.size() / 2], idle[static_cast<std::size_t>(0.99 * (idle.size() - 1))], idle.back(),
+              static_cast<long>(std::count_if(idle.begin(), idle.end(), [](double v) { return v > 50.0; })));
+  return 0;
+}

@@ -1,0 +1,64 @@
+"""The C++ controller loop (elmcal-controller), run as a user would."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("ELMCAL_CONTROLLER", ROOT / "build/cpp/cpp/tools/elmcal-controller"))
+pytestmark = pytest.mark.skipif(not BIN.exists(), reason=f"{BIN} not built (make cpp builds it)")
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ctl")
+    run = lambda *a: subprocess.run([sys.executable, "-m", "elmcal", *a], capture_output=True, text=True, check=True)
+    run("simulate", "--twin", "thesis", "--poses", "400", "-o", str(d / "id.csv"))
+    run("fit", str(d / "id.csv"), "-o", str(d / "m.json"), "--robot", "ns12-185")
+    lines = ["x_mm,y_mm,z_mm", "# a comment", "1000,-100,800", "1200,150,700,0,90,0", "1100,oops,900",
+             "1000,0", "900,-300,1100", "5000,0,500"]
+    (d / "targets.csv").write_text("\n".join(lines) + "\n")
+    return d
+
+
+def ctl(*a):
+    return subprocess.run([str(BIN), *a], capture_output=True, text=True)
+
+
+def test_loop_json_stats_bad_lines_and_twin(model):
+    out = model / "cmds.csv"
+    p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--targets", str(model / "targets.csv"),
+            "--cycle-ms", "0.4", "--twin", "thesis", "--output", str(out), "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert set(s) >= {"cycles", "latency_us", "deadline_misses", "status"}
+    assert set(s["latency_us"]) == {"p50", "p99", "max"}
+    assert s["cycles"] == 4
+    assert s["status"]["bad_line"] == 2 and s["status"]["ok"] == 3 and s["status"]["unreachable"] == 1
+    assert "line 5 skipped: 'oops' is not a number" in p.stderr
+    assert "line 6 skipped: 2 values" in p.stderr
+    assert s["error_mm"]["after"]["mean"] * 20 < s["error_mm"]["before"]["mean"]
+    rows = out.read_text().splitlines()
+    assert rows[0].startswith("line,status,j1_deg") and len(rows) == 5
+    assert rows[1].split(",")[:2] == ["3", "ok"]
+
+
+def test_stdin_and_fast_mode(model):
+    p = subprocess.run([str(BIN), "--robot", "ns12-185", "--model", str(model / "m.json"), "--fast"],
+                       input="1000,-100,800\n1050,-100,800\n", capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines()[0].startswith("line,status") and len(p.stdout.splitlines()) == 3
+    assert "2 cycles (as fast as possible)" in p.stderr
+
+
+def test_bad_set_up_is_named(model):
+    assert "cannot open model file" in ctl("--robot", "ns12-185", "--model", "/nope.json").stderr
+    p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--cycle-ms", "0.1")
+    assert p.returncode == 2 and "at least 0.4" in p.stderr
+    p = ctl("--urdf", "/nope.urdf", "--model", str(model / "m.json"))
+    assert p.returncode == 2 and "cannot open URDF file '/nope.urdf'" in p.stderr
+    p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--bogus")
+    assert p.returncode == 2 and "unknown option '--bogus'" in p.stderr
