@@ -18,10 +18,27 @@ SOURCES  := $(shell find cpp python -type f \( -name '*.cpp' -o -name '*.hpp' -o
 
 DEMO_OUT ?= demo-out
 
+EL := $(VENV)/bin/elmcal
+CTL := $(CPP_BUILD)/cpp/tools/elmcal-controller
+
+# The whole story: kinematics check -> thesis study -> simulate -> fit -> evaluate
+# -> Krypton validation (closed loop) -> ISO 9283 -> controller loop.
 demo: python cpp
-	$(VENV)/bin/elmcal demo
+	@mkdir -p $(DEMO_OUT)
+	$(EL) demo
 	$(CPP_BUILD)/cpp/bench/elmcal-bench-kinematics --quick
-	$(VENV)/bin/elmcal thesis --seeds 20 --plots $(DEMO_OUT)/thesis
+	$(EL) thesis --seeds 20 --plots $(DEMO_OUT)/thesis
+	$(EL) simulate --twin realistic --poses 150 --dropout 0.25 --seed 1 -o $(DEMO_OUT)/identification.csv
+	$(EL) fit $(DEMO_OUT)/identification.csv -o $(DEMO_OUT)/model.json --robot ns12-185
+	$(EL) simulate --twin realistic --poses 50 --seed 2 -o $(DEMO_OUT)/validation.csv
+	$(EL) evaluate $(DEMO_OUT)/model.json $(DEMO_OUT)/validation.csv
+	$(EL) validate --twin thesis --plots $(DEMO_OUT)
+	$(EL) validate --twin realistic --plots $(DEMO_OUT) --model $(DEMO_OUT)/validate-model.json
+	$(EL) iso9283 --twin realistic --model $(DEMO_OUT)/model.json
+	$(EL) export-pdl $(DEMO_OUT)/model.json $(DEMO_OUT)/validation.csv -o $(DEMO_OUT)/compensated.pdl
+	$(CTL) --robot ns12-185 --model $(DEMO_OUT)/model.json --targets $(DEMO_OUT)/validation.csv \
+	  --cycle-ms 2 --output $(DEMO_OUT)/controller-commands.csv
+	@echo "demo outputs (plots, model, measurements, PDL2 program, controller commands): $(DEMO_OUT)/"
 
 test: python cpp
 	cd $(CPP_BUILD) && ctest --output-on-failure -j$(JOBS)
@@ -32,6 +49,12 @@ bench: python cpp
 	$(VPY) benchmarks/bench_kinematics.py
 	$(CPP_BUILD)/cpp/bench/elmcal-bench-elm
 	$(VPY) -m pip install -q hpelm && $(VPY) benchmarks/bench_elm.py
+	$(CPP_BUILD)/cpp/bench/elmcal-bench-compensator
+	$(EL) simulate --twin thesis --poses 800 -o build/bench-id.csv >/dev/null
+	$(EL) fit build/bench-id.csv -o build/bench-model-20.json --hidden 20 --robot ns12-185 >/dev/null
+	$(EL) simulate --twin thesis --poses 5000 --seed 9 -o build/bench-targets.csv >/dev/null
+	$(CTL) --robot ns12-185 --model build/bench-model-20.json --targets build/bench-targets.csv --cycle-ms 0.4 \
+	  --twin thesis --output build/bench-commands.csv
 
 deps: $(STAMPS)/deb
 

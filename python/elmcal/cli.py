@@ -375,6 +375,16 @@ def cmd_validate(args) -> int:
     res = W.krypton_validate(cell, twin, model, n_programmed=args.poses, n_validation=args.validation,
                              box_mm=args.box or W.THESIS_BOX, inputs=args.inputs, dropout=args.dropout,
                              seed=args.seed)
+    plot = None
+    if args.plots:
+        from . import plots as P
+
+        plot = P.validation_plot(res, f"{args.plots}/validation_{args.twin if args.twin in ('thesis', 'realistic') else 'twin'}.png",
+                                 f"Krypton protocol on twin '{args.twin}': {res['n_identification']} identification, "
+                                 f"{res['n_validation']} validation poses ({args.inputs} model)")
+    res = {k: v for k, v in res.items() if not k.startswith("_")}
+    if plot:
+        res["plot"] = plot
     if args.json:
         print(json.dumps(res))
         return 0
@@ -385,6 +395,8 @@ def cmd_validate(args) -> int:
     _print_stats("post", res["post"])
     print(f"  mean error {res['pre']['mean_mm'] / res['post']['mean_mm']:.0f}x smaller; compensation status "
           f"{res['compensation_status']}; model {res['model']}")
+    if plot:
+        print(f"  wrote {plot}")
     return 0
 
 
@@ -522,6 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inputs", choices=["xyz", "joints"], default="xyz")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--model", help="where to keep the identified model (default: a temporary folder)")
+    p.add_argument("--plots", metavar="DIR", help="write the pre/post plot here")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_validate)
 

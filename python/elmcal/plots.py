@@ -59,3 +59,20 @@ def thesis_plots(res: dict, folder) -> list[str]:
     ax.legend(fontsize=8)
     out.append(_save(fig, os.path.join(folder, "before_after.png")))
     return out
+
+
+def validation_plot(res: dict, path, title: str) -> str:
+    """Pre/post error of a Krypton-protocol validation, per validation pose."""
+    plt = _plt()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    pre, post = res["_pre_mm"], res["_post_mm"]
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    k = np.arange(1, len(pre) + 1)
+    ax.semilogy(k, pre, "o-", ms=3, lw=0.8, label=f"pre (nominal commands): mean {pre.mean():.3f} mm")
+    ax.semilogy(k, post, "o-", ms=3, lw=0.8, label=f"post (compensated, measured again): mean {post.mean():.4f} mm")
+    ax.set_xlabel("validation pose")
+    ax.set_ylabel("|measured − target| [mm]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return _save(fig, path)

@@ -173,7 +173,8 @@ def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validatio
             "n_validation": int(len(targets)), "n_programmed": n_programmed,
             "n_dropped": ident["n_dropped"], "n_unreachable": ident["n_unreachable"],
             "compensation_status": status_counts(out["status"]), "model": str(model_path),
-            "hidden": int(est.hidden_), "inputs": inputs}
+            "hidden": int(est.hidden_), "inputs": inputs,
+            "_pre_mm": np.linalg.norm(pre, axis=1), "_post_mm": np.linalg.norm(post, axis=1)}
 
 
 def iso_cube_poses(box_mm=THESIS_BOX) -> np.ndarray:
