@@ -67,7 +67,16 @@ Compensator::Compensator(Elm model, ModelInputs inputs, double input_to_model, d
   if (!domain_.empty() && (domain_.lower.size() != model_.n_inputs() || domain_.upper.size() != model_.n_inputs() ||
                            (domain_.samples.size() && domain_.samples.cols() != model_.n_inputs())))
     throw InputError("compensator: the domain has another number of inputs than the model");
-  if (robot_) ik_ = std::make_unique<AnalyticIK>(*robot_);  // KinematicsError if not ortho-parallel
+  if (robot_) {
+    if (robot_->dof() != 6)
+      throw InputError("compensator: the robot must have 6 joints, '" + robot_->name() + "' has " +
+                       std::to_string(robot_->dof()));
+    try {
+      ik_ = std::make_unique<AnalyticIK>(*robot_);
+    } catch (const KinematicsError&) {
+      nik_ = std::make_unique<NumericIK>(*robot_);  // not ortho-parallel: KDL, not real-time
+    }
+  }
   x_buf_.resize(model_.n_inputs());
 }
 
@@ -125,6 +134,18 @@ Compensator Compensator::from_model_file(const std::string& path, CompensatorOpt
   }
   return Compensator(std::move(elm), joints ? ModelInputs::Joints : ModelInputs::Xyz, in_f, out_f, std::move(dom),
                      options, std::move(robot), T_world_frame, cfg);
+}
+
+bool Compensator::solve_ik(const Transform& T, const Vector6& seed, Vector6& q) const noexcept {
+  if (ik_) return ik_->solve_nearest(T, seed, q) == IkStatus::Ok;
+  try {
+    const NumericIkResult r = nik_->solve(T, seed);
+    if (r.status != IkStatus::Ok) return false;
+    q = r.q;
+    return true;
+  } catch (...) {  // allocation failure: report as unreachable rather than throw
+    return false;
+  }
 }
 
 bool Compensator::inside(const double* x) const noexcept {
@@ -188,7 +209,7 @@ CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& ou
     } else {
       T.translation() = c;
       Vector6 qn;
-      if (ik_->solve_nearest(T_world_frame_ * T, q, qn) != IkStatus::Ok) {
+      if (!solve_ik(T_world_frame_ * T, q, qn)) {
         unreachable = true;
         break;
       }
@@ -221,9 +242,7 @@ CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& ou
   }
   T.translation() = c;
   out.T_frame_command = T;
-  if (ik_ && !unreachable) {
-    if (ik_->solve_nearest(T_world_frame_ * T, in.q_seed, out.q_command) != IkStatus::Ok) unreachable = true;
-  }
+  if (robot_ && !unreachable && !solve_ik(T_world_frame_ * T, in.q_seed, out.q_command)) unreachable = true;
   if (unreachable) return finish(CompStatus::Unreachable);
   if (!out.in_domain) return finish(CompStatus::OutsideDomain);
   if (!converged) return finish(CompStatus::NotConverged);

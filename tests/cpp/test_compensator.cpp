@@ -145,3 +145,18 @@ TEST(Compensator, SetUpErrors) {
   EXPECT_EQ(no_robot.inputs(), ModelInputs::Xyz);
   std::remove(path.c_str());
 }
+
+TEST(Compensator, NumericIkForOtherChains) {
+  const Fixture f;
+  auto ur10 = std::make_shared<const RobotModel>(RobotModel::from_urdf_file(std::string(ELMCAL_ROBOT_DIR) + "/ur10.urdf"));
+  // the NS-trained model is used only as an error field here; frame: UR base, targets ~0.5-1 m away
+  const Compensator c(f.elm, ModelInputs::Xyz, 1000.0 / 0.6, 1e-3, Domain{}, {}, ur10);
+  EXPECT_TRUE(c.has_robot());
+  EXPECT_FALSE(c.analytic_ik());
+  CompensatorInput in;
+  in.T_frame_target = comau::pos_to_transform({600, -300, 500, 0, 180, 0, ""});
+  in.q_seed << 0.0, -1.2, 1.5, -1.9, -1.57, 0.0;
+  CompensatorOutput out;
+  ASSERT_EQ(c.update(in, out), CompStatus::Ok);
+  EXPECT_LT((ur10->fk(out.q_command).translation() - out.T_frame_command.translation()).norm(), 1e-6);
+}

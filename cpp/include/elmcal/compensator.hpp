@@ -79,8 +79,9 @@ class Compensator {
   //! `model` maps inputs (xyz of the TCP in the frame, or joints) to the error.
   //! input_to_model: factor from SI (m or rad) to the model's input units;
   //! model_to_m: factor from the model's output units to m.
-  //! `robot` (optional for Xyz models) gives the joints of the command through
-  //! the analytic IK; T_world_frame places the compensation frame in the robot's world.
+  //! `robot` (optional for Xyz models, 6 joints) gives the joints of the command
+  //! through the analytic IK, or KDL's numerical IK for chains of another shape;
+  //! T_world_frame places the compensation frame in the robot's world.
   //! \throws InputError / KinematicsError on inconsistent set-up.
   Compensator(Elm model, ModelInputs inputs, double input_to_model, double model_to_m, Domain domain,
               CompensatorOptions options, std::shared_ptr<const RobotModel> robot = nullptr,
@@ -99,7 +100,10 @@ class Compensator {
   ModelInputs inputs() const noexcept { return inputs_; }
   const Domain& domain() const noexcept { return domain_; }
   const CompensatorOptions& options() const noexcept { return opt_; }
-  bool has_robot() const noexcept { return static_cast<bool>(ik_); }
+  bool has_robot() const noexcept { return static_cast<bool>(robot_); }
+  //! True when the joints come from the closed-form IK (real-time); false when the
+  //! robot is not ortho-parallel and KDL's numerical IK is used (allocates, ~70 us).
+  bool analytic_ik() const noexcept { return static_cast<bool>(ik_); }
   //! The model's error prediction [m] at a TCP position [m] (Xyz) or joints [rad] (Joints); not RT.
   Vector3 predict_error(const Eigen::Ref<const Eigen::VectorXd>& input_si) const;
 
@@ -107,6 +111,7 @@ class Compensator {
   // e-hat [m] at SI input; returns false when outside the domain (value per policy).
   bool evaluate(const double* input_si, int n, Vector3& e_m) const noexcept;
   bool inside(const double* x_model) const noexcept;
+  bool solve_ik(const Transform& T_world_tcp, const Vector6& seed, Vector6& q) const noexcept;
 
   Elm model_;
   ModelInputs inputs_;
@@ -115,6 +120,7 @@ class Compensator {
   CompensatorOptions opt_;
   std::shared_ptr<const RobotModel> robot_;
   std::unique_ptr<AnalyticIK> ik_;
+  std::unique_ptr<NumericIK> nik_;  // fallback for chains of another shape
   Transform T_world_frame_;
   comau::Config cfg_;
   mutable Eigen::VectorXd x_buf_;  // model-unit input
