@@ -40,6 +40,7 @@ add_library(elmcal
   cpp/src/elm.cpp
   cpp/src/model_file.cpp
   cpp/src/compensator.cpp
+  cpp/src/identification.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp)
 add_library(elmcal::elmcal ALIAS elmcal)
 target_include_directories(elmcal PUBLIC

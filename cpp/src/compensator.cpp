@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <vector>
 #include <chrono>
 #include <cmath>
 
@@ -34,14 +35,18 @@ Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, d
   const Eigen::Index n = std::min<Eigen::Index>(X.rows(), 2000);
   d.samples.resize(n, X.cols());
   for (Eigen::Index i = 0; i < n; ++i) d.samples.row(i) = X.row(i * X.rows() / n);
-  double worst_nn = 0;
+  // Typical spacing: the 95th percentile of the nearest-neighbour distances (the
+  // maximum would let one isolated pose open the domain to everything around it).
+  std::vector<double> nn(static_cast<std::size_t>(n));
   for (Eigen::Index i = 0; i < n; ++i) {
     double best = std::numeric_limits<double>::infinity();
     for (Eigen::Index j = 0; j < n; ++j)
       if (j != i) best = std::min(best, (d.samples.row(i) - d.samples.row(j)).squaredNorm());
-    worst_nn = std::max(worst_nn, best);
+    nn[static_cast<std::size_t>(i)] = std::sqrt(best);
   }
-  d.max_distance = distance_factor * std::sqrt(worst_nn);
+  const auto k95 = static_cast<std::size_t>(0.95 * static_cast<double>(n - 1));
+  std::nth_element(nn.begin(), nn.begin() + static_cast<std::ptrdiff_t>(k95), nn.end());
+  d.max_distance = distance_factor * nn[k95];
   return d;
 }
 

@@ -324,15 +324,40 @@ def cmd_fit(args) -> int:
     return 0
 
 
+def _is_calibration(path):
+    try:
+        with open(path) as f:
+            head = f.read(200)
+    except OSError:
+        return False
+    return '"elmcal-calibration"' in head
+
+
 def cmd_evaluate(args) -> int:
     from . import measurements as M
     from . import workflow as W
 
-    res = W.evaluate(args.model, M.read(args.data), args.data)
+    data = M.read(args.data)
+    if _is_calibration(args.model):
+        from . import calibration as C
+
+        res = C.evaluate_file(args.model, data, args.data, args.reregister)
+    else:
+        if args.reregister:
+            raise InputError("--reregister applies to calibration files (from elmcal calibrate)")
+        res = W.evaluate(args.model, data, args.data)
     if args.json:
         print(json.dumps(res))
         return 0
-    print(f"{args.data}: {res['n']} poses; error |e| before and |e - e_hat| after the model")
+    if "reregistered_on" in res:
+        print(f"{args.data}: re-registered on {res['reregistered_on']} poses spread over the file, evaluated on "
+              f"the other {res['n']}")
+    if "kind" in res:
+        print(f"{args.data}: {res['n']} poses; before: nominal robot (registered), after: calibration "
+              f"'{res['kind']}' (learned part applied to {res['in_domain_fraction'] * 100:.0f} % of the poses, "
+              "the rest outside its domain)")
+    else:
+        print(f"{args.data}: {res['n']} poses; error |e| before and |e - e_hat| after the model")
     _print_stats("before", res["before"])
     _print_stats("after", res["after"])
     return 0
@@ -438,6 +463,72 @@ def cmd_export_pdl(args) -> int:
     return 0
 
 
+def cmd_convert(args) -> int:
+    from . import ipa
+
+    if args.source != "ipa":
+        raise InputError(f"--from: unknown source format '{args.source}' (known: ipa)")
+    n = ipa.convert(args.file, args.output)
+    print(f"wrote {args.output}: {n} poses (measured points in the tracker frame: register with elmcal calibrate)")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from . import calibration as C
+    from . import measurements as M
+
+    data = M.read(args.data)
+    Q = np.radians(M.require(data, "joints_deg", args.data, "calibration"))
+    P = M.require(data, "measured_mm", args.data, "calibration")
+    robot = load_robot(args.robot)
+    if Q.shape[1] != robot.dof:
+        raise InputError(f"{args.data}: {Q.shape[1]} joint columns, robot '{robot.name}' has {robot.dof} joints")
+    n = len(Q)
+    test = (np.arange(n) % args.holdout_every == args.holdout_every - 1) if args.holdout_every > 1 else np.zeros(n, bool)
+    tr = ~test
+    kinds = tuple(args.candidates.split(",")) if args.candidates else C.CANDIDATES
+    bad = [k for k in kinds if k not in C.CANDIDATES]
+    if bad:
+        raise InputError(f"--candidates: unknown {bad} (known: {', '.join(C.CANDIDATES)})")
+    cal, rep = C.calibrate(robot, Q[tr], P[tr], args.tool_start, kinds, args.cv, args.robust, args.seed)
+    holdout = {}
+    if test.any():
+        for kd in sorted({"nominal", "kinematic", rep["chosen"]} & set(kinds), key=kinds.index):
+            c = cal if kd == rep["chosen"] else C.fit_candidate(kd, robot, Q[tr], P[tr], args.tool_start, args.robust,
+                                                                  args.seed)[0]
+            holdout[kd] = C.error_stats(P[test] - c.predict_mm(Q[test]))
+    rep["holdout"] = holdout
+    rep["n_holdout"] = int(test.sum())
+    cal.save(args.output, {"report": {k: v for k, v in rep.items() if k != "identification"},
+                           "identification": rep.get("identification")})
+    if args.urdf:
+        from .io import write_text_atomic
+
+        write_text_atomic(args.urdf, cal.robot.urdf)
+    if args.json:
+        print(json.dumps(rep))
+        return 0
+    print(f"calibration of '{robot.name}' on {rep['n']} poses ({rep['n_holdout']} held out, every "
+          f"{args.holdout_every}th); {args.cv}-fold CV on the training poses [mm]:")
+    print(f"  {'model':<16} {'mean':>8} {'p95':>8} {'max':>8}")
+    for kd, st in rep["cv"].items():
+        mark = "  <- chosen" if kd == rep["chosen"] else ""
+        print(f"  {kd:<16} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}{mark}")
+    ident = rep.get("identification")
+    if ident:
+        dropped = [p["name"] for p in ident["params"] if not p["identified"]]
+        print(f"  identification: {ident['rank']} parameters identified, {len(dropped)} not identifiable "
+              f"(in the file, each with its reason); observability index {ident['observability_index']:.3g}, "
+              f"condition {ident['condition_number']:.3g}; RMS {ident['rms_start_mm']:.4f} -> "
+              f"{ident['rms_final_mm']:.4f} mm; {ident['outliers']} outlier(s); {ident['time_s']:.2f} s")
+    if holdout:
+        print("  held-out poses [mm]:")
+        for kd, st in holdout.items():
+            print(f"  {kd:<16} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}")
+    print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else ""))
+    return 0
+
+
 def _core_status(name):
     from . import _core
 
@@ -510,8 +601,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("evaluate", help="error before (|e|) and after (|e - e_hat|) a model on a measurement CSV")
-    p.add_argument("model")
+    p.add_argument("model", help="an error model (elmcal fit) or a calibration file (elmcal calibrate)")
     p.add_argument("data")
+    p.add_argument("--reregister", type=int, default=0, metavar="N",
+                   help="calibration files: register the tracker anew on N poses spread over the file, "
+                        "evaluate on the others")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_evaluate)
 
@@ -553,6 +647,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-correction", type=float, default=10.0)
     _add_cell_args(p, twin=False)
     p.set_defaults(func=cmd_export_pdl)
+
+    p = sub.add_parser("convert", help="convert a foreign measurement file to the elmcal CSV")
+    p.add_argument("--from", dest="source", required=True, help="source format: ipa")
+    p.add_argument("file")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_convert)
+
+    p = sub.add_parser("calibrate", help="registration, kinematic identification and learned residuals; "
+                                         "model chosen by cross-validation")
+    p.add_argument("data", help="measurement CSV with j*_deg and mx_mm,my_mm,mz_mm (tracker frame is fine)")
+    p.add_argument("--robot", required=True, help="preset name or URDF path")
+    p.add_argument("-o", "--output", required=True, metavar="CALIBRATION.json")
+    p.add_argument("--urdf", metavar="FILE", help="also write the calibrated URDF here")
+    p.add_argument("--holdout-every", type=int, default=4, help="hold out every Nth pose for the report (0: none)")
+    p.add_argument("--cv", type=int, default=5, help="folds of the cross-validation")
+    p.add_argument("--candidates", help=f"comma-separated subset of {','.join(('nominal', 'kinematic', 'learned', 'hybrid', 'hybrid_jacobian'))}")
+    p.add_argument("--tool-start", type=_triple("--tool-start"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+                   help="start value of the measured point in the flange frame [mm]")
+    p.add_argument("--robust", action="store_true", help="Huber loss (0.3 mm) against outliers")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("demo", help="the main job on the built-in NS 12-1.85 (what `make demo` runs)")
     p.set_defaults(func=cmd_demo)

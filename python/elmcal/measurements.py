@@ -5,7 +5,10 @@ Columns (units in the names):
 - ``j1_deg`` ... ``jN_deg``: commanded joints;
 - ``x_mm, y_mm, z_mm``: commanded TCP position;
 - ``mx_mm, my_mm, mz_mm``: measured TCP position, in the same frame;
-- optional ``e1_deg, e2_deg, e3_deg``: commanded TCP orientation (ZYZ, as POS).
+- optional ``e1_deg, e2_deg, e3_deg``: commanded TCP orientation (ZYZ, as POS);
+- optional ``temperature_C``.
+A comment line ``# measured_frame: tracker`` says the measured columns are in the
+tracker's frame (unregistered, as ``elmcal convert`` writes them).
 Either the joints or the commanded XYZ may be absent when the model does not
 need them; the measured XYZ is always required for fitting and evaluation.
 """
@@ -22,11 +25,12 @@ ORI = ["e1_deg", "e2_deg", "e3_deg"]
 
 
 def write(path, *, joints_deg=None, xyz_mm=None, measured_mm=None, orientation_deg=None, pose=None,
-          comments=()):
+          comments=(), temperature_C=None):
     """Write a measurement CSV atomically. Arrays have one row per pose."""
     cols, data = [], []
     n = None
-    for names, arr in ((None, joints_deg), (XYZ, xyz_mm), (ORI, orientation_deg), (MEAS, measured_mm)):
+    for names, arr in ((None, joints_deg), (XYZ, xyz_mm), (ORI, orientation_deg), (MEAS, measured_mm),
+                       (["temperature_C"], None if temperature_C is None else np.reshape(temperature_C, (-1, 1)))):
         if arr is None:
             continue
         a = np.atleast_2d(np.asarray(arr, float))
@@ -59,9 +63,11 @@ def read(path) -> dict:
             lines = f.read().splitlines()
     except OSError as e:
         raise InputError(f"cannot read measurement file '{path}': {e.strerror}") from None
-    header, rows = None, []
+    header, rows, frame = None, [], "same"
     for no, line in enumerate(lines, 1):
         s = line.strip()
+        if s.startswith("# measured_frame:"):
+            frame = s.split(":", 1)[1].strip()
         if not s or s.startswith("#"):
             continue
         fields = [t.strip() for t in s.split(",")]
@@ -79,7 +85,7 @@ def read(path) -> dict:
     if not rows:
         raise InputError(f"{path}: no data lines after the header (line {hline})")
     idx = {c: i for i, c in enumerate(header)}
-    known = {"pose"} | set(XYZ) | set(MEAS) | set(ORI)
+    known = {"pose", "temperature_C"} | set(XYZ) | set(MEAS) | set(ORI)
     jcols = sorted((c for c in header if c.startswith("j") and c.endswith("_deg") and c[1:-4].isdigit()),
                    key=lambda c: int(c[1:-4]))
     unknown = [c for c in header if c not in known and c not in jcols]
@@ -101,8 +107,10 @@ def read(path) -> dict:
                 out[r, k] = parse_number(fields[idx[c]], f"{path}: line {no}, column {c}: ")
         return out
 
-    res = {"pose": [f[idx["pose"]] if "pose" in idx else str(r + 1) for r, (no, f) in enumerate(rows)]}
-    for key, names in (("joints_deg", jcols), ("xyz_mm", XYZ), ("measured_mm", MEAS), ("orientation_deg", ORI)):
+    res = {"pose": [f[idx["pose"]] if "pose" in idx else str(r + 1) for r, (no, f) in enumerate(rows)],
+           "measured_frame": frame}
+    for key, names in (("joints_deg", jcols), ("xyz_mm", XYZ), ("measured_mm", MEAS), ("orientation_deg", ORI),
+                       ("temperature_C", ["temperature_C"])):
         if names:
             b = block(names)
             if b is not None:

@@ -46,7 +46,7 @@ struct Domain {
   double max_distance = 0;       //!< max distance to the nearest sample; 0 disables that test
   bool empty() const noexcept { return lower.size() == 0; }
   //! Build from training inputs: ranges widened by `margin` x range, max_distance =
-  //! `distance_factor` x the largest nearest-neighbour distance among the samples.
+  //! `distance_factor` x the 95th percentile of the samples' nearest-neighbour distances.
   static Domain from_samples(const Eigen::Ref<const MatrixX>& X, double margin = 0.05,
                              double distance_factor = 2.0);
 };

@@ -5,7 +5,7 @@
 //! Regression and classification (one-hot +-1 targets, label = argmax), as in
 //! the thesis's Appendix B (elm_train / elm_predict).
 
-#include <Eigen/Core>
+#include <elmcal/types.hpp>
 
 #include <cstdint>
 #include <string>
@@ -13,7 +13,7 @@
 
 namespace elmcal {
 
-using MatrixX = Eigen::MatrixXd;  // rows are samples
+
 
 //! Hidden-neuron activation.
 enum class Activation {

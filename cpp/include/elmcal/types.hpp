@@ -10,6 +10,7 @@ namespace elmcal {
 using Vector3 = Eigen::Vector3d;
 using Vector6 = Eigen::Matrix<double, 6, 1>;
 using VectorX = Eigen::VectorXd;
+using MatrixX = Eigen::MatrixXd;  //!< data matrices: one sample per row
 using Matrix3 = Eigen::Matrix3d;
 using Matrix6X = Eigen::Matrix<double, 6, Eigen::Dynamic>;
 using Transform = Eigen::Isometry3d;  //!< rigid transform, translation [m]

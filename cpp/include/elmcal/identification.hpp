@@ -1,0 +1,60 @@
+#pragma once
+//! \file identification.hpp
+//! Kinematic identification from measured TCP points: per-joint origin deltas
+//! (xyz, rpy) and zero offsets, the measurement-frame -> base transform and the
+//! measured point on the flange, by Levenberg-Marquardt. Identifiability by the
+//! column-pivoted QR of the column-scaled identification Jacobian: parameters
+//! the pose set cannot tell apart are dropped and reported by name with the
+//! reason. A per-pose Huber weight gives a robust loss; outliers are reported.
+
+#include <elmcal/robot_model.hpp>
+
+#include <string>
+#include <vector>
+
+namespace elmcal {
+
+struct IdentificationOptions {
+  bool joint_origins = true;   //!< 6 origin deltas (xyz, rpy) per actuated joint
+  bool zero_offsets = true;    //!< a zero offset per actuated joint
+  bool base = true;            //!< measurement frame -> base (6)
+  bool tool_point = true;      //!< measured point in the tip frame (3)
+  double rank_tol = 1e-7;      //!< relative threshold on the scaled QR diagonal
+  int max_iterations = 30;
+  double huber_m = 0.0;        //!< Huber threshold [m] on a pose's residual; 0: plain least squares
+  double outlier_sigmas = 6.0; //!< poses beyond this many robust sigmas are reported as outliers
+};
+
+//! One parameter of the identification.
+struct ParamEstimate {
+  std::string name;      //!< e.g. "joint3.origin_z", "joint2.zero", "base.rx", "tool.y"
+  double value = 0;      //!< estimated delta from the start [m or rad]
+  double std = 0;        //!< standard deviation from the fit [m or rad] (identified ones)
+  bool identified = false;
+  std::string reason;    //!< why not identified
+};
+
+struct IdentificationResult {
+  RobotModel calibrated;          //!< the nominal model with the identified joint deltas
+  Transform T_meas_base = Transform::Identity();  //!< measurement frame -> base link
+  Vector3 p_tip = Vector3::Zero();  //!< measured point in the tip-link frame [m]
+  std::vector<ParamEstimate> params;
+  int rank = 0;                   //!< identified parameters
+  double observability_index = 0; //!< O1 = (s1...sr)^(1/r) / sqrt(N) of the scaled Jacobian
+  double condition_number = 0;    //!< s1 / sr of the scaled Jacobian
+  double rms_start_m = 0, rms_final_m = 0;  //!< RMS of the point residual norms
+  int iterations = 0;
+  std::vector<int> outliers;      //!< pose indices beyond outlier_sigmas robust sigmas
+  double time_s = 0;
+  //! Predicted measured points (N x 3) [m] in the measurement frame for joints Q (N x dof).
+  MatrixX predict(const Eigen::Ref<const MatrixX>& Q) const;
+};
+
+//! Identify from joints Q (N x dof) [rad] and measured points P (N x 3) [m] in
+//! the measurement frame, starting from T_meas_base0 and p_tip0.
+//! \throws InputError for mismatched shapes, non-finite values or too few poses.
+IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                              const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
+                              const Vector3& p_tip0, const IdentificationOptions& options = {});
+
+}  // namespace elmcal

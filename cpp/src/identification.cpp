@@ -1,0 +1,283 @@
+#include <elmcal/error.hpp>
+#include <elmcal/identification.hpp>
+
+#include <Eigen/QR>
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+namespace elmcal {
+
+namespace {
+
+enum Kind { OX, OY, OZ, ORX, ORY, ORZ, ZERO, BX, BY, BZ, BRX, BRY, BRZ, TX, TY, TZ };
+
+struct Param {
+  std::string name;
+  Kind kind;
+  std::string joint;
+};
+
+struct Model {
+  const RobotModel& nominal;
+  const std::vector<Param>& params;
+  Transform T_mb0;
+  Vector3 p0;
+
+  // Everything the parameter vector describes.
+  void build(const Eigen::VectorXd& th, RobotModel& robot, Transform& T_mb, Vector3& p) const {
+    GeometricPerturbation g;
+    Vector3 bt = Vector3::Zero(), br = Vector3::Zero();
+    p = p0;
+    for (std::size_t k = 0; k < params.size(); ++k) {
+      const Param& pr = params[k];
+      const double v = th[static_cast<Eigen::Index>(k)];
+      if (pr.kind <= ORZ) {
+        auto& jp = g.joints[pr.joint];
+        if (pr.kind <= OZ) jp.origin_xyz_m[pr.kind - OX] += v;
+        else jp.origin_rpy_rad[pr.kind - ORX] += v;
+      } else if (pr.kind == ZERO) {
+        g.joints[pr.joint].zero_offset += v;
+      } else if (pr.kind <= BZ) {
+        bt[pr.kind - BX] = v;
+      } else if (pr.kind <= BRZ) {
+        br[pr.kind - BRX] = v;
+      } else {
+        p[pr.kind - TX] += v;
+      }
+    }
+    robot = nominal.perturbed(g);
+    Transform D = Transform::Identity();
+    if (br.norm() > 0) D.linear() = Eigen::AngleAxisd(br.norm(), br.normalized()).toRotationMatrix();
+    D.translation() = bt;
+    T_mb = T_mb0 * D;
+  }
+
+  void points(const Eigen::VectorXd& th, const Eigen::Ref<const MatrixX>& Q, MatrixX& out) const {
+    RobotModel robot = nominal;
+    Transform T_mb;
+    Vector3 p;
+    build(th, robot, T_mb, p);
+    out.resize(Q.rows(), 3);
+    for (Eigen::Index i = 0; i < Q.rows(); ++i)
+      out.row(i) = (T_mb * (robot.fk_chain(Q.row(i).transpose()) * p)).transpose();
+  }
+};
+
+std::vector<Param> make_params(const RobotModel& m, const IdentificationOptions& o) {
+  std::vector<Param> ps;
+  const char* ax[3] = {"x", "y", "z"};
+  for (int i = 0; i < m.dof(); ++i) {
+    const std::string j = m.joint(i).joint_name;
+    if (o.joint_origins) {
+      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_" + ax[a], static_cast<Kind>(OX + a), j});
+      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_r" + ax[a], static_cast<Kind>(ORX + a), j});
+    }
+    if (o.zero_offsets) ps.push_back({j + ".zero", ZERO, j});
+  }
+  if (o.base) {
+    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.") + ax[a], static_cast<Kind>(BX + a), ""});
+    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.r") + ax[a], static_cast<Kind>(BRX + a), ""});
+  }
+  if (o.tool_point)
+    for (int a = 0; a < 3; ++a) ps.push_back({std::string("tool.") + ax[a], static_cast<Kind>(TX + a), ""});
+  return ps;
+}
+
+// Central-difference Jacobian of the stacked points (3N x P).
+void jacobian(const Model& m, const Eigen::VectorXd& th, const Eigen::Ref<const MatrixX>& Q,
+              const std::vector<int>& cols, MatrixX& J) {
+  const Eigen::Index N = Q.rows();
+  J.resize(3 * N, static_cast<Eigen::Index>(cols.size()));
+  MatrixX a, b;
+  const double h = 1e-6;
+  for (std::size_t c = 0; c < cols.size(); ++c) {
+    Eigen::VectorXd tp = th, tm = th;
+    tp[cols[c]] += h;
+    tm[cols[c]] -= h;
+    m.points(tp, Q, a);
+    m.points(tm, Q, b);
+    const MatrixX d = (a - b) / (2 * h);
+    for (Eigen::Index i = 0; i < N; ++i) J.block<3, 1>(3 * i, static_cast<Eigen::Index>(c)) = d.row(i).transpose();
+  }
+}
+
+Eigen::VectorXd stack(const MatrixX& R) {
+  Eigen::VectorXd r(R.size());
+  for (Eigen::Index i = 0; i < R.rows(); ++i) r.segment<3>(3 * i) = R.row(i).transpose();
+  return r;
+}
+
+}  // namespace
+
+MatrixX IdentificationResult::predict(const Eigen::Ref<const MatrixX>& Q) const {
+  if (Q.cols() != calibrated.dof())
+    throw InputError("predict: expected " + std::to_string(calibrated.dof()) + " joint columns, got " + std::to_string(Q.cols()));
+  MatrixX out(Q.rows(), 3);
+  for (Eigen::Index i = 0; i < Q.rows(); ++i)
+    out.row(i) = (T_meas_base * (calibrated.fk_chain(Q.row(i).transpose()) * p_tip)).transpose();
+  return out;
+}
+
+IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                              const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
+                              const Vector3& p_tip0, const IdentificationOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (Q.cols() != nominal.dof())
+    throw InputError("identify: expected " + std::to_string(nominal.dof()) + " joint columns, got " + std::to_string(Q.cols()));
+  if (P.cols() != 3 || P.rows() != Q.rows())
+    throw InputError("identify: measured points must be N x 3 with N = " + std::to_string(Q.rows()) + ", got " +
+                     std::to_string(P.rows()) + " x " + std::to_string(P.cols()));
+  if (!Q.allFinite() || !P.allFinite()) throw InputError("identify: joints or points have non-finite values");
+  const std::vector<Param> params = make_params(nominal, o);
+  const Eigen::Index N = Q.rows(), n_par = static_cast<Eigen::Index>(params.size());
+  if (3 * N < n_par + 3)
+    throw InputError("identify: " + std::to_string(N) + " poses give " + std::to_string(3 * N) + " equations for " +
+                     std::to_string(n_par) + " parameters; measure more poses");
+  const Model model{nominal, params, T_meas_base0, p_tip0};
+  IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, 0, 0, 0, 0, 0, 0, {}, 0};
+  Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
+
+  // Identifiability at the start: column-scaled Jacobian, QR with column pivoting.
+  std::vector<int> all(static_cast<std::size_t>(n_par));
+  for (Eigen::Index k = 0; k < n_par; ++k) all[static_cast<std::size_t>(k)] = static_cast<int>(k);
+  MatrixX J;
+  jacobian(model, th, Q, all, J);
+  Eigen::VectorXd scale = J.colwise().norm().transpose();
+  res.params.resize(static_cast<std::size_t>(n_par));
+  for (Eigen::Index k = 0; k < n_par; ++k) res.params[static_cast<std::size_t>(k)].name = params[static_cast<std::size_t>(k)].name;
+  const double jmax = scale.maxCoeff();
+  std::vector<int> live;
+  for (Eigen::Index k = 0; k < n_par; ++k) {
+    if (scale[k] <= 1e-12 * jmax) {
+      res.params[static_cast<std::size_t>(k)].reason = "no effect on the measured point";
+      scale[k] = 1;
+    } else {
+      live.push_back(static_cast<int>(k));
+    }
+  }
+  MatrixX Js(J.rows(), static_cast<Eigen::Index>(live.size()));
+  for (std::size_t c = 0; c < live.size(); ++c) Js.col(static_cast<Eigen::Index>(c)) = J.col(live[c]) / scale[live[c]];
+  Eigen::ColPivHouseholderQR<MatrixX> qr(Js);
+  const MatrixX R = qr.matrixR().template triangularView<Eigen::Upper>();
+  const double r00 = std::abs(R(0, 0));
+  Eigen::Index rank = 0;
+  while (rank < R.cols() && rank < R.rows() && std::abs(R(rank, rank)) > o.rank_tol * r00) ++rank;
+  const auto perm = qr.colsPermutation().indices();
+  std::vector<int> ident;
+  for (Eigen::Index c = 0; c < rank; ++c) ident.push_back(live[static_cast<std::size_t>(perm[c])]);
+  std::sort(ident.begin(), ident.end());
+  // Reasons for the dropped ones: which identified columns explain them.
+  MatrixX Ji(Js.rows(), static_cast<Eigen::Index>(ident.size()));
+  for (std::size_t c = 0; c < ident.size(); ++c) Ji.col(static_cast<Eigen::Index>(c)) = J.col(ident[c]) / scale[ident[c]];
+  Eigen::ColPivHouseholderQR<MatrixX> qri(Ji);
+  for (Eigen::Index c = rank; c < static_cast<Eigen::Index>(live.size()); ++c) {
+    const int k = live[static_cast<std::size_t>(perm[c])];
+    const Eigen::VectorXd col = J.col(k) / scale[k];
+    const Eigen::VectorXd coef = qri.solve(col);
+    std::vector<std::pair<double, int>> big;
+    for (Eigen::Index j = 0; j < coef.size(); ++j) big.push_back({std::abs(coef[j]), static_cast<int>(j)});
+    std::sort(big.rbegin(), big.rend());
+    std::ostringstream os;
+    os.precision(2);
+    os << "not identifiable from these poses: moves the point like";
+    for (std::size_t t = 0; t < std::min<std::size_t>(3, big.size()); ++t)
+      if (big[t].first > 0.05)
+        os << (t ? "," : "") << " " << std::showpos << coef[big[t].second] << std::noshowpos << " x "
+           << params[static_cast<std::size_t>(ident[static_cast<std::size_t>(big[t].second)])].name;
+    os << " (residual " << (Ji * coef - col).norm() << " of 1)";
+    res.params[static_cast<std::size_t>(k)].reason = os.str();
+  }
+  for (int k : ident) res.params[static_cast<std::size_t>(k)].identified = true;
+  res.rank = static_cast<int>(ident.size());
+  {
+    Eigen::JacobiSVD<MatrixX> svd(Ji);
+    const Eigen::VectorXd s = svd.singularValues();
+    res.observability_index = std::exp(s.array().log().mean()) / std::sqrt(static_cast<double>(N));
+    res.condition_number = s[0] / s[s.size() - 1];
+  }
+
+  // Levenberg-Marquardt on the identified parameters, Huber-weighted per pose.
+  MatrixX pred;
+  model.points(th, Q, pred);
+  auto residual_norms = [&](const MatrixX& pr) { return (P - pr).rowwise().norm(); };
+  auto weights = [&](const Eigen::VectorXd& rn) {
+    Eigen::VectorXd w = Eigen::VectorXd::Ones(N);
+    if (o.huber_m > 0)
+      for (Eigen::Index i = 0; i < N; ++i) w[i] = rn[i] <= o.huber_m ? 1.0 : o.huber_m / rn[i];
+    return w;
+  };
+  auto cost = [&](const Eigen::VectorXd& rn, const Eigen::VectorXd& w) {
+    double c = 0;
+    for (Eigen::Index i = 0; i < N; ++i) c += w[i] * rn[i] * rn[i];
+    return c;
+  };
+  Eigen::VectorXd rn = residual_norms(pred);
+  res.rms_start_m = std::sqrt(rn.squaredNorm() / static_cast<double>(N));
+  double mu = 1e-3;
+  MatrixX Jk;
+  for (int it = 0; it < o.max_iterations; ++it) {
+    res.iterations = it + 1;
+    const Eigen::VectorXd w = weights(rn);
+    jacobian(model, th, Q, ident, Jk);
+    Eigen::VectorXd r = stack(P - pred);
+    for (Eigen::Index i = 0; i < N; ++i) {
+      const double sw = std::sqrt(w[i]);
+      r.segment<3>(3 * i) *= sw;
+      Jk.middleRows<3>(3 * i) *= sw;
+    }
+    const MatrixX A = Jk.transpose() * Jk;
+    const Eigen::VectorXd g = Jk.transpose() * r;
+    const double c0 = cost(rn, w);
+    bool improved = false;
+    for (int tries = 0; tries < 10 && !improved; ++tries) {
+      MatrixX Ad = A;
+      Ad.diagonal() += mu * A.diagonal();
+      const Eigen::VectorXd d = Ad.ldlt().solve(g);
+      Eigen::VectorXd tn = th;
+      for (std::size_t c = 0; c < ident.size(); ++c) tn[ident[c]] += d[static_cast<Eigen::Index>(c)];
+      MatrixX pn;
+      model.points(tn, Q, pn);
+      const Eigen::VectorXd rnn = residual_norms(pn);
+      if (cost(rnn, w) < c0) {
+        improved = true;
+        const double rel = (c0 - cost(rnn, w)) / std::max(c0, 1e-300);
+        th = tn;
+        pred = pn;
+        rn = rnn;
+        mu = std::max(mu / 3, 1e-9);
+        if (rel < 1e-12 || d.norm() < 1e-13) it = o.max_iterations;
+      } else {
+        mu *= 10;
+      }
+    }
+    if (!improved) break;
+  }
+  res.rms_final_m = std::sqrt(rn.squaredNorm() / static_cast<double>(N));
+  // Uncertainty of the identified parameters.
+  jacobian(model, th, Q, ident, Jk);
+  const double dof = std::max<double>(1.0, 3.0 * static_cast<double>(N) - static_cast<double>(ident.size()));
+  const double s2 = rn.squaredNorm() / dof;
+  const MatrixX cov = (Jk.transpose() * Jk).ldlt().solve(MatrixX::Identity(static_cast<Eigen::Index>(ident.size()),
+                                                                           static_cast<Eigen::Index>(ident.size()))) * s2;
+  for (std::size_t c = 0; c < ident.size(); ++c)
+    res.params[static_cast<std::size_t>(ident[c])].std = std::sqrt(std::max(0.0, cov(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(c))));
+  for (Eigen::Index k = 0; k < n_par; ++k) res.params[static_cast<std::size_t>(k)].value = th[k];
+  // Outliers: beyond outlier_sigmas robust sigmas (1.4826 * median of the norms about their median).
+  std::vector<double> v(rn.data(), rn.data() + N);
+  std::nth_element(v.begin(), v.begin() + N / 2, v.end());
+  const double med = v[static_cast<std::size_t>(N / 2)];
+  for (auto& x : v) x = std::abs(x - med);
+  std::nth_element(v.begin(), v.begin() + N / 2, v.end());
+  const double sig = 1.4826 * v[static_cast<std::size_t>(N / 2)];
+  for (Eigen::Index i = 0; i < N; ++i)
+    if (rn[i] > med + o.outlier_sigmas * std::max(sig, 1e-9)) res.outliers.push_back(static_cast<int>(i));
+  model.build(th, res.calibrated, res.T_meas_base, res.p_tip);
+  res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+}  // namespace elmcal

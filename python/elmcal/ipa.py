@@ -1,0 +1,67 @@
+"""Adapter for the IPA UR10 laser-tracker data set (Landgraf et al., IEEE CASE 2021;
+MIT licence): ';' separated, decimal commas, CRLF. Commanded T-Mac pose (Goal x, y, z
+[m], roll, pitch, yaw [rad]) in the robot's base_link frame, six UR joints [rad],
+temperature [deg C], measured T-Mac position [mm] and orientation [deg] in the
+tracker frame."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import comau, rpy_to_matrix
+from . import measurements as M
+from ._core import InputError
+
+JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
+          "wrist_3_joint"]
+REQUIRED = ["Timestamp", "Goal x", "Goal y", "Goal z", "Goal roll", "Goal pitch", "Goal yaw", *JOINTS,
+            "measurement_x", "measurement_y", "measurement_z"]
+
+
+def read(path) -> dict:
+    """The raw columns of an IPA measurement file as float arrays (decimal commas)."""
+    try:
+        with open(path, encoding="utf-8-sig") as f:
+            lines = [ln for ln in f.read().replace("\r", "").split("\n") if ln.strip()]
+    except OSError as e:
+        raise InputError(f"cannot read IPA file '{path}': {e.strerror}") from None
+    if not lines:
+        raise InputError(f"{path}: empty file")
+    head = [h.strip() for h in lines[0].split(";")]
+    missing = [c for c in REQUIRED if c not in head]
+    if missing:
+        raise InputError(f"{path}: not an IPA measurement file: missing column(s) {missing}")
+    data = np.empty((len(lines) - 1, len(head)))
+    for no, ln in enumerate(lines[1:], 2):
+        f = ln.split(";")
+        if len(f) != len(head):
+            raise InputError(f"{path}: line {no}: {len(f)} fields, the header has {len(head)}")
+        for k, tok in enumerate(f):
+            try:
+                data[no - 2, k] = float(tok.strip().replace(",", "."))
+            except ValueError:
+                raise InputError(f"{path}: line {no}, column '{head[k]}': '{tok}' is not a number") from None
+    return {h: data[:, k] for k, h in enumerate(head)}
+
+
+def convert(path, out):
+    """Write an IPA file as an elmcal measurement CSV: joints [deg], commanded T-Mac
+    point [mm] and orientation (ZYZ deg) in base_link, measured point [mm] in the
+    tracker frame (register before comparing), temperature."""
+    d = read(path)
+    n = len(d["Timestamp"])
+    joints = np.degrees(np.column_stack([d[j] for j in JOINTS]))
+    xyz = np.column_stack([d["Goal x"], d["Goal y"], d["Goal z"]]) * 1000.0
+    ori = np.empty((n, 3))
+    for i in range(n):
+        T = np.eye(4)
+        T[:3, :3] = rpy_to_matrix(d["Goal roll"][i], d["Goal pitch"][i], d["Goal yaw"][i])
+        ori[i] = comau.transform_to_pos(T)[3:]
+    meas = np.column_stack([d["measurement_x"], d["measurement_y"], d["measurement_z"]])
+    temp = d.get("measurement_temperature")
+    M.write(out, joints_deg=joints, xyz_mm=xyz, orientation_deg=ori, measured_mm=meas,
+            temperature_C=temp, pose=[f"{int(t)}" if t == int(t) else f"{t:.6g}" for t in d["Timestamp"]],
+            comments=[f"converted from IPA file {path} (Landgraf et al., IEEE CASE 2021, MIT licence)",
+                      "frames: x_mm,y_mm,z_mm and e*_deg commanded T-Mac pose in base_link; "
+                      "mx_mm,my_mm,mz_mm measured in the TRACKER frame: register before comparing",
+                      "measured_frame: tracker"])
+    return n
