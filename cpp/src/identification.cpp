@@ -249,7 +249,8 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
         pred = pn;
         rn = rnn;
         mu = std::max(mu / 3, 1e-9);
-        if (rel < 1e-12 || d.norm() < 1e-13) it = o.max_iterations;
+        // converged: the cost moves by less than 1e-4 of itself (the RMS by ~0.02 um at 0.4 mm)
+        if (rel < 1e-4 || d.norm() < 1e-12) it = o.max_iterations;
       } else {
         mu *= 10;
       }

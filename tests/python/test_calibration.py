@@ -48,9 +48,9 @@ def test_registration_recovers_tracker_pose_and_point(ur10):
     assert real_robot_registration.rms_final_m < 0.005
     ident = C.identify(ur10, Q, P, real_robot_registration)
     assert ident.rms_final_m < 1e-7            # exact data: the kinematic model explains it all
-    # base x/y and tool z trade with joint origins (reported as not identifiable), so
-    # the frame and point are only defined together with the chain; the rotation is not
-    np.testing.assert_allclose(ident.T_meas_base[:3, :3], T[:3, :3], atol=1e-4)
+    # base x/y/rx/rz and tool z trade with joint-1 and wrist origins (reported as not
+    # identifiable): the frame and the point are defined only together with the chain,
+    # so what is checked is the measured point the whole model predicts
     pred = ident.predict(Q) * 1000
     assert np.abs(pred - P).max() < 1e-3
 

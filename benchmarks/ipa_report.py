@@ -1,0 +1,85 @@
+"""The README's IPA UR10 table: within each series (every 4th pose held out) and
+across series (calibrate on one, re-register the other on 31 poses spread over it,
+evaluate on the rest), mean / p95 / max for nominal, kinematic and the chosen model,
+plus what the learned residual would do across set-ups without its domain guard.
+
+    .venv/bin/python benchmarks/ipa_report.py [--data ../shared/data/ipa_ur10_landgraf2021] [--json]
+"""
+import argparse
+import json
+import os
+import tempfile
+import time
+
+import numpy as np
+
+import elmcal
+from elmcal import calibration as C
+from elmcal import ipa
+from elmcal import measurements as M
+
+FILES = {"A": "Series_A/measurements_grid.csv", "B": "Series_B/measurements_joint_configurations.csv"}
+
+
+def fmt(st):
+    return f"{st['mean_mm']:.3f} / {st['p95_mm']:.3f} / {st['max_mm']:.3f}"
+
+
+def main():
+    here = os.path.dirname(os.path.abspath(__file__))
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default=os.path.join(here, "..", "..", "shared", "data", "ipa_ur10_landgraf2021"))
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    robot = elmcal.load_robot("ur10")
+    tmp = tempfile.mkdtemp(prefix="elmcal-ipa-")
+    data = {}
+    for s, f in FILES.items():
+        out = os.path.join(tmp, f"{s}.csv")
+        ipa.convert(os.path.join(a.data, f), out)
+        d = M.read(out)
+        data[s] = (np.radians(d["joints_deg"]), d["measured_mm"])
+    rows, cals = {}, {}
+    t0 = time.perf_counter()
+    for s, (Q, P) in data.items():
+        test = np.arange(len(Q)) % 4 == 3
+        cal, rep = C.calibrate(robot, Q[~test], P[~test], (0, 0, 109))
+        kin, _ = C.fit_candidate("kinematic", robot, Q[~test], P[~test], (0, 0, 109))
+        nom, _ = C.fit_candidate("nominal", robot, Q[~test], P[~test], (0, 0, 109))
+        rows[f"within {s}"] = {"nominal": C.error_stats(P[test] - nom.predict_mm(Q[test])),
+                               "kinematic": C.error_stats(P[test] - kin.predict_mm(Q[test])),
+                               "chosen": C.error_stats(P[test] - cal.predict_mm(Q[test])),
+                               "chosen_kind": rep["chosen"], "cv": rep["cv"], "n_test": int(test.sum())}
+        cals[s] = (cal, kin, nom)
+    for src, dst in (("A", "B"), ("B", "A")):
+        cal, kin, nom = cals[src]
+        Q, P = data[dst]
+        fit = np.unique(np.linspace(0, len(Q) - 1, 31).astype(int))
+        ev = np.setdiff1d(np.arange(len(Q)), fit)
+        r = {}
+        for name, c in (("nominal", nom), ("kinematic", kin), ("chosen", cal)):
+            r[name] = C.error_stats(P[ev] - c.reregister(Q[fit], P[fit]).predict_mm(Q[ev]))
+        unguarded = C.Calibration(cal.kind, cal.robot, cal.T_meas_base, cal.p_tip, cal.residual, None, cal.nominal)
+        if cal.residual is not None:
+            r["chosen without guard"] = C.error_stats(P[ev] - unguarded.reregister(Q[fit], P[fit]).predict_mm(Q[ev]))
+        r["chosen_kind"] = cal.kind
+        r["in_domain_fraction"] = float(cal.in_domain(Q[ev]).mean()) if cal.residual is not None else None
+        r["n_test"] = int(len(ev))
+        rows[f"{src} -> {dst} (re-registered on 31)"] = r
+    res = {"rows": rows, "elapsed_s": time.perf_counter() - t0}
+    if a.json:
+        print(json.dumps(res))
+        return
+    print("IPA UR10 (Landgraf et al. 2021), error of the measured point [mm], mean / p95 / max")
+    print(f"  {'case':<36} {'nominal':>24} {'kinematic':>24} {'chosen':>24}  chosen model")
+    for case, r in rows.items():
+        print(f"  {case:<36} {fmt(r['nominal']):>24} {fmt(r['kinematic']):>24} {fmt(r['chosen']):>24}  "
+              f"{r['chosen_kind']}" + (f" (learned part on {r['in_domain_fraction'] * 100:.0f} % of the poses)"
+                                       if r.get("in_domain_fraction") is not None else ""))
+        if "chosen without guard" in r:
+            print(f"  {'   same, residual without its guard':<36} {'':>24} {'':>24} {fmt(r['chosen without guard']):>24}")
+    print(f"  ({res['elapsed_s']:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
