@@ -400,3 +400,64 @@ def evaluate_file(path, data: dict, data_path="data", reregister=0) -> dict:
     if reregister:
         out["reregistered_on"] = int(len(Q) - ev.sum())
     return out
+
+
+def compensate(cal: Calibration, nominal: RobotModel, targets_mm, orientation_deg, seed_q=None,
+               max_iterations=10, tol_mm=1e-4, max_correction_mm=10.0):
+    """Joint commands for a controller that runs the nominal kinematics, so that the
+    measured point lands on targets given in the measurement (tracker/cell) frame
+    [mm], as the calibration predicts: in the calibration's base frame,
+    command = target - e(command) with e(c) = f_cal(IK_nominal(c)) - c. (The base
+    frame is defined only together with the identified chain; the measurement frame
+    and the joints are what is well defined.) The residual's domain guard applies
+    inside f_cal. Returns commanded TCP positions for the nominal controller [mm],
+    joints [deg], iterations and a status per target ('ok', 'clamped',
+    'not_converged', 'unreachable')."""
+    from . import NumericIK, comau
+
+    tool = _T(np.eye(3), cal.p_tip)
+    robot = nominal.with_tool(tool)
+    ik = NumericIK(robot, tol_position_m=1e-8, tol_orientation_rad=1e-8)
+    R = comau.pos_to_transform(0, 0, 0, *orientation_deg)[:3, :3]
+    Tm = np.linalg.inv(cal.T_meas_base)
+    X = np.atleast_2d(np.asarray(targets_mm, float)) @ Tm[:3, :3].T + Tm[:3, 3] * 1000.0
+    q = np.zeros(robot.dof) if seed_q is None else np.asarray(seed_q, float)
+    out_c, out_q, out_it, out_st = [], [], [], []
+    for p_t in X:
+        c, status, it = p_t.copy(), "not_converged", 0
+        for it in range(1, max_iterations + 1):
+            T = _T(R, c / 1000.0)
+            r = ik.solve(T, q)
+            if r.status != elmcal_ok():
+                status = "unreachable"
+                break
+            q = np.asarray(r.q)
+            e = cal.predict_base_mm(q[None])[0] - c
+            c_new = p_t - e
+            corr = np.linalg.norm(c_new - p_t)
+            clamped = corr > max_correction_mm
+            if clamped:
+                c_new = p_t + (c_new - p_t) * (max_correction_mm / corr)
+            step = np.linalg.norm(c_new - c)
+            c = c_new
+            if step < tol_mm:
+                status = "clamped" if clamped else "ok"
+                break
+        if status != "unreachable":
+            r = ik.solve(_T(R, c / 1000.0), q)
+            if r.status != elmcal_ok():
+                status = "unreachable"
+            else:
+                q = np.asarray(r.q)
+        out_c.append(c)
+        out_q.append(np.degrees(q))
+        out_it.append(it)
+        out_st.append(status)
+    return {"xyz_mm": np.array(out_c), "joints_deg": np.array(out_q), "iterations": np.array(out_it),
+            "status": out_st}
+
+
+def elmcal_ok():
+    from . import IkStatus
+
+    return IkStatus.ok

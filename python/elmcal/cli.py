@@ -370,13 +370,41 @@ def cmd_compensate(args) -> int:
     data = M.read(args.targets)
     xyz = M.require(data, "xyz_mm", args.targets, "compensation")
     ori = data.get("orientation_deg")
-    cell = _cell(args) if args.robot else None
-    comp = W.compensator(args.model, cell, args.max_correction, args.policy)
     if ori is not None and not np.allclose(ori, ori[0]):
         raise InputError(f"{args.targets}: compensate takes one TCP orientation for all targets")
+    if _is_calibration(args.model):
+        from . import calibration as C
+
+        cal, d = C.Calibration.load(args.model)
+        nominal = C.nominal_for(d)
+        if nominal is None:
+            raise InputError(f"{args.model}: its nominal robot is not a shipped preset")
+        o = tuple(ori[0]) if ori is not None else args.orientation
+        out = C.compensate(cal, nominal, xyz, o, max_correction_mm=args.max_correction)
+        counts = {k: out["status"].count(k) for k in sorted(set(out["status"]))}
+        keep = np.array([st != "unreachable" for st in out["status"]])
+        _report_dropped(data["pose"], keep)
+        if not keep.any():
+            raise InputError(f"{args.targets}: no target could be compensated ({counts}); nothing written")
+        M.write(args.output, xyz_mm=out["xyz_mm"][keep], joints_deg=out["joints_deg"][keep],
+                pose=[p for p, k in zip(data["pose"], keep) if k], orientation_deg=np.tile(o, (int(keep.sum()), 1)),
+                comments=[f"elmcal compensate: calibration {args.model} ({cal.kind}); targets {args.targets} in the "
+                          "measurement frame; x_mm.. are the nominal controller's commanded TCP positions",
+                          "status: " + json.dumps(counts)])
+        if args.json:
+            print(json.dumps({"n": int(len(xyz)), "status": counts, "output": args.output}))
+        else:
+            print(f"wrote {args.output}: {int(keep.sum())} commands; status {counts}")
+        return 0
+    cell = _cell(args) if args.robot else None
+    comp = W.compensator(args.model, cell, args.max_correction, args.policy)
     out = W.compensate(comp, cell, xyz, tuple(ori[0]) if ori is not None else args.orientation)
-    M.write(args.output, xyz_mm=out["xyz_mm"], joints_deg=out["joints_deg"] if cell else None,
-            orientation_deg=ori, pose=data["pose"],
+    keep = ~np.isin(out["status"], [int(_core_status("unreachable")), int(_core_status("invalid_input"))])
+    _report_dropped(data["pose"], keep)
+    if not keep.any():
+        raise InputError(f"{args.targets}: no target could be compensated; nothing written")
+    M.write(args.output, xyz_mm=out["xyz_mm"][keep], joints_deg=out["joints_deg"][keep] if cell else None,
+            orientation_deg=None if ori is None else ori[keep], pose=[p for p, k in zip(data["pose"], keep) if k],
             comments=[f"elmcal compensate: model {args.model}; commands for {args.targets}",
                       "status: " + json.dumps(W.status_counts(out["status"]))])
     counts = W.status_counts(out["status"])
@@ -384,7 +412,7 @@ def cmd_compensate(args) -> int:
         print(json.dumps({"n": int(len(xyz)), "status": counts, "output": args.output,
                           "max_correction_mm": float(np.linalg.norm(out["xyz_mm"] - xyz, axis=1).max())}))
     else:
-        print(f"wrote {args.output}: {len(xyz)} commands; status {counts}")
+        print(f"wrote {args.output}: {int(keep.sum())} commands; status {counts}")
     return 0
 
 
@@ -527,6 +555,13 @@ def cmd_calibrate(args) -> int:
             print(f"  {kd:<16} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}")
     print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else ""))
     return 0
+
+
+def _report_dropped(poses, keep):
+    dropped = [p for p, k in zip(poses, keep) if not k]
+    if dropped:
+        print(f"warning: {len(dropped)} target(s) unreachable, left out of the output: pose "
+              + ", ".join(map(str, dropped[:20])) + (" ..." if len(dropped) > 20 else ""), file=sys.stderr)
 
 
 def _core_status(name):

@@ -167,3 +167,28 @@ def test_ipa_series_b_within_and_across(series, ur10, tmp_path):
     r = json.loads(p.stdout)
     assert r["n"] == 11911 - 31 and set(r["before"]) == {"mean_mm", "rms_mm", "p95_mm", "max_mm"}
     assert r["after"]["mean_mm"] < r["before"]["mean_mm"]     # the guard keeps the learned part out
+
+
+def test_compensation_with_a_calibration_lands_on_target(ur10):
+    Q, P, T, p_tip = synthetic(ur10, n=400)
+    ident = C.identify(ur10, Q, P, C.register(ur10, Q, P, (0, 0, 100)))
+    robot = elmcal.RobotModel.from_urdf_string(C.calibrated_urdf(ur10, ident))
+    cal = C.Calibration("kinematic", robot, ident.T_meas_base, np.asarray(ident.p_tip), nominal=ur10)
+    # the "real" robot of the synthetic data, and targets for the measured point [mm, base frame]
+    real = ur10.perturbed(elmcal.GeometricPerturbation({
+        "shoulder_lift_joint": elmcal.JointPerturbation(zero_offset=0.002),
+        "elbow_joint": elmcal.JointPerturbation(origin_xyz_m=[0.0015, 0, 0.0005], zero_offset=-0.001),
+        "wrist_1_joint": elmcal.JointPerturbation(origin_xyz_m=[-0.001, 0, 0], origin_rpy_rad=[0.001, 0, 0])}))
+    to_meas = lambda p_base_mm: p_base_mm @ T[:3, :3].T + T[:3, 3] * 1000
+    targets = to_meas(np.array([[600.0, -300, 500], [-500, 400, 700], [300, 800, 200]]))  # tracker frame
+    seed = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
+    out = C.compensate(cal, ur10, targets, (0, 180, 0), seed)
+    assert out["status"] == ["ok"] * 3 and (out["iterations"] > 1).all()
+    landed = to_meas(C.points_base(real, np.radians(out["joints_deg"]), p_tip) * 1000)
+    assert np.linalg.norm(landed - targets, axis=1).max() < 0.01
+    # uncompensated: the nominal robot, registered, misses by about a millimetre or more
+    reg = C.register(ur10, Q, P, (0, 0, 100))
+    nominal = C.Calibration("nominal", ur10, reg.T_meas_base, np.asarray(reg.p_tip), nominal=ur10)
+    plain = C.compensate(nominal, ur10, targets, (0, 180, 0), seed, max_iterations=1)
+    missed = to_meas(C.points_base(real, np.radians(plain["joints_deg"]), p_tip) * 1000)
+    assert np.linalg.norm(missed - targets, axis=1).min() > 0.5
