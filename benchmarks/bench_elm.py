@@ -7,7 +7,6 @@ Fit 800 x 20 sigmoid neurons (the thesis's size), predict one sample.
 """
 import argparse
 import json
-import time
 import warnings
 
 import numpy as np

@@ -4,7 +4,6 @@ targets, and validate the result the way the industry does (Krypton protocol,
 ISO 9283). Positions in files and reports are mm in the user frame."""
 from __future__ import annotations
 
-import json
 
 import numpy as np
 
