@@ -17,6 +17,7 @@ SOURCES  := $(shell find cpp python -type f \( -name '*.cpp' -o -name '*.hpp' -o
 .DEFAULT_GOAL := demo
 
 DEMO_OUT ?= demo-out
+IPA      ?= ../shared/data/ipa_ur10_landgraf2021
 
 EL := $(VENV)/bin/elmcal
 CTL := $(CPP_BUILD)/cpp/tools/elmcal-controller
@@ -38,7 +39,12 @@ demo: python cpp
 	$(EL) export-pdl $(DEMO_OUT)/model.json $(DEMO_OUT)/validation.csv -o $(DEMO_OUT)/compensated.pdl
 	$(CTL) --robot ns12-185 --model $(DEMO_OUT)/model.json --targets $(DEMO_OUT)/validation.csv \
 	  --cycle-ms 2 --output $(DEMO_OUT)/controller-commands.csv
-	@echo "demo outputs (plots, model, measurements, PDL2 program, controller commands): $(DEMO_OUT)/"
+	@if [ -d $(IPA) ]; then \
+	  $(EL) convert --from ipa $(IPA)/Series_B/measurements_joint_configurations.csv -o $(DEMO_OUT)/ipa_B.csv && \
+	  $(EL) calibrate $(DEMO_OUT)/ipa_B.csv --robot ur10 --tool-start 0,0,109 -o $(DEMO_OUT)/ur10_calibration_B.json \
+	    --urdf $(DEMO_OUT)/ur10_calibrated_B.urdf; \
+	else echo "(IPA UR10 data not found at $(IPA): real-data calibration skipped)"; fi
+	@echo "demo outputs (plots, model, measurements, PDL2 program, controller commands, UR10 calibration): $(DEMO_OUT)/"
 
 test: python cpp
 	cd $(CPP_BUILD) && ctest --output-on-failure -j$(JOBS)
@@ -55,6 +61,8 @@ bench: python cpp
 	$(EL) simulate --twin thesis --poses 5000 --seed 9 -o build/bench-targets.csv >/dev/null
 	$(CTL) --robot ns12-185 --model build/bench-model-20.json --targets build/bench-targets.csv --cycle-ms 0.4 \
 	  --twin thesis --output build/bench-commands.csv
+	$(VPY) benchmarks/bench_identification.py --data $(IPA)
+	$(VPY) benchmarks/ipa_report.py --data $(IPA)
 
 deps: $(STAMPS)/deb
 

@@ -86,6 +86,32 @@ int main(int argc, char** argv) {
     iters[static_cast<std::size_t>(i)] = out.iterations;
     in.q_seed = out.q_command;
   }
+  // Steps over 50 us, re-run at once with the same input (and seed): if they are
+  // the machine's (pre-emption, interrupts), the re-runs take the usual ~2 us.
+  double rerun_worst = 0;
+  int spikes = 0;
+  {
+    CompensatorInput rin;
+    ik.solve(uf * targets[0], W, rin.q_seed);
+    for (int i = 0; i < n; ++i) {
+      rin.T_frame_target = targets[static_cast<std::size_t>(i)];
+      if (t[static_cast<std::size_t>(i)] > 50.0) {
+        ++spikes;
+        std::vector<double> r(25);
+        for (auto& v : r) {
+          CompensatorOutput o2;
+          const auto a = std::chrono::steady_clock::now();
+          comp.update(rin, o2);
+          v = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - a).count();
+        }
+        std::sort(r.begin(), r.end());
+        rerun_worst = std::max(rerun_worst, r[r.size() / 2]);
+      }
+      CompensatorOutput o3;
+      comp.update(rin, o3);  // advance the seed as in the timed run
+      rin.q_seed = o3.q_command;
+    }
+  }
   // The machine's own jitter: the same loop timing nothing but the two clock reads
   // and a fixed 2 us of arithmetic-free spinning is measured right after.
   std::vector<double> idle(static_cast<std::size_t>(n));
@@ -105,7 +131,9 @@ int main(int argc, char** argv) {
               "fixed-point iterations median %d, max %d; status ok %d/%d\n",
               t[t.size() / 2], t[static_cast<std::size_t>(0.99 * (t.size() - 1))], t.back(), iters[iters.size() / 2],
               iters.back(), ok, n);
-  std::printf("  steps over 50 us: %ld of %d (%.4f %%)\n", over50, n, 100.0 * static_cast<double>(over50) / n);
+  std::printf("  steps over 50 us: %ld of %d (%.4f %%); re-run 25 times each with the same input, their median "
+              "took at most %.3f us (%d inputs)\n",
+              over50, n, 100.0 * static_cast<double>(over50) / n, rerun_worst, spikes);
   std::printf("  machine jitter, a 2 us busy-wait timed the same way: median %.3f us, p99 %.3f us, worst %.2f us, over 50 us: %ld\n",
               idle[idle.size() / 2], idle[static_cast<std::size_t>(0.99 * (idle.size() - 1))], idle.back(),
               static_cast<long>(std::count_if(idle.begin(), idle.end(), [](double v) { return v > 50.0; })));

@@ -19,7 +19,7 @@ from . import InputError, RobotModel, _core
 from .elm import ELMRegressor
 from .io import write_text_atomic
 
-CANDIDATES = ("nominal", "kinematic", "learned", "hybrid", "hybrid_jacobian")
+CANDIDATES = ("nominal", "kinematic", "learned", "hybrid", "hybrid_xyz", "hybrid_jacobian")
 FORMAT = "elmcal-calibration"
 VERSION = 1
 
@@ -130,31 +130,45 @@ class JacobianResidual:
 
 
 class ElmResidual:
-    """An ELM on the joints [deg] predicting the residual [mm] in the base frame."""
+    """An ELM predicting the residual [mm] in the base frame, from the joints [deg]
+    (inputs="joints") or from the point the kinematic model predicts [mm] (inputs="xyz")."""
+
+    def __init__(self, inputs="joints"):
+        if inputs not in ("joints", "xyz"):
+            raise InputError(f"residual inputs must be 'joints' or 'xyz', got '{inputs}'")
+        self.inputs = inputs
+
+    def _X(self, robot, Q):
+        if self.inputs == "joints":
+            return np.degrees(Q)
+        return points_base(robot, Q, self.p_tip_) * 1000.0
 
     def fit(self, robot, Q, R_mm, p_tip_m, seed=0):
+        self.p_tip_ = np.asarray(p_tip_m, float)
         self.est_ = ELMRegressor(n_hidden="auto", init="standardized", solver="ridge", random_state=seed)
-        self.est_.fit(np.degrees(Q), R_mm)
+        self.est_.fit(self._X(robot, Q), R_mm)
+        self.elm_ = self.est_.elm_
         return self
 
     def predict(self, robot, Q):
-        if hasattr(self, "est_"):
-            return self.est_.predict(np.degrees(Q))
-        return self.elm_.predict(np.degrees(Q))
+        return self.elm_.predict(self._X(robot, Q))
 
     def to_json(self):
         meta = _core.ModelMeta()
-        meta.inputs = [f"j{i + 1}_deg" for i in range(self.est_.n_features_in_)]
+        meta.inputs = ([f"j{i + 1}_deg" for i in range(self.elm_.n_inputs)] if self.inputs == "joints"
+                       else ["x_mm", "y_mm", "z_mm"])
         meta.outputs = ["dx_mm", "dy_mm", "dz_mm"]
         meta.n_train = self.est_.n_train_
-        return {"type": "elm", "model": json.loads(_core.model_to_json(self.est_.elm_, meta))}
+        return {"type": "elm", "inputs": self.inputs, "p_tip_m": self.p_tip_.tolist(),
+                "model": json.loads(_core.model_to_json(self.elm_, meta))}
 
     @classmethod
     def from_json(cls, d):
         import os
         import tempfile
 
-        m = cls()
+        m = cls(d.get("inputs", "joints"))
+        m.p_tip_ = np.asarray(d.get("p_tip_m", [0, 0, 0]), float)
         fd, path = tempfile.mkstemp(suffix=".json")
         os.close(fd)
         try:
@@ -291,11 +305,13 @@ def fit_candidate(kind, nominal, Q, P_mm, p_tip0_mm, robust=False, seed=0, reg=N
         robot = RobotModel.from_urdf_string(calibrated_urdf(nominal, ident), "", nominal.tip_link, "calibrated")
         T, p = ident.T_meas_base, np.asarray(ident.p_tip)
     cal = Calibration(kind, robot, T, p, nominal=nominal)
-    if kind in ("learned", "hybrid", "hybrid_jacobian"):
+    if kind in ("learned", "hybrid", "hybrid_xyz", "hybrid_jacobian"):
         Pb = (np.asarray(P_mm) / 1000.0 - T[:3, 3]) @ T[:3, :3]  # measured points in the base frame [m]
         R_mm = Pb * 1000.0 - points_base(robot, Q, p) * 1000.0
-        cal.residual = (JacobianResidual(seed=seed) if kind == "hybrid_jacobian" else ElmResidual()).fit(
-            robot, Q, R_mm, p, **({} if kind == "hybrid_jacobian" else {"seed": seed}))
+        if kind == "hybrid_jacobian":
+            cal.residual = JacobianResidual(seed=seed).fit(robot, Q, R_mm, p)
+        else:
+            cal.residual = ElmResidual("xyz" if kind == "hybrid_xyz" else "joints").fit(robot, Q, R_mm, p, seed=seed)
         dom = _core.Domain.from_samples(np.degrees(Q), 0.05, 2.0)
         cal.domain = {"lower": dom.lower.tolist(), "upper": dom.upper.tolist(), "samples": dom.samples.tolist(),
                       "max_distance": dom.max_distance}

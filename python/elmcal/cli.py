@@ -697,7 +697,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--urdf", metavar="FILE", help="also write the calibrated URDF here")
     p.add_argument("--holdout-every", type=int, default=4, help="hold out every Nth pose for the report (0: none)")
     p.add_argument("--cv", type=int, default=5, help="folds of the cross-validation")
-    p.add_argument("--candidates", help=f"comma-separated subset of {','.join(('nominal', 'kinematic', 'learned', 'hybrid', 'hybrid_jacobian'))}")
+    p.add_argument("--candidates", help="comma-separated subset of nominal,kinematic,learned,hybrid,hybrid_xyz,"
+                                        "hybrid_jacobian (default: all)")
     p.add_argument("--tool-start", type=_triple("--tool-start"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="start value of the measured point in the flange frame [mm]")
     p.add_argument("--robust", action="store_true", help="Huber loss (0.3 mm) against outliers")
