@@ -31,3 +31,8 @@ set_tests_properties(consumer_install PROPERTIES FIXTURES_SETUP consumer_install
 set_tests_properties(consumer_configure PROPERTIES FIXTURES_REQUIRED consumer_installed FIXTURES_SETUP consumer_configured)
 set_tests_properties(consumer_build PROPERTIES FIXTURES_REQUIRED consumer_configured FIXTURES_SETUP consumer_built)
 set_tests_properties(consumer_run PROPERTIES FIXTURES_REQUIRED consumer_built PASS_REGULAR_EXPRESSION "POS\\(1354\\.00, -18\\.00, 764\\.00")
+
+if(ELMCAL_BUILD_EXAMPLES)
+  add_test(NAME example_compensator_ik COMMAND example_compensator)
+  set_tests_properties(example_compensator_ik PROPERTIES PASS_REGULAR_EXPRESSION "JNT\\(-29\\.15[0-9], 19\\.12[0-9]")
+endif()

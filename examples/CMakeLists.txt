@@ -1,0 +1,2 @@
+add_executable(example_compensator 01_compensator.cpp)
+target_link_libraries(example_compensator PRIVATE elmcal::elmcal)
