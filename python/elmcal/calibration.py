@@ -48,7 +48,7 @@ def check_inputs(Q, P_mm, what="data"):
     if not (np.isfinite(Q).all() and np.isfinite(P).all()):
         raise InputError(f"{what}: non-finite joints or measured points")
     span = np.ptp(P, axis=0).max()
-    if span < 5.0:
+    if span < 5.0 and np.abs(P).max() < 10.0:
         raise InputError(f"{what}: measured points span only {span:.3g} — they look like metres; "
                          "measurement files are in millimetres")
     return Q, P
