@@ -495,7 +495,7 @@ PYBIND11_MODULE(_core, m) {
              return o;
            }),
            py::arg("tolerance_m") = 1e-7, py::arg("max_iterations") = 20, py::arg("max_correction_m") = 0.01,
-           py::arg("policy") = DomainPolicy::Skip)
+           py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"))
       .def_readwrite("tolerance_m", &CompensatorOptions::tolerance_m)
       .def_readwrite("max_iterations", &CompensatorOptions::max_iterations)
       .def_readwrite("max_correction_m", &CompensatorOptions::max_correction_m)
@@ -514,7 +514,7 @@ PYBIND11_MODULE(_core, m) {
              auto r = robot ? std::make_shared<const RobotModel>(*robot) : nullptr;
              return Compensator::from_model_file(path, o, r, to_transform(Twf), to_config(cnfg));
            },
-           py::arg("path"), py::arg("options") = CompensatorOptions(), py::arg("robot") = py::none(),
+           py::arg("path"), py::arg_v("options", CompensatorOptions(), "CompensatorOptions()"), py::arg("robot") = py::none(),
            py::arg("T_world_frame") = Eigen::Matrix4d::Identity(), py::arg("cnfg") = "")
       .def_property_readonly("inputs", &Compensator::inputs)
       .def_property_readonly("has_robot", &Compensator::has_robot)
@@ -604,5 +604,5 @@ PYBIND11_MODULE(_core, m) {
           py::gil_scoped_release r;
           return identify(nominal, Q, P, to_transform(T0), p0, o);
         }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("p_tip0"),
-        py::arg("options") = IdentificationOptions());
+        py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"));
 }

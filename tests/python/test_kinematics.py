@@ -183,3 +183,19 @@ def test_reachability_reasons(ns12):
     q = np.radians([-29.154, 19.128, -119.231, 1.132, 150.0, -0.752])
     v = elmcal.check_reachability(ik, ns12.fk(q), ik.config_of(q))
     assert v.status == elmcal.IkStatus.joint_limit and "joint5" in v.reason
+
+
+def test_type_stubs_name_every_binding():
+    import ast
+    from pathlib import Path
+
+    import elmcal._core as core
+
+    stub = Path(elmcal.__file__).with_name("_core.pyi")
+    if not stub.exists():  # installed without package data: the source tree has it
+        stub = Path(__file__).resolve().parents[2] / "python" / "elmcal" / "_core.pyi"
+    tree = ast.parse(stub.read_text())
+    names = next(n.value for n in tree.body if isinstance(n, ast.AnnAssign) and n.target.id == "__all__")
+    in_stub = {e.value for e in names.elts}
+    public = {k for k in dir(core) if not k.startswith("_")}
+    assert public == in_stub, f"run `make stubs`: missing {public - in_stub}, stale {in_stub - public}"
