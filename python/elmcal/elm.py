@@ -47,7 +47,7 @@ except ImportError:  # pragma: no cover - exercised only without scikit-learn
             return float(np.mean(self.predict(X) == np.asarray(y)))
 
 
-HIDDEN_GRID = (10, 20, 40, 80, 160, 320)
+HIDDEN_GRID = (10, 20, 40, 80, 160, 320, 640, 1280)  # capped at half the samples
 LAMBDA_GRID = tuple(10.0 ** np.arange(-10, 1))
 
 
