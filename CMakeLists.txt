@@ -39,6 +39,7 @@ add_library(elmcal
   cpp/src/comau.cpp
   cpp/src/ik.cpp
   cpp/src/elm.cpp
+  cpp/src/elm_kernels.cpp
   cpp/src/model_file.cpp
   cpp/src/compensator.cpp
   cpp/src/identification.cpp
@@ -52,6 +53,8 @@ target_link_libraries(elmcal
   PUBLIC Eigen3::Eigen ${ELMCAL_KDL_LIBRARY}
   PRIVATE urdfdom::urdfdom_model nlohmann_json::nlohmann_json)
 target_compile_options(elmcal PRIVATE -Wall -Wextra -Wpedantic)
+# The kernels pass vector types only between always-inline functions: no ABI to keep.
+set_source_files_properties(cpp/src/elm_kernels.cpp PROPERTIES COMPILE_OPTIONS "-Wno-psabi;-ffp-contract=fast")
 set_target_properties(elmcal PROPERTIES EXPORT_NAME elmcal)
 
 if(ELMCAL_BUILD_TOOLS)

@@ -11,7 +11,7 @@ CPP_BUILD := build/cpp
 JOBS     ?= 2
 DEB_PKGS := g++ make libeigen3-dev liborocos-kdl-dev liburdfdom-dev libgtest-dev nlohmann-json3-dev
 PY_TOOLS := pip scikit-build-core pybind11 cmake ninja
-SOURCES  := $(shell find cpp python -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' \) 2>/dev/null) CMakeLists.txt pyproject.toml cmake/elmcalConfig.cmake.in
+SOURCES  := $(shell find cpp python -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.pyi' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' \) 2>/dev/null) CMakeLists.txt pyproject.toml cmake/elmcalConfig.cmake.in
 
 .PHONY: demo test bench deps python cpp clean stubs
 .DEFAULT_GOAL := demo

@@ -7,6 +7,9 @@ Fit 800 x 20 sigmoid neurons (the thesis's size), predict one sample.
 """
 import argparse
 import json
+import os
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -31,6 +34,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--no-baseline", action="store_true", help=argparse.SUPPRESS)  # set in the child run
     a = ap.parse_args()
     ds = thesis.make_dataset(1)
     X = ds["xyz_mm"][:800] / 1000
@@ -65,10 +69,21 @@ def main():
         rows["hpelm predict one"] = bench.time_calls(lambda x: h.predict(x[None]), xs[:5000])
     except ImportError:
         pass
+    level = _core.simd_level()
+    if not a.no_baseline and level != "baseline":
+        # The same elmcal calls with the portable kernels (what a CPU without AVX2 gets), in a child
+        # process because the level is fixed at the first use.
+        child = subprocess.run([sys.executable, __file__, "--json", "--no-baseline", "--repeats", str(a.repeats)],
+                               env=dict(os.environ, ELMCAL_SIMD="baseline"), capture_output=True, text=True,
+                               check=True)
+        for k, v in json.loads(child.stdout)["rows"].items():
+            if k.startswith("elmcal"):
+                rows[k + " [baseline]"] = v
     if a.json:
-        print(json.dumps(rows))
+        print(json.dumps({"simd_level": level, "rows": rows}))
         return
-    print("elmcal Python ELM benchmark: thesis dataset (seed 1), 800 x 3 -> 3, 20 sigmoid neurons")
+    print("elmcal Python ELM benchmark: thesis dataset (seed 1), 800 x 3 -> 3, 20 sigmoid neurons; "
+          f"elmcal kernels: {level}")
     print(bench.format_table(rows, "  per call"))
     if "hpelm fit 800x20" in rows:
         hp = rows["hpelm fit 800x20"]["median_us"]

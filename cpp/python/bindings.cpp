@@ -447,6 +447,8 @@ PYBIND11_MODULE(_core, m) {
       .def_readwrite("robot_urdf_digest", &ModelMeta::robot_urdf_digest)
       .def_readwrite("extra_json", &ModelMeta::extra_json);
   m.attr("MODEL_FORMAT_VERSION") = kModelFormatVersion;
+  m.def("simd_level", &simd_level,
+        "SIMD level of the ELM kernels: 'x86-64-v4', 'x86-64-v3' or 'baseline' (lower it with ELMCAL_SIMD)");
   m.def("save_model", &save_model, py::arg("path"), py::arg("elm"), py::arg("meta"));
   m.def("load_model", [](const std::string& path) {
           ModelMeta meta;

@@ -1,6 +1,8 @@
 #include <elmcal/elm.hpp>
 #include <elmcal/error.hpp>
 
+#include "elm_kernels.hpp"
+
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
@@ -18,17 +20,6 @@ namespace elmcal {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-template <class Derived>
-void apply_activation(Activation a, Eigen::ArrayBase<Derived>&& z) noexcept {
-  switch (a) {
-    case Activation::Sigmoid: z = 1.0 / (1.0 + (-z).exp()); break;
-    case Activation::Sine: z = z.sin(); break;
-    case Activation::HardLimit: z = (z >= 0.0).template cast<double>(); break;
-    case Activation::Tanh: z = z.tanh(); break;
-    case Activation::Gaussian: z = (-z.square()).exp(); break;
-  }
-}
 
 void check_finite(const Eigen::Ref<const MatrixX>& M, const char* what) {
   for (Eigen::Index j = 0; j < M.cols(); ++j)
@@ -50,6 +41,11 @@ void check_xy(const Eigen::Ref<const MatrixX>& X, Eigen::Index y_rows, int hidde
                      std::to_string(y_rows));
   check_finite(X, "ELM inputs X");
 }
+
+// Up to this many neurons the fused one-pass kernel (hidden layer, H^T H and H^T Y per cache-sized
+// row block) builds the normal equations; above it Eigen's blocked rank update, which packs H, is
+// faster (N = 4000, AVX-512: fused 5.1 ms vs Eigen 5.8 ms at L = 128, 17.7 vs 12.2 ms at L = 192).
+constexpr Eigen::Index kFusedMaxHidden = 128;
 
 double rmse_of(const MatrixX& E) { return E.size() ? std::sqrt(E.squaredNorm() / static_cast<double>(E.size())) : 0.0; }
 
@@ -97,6 +93,18 @@ Elm::Elm(const ElmOptions& o) : opt_(o) {
   if (o.hidden < 1) throw InputError("ELM: the number of hidden neurons must be at least 1, got " + std::to_string(o.hidden));
   if (o.solver == Solver::Ridge && !(o.lambda >= 0.0)) throw InputError("ELM: ridge lambda must be >= 0");
   if (o.chunk_rows < 1) throw InputError("ELM: chunk_rows must be at least 1");
+  detail::kernels();  // a bad ELMCAL_SIMD is reported here, not in predict_one
+}
+
+const char* simd_level() { return detail::kernels().name; }
+
+detail::HiddenLayer Elm::layer() const noexcept {
+  return {W_.data(), b_.data(), static_cast<std::size_t>(W_.rows()), static_cast<std::size_t>(W_.cols()),
+          opt_.activation};
+}
+
+MatrixX Elm::standardized(const Eigen::Ref<const MatrixX>& X) const {
+  return (X.rowwise() - mean_.transpose()).array().rowwise() / scale_.transpose().array();
 }
 
 void Elm::initialize(const Eigen::Ref<const MatrixX>& X) {
@@ -134,10 +142,20 @@ void Elm::initialize(const Eigen::Ref<const MatrixX>& X) {
 }
 
 void Elm::hidden_into(const Eigen::Ref<const MatrixX>& X, Eigen::Ref<MatrixX> H) const {
-  const MatrixX Xs = (X.rowwise() - mean_.transpose()).array().rowwise() / scale_.transpose().array();
-  H.noalias() = Xs * W_.transpose();
-  H.rowwise() += b_.transpose();
-  apply_activation(opt_.activation, H.array());
+  const MatrixX Xs = standardized(X);
+  detail::kernels().hidden(layer(), Xs.data(), static_cast<std::size_t>(Xs.rows()),
+                           static_cast<std::size_t>(Xs.rows()), H.data(), static_cast<std::size_t>(H.outerStride()));
+}
+
+void Elm::output_into(const MatrixX& H, Eigen::Ref<MatrixX> Y) const {
+  if (Y.outerStride() == Y.rows()) {
+    detail::kernels().output(H.data(), static_cast<std::size_t>(H.rows()), static_cast<std::size_t>(H.cols()),
+                             beta_.data(), static_cast<std::size_t>(beta_.cols()), Y.data());
+  } else {
+    MatrixX tmp(Y.rows(), Y.cols());
+    output_into(H, tmp);
+    Y = tmp;
+  }
 }
 
 MatrixX Elm::hidden_output(const Eigen::Ref<const MatrixX>& X) const {
@@ -169,18 +187,26 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
     beta_ = cod.solve(Y);
     rep.rank = static_cast<int>(cod.rank());
     rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
-    Yhat.noalias() = H * beta_;
+    output_into(H, Yhat);
   } else {
     // Normal equations accumulated over row chunks: memory L^2 + chunk * L.
     MatrixX A = MatrixX::Zero(L, L), B = MatrixX::Zero(L, Y.cols());
     const Eigen::Index chunk = static_cast<Eigen::Index>(opt_.chunk_rows);
+    const bool fused = L <= kFusedMaxHidden;
     MatrixX Hc;
     for (Eigen::Index r = 0; r < N; r += chunk) {
       const Eigen::Index m = std::min(chunk, N - r);
       Hc.resize(m, L);
-      hidden_into(X.middleRows(r, m), Hc);
-      A.selfadjointView<Eigen::Lower>().rankUpdate(Hc.transpose());
-      B.noalias() += Hc.transpose() * Y.middleRows(r, m);
+      if (fused) {
+        const MatrixX Xs = standardized(X.middleRows(r, m));
+        detail::kernels().normal_equations(layer(), Xs.data(), static_cast<std::size_t>(m), static_cast<std::size_t>(m),
+                                           Y.data() + r, static_cast<std::size_t>(Y.outerStride()),
+                                           static_cast<std::size_t>(Y.cols()), Hc.data(), A.data(), B.data());
+      } else {
+        hidden_into(X.middleRows(r, m), Hc);
+        A.selfadjointView<Eigen::Lower>().rankUpdate(Hc.transpose());
+        B.noalias() += Hc.transpose() * Y.middleRows(r, m);
+      }
     }
     A.triangularView<Eigen::StrictlyUpper>() = A.transpose();
     A.diagonal().array() += opt_.lambda;
@@ -195,12 +221,12 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
     rep.rank = static_cast<int>(L);
     rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
     if (N <= chunk) {  // one chunk: H is still in Hc, no second pass
-      Yhat.noalias() = Hc * beta_;
+      output_into(Hc, Yhat);
     } else for (Eigen::Index r = 0; r < N; r += chunk) {
       const Eigen::Index m = std::min(chunk, N - r);
       Hc.resize(m, L);
       hidden_into(X.middleRows(r, m), Hc);
-      Yhat.middleRows(r, m).noalias() = Hc * beta_;
+      output_into(Hc, Yhat.middleRows(r, m));
     }
   }
   if (N < L) {
@@ -249,10 +275,8 @@ FitReport Elm::fit_labels(const Eigen::Ref<const MatrixX>& X, const std::vector<
 }
 
 void Elm::prepare_buffers() {
-  betaT_ = beta_.transpose();
   xs_buf_.resize(W_.cols());
   h_buf_.resize(W_.rows());
-  y_buf_.resize(beta_.cols());
 }
 
 void Elm::check_fitted(const char* what) const {
@@ -272,7 +296,7 @@ MatrixX Elm::predict(const Eigen::Ref<const MatrixX>& X) const {
     const Eigen::Index m = std::min(chunk, X.rows() - r);
     Hc.resize(m, W_.rows());
     hidden_into(X.middleRows(r, m), Hc);
-    Y.middleRows(r, m).noalias() = Hc * beta_;
+    output_into(Hc, Y.middleRows(r, m));
   }
   return Y;
 }
@@ -292,10 +316,8 @@ std::vector<long> Elm::predict_labels(const Eigen::Ref<const MatrixX>& X) const 
 void Elm::predict_one(const double* x, double* y) const noexcept {
   const Eigen::Index n = W_.cols();
   xs_buf_ = (Eigen::Map<const Eigen::VectorXd>(x, n) - mean_).cwiseQuotient(scale_);
-  h_buf_.noalias() = W_ * xs_buf_;
-  h_buf_ += b_;
-  apply_activation(opt_.activation, h_buf_.array());
-  Eigen::Map<Eigen::VectorXd>(y, beta_.cols()).noalias() = betaT_ * h_buf_;
+  detail::kernels().one(layer(), xs_buf_.data(), beta_.data(), static_cast<std::size_t>(beta_.cols()),
+                        h_buf_.data(), y);
 }
 
 Elm Elm::from_parameters(const ElmOptions& options, MatrixX W, Eigen::VectorXd b, MatrixX beta,

@@ -8,7 +8,7 @@ import numpy
 import numpy.typing
 import typing
 from . import comau
-__all__: list[str] = ['Activation', 'AnalyticIK', 'CompStatus', 'Compensator', 'CompensatorOptions', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelInputs', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamEstimate', 'Reachability', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'check_reachability', 'comau', 'comp_status_name', 'identify', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'parse_activation', 'rpy_to_matrix', 'save_model', 'select_by_loo']
+__all__: list[str] = ['Activation', 'AnalyticIK', 'CompStatus', 'Compensator', 'CompensatorOptions', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelInputs', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamEstimate', 'Reachability', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'check_reachability', 'comau', 'comp_status_name', 'identify', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'parse_activation', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
 class Error(RuntimeError):
     pass
 class UrdfError(Error):
@@ -1034,4 +1034,8 @@ def save_model(path: str, elm: Elm, meta: ModelMeta) -> None:
     ...
 def select_by_loo(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], Y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], hidden_grid: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], lambda_grid: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], options: ElmOptions) -> Selection:
     ...
+def simd_level() -> str:
+    """
+    SIMD level of the ELM kernels: 'x86-64-v4', 'x86-64-v3' or 'baseline' (lower it with ELMCAL_SIMD)
+    """
 MODEL_FORMAT_VERSION: int = 1

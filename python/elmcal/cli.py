@@ -8,7 +8,7 @@ import sys
 import numpy as np
 
 from . import AnalyticIK, Error, InputError, IkStatus, KinematicsError, NumericIK, check_reachability, load_robot
-from . import comau
+from . import _core, comau
 
 
 def _pos_arg(what):
@@ -102,9 +102,11 @@ def cmd_info(args) -> int:
             "joints": robot.joint_names, "urdf_digest": robot.urdf_digest(),
             "lower_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.lower_limits],
             "upper_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.upper_limits],
+            "elm_simd_level": _core.simd_level(),
         }))
     else:
         print(robot.summary(), end="")
+        print(f"ELM kernels: {_core.simd_level()} (set ELMCAL_SIMD=baseline to force the portable ones)")
     return 0
 
 

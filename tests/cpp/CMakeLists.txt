@@ -4,8 +4,11 @@ add_executable(elmcal_tests
   test_comau.cpp
   test_ik.cpp
   test_elm.cpp
+  test_elm_kernels.cpp
   test_compensator.cpp
   test_identification.cpp)
+# test_elm_kernels.cpp reaches the internal kernels header.
+target_include_directories(elmcal_tests PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)
 target_link_libraries(elmcal_tests PRIVATE elmcal::elmcal GTest::gtest_main ${ELMCAL_KDL_LIBRARY})
 target_compile_definitions(elmcal_tests PRIVATE
   ELMCAL_TEST_DATA="${PROJECT_SOURCE_DIR}/python/elmcal/data"

@@ -199,3 +199,46 @@ def test_activations_fit(act):
     X, Y = toy(400)
     est = ELMRegressor(n_hidden=80, activation=act).fit(X, Y[:, 0])
     assert est.score(X, Y[:, 0]) > (0.5 if act == "hardlim" else 0.95)
+
+
+_LEVEL_SCRIPT = """
+import json, sys, numpy as np
+from elmcal import _core
+rng = np.random.default_rng(4)
+X = rng.uniform(-1, 1, (803, 3)); Y = np.column_stack([np.sin(3 * X[:, 0]), X[:, 1] * X[:, 2]])
+out = {"level": _core.simd_level()}
+for solver in ("cod", "ridge"):
+    e = _core.Elm(_core.ElmOptions(hidden=37, solver=solver, lambda_=1e-8, seed=5, init="standardized"))
+    e.fit(X, Y)
+    out[solver] = e.predict(X[:50]).tolist()
+    out[solver + "_one"] = e.predict_one(X[7]).tolist()
+print(json.dumps(out))
+"""
+
+
+def _run_level(level):
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, ELMCAL_SIMD=level)
+    return subprocess.run([sys.executable, "-c", _LEVEL_SCRIPT], env=env, capture_output=True, text=True)
+
+
+def test_simd_levels_agree_to_rounding_and_bad_level_is_named():
+    here = json.loads(_run_level(_core.simd_level()).stdout)
+    base = _run_level("baseline")
+    assert base.returncode == 0, base.stderr
+    base = json.loads(base.stdout)
+    assert base["level"] == "baseline" and here["level"] == _core.simd_level()
+    for key in ("cod", "ridge", "cod_one", "ridge_one"):
+        np.testing.assert_allclose(base[key], here[key], rtol=0, atol=1e-9, err_msg=key)
+    bad = _run_level("avx9000")
+    assert bad.returncode != 0 and "ELMCAL_SIMD='avx9000' names no level" in bad.stderr
+    import os
+    import subprocess
+    import sys
+
+    cli = subprocess.run([sys.executable, "-m", "elmcal", "info", "--robot", "ns12-185"], capture_output=True,
+                         text=True, env=dict(os.environ, ELMCAL_SIMD="avx9000"))
+    assert cli.returncode == 2 and "names no level" in cli.stderr and "Traceback" not in cli.stderr

@@ -42,6 +42,15 @@ const char* to_string(Activation a) noexcept;
 const char* to_string(Init i) noexcept;
 const char* to_string(Solver s) noexcept;
 const char* to_string(Task t) noexcept;
+
+//! The SIMD level the ELM's inner loops run at: "x86-64-v4" (AVX-512), "x86-64-v3" (AVX2 + FMA) or
+//! "baseline", the widest this CPU supports unless the environment variable ELMCAL_SIMD names a lower
+//! one. Levels agree to rounding. Throws InputError if ELMCAL_SIMD names no level.
+const char* simd_level();
+
+namespace detail {
+struct HiddenLayer;
+}
 //! Parse "sig"/"sigmoid", "sin"/"sine", "hardlim", "tanh", "rbf"/"gaussian". \throws InputError
 Activation parse_activation(const std::string& s);
 Init parse_init(const std::string& s);
@@ -112,6 +121,9 @@ class Elm {
 
  private:
   void hidden_into(const Eigen::Ref<const MatrixX>& X, Eigen::Ref<MatrixX> H) const;
+  void output_into(const MatrixX& H, Eigen::Ref<MatrixX> Y) const;
+  MatrixX standardized(const Eigen::Ref<const MatrixX>& X) const;
+  detail::HiddenLayer layer() const noexcept;
   void check_fitted(const char* what) const;
   void prepare_buffers();
 
@@ -121,10 +133,9 @@ class Elm {
   MatrixX W_;              // L x n_in
   Eigen::VectorXd b_;      // L
   MatrixX beta_;           // L x n_out
-  MatrixX betaT_;          // n_out x L (for predict_one)
   Eigen::VectorXd mean_, scale_;  // input scaler (identity for Huang)
   std::vector<long> labels_;
-  mutable Eigen::VectorXd xs_buf_, h_buf_, y_buf_;
+  mutable Eigen::VectorXd xs_buf_, h_buf_;  // predict_one scratch
 };
 
 //! One row of a model-selection table.

@@ -1,0 +1,343 @@
+// The ELM's inner loops, in GCC/Clang vector extensions (see elm_kernels.hpp).
+//
+// Every level computes the same arithmetic in the same order; levels differ only in vector width
+// and in whether a*b+c is fused (FMA), so results agree to rounding, not bit for bit.
+// exp() is our own (Cody-Waite reduction to |r| <= ln2/2, degree-13 Taylor polynomial, 2^n by
+// exponent bits); it is within 1 ulp of std::exp on [-708, 709] and vectorises, which std::exp
+// does not. Sine and tanh use the standard library lane by lane.
+#include "elm_kernels.hpp"
+
+#include <elmcal/error.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+
+namespace elmcal::detail {
+
+namespace {
+
+#define ELMCAL_INLINE inline __attribute__((always_inline))
+
+// GCC ignores vector_size with a dependent size, hence one specialisation per width.
+template <int Width>
+struct Vec;
+#define ELMCAL_VEC(WIDTH)                                                  \
+  template <>                                                              \
+  struct Vec<WIDTH> {                                                      \
+    typedef double d __attribute__((vector_size(8 * WIDTH)));              \
+    typedef std::int64_t i __attribute__((vector_size(8 * WIDTH)));        \
+  };
+ELMCAL_VEC(2)
+ELMCAL_VEC(4)
+ELMCAL_VEC(8)
+
+template <int Width>
+struct Impl {
+  static constexpr std::size_t W = Width;
+  using vec = typename Vec<Width>::d;
+  using ivec = typename Vec<Width>::i;
+
+  static ELMCAL_INLINE vec load(const double* p) noexcept {
+    vec v;
+    std::memcpy(&v, p, sizeof v);
+    return v;
+  }
+  static ELMCAL_INLINE void store(double* p, vec v) noexcept { std::memcpy(p, &v, sizeof v); }
+  static ELMCAL_INLINE vec splat(double a) noexcept { return vec{} + a; }
+  static ELMCAL_INLINE double hsum(vec v) noexcept {
+    double s = 0.0;
+    for (std::size_t l = 0; l < W; ++l) s += v[l];
+    return s;
+  }
+
+  static ELMCAL_INLINE vec exp(vec x) noexcept {
+    x = x < -708.0 ? splat(-708.0) : x;  // e^-708 is still a normal double
+    x = x > 709.0 ? splat(709.0) : x;
+    const double shift = 6755399441055744.0;  // 1.5 * 2^52: adding it rounds to an integer
+    const vec t = x * 1.4426950408889634 + shift;
+    const vec k = t - shift;                                        // round(x / ln 2)
+    const vec r = (x - k * 0.693145751953125) - k * 1.42860682030941723212e-6;  // ln 2 in two parts
+    vec p = splat(1.0 / 6227020800.0);
+    p = p * r + 1.0 / 479001600.0;
+    p = p * r + 1.0 / 39916800.0;
+    p = p * r + 1.0 / 3628800.0;
+    p = p * r + 1.0 / 362880.0;
+    p = p * r + 1.0 / 40320.0;
+    p = p * r + 1.0 / 5040.0;
+    p = p * r + 1.0 / 720.0;
+    p = p * r + 1.0 / 120.0;
+    p = p * r + 1.0 / 24.0;
+    p = p * r + 1.0 / 6.0;
+    p = p * r + 0.5;
+    p = p * r + 1.0;
+    p = p * r + 1.0;
+    ivec bits;
+    std::memcpy(&bits, &t, sizeof bits);  // the low bits of t hold k
+    const ivec e = (bits + 1023) << 52;   // 2^k
+    vec s;
+    std::memcpy(&s, &e, sizeof s);
+    return p * s;
+  }
+
+  static ELMCAL_INLINE vec activate(Activation a, vec z) noexcept {
+    switch (a) {
+      case Activation::Sigmoid: return 1.0 / (1.0 + exp(-z));
+      case Activation::Gaussian: return exp(-(z * z));
+      case Activation::HardLimit: return z >= 0.0 ? splat(1.0) : splat(0.0);
+      case Activation::Sine:
+        for (std::size_t l = 0; l < W; ++l) z[l] = std::sin(z[l]);
+        return z;
+      case Activation::Tanh:
+        for (std::size_t l = 0; l < W; ++l) z[l] = std::tanh(z[l]);
+        return z;
+    }
+    return z;
+  }
+
+  // z[0..m) = act(z[0..m)); a short tail goes through a padded vector so that every element is
+  // computed the same way wherever it sits.
+  static ELMCAL_INLINE void activate_n(Activation a, double* z, std::size_t m) noexcept {
+    std::size_t i = 0;
+    for (; i + W <= m; i += W) store(z + i, activate(a, load(z + i)));
+    if (i < m) {
+      double pad[W] = {};
+      std::memcpy(pad, z + i, (m - i) * sizeof(double));
+      store(pad, activate(a, load(pad)));
+      std::memcpy(z + i, pad, (m - i) * sizeof(double));
+    }
+  }
+
+  // H(r0 + i, j) for i < m: b_j + sum_k W(j, k) Xs(r0 + i, k), then the activation.
+  static ELMCAL_INLINE void hidden_rows(const HiddenLayer& hl, const double* Xs, std::size_t ldx,
+                                        std::size_t r0, std::size_t m, double* H, std::size_t ldh) noexcept {
+    for (std::size_t j = 0; j < hl.L; ++j) {
+      double* h = H + j * ldh + r0;
+      const double bj = hl.b[j];
+      std::size_t i = 0;
+      for (; i + W <= m; i += W) {
+        vec z = splat(bj);
+        for (std::size_t k = 0; k < hl.n; ++k) z += hl.W[j + k * hl.L] * load(Xs + k * ldx + r0 + i);
+        store(h + i, z);
+      }
+      for (; i < m; ++i) {
+        double z = bj;
+        for (std::size_t k = 0; k < hl.n; ++k) z += hl.W[j + k * hl.L] * Xs[k * ldx + r0 + i];
+        h[i] = z;
+      }
+      activate_n(hl.act, h, m);
+    }
+  }
+
+  // out(r, s) += sum_i A(i, r) C(i, s) for an R x S tile whose columns start at a and c. With
+  // diagonal set (a Gram tile on the diagonal) only r >= s is written.
+  template <int R, int S>
+  static ELMCAL_INLINE void tile(const double* a, std::size_t lda, const double* c, std::size_t ldc,
+                                 std::size_t m, double* out, std::size_t ldo, bool diagonal) noexcept {
+    vec acc[R][S] = {};
+    std::size_t i = 0;
+    for (; i + W <= m; i += W) {
+      vec av[R], cv[S];
+      for (int r = 0; r < R; ++r) av[r] = load(a + r * lda + i);
+      for (int s = 0; s < S; ++s) cv[s] = load(c + s * ldc + i);
+      for (int r = 0; r < R; ++r)
+        for (int s = 0; s < S; ++s) acc[r][s] += av[r] * cv[s];
+    }
+    for (int r = 0; r < R; ++r)
+      for (int s = 0; s < S; ++s) {
+        if (diagonal && r < s) continue;
+        double t = hsum(acc[r][s]);
+        for (std::size_t q = i; q < m; ++q) t += a[r * lda + q] * c[s * ldc + q];
+        out[r + s * ldo] += t;
+      }
+  }
+
+  template <int R>
+  static ELMCAL_INLINE void tile_s(std::size_t S, const double* a, std::size_t lda, const double* c,
+                                   std::size_t ldc, std::size_t m, double* out, std::size_t ldo, bool diag) noexcept {
+    switch (S) {
+      case 4: tile<R, 4>(a, lda, c, ldc, m, out, ldo, diag); break;
+      case 3: tile<R, 3>(a, lda, c, ldc, m, out, ldo, diag); break;
+      case 2: tile<R, 2>(a, lda, c, ldc, m, out, ldo, diag); break;
+      default: tile<R, 1>(a, lda, c, ldc, m, out, ldo, diag); break;
+    }
+  }
+
+  // out (p x q, leading dim ldo) += A^T C over m rows; A: m x p, C: m x q. lower_only skips the
+  // tiles above the diagonal (for the Gram matrix, where A == C).
+  static ELMCAL_INLINE void at_c(const double* A, std::size_t lda, std::size_t p, const double* C,
+                                 std::size_t ldc, std::size_t q, std::size_t m, double* out, std::size_t ldo,
+                                 bool lower_only) noexcept {
+    for (std::size_t k = 0; k < q; k += 4) {
+      const std::size_t S = std::min<std::size_t>(4, q - k);
+      for (std::size_t j = lower_only ? k : 0; j < p; j += 4) {
+        const std::size_t R = std::min<std::size_t>(4, p - j);
+        const double* a = A + j * lda;
+        const double* c = C + k * ldc;
+        double* o = out + j + k * ldo;
+        const bool diag = lower_only && j == k;
+        switch (R) {
+          case 4: tile_s<4>(S, a, lda, c, ldc, m, o, ldo, diag); break;
+          case 3: tile_s<3>(S, a, lda, c, ldc, m, o, ldo, diag); break;
+          case 2: tile_s<2>(S, a, lda, c, ldc, m, o, ldo, diag); break;
+          default: tile_s<1>(S, a, lda, c, ldc, m, o, ldo, diag); break;
+        }
+      }
+    }
+  }
+
+  static ELMCAL_INLINE std::size_t block_rows(std::size_t L) noexcept {
+    // A block of H (rows x L) of about 32 KB: big enough that the per-tile sums are rare, small
+    // enough to stay in L1/L2 for the Gram tiles (4096 was the fastest of 1024..8192 at L = 20).
+    const std::size_t rows = (4096 / std::max<std::size_t>(L, 1)) / W * W;
+    return std::max<std::size_t>(rows, W);
+  }
+
+  static ELMCAL_INLINE void hidden(const HiddenLayer& hl, const double* Xs, std::size_t ldx, std::size_t N,
+                                   double* H, std::size_t ldh) noexcept {
+    hidden_rows(hl, Xs, ldx, 0, N, H, ldh);
+  }
+
+  static ELMCAL_INLINE void normal_equations(const HiddenLayer& hl, const double* Xs, std::size_t ldx,
+                                             std::size_t N, const double* Y, std::size_t ldy, std::size_t K,
+                                             double* H, double* G, double* B) noexcept {
+    const std::size_t rows = block_rows(hl.L);
+    for (std::size_t r0 = 0; r0 < N; r0 += rows) {
+      const std::size_t m = std::min(rows, N - r0);
+      hidden_rows(hl, Xs, ldx, r0, m, H, N);
+      at_c(H + r0, N, hl.L, H + r0, N, hl.L, m, G, hl.L, true);
+      at_c(H + r0, N, hl.L, Y + r0, ldy, K, m, B, hl.L, false);
+    }
+  }
+
+  static ELMCAL_INLINE void output(const double* H, std::size_t N, std::size_t L, const double* beta,
+                                   std::size_t K, double* Yhat) noexcept {
+    for (std::size_t k = 0; k < K; ++k) {
+      const double* bk = beta + k * L;
+      double* y = Yhat + k * N;
+      std::size_t i = 0;
+      for (; i + W <= N; i += W) {
+        vec s{};
+        for (std::size_t j = 0; j < L; ++j) s += bk[j] * load(H + j * N + i);
+        store(y + i, s);
+      }
+      for (; i < N; ++i) {
+        double s = 0.0;
+        for (std::size_t j = 0; j < L; ++j) s += bk[j] * H[j * N + i];
+        y[i] = s;
+      }
+    }
+  }
+
+  static ELMCAL_INLINE void one(const HiddenLayer& hl, const double* xs, const double* beta, std::size_t K,
+                                double* h, double* y) noexcept {
+    const std::size_t L = hl.L;
+    std::size_t j = 0;
+    for (; j + W <= L; j += W) {
+      vec z = load(hl.b + j);
+      for (std::size_t k = 0; k < hl.n; ++k) z += xs[k] * load(hl.W + k * L + j);
+      store(h + j, z);
+    }
+    for (; j < L; ++j) {
+      double z = hl.b[j];
+      for (std::size_t k = 0; k < hl.n; ++k) z += xs[k] * hl.W[k * L + j];
+      h[j] = z;
+    }
+    activate_n(hl.act, h, L);
+    for (std::size_t k = 0; k < K; ++k) {
+      const double* bk = beta + k * L;
+      vec s{};
+      std::size_t i = 0;
+      for (; i + W <= L; i += W) s += load(bk + i) * load(h + i);
+      double t = hsum(s);
+      for (; i < L; ++i) t += bk[i] * h[i];
+      y[k] = t;
+    }
+  }
+};
+
+// One set of entry points per level; the target attribute compiles the inlined Impl for that ISA.
+#define ELMCAL_LEVEL(NAME, WIDTH, ATTR)                                                                   \
+  ATTR void NAME##_hidden(const HiddenLayer& hl, const double* Xs, std::size_t ldx, std::size_t N,      \
+                          double* H, std::size_t ldh) noexcept {                                         \
+    Impl<WIDTH>::hidden(hl, Xs, ldx, N, H, ldh);                                                         \
+  }                                                                                                      \
+  ATTR void NAME##_normal(const HiddenLayer& hl, const double* Xs, std::size_t ldx, std::size_t N,      \
+                          const double* Y, std::size_t ldy, std::size_t K, double* H, double* G,         \
+                          double* B) noexcept {                                                          \
+    Impl<WIDTH>::normal_equations(hl, Xs, ldx, N, Y, ldy, K, H, G, B);                                  \
+  }                                                                                                      \
+  ATTR void NAME##_output(const double* H, std::size_t N, std::size_t L, const double* beta,            \
+                          std::size_t K, double* Yhat) noexcept {                                        \
+    Impl<WIDTH>::output(H, N, L, beta, K, Yhat);                                                         \
+  }                                                                                                      \
+  ATTR void NAME##_one(const HiddenLayer& hl, const double* xs, const double* beta, std::size_t K,      \
+                       double* h, double* y) noexcept {                                                  \
+    Impl<WIDTH>::one(hl, xs, beta, K, h, y);                                                             \
+  }
+
+ELMCAL_LEVEL(baseline, 2, )
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define ELMCAL_HAVE_X86_LEVELS 1
+ELMCAL_LEVEL(v3, 4, __attribute__((target("arch=x86-64-v3"))))
+ELMCAL_LEVEL(v4, 8, __attribute__((target("arch=x86-64-v4"))))
+#endif
+
+const Kernels kBaseline{"baseline", baseline_hidden, baseline_normal, baseline_output, baseline_one};
+#ifdef ELMCAL_HAVE_X86_LEVELS
+const Kernels kV3{"x86-64-v3", v3_hidden, v3_normal, v3_output, v3_one};
+const Kernels kV4{"x86-64-v4", v4_hidden, v4_normal, v4_output, v4_one};
+#endif
+
+bool cpu_runs(const Kernels& k) noexcept {
+#ifdef ELMCAL_HAVE_X86_LEVELS
+  __builtin_cpu_init();
+  if (&k == &kV4) return __builtin_cpu_supports("x86-64-v4");
+  if (&k == &kV3) return __builtin_cpu_supports("x86-64-v3");
+#endif
+  return &k == &kBaseline;
+}
+
+const Kernels* all_levels[] = {
+#ifdef ELMCAL_HAVE_X86_LEVELS
+    &kV4, &kV3,
+#endif
+    &kBaseline};
+
+const Kernels& choose() {
+  const char* env = std::getenv("ELMCAL_SIMD");
+  const Kernels* cap = nullptr;
+  if (env && *env) {
+    for (const Kernels* k : all_levels)
+      if (std::strcmp(k->name, env) == 0) cap = k;
+    if (!cap) throw InputError(std::string("ELMCAL_SIMD='") + env + "' names no level (expected baseline" +
+#ifdef ELMCAL_HAVE_X86_LEVELS
+                               ", x86-64-v3 or x86-64-v4" +
+#endif
+                               std::string(")"));
+  }
+  bool below_cap = cap == nullptr;
+  for (const Kernels* k : all_levels) {  // widest first
+    below_cap = below_cap || k == cap;
+    if (below_cap && cpu_runs(*k)) return *k;
+  }
+  return kBaseline;
+}
+
+}  // namespace
+
+const Kernels& kernels() {
+  static const Kernels& k = choose();
+  return k;
+}
+
+const Kernels* kernels_named(const char* name) noexcept {
+  for (const Kernels* k : all_levels)
+    if (std::strcmp(k->name, name) == 0) return cpu_runs(*k) ? k : nullptr;
+  return nullptr;
+}
+
+}  // namespace elmcal::detail
