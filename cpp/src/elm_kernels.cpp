@@ -232,6 +232,100 @@ struct Impl {
     }
   }
 
+  static ELMCAL_INLINE double dot(const double* a, const double* b, std::size_t m) noexcept {
+    vec s0{}, s1{};
+    std::size_t i = 0;
+    for (; i + 2 * W <= m; i += 2 * W) {
+      s0 += load(a + i) * load(b + i);
+      s1 += load(a + i + W) * load(b + i + W);
+    }
+    for (; i + W <= m; i += W) s0 += load(a + i) * load(b + i);
+    double t = hsum(s0 + s1);
+    for (; i < m; ++i) t += a[i] * b[i];
+    return t;
+  }
+
+  static ELMCAL_INLINE void axpy(double alpha, const double* x, double* y, std::size_t m) noexcept {
+    std::size_t i = 0;
+    for (; i + W <= m; i += W) store(y + i, load(y + i) + alpha * load(x + i));
+    for (; i < m; ++i) y[i] += alpha * x[i];
+  }
+
+  // For C columns c_0..c_{C-1} (rows j..N-1, the first at y[q]): c -= tau * v (v^T c), where
+  // v = (1, v_tail). The columns share the loads of v.
+  template <int C>
+  static ELMCAL_INLINE void reflect(const double* v_tail, double tau, double* const* cols, std::size_t m) noexcept {
+    double* y[C];  // local copies: the stores below cannot then alias the pointers
+    for (int c = 0; c < C; ++c) y[c] = cols[c];
+    vec acc[C] = {};
+    std::size_t i = 0;
+    for (; i + W <= m - 1; i += W) {
+      const vec v = load(v_tail + i);
+      for (int c = 0; c < C; ++c) acc[c] += v * load(y[c] + 1 + i);
+    }
+    double w[C];
+    for (int c = 0; c < C; ++c) {
+      double t = hsum(acc[c]);
+      for (std::size_t q = i; q < m - 1; ++q) t += v_tail[q] * y[c][1 + q];
+      w[c] = tau * (y[c][0] + t);
+      y[c][0] -= w[c];
+    }
+    i = 0;
+    for (; i + W <= m - 1; i += W) {
+      const vec v = load(v_tail + i);
+      for (int c = 0; c < C; ++c) store(y[c] + 1 + i, load(y[c] + 1 + i) - w[c] * v);
+    }
+    for (; i < m - 1; ++i)
+      for (int c = 0; c < C; ++c) y[c][1 + i] -= w[c] * v_tail[i];
+  }
+
+  // Apply reflector j to the columns listed in cols (each already offset to row j), four at a time.
+  static ELMCAL_INLINE void reflect_all(const double* v_tail, double tau, double* const* cols, std::size_t ncols,
+                                        std::size_t m) noexcept {
+    std::size_t c = 0;
+    for (; c + 4 <= ncols; c += 4) reflect<4>(v_tail, tau, cols + c, m);
+    switch (ncols - c) {
+      case 3: reflect<3>(v_tail, tau, cols + c, m); break;
+      case 2: reflect<2>(v_tail, tau, cols + c, m); break;
+      case 1: reflect<1>(v_tail, tau, cols + c, m); break;
+      default: break;
+    }
+  }
+
+  static ELMCAL_INLINE void householder_qr(double* A, std::size_t N, std::size_t L, double* tau, double* Y,
+                                           std::size_t ldy, std::size_t K) noexcept {
+    constexpr std::size_t kMaxCols = 64;  // columns handed to reflect_all per call
+    double* cols[kMaxCols];
+    for (std::size_t j = 0; j < L; ++j) {
+      double* x = A + j * N + j;  // column j from the diagonal down
+      const std::size_t m = N - j;
+      const double tail2 = dot(x + 1, x + 1, m - 1);
+      if (tail2 == 0.0) {  // already upper triangular here (dlarfg: H = I)
+        tau[j] = 0.0;
+        continue;
+      }
+      const double x0 = x[0];
+      const double norm = std::sqrt(x0 * x0 + tail2);
+      const double beta = x0 >= 0.0 ? -norm : norm;
+      tau[j] = (beta - x0) / beta;
+      const double scale = 1.0 / (x0 - beta);
+      std::size_t i = 1;
+      for (; i + W <= m; i += W) store(x + i, load(x + i) * scale);
+      for (; i < m; ++i) x[i] *= scale;
+      x[0] = beta;
+      // The trailing columns of A, then the columns of Y.
+      std::size_t n = 0;
+      for (std::size_t k = j + 1; k < L + K; ++k) {
+        cols[n++] = k < L ? A + k * N + j : Y + (k - L) * ldy + j;
+        if (n == kMaxCols) {
+          reflect_all(x + 1, tau[j], cols, n, m);
+          n = 0;
+        }
+      }
+      reflect_all(x + 1, tau[j], cols, n, m);
+    }
+  }
+
   static ELMCAL_INLINE void one(const HiddenLayer& hl, const double* xs, const double* beta, std::size_t K,
                                 double* h, double* y) noexcept {
     const std::size_t L = hl.L;
@@ -274,6 +368,10 @@ struct Impl {
                           std::size_t K, double* Yhat) noexcept {                                        \
     Impl<WIDTH>::output(H, N, L, beta, K, Yhat);                                                         \
   }                                                                                                      \
+  ATTR void NAME##_qr(double* A, std::size_t N, std::size_t L, double* tau, double* Y, std::size_t ldy,   \
+                      std::size_t K) noexcept {                                                          \
+    Impl<WIDTH>::householder_qr(A, N, L, tau, Y, ldy, K);                                                \
+  }                                                                                                      \
   ATTR void NAME##_one(const HiddenLayer& hl, const double* xs, const double* beta, std::size_t K,      \
                        double* h, double* y) noexcept {                                                  \
     Impl<WIDTH>::one(hl, xs, beta, K, h, y);                                                             \
@@ -286,10 +384,10 @@ ELMCAL_LEVEL(v3, 4, __attribute__((target("arch=x86-64-v3"))))
 ELMCAL_LEVEL(v4, 8, __attribute__((target("arch=x86-64-v4"))))
 #endif
 
-const Kernels kBaseline{"baseline", baseline_hidden, baseline_normal, baseline_output, baseline_one};
+const Kernels kBaseline{"baseline", baseline_hidden, baseline_normal, baseline_output, baseline_qr, baseline_one};
 #ifdef ELMCAL_HAVE_X86_LEVELS
-const Kernels kV3{"x86-64-v3", v3_hidden, v3_normal, v3_output, v3_one};
-const Kernels kV4{"x86-64-v4", v4_hidden, v4_normal, v4_output, v4_one};
+const Kernels kV3{"x86-64-v3", v3_hidden, v3_normal, v3_output, v3_qr, v3_one};
+const Kernels kV4{"x86-64-v4", v4_hidden, v4_normal, v4_output, v4_qr, v4_one};
 #endif
 
 bool cpu_runs(const Kernels& k) noexcept {

@@ -88,3 +88,45 @@ TEST(Elm, BadInput) {
   X(3, 1) = std::nan("");
   EXPECT_THROW(e.fit(X, Y), InputError);
 }
+
+TEST(Elm, CodIsMoorePenroseThroughTheTallSkinnyQr) {
+  // fit() reaches the COD through a tall-skinny QR of H (several row blocks for N = 5000) and
+  // the COD of R; the answer must be the one a COD of H itself gives: same rank, same predictions,
+  // same (minimum) norm -- also for a numerically rank-deficient H (20 sigmoids of one input).
+  std::mt19937_64 g(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int n_in : {3, 1}) {
+    MatrixX X(5000, n_in), Y(5000, 2);
+    for (Eigen::Index i = 0; i < X.rows(); ++i) {
+      for (int j = 0; j < n_in; ++j) X(i, j) = u(g);
+      Y(i, 0) = std::sin(3 * X(i, 0));
+      Y(i, 1) = X(i, 0) * X(i, 0) + 0.01 * u(g);
+    }
+    ElmOptions o;
+    o.hidden = 20;
+    Elm e(o);
+    const FitReport rep = e.fit(X, Y);
+    const MatrixX H = e.hidden_output(X);
+    const double tol = 5000 * std::numeric_limits<double>::epsilon();
+    Eigen::CompleteOrthogonalDecomposition<MatrixX> cod;
+    cod.setThreshold(tol);
+    cod.compute(H);
+    const MatrixX beta_cod = cod.solve(Y);
+    // The SVD pinv, singular values below tol * sigma_max dropped: the reference for both.
+    const Eigen::JacobiSVD<MatrixX> svd(H, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    const Eigen::VectorXd sv = svd.singularValues();
+    Eigen::VectorXd inv = Eigen::VectorXd::Zero(sv.size());
+    for (Eigen::Index i = 0; i < sv.size(); ++i)
+      if (sv[i] > tol * sv[0]) inv[i] = 1.0 / sv[i];
+    const MatrixX beta_svd = svd.matrixV() * inv.asDiagonal() * svd.matrixU().transpose() * Y;
+    EXPECT_EQ(rep.rank, cod.rank()) << "inputs " << n_in;
+    EXPECT_EQ(rep.rank, (inv.array() > 0).count()) << "inputs " << n_in;
+    if (n_in == 1) EXPECT_LT(rep.rank, 20);
+    // As close to the SVD answer as Eigen's COD of H is (the truncated problem is ill-conditioned
+    // for one input: beta ~ 1e6), and exact to rounding when H has full rank.
+    const auto gap = [&](const MatrixX& b) { return (H * b - H * beta_svd).cwiseAbs().maxCoeff(); };
+    EXPECT_LE(gap(e.output_weights()), 10 * gap(beta_cod) + 1e-10) << "inputs " << n_in;
+    const double dn = std::abs(e.output_weights().norm() - beta_svd.norm());
+    EXPECT_LE(dn, 10 * std::abs(beta_cod.norm() - beta_svd.norm()) + 1e-9 * beta_svd.norm()) << "inputs " << n_in;
+  }
+}

@@ -169,3 +169,21 @@ TEST(ElmKernels, LevelsAgreeOnAFit) {
   for (std::size_t i = 1; i < Hs.size(); ++i)
     EXPECT_LE((Hs[i] - Hs[0]).cwiseAbs().maxCoeff(), 1e-15) << levels[i]->name << " vs " << levels[0]->name;
 }
+
+TEST(ElmKernels, HouseholderQrMatchesEigenAndCarriesY) {
+  for (const auto* k : available())
+    for (Eigen::Index N : {7, 203})
+      for (Eigen::Index L : {1, 7}) {
+        const Problem p = make_problem(N, 3, L, 2, static_cast<unsigned>(N * L));
+        const MatrixX A = p.reference_hidden(Activation::Sigmoid);
+        MatrixX QR = A, QtY = p.Y;
+        Eigen::VectorXd tau(L);
+        k->householder_qr(QR.data(), N, L, tau.data(), QtY.data(), N, 2);
+        const Eigen::HouseholderQR<MatrixX> ref(A);  // same sign convention as LAPACK's dlarfg
+        const MatrixX R = QR.topRows(L).triangularView<Eigen::Upper>();
+        const MatrixX R_ref = ref.matrixQR().topRows(L).triangularView<Eigen::Upper>();
+        EXPECT_LE((R - R_ref).norm(), 1e-12 * R_ref.norm()) << k->name << " N=" << N << " L=" << L;
+        const MatrixX QtY_ref = ref.householderQ().transpose() * p.Y;
+        EXPECT_LE((QtY - QtY_ref).norm(), 1e-12 * p.Y.norm()) << k->name;
+      }
+}
