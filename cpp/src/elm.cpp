@@ -22,6 +22,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 void check_finite(const Eigen::Ref<const MatrixX>& M, const char* what) {
+  if (M.allFinite()) return;  // vectorised; the loop below only locates the culprit
   for (Eigen::Index j = 0; j < M.cols(); ++j)
     for (Eigen::Index i = 0; i < M.rows(); ++i)
       if (!std::isfinite(M(i, j))) {
@@ -143,20 +144,20 @@ void Elm::initialize(const Eigen::Ref<const MatrixX>& X) {
   check_xy(X, X.rows(), opt_.hidden);
   const Eigen::Index n_in = X.cols();
   const Eigen::Index L = opt_.hidden;
-  // Input scaler.
+  // Input scaler; a constant column is an error whatever the init.
   mean_ = Eigen::VectorXd::Zero(n_in);
   scale_ = Eigen::VectorXd::Ones(n_in);
-  const Eigen::VectorXd mu = X.colwise().mean().transpose();
   for (Eigen::Index j = 0; j < n_in; ++j) {
-    const double sd = std::sqrt((X.col(j).array() - mu[j]).square().mean());
-    if (!(sd > 1e-12 * std::max(1.0, std::abs(mu[j]))) && X.rows() > 1) {
+    const auto col = X.col(j).array();
+    const double mu = col.mean();
+    const double sd = std::sqrt((col - mu).square().mean());
+    if (!(sd > 1e-12 * std::max(1.0, std::abs(mu))) && X.rows() > 1) {
       std::ostringstream os;
-      os << "ELM inputs X: column " << j << " is constant (" << mu[j]
-         << "): it carries no information; drop it";
+      os << "ELM inputs X: column " << j << " is constant (" << mu << "): it carries no information; drop it";
       throw InputError(os.str());
     }
     if (opt_.init == Init::Standardized && X.rows() > 1) {
-      mean_[j] = mu[j];
+      mean_[j] = mu;
       scale_[j] = sd;
     }
   }

@@ -83,31 +83,45 @@ struct Impl {
     return p * s;
   }
 
-  static ELMCAL_INLINE vec activate(Activation a, vec z) noexcept {
-    switch (a) {
-      case Activation::Sigmoid: return 1.0 / (1.0 + exp(-z));
-      case Activation::Gaussian: return exp(-(z * z));
-      case Activation::HardLimit: return z >= 0.0 ? splat(1.0) : splat(0.0);
-      case Activation::Sine:
-        for (std::size_t l = 0; l < W; ++l) z[l] = std::sin(z[l]);
-        return z;
-      case Activation::Tanh:
-        for (std::size_t l = 0; l < W; ++l) z[l] = std::tanh(z[l]);
-        return z;
+  template <Activation A>
+  static ELMCAL_INLINE vec activate(vec z) noexcept {
+    if constexpr (A == Activation::Sigmoid) {
+      return 1.0 / (1.0 + exp(-z));
+    } else if constexpr (A == Activation::Gaussian) {
+      return exp(-(z * z));
+    } else if constexpr (A == Activation::HardLimit) {
+      return z >= 0.0 ? splat(1.0) : splat(0.0);
+    } else if constexpr (A == Activation::Sine) {
+      for (std::size_t l = 0; l < W; ++l) z[l] = std::sin(z[l]);
+      return z;
+    } else {
+      for (std::size_t l = 0; l < W; ++l) z[l] = std::tanh(z[l]);
+      return z;
     }
-    return z;
   }
 
   // z[0..m) = act(z[0..m)); a short tail goes through a padded vector so that every element is
   // computed the same way wherever it sits.
-  static ELMCAL_INLINE void activate_n(Activation a, double* z, std::size_t m) noexcept {
+  template <Activation A>
+  static ELMCAL_INLINE void activate_n(double* z, std::size_t m) noexcept {
     std::size_t i = 0;
-    for (; i + W <= m; i += W) store(z + i, activate(a, load(z + i)));
+    for (; i + W <= m; i += W) store(z + i, activate<A>(load(z + i)));
     if (i < m) {
       double pad[W] = {};
       std::memcpy(pad, z + i, (m - i) * sizeof(double));
-      store(pad, activate(a, load(pad)));
+      store(pad, activate<A>(load(pad)));
       std::memcpy(z + i, pad, (m - i) * sizeof(double));
+    }
+  }
+
+  // The activation chosen once per call, not per vector.
+  static ELMCAL_INLINE void activate_n(Activation a, double* z, std::size_t m) noexcept {
+    switch (a) {
+      case Activation::Sigmoid: activate_n<Activation::Sigmoid>(z, m); break;
+      case Activation::Sine: activate_n<Activation::Sine>(z, m); break;
+      case Activation::HardLimit: activate_n<Activation::HardLimit>(z, m); break;
+      case Activation::Tanh: activate_n<Activation::Tanh>(z, m); break;
+      case Activation::Gaussian: activate_n<Activation::Gaussian>(z, m); break;
     }
   }
 
