@@ -1,7 +1,10 @@
-// ELM timings in C++: fit 800 x 20 (huang/cod, the thesis's size), predict one
-// sample, and ridge fits at 10k x 200 and 100k x 1000 (time and peak memory).
+// ELM timings in C++: fit 800 x 20 (huang/cod, the thesis's size, and ridge), predict one
+// sample, where the time of a fit goes at every SIMD level this CPU runs, and ridge fits at
+// 10k x 200 and 100k x 1000 (time and peak memory).
 // Usage: elmcal-bench-elm [--quick]
 #include <elmcal/elm.hpp>
+
+#include "elm_kernels.hpp"  // the per-level kernels, for the anatomy of a fit
 
 #include <sys/resource.h>
 
@@ -44,15 +47,23 @@ int main(int argc, char** argv) {
   const bool quick = argc > 1 && !std::strcmp(argv[1], "--quick");
   MatrixX X, Y;
   data(800, 3, X, Y);
+  // Fit times [us] over fresh networks (seeds 1, 2, ...) with the options given.
+  const auto time_fits = [&](ElmOptions opt) {
+    std::vector<double> us;
+    for (int r = 0; r < (quick ? 50 : 300); ++r) {
+      opt.seed = static_cast<std::uint64_t>(r + 1);
+      Elm fresh(opt);
+      const auto t0 = Clock::now();
+      fresh.fit(X, Y);
+      us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+    }
+    return stats(us);
+  };
   ElmOptions o;  // 20 sigmoid neurons, huang, cod
-  std::vector<double> fit_s;
-  for (int r = 0; r < (quick ? 50 : 300); ++r) {
-    o.seed = static_cast<std::uint64_t>(r + 1);
-    Elm e(o);
-    const auto t0 = Clock::now();
-    e.fit(X, Y);
-    fit_s.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
-  }
+  ElmOptions ro = o;
+  ro.solver = Solver::Ridge;
+  ro.lambda = 1e-8;
+  const Stats f = time_fits(o), rf = time_fits(ro);
   Elm e(o);
   e.fit(X, Y);
   std::vector<double> pred_us;
@@ -65,11 +76,47 @@ int main(int argc, char** argv) {
     pred_us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
     g_sink = g_sink + y[0];
   }
-  const Stats f = stats(fit_s), p = stats(pred_us);
-  std::printf("elmcal C++ ELM benchmark\n");
+  const Stats p = stats(pred_us);
+  std::printf("elmcal C++ ELM benchmark (kernels in use: %s)\n", simd_level());
   std::printf("  %-40s %12s %10s %11s\n", "call", "median [us]", "p99 [us]", "worst [us]");
   std::printf("  %-40s %12.1f %10.1f %11.1f\n", "fit 800 x 20 (huang, cod)", f.median, f.p99, f.worst);
+  std::printf("  %-40s %12.1f %10.1f %11.1f\n", "fit 800 x 20 (huang, ridge 1e-8)", rf.median, rf.p99, rf.worst);
   std::printf("  %-40s %12.3f %10.3f %11.2f\n", "predict one sample (3 -> 20 -> 3)", p.median, p.p99, p.worst);
+
+  // Anatomy of the 800 x 20 fit: the kernels alone, median of repeated calls, at every level.
+  {
+    const detail::HiddenLayer hl{e.input_weights().data(), e.biases().data(), 20, 3, Activation::Sigmoid};
+    MatrixX H(800, 20), G(20, 20), B(20, 3), QR(800, 23), Yhat(800, 3);
+    const auto median_us = [&](auto&& f) {
+      std::vector<double> t;
+      for (int r = 0; r < (quick ? 50 : 400); ++r) {
+        const auto t0 = Clock::now();
+        f();
+        t.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+      }
+      return stats(t).median;
+    };
+    std::printf("  where an 800 x 20 fit goes, kernels alone, median [us]:\n");
+    std::printf("  %-10s %14s %18s %16s %14s\n", "level", "hidden layer", "+ H^T H, H^T Y", "[H|Y] + TSQR",
+                "H * beta");
+    for (const char* name : {"baseline", "x86-64-v3", "x86-64-v4"}) {
+      const detail::Kernels* k = detail::kernels_named(name);
+      if (!k) continue;
+      const double th = median_us([&] { k->hidden(hl, X.data(), 800, 800, H.data(), 800); });
+      const double tn = median_us([&] {
+        G.setZero();
+        B.setZero();
+        k->normal_equations(hl, X.data(), 800, 800, Y.data(), 800, 3, H.data(), G.data(), B.data());
+      });
+      const double tq = median_us([&] {
+        QR << H, Y;
+        g_sink = g_sink + detail::tsqr_top(*k, QR, 20)(0, 0);
+      });
+      const double to = median_us([&] { k->output(H.data(), 800, 20, B.data(), 3, Yhat.data()); });
+      std::printf("  %-10s %14.1f %18.1f %16.1f %14.1f\n", name, th, tn, tq, to);
+      g_sink = g_sink + Yhat(0, 0) + QR(0, 0);
+    }
+  }
   struct Case { Eigen::Index n, L; };
   std::vector<Case> cases = {{10000, 200}};
   if (!quick) cases.push_back({100000, 1000});

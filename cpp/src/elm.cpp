@@ -43,42 +43,10 @@ void check_xy(const Eigen::Ref<const MatrixX>& X, Eigen::Index y_rows, int hidde
   check_finite(X, "ELM inputs X");
 }
 
-// Up to this many neurons (and for the cod solver: QR of H by our kernel, then the COD of R) the
-// fused one-pass kernel (hidden layer, H^T H and H^T Y per cache-sized
+// Up to this many neurons the fused one-pass kernel (hidden layer, H^T H and H^T Y per cache-sized
 // row block) builds the normal equations; above it Eigen's blocked rank update, which packs H, is
 // faster (N = 4000, AVX-512: fused 5.1 ms vs Eigen 5.8 ms at L = 128, 17.7 vs 12.2 ms at L = 192).
 constexpr Eigen::Index kFusedMaxHidden = 128;
-
-// [R | Q^T Y] (top L rows) of the QR of [H | Y] (N x (L + K), N >= L) by tall-skinny QR: each row
-// block small enough for L1 is reduced by Householder to L rows, the stacked blocks are reduced
-// again, until one block is left. Backward stable like a single Householder QR, but every pass stays
-// in cache (a single QR of 800 x 20 streams H from L2 forty times).
-MatrixX tsqr_top(const MatrixX& HY, Eigen::Index L) {
-  const auto& k = detail::kernels();
-  const Eigen::Index N = HY.rows(), C = HY.cols();
-  const Eigen::Index block = std::max<Eigen::Index>(2 * L, 4096 / C);
-  Eigen::VectorXd tau(L);
-  MatrixX M;
-  auto reduce = [&](const MatrixX& A, Eigen::Index r, Eigen::Index m, MatrixX& out, Eigen::Index at) {
-    M = A.middleRows(r, m);
-    k.householder_qr(M.data(), static_cast<std::size_t>(m), static_cast<std::size_t>(L), tau.data(),
-                     M.data() + L * m, static_cast<std::size_t>(m), static_cast<std::size_t>(C - L));
-    out.middleRows(at, L) = M.topRows(L);
-    out.block(at, 0, L, L).triangularView<Eigen::StrictlyLower>().setZero();  // drop the reflectors
-  };
-  if (N <= block) {
-    MatrixX top(L, C);
-    reduce(HY, 0, N, top, 0);
-    return top;
-  }
-  const Eigen::Index nb = N / block;  // the last block takes the remainder (>= block rows)
-  MatrixX stack(nb * L, C);
-  for (Eigen::Index b = 0; b < nb; ++b) {
-    const Eigen::Index r = b * block, m = b + 1 < nb ? block : N - r;
-    reduce(HY, r, m, stack, b * L);
-  }
-  return tsqr_top(stack, L);
-}
 
 double rmse_of(const MatrixX& E) { return E.size() ? std::sqrt(E.squaredNorm() / static_cast<double>(E.size())) : 0.0; }
 
@@ -216,13 +184,14 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
     Eigen::CompleteOrthogonalDecomposition<MatrixX> cod;
     // MATLAB pinv: singular values below max(N, L) * eps * sigma_max count as zero.
     cod.setThreshold(static_cast<double>(std::max(N, L)) * std::numeric_limits<double>::epsilon());
-    if (N >= L && L <= kFusedMaxHidden) {
+    if (N >= L) {
       // H = Q R first (tall-skinny QR by our Householder kernel), then the COD of the small R:
       // pinv(H) = pinv(R) Q^T as Q has orthonormal columns, and R's column-pivoted QR has H's
-      // pivots and rank (both are invariant under Q^T).
+      // pivots and rank (both are invariant under Q^T). Faster than Eigen's COD of H at every size
+      // measured (1.2 vs 3.1 s at 100,000 x 200; 1.52 vs 2.28 s at 20,000 x 500; equal at 5,000 x 1,000).
       MatrixX HY(N, L + Y.cols());
       HY << H, Y;
-      const MatrixX top = tsqr_top(HY, L);
+      const MatrixX top = detail::tsqr_top(detail::kernels(), HY, L);
       cod.compute(top.leftCols(L));
       beta_ = cod.solve(top.rightCols(Y.cols()));
     } else {
@@ -462,5 +431,38 @@ double kfold_rmse(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Mat
   }
   return std::sqrt(sse / static_cast<double>(N * Y.cols()));
 }
+
+namespace detail {
+
+// Tall-skinny QR: each row block small enough for L1 is reduced by Householder to L rows, the
+// stacked blocks are reduced again, until one block is left. Backward stable like a single
+// Householder QR, but every pass stays in cache.
+MatrixX tsqr_top(const Kernels& k, const MatrixX& HY, Eigen::Index L) {
+  const Eigen::Index N = HY.rows(), C = HY.cols();
+  const Eigen::Index block = std::max<Eigen::Index>(2 * L, 4096 / C);
+  Eigen::VectorXd tau(L);
+  MatrixX M;
+  auto reduce = [&](const MatrixX& A, Eigen::Index r, Eigen::Index m, MatrixX& out, Eigen::Index at) {
+    M = A.middleRows(r, m);
+    k.householder_qr(M.data(), static_cast<std::size_t>(m), static_cast<std::size_t>(L), tau.data(),
+                     M.data() + L * m, static_cast<std::size_t>(m), static_cast<std::size_t>(C - L));
+    out.middleRows(at, L) = M.topRows(L);
+    out.block(at, 0, L, L).triangularView<Eigen::StrictlyLower>().setZero();  // drop the reflectors
+  };
+  if (N <= block) {
+    MatrixX top(L, C);
+    reduce(HY, 0, N, top, 0);
+    return top;
+  }
+  const Eigen::Index nb = N / block;  // the last block takes the remainder (>= block rows)
+  MatrixX stack(nb * L, C);
+  for (Eigen::Index b = 0; b < nb; ++b) {
+    const Eigen::Index r = b * block, m = b + 1 < nb ? block : N - r;
+    reduce(HY, r, m, stack, b * L);
+  }
+  return tsqr_top(k, stack, L);
+}
+
+}  // namespace detail
 
 }  // namespace elmcal

@@ -47,6 +47,10 @@ struct Kernels {
 //! throws InputError if ELMCAL_SIMD names no level.
 const Kernels& kernels();
 
+//! [R | Q^T Y], the top L rows of the QR of [H | Y] (N x (L + K), N >= L), by tall-skinny QR with
+//! k.householder_qr; R's strictly lower part is zero. (In elm.cpp: it allocates.)
+MatrixX tsqr_top(const Kernels& k, const MatrixX& HY, Eigen::Index L);
+
 //! A level by name, or nullptr if it is unknown or this CPU cannot run it (for tests and benchmarks).
 const Kernels* kernels_named(const char* name) noexcept;
 
