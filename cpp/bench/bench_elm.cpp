@@ -138,5 +138,21 @@ int main(int argc, char** argv) {
                 static_cast<std::size_t>(c.n), static_cast<std::size_t>(c.L), s, rep.train_time_s, rep.train_rmse,
                 peak_rss_mb(), rss0, 8.0 * c.n * c.L / 1e6);
   }
+  // The Moore-Penrose (cod) solver at larger sizes: tall-skinny QR of [H | Y], then the COD of R.
+  std::vector<Case> cod_cases = {{20000, 100}};
+  if (!quick) cod_cases.push_back({20000, 500});
+  for (const Case& c : cod_cases) {
+    MatrixX Xb, Yb;
+    data(c.n, 6, Xb, Yb);
+    ElmOptions r;
+    r.hidden = static_cast<int>(c.L);
+    r.init = Init::Standardized;
+    Elm big(r);
+    const auto t0 = Clock::now();
+    const FitReport rep = big.fit(Xb, Yb);
+    const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+    std::printf("  cod fit %zu x %zu: %.2f s, rank %d, train RMSE %.2e\n", static_cast<std::size_t>(c.n),
+                static_cast<std::size_t>(c.L), s, rep.rank, rep.train_rmse);
+  }
   return 0;
 }

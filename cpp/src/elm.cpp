@@ -188,7 +188,8 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
       // H = Q R first (tall-skinny QR by our Householder kernel), then the COD of the small R:
       // pinv(H) = pinv(R) Q^T as Q has orthonormal columns, and R's column-pivoted QR has H's
       // pivots and rank (both are invariant under Q^T). Faster than Eigen's COD of H at every size
-      // measured (1.2 vs 3.1 s at 100,000 x 200; 1.52 vs 2.28 s at 20,000 x 500; equal at 5,000 x 1,000).
+      // measured (0.87 vs 3.1 s at 100,000 x 200; 0.80 vs 2.28 s at 20,000 x 500; 0.87 vs 1.56 s at
+      // 5,000 x 1,000).
       MatrixX HY(N, L + Y.cols());
       HY << H, Y;
       const MatrixX top = detail::tsqr_top(detail::kernels(), HY, L);
@@ -440,12 +441,13 @@ namespace detail {
 MatrixX tsqr_top(const Kernels& k, const MatrixX& HY, Eigen::Index L) {
   const Eigen::Index N = HY.rows(), C = HY.cols();
   const Eigen::Index block = std::max<Eigen::Index>(2 * L, 4096 / C);
-  Eigen::VectorXd tau(L);
+  Eigen::VectorXd tau(L), work;
   MatrixX M;
   auto reduce = [&](const MatrixX& A, Eigen::Index r, Eigen::Index m, MatrixX& out, Eigen::Index at) {
     M = A.middleRows(r, m);
-    k.householder_qr(M.data(), static_cast<std::size_t>(m), static_cast<std::size_t>(L), tau.data(),
-                     M.data() + L * m, static_cast<std::size_t>(m), static_cast<std::size_t>(C - L));
+    work.resize(4 * (m + C));
+    k.householder_qr(M.data(), static_cast<std::size_t>(m), static_cast<std::size_t>(L),
+                     static_cast<std::size_t>(C - L), tau.data(), work.data());
     out.middleRows(at, L) = M.topRows(L);
     out.block(at, 0, L, L).triangularView<Eigen::StrictlyLower>().setZero();  // drop the reflectors
   };

@@ -306,37 +306,126 @@ struct Impl {
     }
   }
 
-  static ELMCAL_INLINE void householder_qr(double* A, std::size_t N, std::size_t L, double* tau, double* Y,
-                                           std::size_t ldy, std::size_t K) noexcept {
-    constexpr std::size_t kMaxCols = 64;  // columns handed to reflect_all per call
-    double* cols[kMaxCols];
-    for (std::size_t j = 0; j < L; ++j) {
-      double* x = A + j * N + j;  // column j from the diagonal down
-      const std::size_t m = N - j;
-      const double tail2 = dot(x + 1, x + 1, m - 1);
-      if (tail2 == 0.0) {  // already upper triangular here (dlarfg: H = I)
-        tau[j] = 0.0;
-        continue;
+  // The reflector of column j (rows j..N-1) in place, LAPACK dlarfg: x[0] = beta, x[1..] = v_tail.
+  static ELMCAL_INLINE double make_reflector(double* x, std::size_t m) noexcept {
+    const double tail2 = dot(x + 1, x + 1, m - 1);
+    if (tail2 == 0.0) return 0.0;  // already upper triangular here: H = I
+    const double x0 = x[0];
+    const double norm = std::sqrt(x0 * x0 + tail2);
+    const double beta = x0 >= 0.0 ? -norm : norm;
+    const double scale = 1.0 / (x0 - beta);
+    std::size_t i = 1;
+    for (; i + W <= m; i += W) store(x + i, load(x + i) * scale);
+    for (; i < m; ++i) x[i] *= scale;
+    x[0] = beta;
+    return (beta - x0) / beta;
+  }
+
+  // C (m x q, leading dim ldc) -= V Wm, V: m x NB (leading dim m), Wm: NB x q (leading dim NB);
+  // two columns of C at a time share the loads of V.
+  template <std::size_t NB>
+  static ELMCAL_INLINE void rank_update(const double* V, std::size_t m, const double* Wm, double* C, std::size_t ldc,
+                                        std::size_t q) noexcept {
+    std::size_t c = 0;
+    for (; c + 2 <= q; c += 2) {
+      double* y0 = C + c * ldc;
+      double* y1 = y0 + ldc;
+      const double* w0 = Wm + c * NB;
+      const double* w1 = w0 + NB;
+      std::size_t i = 0;
+      for (; i + W <= m; i += W) {
+        vec a0 = load(y0 + i), a1 = load(y1 + i);
+        for (std::size_t p = 0; p < NB; ++p) {
+          const vec v = load(V + p * m + i);
+          a0 -= w0[p] * v;
+          a1 -= w1[p] * v;
+        }
+        store(y0 + i, a0);
+        store(y1 + i, a1);
       }
-      const double x0 = x[0];
-      const double norm = std::sqrt(x0 * x0 + tail2);
-      const double beta = x0 >= 0.0 ? -norm : norm;
-      tau[j] = (beta - x0) / beta;
-      const double scale = 1.0 / (x0 - beta);
-      std::size_t i = 1;
-      for (; i + W <= m; i += W) store(x + i, load(x + i) * scale);
-      for (; i < m; ++i) x[i] *= scale;
-      x[0] = beta;
-      // The trailing columns of A, then the columns of Y.
-      std::size_t n = 0;
-      for (std::size_t k = j + 1; k < L + K; ++k) {
-        cols[n++] = k < L ? A + k * N + j : Y + (k - L) * ldy + j;
-        if (n == kMaxCols) {
-          reflect_all(x + 1, tau[j], cols, n, m);
-          n = 0;
+      for (; i < m; ++i)
+        for (std::size_t p = 0; p < NB; ++p) {
+          y0[i] -= w0[p] * V[p * m + i];
+          y1[i] -= w1[p] * V[p * m + i];
+        }
+    }
+    for (; c < q; ++c) {
+      double* y = C + c * ldc;
+      const double* w = Wm + c * NB;
+      std::size_t i = 0;
+      for (; i + W <= m; i += W) {
+        vec acc = load(y + i);
+        for (std::size_t p = 0; p < NB; ++p) acc -= w[p] * load(V + p * m + i);
+        store(y + i, acc);
+      }
+      for (; i < m; ++i)
+        for (std::size_t p = 0; p < NB; ++p) y[i] -= w[p] * V[p * m + i];
+    }
+  }
+
+  static ELMCAL_INLINE void rank_update(const double* V, std::size_t m, std::size_t nb, const double* Wm, double* C,
+                                        std::size_t ldc, std::size_t q) noexcept {
+    switch (nb) {
+      case 4: rank_update<4>(V, m, Wm, C, ldc, q); break;
+      case 3: rank_update<3>(V, m, Wm, C, ldc, q); break;
+      case 2: rank_update<2>(V, m, Wm, C, ldc, q); break;
+      default: rank_update<1>(V, m, Wm, C, ldc, q); break;
+    }
+  }
+
+  // Blocked Householder QR (LAPACK dgeqrf: panels of 4 columns, compact WY form I - V T V^T) of
+  // the first L columns of A (N x (L + K), leading dim N), applied to all L + K columns. The
+  // trailing update becomes two tile products instead of a pass over the matrix per column.
+  static ELMCAL_INLINE void householder_qr(double* A, std::size_t N, std::size_t L, std::size_t K, double* tau,
+                                           double* work) noexcept {
+    constexpr std::size_t NB = 4;
+    const std::size_t ncol = L + K;
+    for (std::size_t j0 = 0; j0 < L; j0 += NB) {
+      const std::size_t nb = std::min(NB, L - j0), m = N - j0;
+      // The panel, column by column, each reflector applied to the rest of the panel only.
+      for (std::size_t j = j0; j < j0 + nb; ++j) {
+        double* x = A + j * N + j;
+        tau[j] = make_reflector(x, N - j);
+        if (tau[j] == 0.0) continue;
+        double* cols[NB];
+        std::size_t n = 0;
+        for (std::size_t k = j + 1; k < j0 + nb; ++k) cols[n++] = A + k * N + j;
+        reflect_all(x + 1, tau[j], cols, n, N - j);
+      }
+      const std::size_t q = ncol - (j0 + nb);
+      if (q == 0) continue;
+      // V (m x nb) with its unit diagonal and zeros above, T (nb x nb, upper), Wm = V^T C.
+      double* V = work;
+      double* Wm = work + m * NB;
+      for (std::size_t p = 0; p < nb; ++p) {
+        double* v = V + p * m;
+        std::fill(v, v + p, 0.0);
+        v[p] = 1.0;
+        std::memcpy(v + p + 1, A + (j0 + p) * N + j0 + p + 1, (m - p - 1) * sizeof(double));
+      }
+      double T[NB][NB] = {};
+      for (std::size_t i = 0; i < nb; ++i) {
+        T[i][i] = tau[j0 + i];
+        double sv[NB];
+        for (std::size_t p = 0; p < i; ++p) sv[p] = dot(V + p * m + i, V + i * m + i, m - i);
+        for (std::size_t p = 0; p < i; ++p) {
+          double t = 0.0;
+          for (std::size_t r = p; r < i; ++r) t += T[p][r] * sv[r];
+          T[p][i] = -tau[j0 + i] * t;
         }
       }
-      reflect_all(x + 1, tau[j], cols, n, m);
+      double* C = A + (j0 + nb) * N + j0;
+      std::fill(Wm, Wm + nb * q, 0.0);
+      at_c(V, m, nb, C, N, q, m, Wm, nb, false);
+      for (std::size_t c = 0; c < q; ++c) {  // Wm := T^T Wm
+        double* w = Wm + c * nb;
+        for (std::size_t i = nb; i-- > 0;) {
+          double t = 0.0;
+          for (std::size_t p = 0; p <= i; ++p) t += T[p][i] * w[p];
+          w[i] = t;
+        }
+      }
+      rank_update(V, m, nb, Wm, C, N, q);
     }
   }
 
@@ -382,9 +471,9 @@ struct Impl {
                           std::size_t K, double* Yhat) noexcept {                                        \
     Impl<WIDTH>::output(H, N, L, beta, K, Yhat);                                                         \
   }                                                                                                      \
-  ATTR void NAME##_qr(double* A, std::size_t N, std::size_t L, double* tau, double* Y, std::size_t ldy,   \
-                      std::size_t K) noexcept {                                                          \
-    Impl<WIDTH>::householder_qr(A, N, L, tau, Y, ldy, K);                                                \
+  ATTR void NAME##_qr(double* A, std::size_t N, std::size_t L, std::size_t K, double* tau,                \
+                      double* work) noexcept {                                                           \
+    Impl<WIDTH>::householder_qr(A, N, L, K, tau, work);                                                  \
   }                                                                                                      \
   ATTR void NAME##_one(const HiddenLayer& hl, const double* xs, const double* beta, std::size_t K,      \
                        double* h, double* y) noexcept {                                                  \

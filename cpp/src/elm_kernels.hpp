@@ -32,11 +32,12 @@ struct Kernels {
   //! Yhat (N x K, leading dim N) = H beta, H: N x L (leading dim N), beta: L x K (leading dim L).
   void (*output)(const double* H, std::size_t N, std::size_t L, const double* beta, std::size_t K,
                  double* Yhat) noexcept;
-  //! Householder QR in place (LAPACK dgeqr2 layout) of A: N x L (leading dim N), N >= L: R in the
-  //! upper triangle, the reflectors v (v_0 = 1 implied) below it, their factors in tau (L). The
-  //! same reflectors are applied to Y (N x K, leading dim ldy) on the way: Y := Q^T Y.
-  void (*householder_qr)(double* A, std::size_t N, std::size_t L, double* tau, double* Y, std::size_t ldy,
-                         std::size_t K) noexcept;
+  //! Householder QR in place (LAPACK dgeqrf layout) of the first L columns of A: N x (L + K)
+  //! (leading dim N), N >= L, its reflectors applied to all L + K columns: R in the upper triangle
+  //! of the first L columns, Q^T (extra columns) in the last K, the reflectors v (v_0 = 1 implied)
+  //! below the diagonal, their factors in tau (L). work: at least 4 (N + L + K) doubles.
+  void (*householder_qr)(double* A, std::size_t N, std::size_t L, std::size_t K, double* tau,
+                         double* work) noexcept;
   //! One sample: h = act(W xs + b) (h: L scratch), y = beta^T h. Allocates nothing.
   void (*one)(const HiddenLayer& hl, const double* xs, const double* beta, std::size_t K, double* h,
               double* y) noexcept;

@@ -172,13 +172,15 @@ TEST(ElmKernels, LevelsAgreeOnAFit) {
 
 TEST(ElmKernels, HouseholderQrMatchesEigenAndCarriesY) {
   for (const auto* k : available())
-    for (Eigen::Index N : {7, 203})
-      for (Eigen::Index L : {1, 7}) {
+    for (Eigen::Index N : {9, 203})
+      for (Eigen::Index L : {1, 4, 7, 9}) {  // N = L = 9: square  // one panel, exact panels, a partial last panel
         const Problem p = make_problem(N, 3, L, 2, static_cast<unsigned>(N * L));
         const MatrixX A = p.reference_hidden(Activation::Sigmoid);
-        MatrixX QR = A, QtY = p.Y;
-        Eigen::VectorXd tau(L);
-        k->householder_qr(QR.data(), N, L, tau.data(), QtY.data(), N, 2);
+        MatrixX QR(N, L + 2);
+        QR << A, p.Y;
+        Eigen::VectorXd tau(L), work(4 * (N + L + 2));
+        k->householder_qr(QR.data(), N, L, 2, tau.data(), work.data());
+        const MatrixX QtY = QR.rightCols(2);
         const Eigen::HouseholderQR<MatrixX> ref(A);  // same sign convention as LAPACK's dlarfg
         const MatrixX R = QR.topRows(L).triangularView<Eigen::Upper>();
         const MatrixX R_ref = ref.matrixQR().topRows(L).triangularView<Eigen::Upper>();
