@@ -22,7 +22,11 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 void check_finite(const Eigen::Ref<const MatrixX>& M, const char* what) {
-  if (M.allFinite()) return;  // vectorised; the loop below only locates the culprit
+  const auto& k = detail::kernels();
+  bool finite = true;
+  for (Eigen::Index j = 0; j < M.cols() && finite; ++j)
+    finite = k.all_finite(M.data() + j * M.outerStride(), static_cast<std::size_t>(M.rows()));
+  if (finite) return;
   for (Eigen::Index j = 0; j < M.cols(); ++j)
     for (Eigen::Index i = 0; i < M.rows(); ++i)
       if (!std::isfinite(M(i, j))) {
@@ -110,15 +114,18 @@ MatrixX Elm::standardized(const Eigen::Ref<const MatrixX>& X) const {
 
 void Elm::initialize(const Eigen::Ref<const MatrixX>& X) {
   check_xy(X, X.rows(), opt_.hidden);
+  draw(X);
+}
+
+void Elm::draw(const Eigen::Ref<const MatrixX>& X) {
   const Eigen::Index n_in = X.cols();
   const Eigen::Index L = opt_.hidden;
   // Input scaler; a constant column is an error whatever the init.
   mean_ = Eigen::VectorXd::Zero(n_in);
   scale_ = Eigen::VectorXd::Ones(n_in);
   for (Eigen::Index j = 0; j < n_in; ++j) {
-    const auto col = X.col(j).array();
-    const double mu = col.mean();
-    const double sd = std::sqrt((col - mu).square().mean());
+    double mu = 0.0, sd = 0.0;
+    detail::kernels().moments(X.data() + j * X.outerStride(), static_cast<std::size_t>(X.rows()), &mu, &sd);
     if (!(sd > 1e-12 * std::max(1.0, std::abs(mu))) && X.rows() > 1) {
       std::ostringstream os;
       os << "ELM inputs X: column " << j << " is constant (" << mu << "): it carries no information; drop it";
@@ -175,7 +182,7 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
   FitReport rep;
   fitted_ = false;
   const auto t0 = Clock::now();
-  initialize(X);
+  draw(X);  // X was checked above
   const Eigen::Index N = X.rows(), L = opt_.hidden;
   MatrixX Yhat(N, Y.cols());
   if (opt_.solver == Solver::Cod) {

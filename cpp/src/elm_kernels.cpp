@@ -227,21 +227,37 @@ struct Impl {
     }
   }
 
+  // Up to four outputs per pass over H, so that H is read once for the usual K <= 4.
+  template <int C>
+  static ELMCAL_INLINE void output_cols(const double* H, std::size_t N, std::size_t L, const double* beta,
+                                        double* Yhat) noexcept {
+    std::size_t i = 0;
+    for (; i + W <= N; i += W) {
+      vec s[C] = {};
+      for (std::size_t j = 0; j < L; ++j) {
+        const vec h = load(H + j * N + i);
+        for (int c = 0; c < C; ++c) s[c] += beta[j + c * L] * h;
+      }
+      for (int c = 0; c < C; ++c) store(Yhat + c * N + i, s[c]);
+    }
+    for (; i < N; ++i)
+      for (int c = 0; c < C; ++c) {
+        double t = 0.0;
+        for (std::size_t j = 0; j < L; ++j) t += beta[j + c * L] * H[j * N + i];
+        Yhat[c * N + i] = t;
+      }
+  }
+
   static ELMCAL_INLINE void output(const double* H, std::size_t N, std::size_t L, const double* beta,
                                    std::size_t K, double* Yhat) noexcept {
-    for (std::size_t k = 0; k < K; ++k) {
-      const double* bk = beta + k * L;
+    for (std::size_t k = 0; k < K; k += 4) {
+      const double* b = beta + k * L;
       double* y = Yhat + k * N;
-      std::size_t i = 0;
-      for (; i + W <= N; i += W) {
-        vec s{};
-        for (std::size_t j = 0; j < L; ++j) s += bk[j] * load(H + j * N + i);
-        store(y + i, s);
-      }
-      for (; i < N; ++i) {
-        double s = 0.0;
-        for (std::size_t j = 0; j < L; ++j) s += bk[j] * H[j * N + i];
-        y[i] = s;
+      switch (std::min<std::size_t>(4, K - k)) {
+        case 4: output_cols<4>(H, N, L, b, y); break;
+        case 3: output_cols<3>(H, N, L, b, y); break;
+        case 2: output_cols<2>(H, N, L, b, y); break;
+        default: output_cols<1>(H, N, L, b, y); break;
       }
     }
   }
@@ -429,6 +445,45 @@ struct Impl {
     }
   }
 
+  static ELMCAL_INLINE double sum(const double* x, std::size_t n) noexcept {
+    vec s0{}, s1{};
+    std::size_t i = 0;
+    for (; i + 2 * W <= n; i += 2 * W) {
+      s0 += load(x + i);
+      s1 += load(x + i + W);
+    }
+    for (; i + W <= n; i += W) s0 += load(x + i);
+    double t = hsum(s0 + s1);
+    for (; i < n; ++i) t += x[i];
+    return t;
+  }
+
+  static ELMCAL_INLINE bool all_finite(const double* x, std::size_t n) noexcept {
+    vec acc{};  // x - x is 0 for a finite x and NaN for NaN or +-inf
+    std::size_t i = 0;
+    for (; i + W <= n; i += W) {
+      const vec v = load(x + i);
+      acc += v - v;
+    }
+    double t = hsum(acc);
+    for (; i < n; ++i) t += x[i] - x[i];
+    return t == 0.0;
+  }
+
+  static ELMCAL_INLINE void moments(const double* x, std::size_t n, double* mean, double* sd) noexcept {
+    const double mu = sum(x, n) / static_cast<double>(n);
+    vec acc{};
+    std::size_t i = 0;
+    for (; i + W <= n; i += W) {
+      const vec d = load(x + i) - mu;
+      acc += d * d;
+    }
+    double t = hsum(acc);
+    for (; i < n; ++i) t += (x[i] - mu) * (x[i] - mu);
+    *mean = mu;
+    *sd = std::sqrt(t / static_cast<double>(n));
+  }
+
   static ELMCAL_INLINE void one(const HiddenLayer& hl, const double* xs, const double* beta, std::size_t K,
                                 double* h, double* y) noexcept {
     const std::size_t L = hl.L;
@@ -475,6 +530,10 @@ struct Impl {
                       double* work) noexcept {                                                           \
     Impl<WIDTH>::householder_qr(A, N, L, K, tau, work);                                                  \
   }                                                                                                      \
+  ATTR bool NAME##_finite(const double* x, std::size_t n) noexcept { return Impl<WIDTH>::all_finite(x, n); } \
+  ATTR void NAME##_moments(const double* x, std::size_t n, double* mean, double* sd) noexcept {             \
+    Impl<WIDTH>::moments(x, n, mean, sd);                                                                  \
+  }                                                                                                        \
   ATTR void NAME##_one(const HiddenLayer& hl, const double* xs, const double* beta, std::size_t K,      \
                        double* h, double* y) noexcept {                                                  \
     Impl<WIDTH>::one(hl, xs, beta, K, h, y);                                                             \
@@ -487,10 +546,10 @@ ELMCAL_LEVEL(v3, 4, __attribute__((target("arch=x86-64-v3"))))
 ELMCAL_LEVEL(v4, 8, __attribute__((target("arch=x86-64-v4"))))
 #endif
 
-const Kernels kBaseline{"baseline", baseline_hidden, baseline_normal, baseline_output, baseline_qr, baseline_one};
+const Kernels kBaseline{"baseline", baseline_hidden, baseline_normal, baseline_output, baseline_qr, baseline_finite, baseline_moments, baseline_one};
 #ifdef ELMCAL_HAVE_X86_LEVELS
-const Kernels kV3{"x86-64-v3", v3_hidden, v3_normal, v3_output, v3_qr, v3_one};
-const Kernels kV4{"x86-64-v4", v4_hidden, v4_normal, v4_output, v4_qr, v4_one};
+const Kernels kV3{"x86-64-v3", v3_hidden, v3_normal, v3_output, v3_qr, v3_finite, v3_moments, v3_one};
+const Kernels kV4{"x86-64-v4", v4_hidden, v4_normal, v4_output, v4_qr, v4_finite, v4_moments, v4_one};
 #endif
 
 bool cpu_runs(const Kernels& k) noexcept {

@@ -38,6 +38,10 @@ struct Kernels {
   //! below the diagonal, their factors in tau (L). work: at least 4 (N + L + K) doubles.
   void (*householder_qr)(double* A, std::size_t N, std::size_t L, std::size_t K, double* tau,
                          double* work) noexcept;
+  //! True if x[0..n) holds no NaN or infinity.
+  bool (*all_finite)(const double* x, std::size_t n) noexcept;
+  //! Mean and population standard deviation of x[0..n), n >= 1 (two passes).
+  void (*moments)(const double* x, std::size_t n, double* mean, double* sd) noexcept;
   //! One sample: h = act(W xs + b) (h: L scratch), y = beta^T h. Allocates nothing.
   void (*one)(const HiddenLayer& hl, const double* xs, const double* beta, std::size_t K, double* h,
               double* y) noexcept;

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -142,10 +143,13 @@ TEST(ElmKernels, OutputLayerAndOneSample) {
   for (const auto* k : available()) {
     const Problem p = make_problem(203, 3, 37, 2, 5);
     const MatrixX H = p.reference_hidden(Activation::Tanh);
+    for (Eigen::Index K : {1, 4, 5}) {  // one pass of four outputs, and a remainder
+      const MatrixX betaK = MatrixX::Random(37, K);
+      MatrixX YK(203, K);
+      k->output(H.data(), 203, 37, betaK.data(), static_cast<std::size_t>(K), YK.data());
+      EXPECT_LE((YK - H * betaK).norm(), 1e-13 * (H * betaK).norm()) << k->name << " K=" << K;
+    }
     const MatrixX beta = MatrixX::Random(37, 2);
-    MatrixX Y(203, 2);
-    k->output(H.data(), 203, 37, beta.data(), 2, Y.data());
-    EXPECT_LE((Y - H * beta).norm(), 1e-13 * (H * beta).norm()) << k->name;
     Eigen::VectorXd h(37), x = p.Xs.row(17).transpose();
     double y[2];
     k->one(p.layer(Activation::Tanh), x.data(), beta.data(), 2, h.data(), y);
@@ -188,4 +192,28 @@ TEST(ElmKernels, HouseholderQrMatchesEigenAndCarriesY) {
         const MatrixX QtY_ref = ref.householderQ().transpose() * p.Y;
         EXPECT_LE((QtY - QtY_ref).norm(), 1e-12 * p.Y.norm()) << k->name;
       }
+}
+
+TEST(ElmKernels, FiniteCheckAndMoments) {
+  std::mt19937_64 g(9);
+  std::normal_distribution<double> nd(3.0, 2.0);
+  for (const auto* k : available())
+    for (std::size_t n : {1, 7, 64, 803}) {
+      std::vector<double> x(n);
+      for (double& v : x) v = nd(g);
+      EXPECT_TRUE(k->all_finite(x.data(), n)) << k->name;
+      // A bad value is seen wherever it sits: head, vector body, tail.
+      for (std::size_t at : {std::size_t{0}, n / 2, n - 1})
+        for (double bad : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                           -std::numeric_limits<double>::infinity()}) {
+          std::vector<double> y = x;
+          y[at] = bad;
+          EXPECT_FALSE(k->all_finite(y.data(), n)) << k->name << " n=" << n << " at " << at << " " << bad;
+        }
+      double mean = 0, sd = 0;
+      k->moments(x.data(), n, &mean, &sd);
+      const Eigen::Map<const Eigen::ArrayXd> a(x.data(), static_cast<Eigen::Index>(n));
+      EXPECT_NEAR(mean, a.mean(), 1e-13) << k->name;
+      EXPECT_NEAR(sd, std::sqrt((a - a.mean()).square().mean()), 1e-13) << k->name;
+    }
 }

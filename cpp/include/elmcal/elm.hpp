@@ -120,6 +120,7 @@ class Elm {
                              Eigen::VectorXd mean, Eigen::VectorXd scale, std::vector<long> labels = {});
 
  private:
+  void draw(const Eigen::Ref<const MatrixX>& X);  // initialize() without the input checks
   void hidden_into(const Eigen::Ref<const MatrixX>& X, Eigen::Ref<MatrixX> H) const;
   void output_into(const MatrixX& H, Eigen::Ref<MatrixX> Y) const;
   MatrixX standardized(const Eigen::Ref<const MatrixX>& X) const;
