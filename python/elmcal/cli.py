@@ -128,6 +128,7 @@ def cmd_demo(args) -> int:
     print("\n== Kinematics timings through Python (this machine) ==")
     t = bench.kinematics_timings(robot, n_single=2000, n_batch=10000, n_kdl=200)
     print(bench.format_table(t, "  per call; *_batch = one vectorised call over N = 10,000, per item"))
+    print(f"\n== ELM kernels: {_core.simd_level()} (ELMCAL_SIMD=baseline forces the portable ones) ==")
     return 0
 
 

@@ -50,3 +50,17 @@ def test_unreachable_and_bad_input_exit_with_named_errors():
     assert p.returncode == 2 and "expected 6 joint values, got 3" in p.stderr
     p = run("jnt-to-pos", "--robot", "/nonexistent.urdf", "0", "0", "0", "0", "0", "0")
     assert p.returncode == 2 and "cannot open URDF file '/nonexistent.urdf'" in p.stderr
+
+
+def test_info_and_demo_name_the_elm_simd_level():
+    import os
+
+    from elmcal import _core
+
+    p = run("info", "--robot", "ns12-185", "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["elm_simd_level"] == _core.simd_level()
+    d = subprocess.run([sys.executable, "-m", "elmcal", "demo"], capture_output=True, text=True,
+                       env=dict(os.environ, ELMCAL_SIMD="baseline"))
+    assert d.returncode == 0, d.stderr
+    assert "== ELM kernels: baseline" in d.stdout and "worst: FK" in d.stdout
