@@ -3,8 +3,8 @@
 // Every level computes the same arithmetic in the same order; levels differ only in vector width
 // and in whether a*b+c is fused (FMA), so results agree to rounding, not bit for bit.
 // exp() is our own (Cody-Waite reduction to |r| <= ln2/2, degree-13 Taylor polynomial, 2^n by
-// exponent bits); it is within 1 ulp of std::exp on [-708, 709] and vectorises, which std::exp
-// does not. Sine and tanh use the standard library lane by lane.
+// exponent bits), clamped to [-708, 709]; it agrees with std::exp to 5e-16 relative (tested) and
+// vectorises, which std::exp does not. Sine and tanh use the standard library lane by lane.
 #include "elm_kernels.hpp"
 
 #include <elmcal/error.hpp>
