@@ -112,7 +112,7 @@ int main(int argc, char** argv) {
         QR << H, Y;
         g_sink = g_sink + detail::tsqr_top(*k, QR, 20)(0, 0);
       });
-      const double to = median_us([&] { k->output(H.data(), 800, 20, B.data(), 3, Yhat.data()); });
+      const double to = median_us([&] { k->output(H.data(), 800, 800, 20, B.data(), 3, Yhat.data(), 800); });
       std::printf("  %-10s %14.1f %18.1f %16.1f %14.1f\n", name, th, tn, tq, to);
       g_sink = g_sink + Yhat(0, 0) + QR(0, 0);
     }

@@ -155,15 +155,10 @@ void Elm::hidden_into(const Eigen::Ref<const MatrixX>& X, Eigen::Ref<MatrixX> H)
                            static_cast<std::size_t>(Xs.rows()), H.data(), static_cast<std::size_t>(H.outerStride()));
 }
 
-void Elm::output_into(const MatrixX& H, Eigen::Ref<MatrixX> Y) const {
-  if (Y.outerStride() == Y.rows()) {
-    detail::kernels().output(H.data(), static_cast<std::size_t>(H.rows()), static_cast<std::size_t>(H.cols()),
-                             beta_.data(), static_cast<std::size_t>(beta_.cols()), Y.data());
-  } else {
-    MatrixX tmp(Y.rows(), Y.cols());
-    output_into(H, tmp);
-    Y = tmp;
-  }
+void Elm::output_into(const Eigen::Ref<const MatrixX>& H, Eigen::Ref<MatrixX> Y) const {
+  detail::kernels().output(H.data(), static_cast<std::size_t>(H.outerStride()), static_cast<std::size_t>(H.rows()),
+                           static_cast<std::size_t>(H.cols()), beta_.data(), static_cast<std::size_t>(beta_.cols()),
+                           Y.data(), static_cast<std::size_t>(Y.outerStride()));
 }
 
 MatrixX Elm::hidden_output(const Eigen::Ref<const MatrixX>& X) const {
@@ -186,8 +181,11 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
   const Eigen::Index N = X.rows(), L = opt_.hidden;
   MatrixX Yhat(N, Y.cols());
   if (opt_.solver == Solver::Cod) {
-    MatrixX H(N, L);
-    hidden_into(X, H);
+    // [H | Y]: H is built in place in the left columns, the QR below reads the whole block.
+    MatrixX HY(N, L + Y.cols());
+    hidden_into(X, HY.leftCols(L));
+    HY.rightCols(Y.cols()) = Y;
+    const auto H = HY.leftCols(L);
     Eigen::CompleteOrthogonalDecomposition<MatrixX> cod;
     // MATLAB pinv: singular values below max(N, L) * eps * sigma_max count as zero.
     cod.setThreshold(static_cast<double>(std::max(N, L)) * std::numeric_limits<double>::epsilon());
@@ -197,8 +195,6 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
       // pivots and rank (both are invariant under Q^T). Faster than Eigen's COD of H at every size
       // measured (0.87 vs 3.1 s at 100,000 x 200; 0.80 vs 2.28 s at 20,000 x 500; 0.87 vs 1.56 s at
       // 5,000 x 1,000).
-      MatrixX HY(N, L + Y.cols());
-      HY << H, Y;
       const MatrixX top = detail::tsqr_top(detail::kernels(), HY, L);
       cod.compute(top.leftCols(L));
       beta_ = cod.solve(top.rightCols(Y.cols()));

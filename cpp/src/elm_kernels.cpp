@@ -229,35 +229,35 @@ struct Impl {
 
   // Up to four outputs per pass over H, so that H is read once for the usual K <= 4.
   template <int C>
-  static ELMCAL_INLINE void output_cols(const double* H, std::size_t N, std::size_t L, const double* beta,
-                                        double* Yhat) noexcept {
+  static ELMCAL_INLINE void output_cols(const double* H, std::size_t ldh, std::size_t N, std::size_t L,
+                                        const double* beta, double* Yhat, std::size_t ldy) noexcept {
     std::size_t i = 0;
     for (; i + W <= N; i += W) {
       vec s[C] = {};
       for (std::size_t j = 0; j < L; ++j) {
-        const vec h = load(H + j * N + i);
+        const vec h = load(H + j * ldh + i);
         for (int c = 0; c < C; ++c) s[c] += beta[j + c * L] * h;
       }
-      for (int c = 0; c < C; ++c) store(Yhat + c * N + i, s[c]);
+      for (int c = 0; c < C; ++c) store(Yhat + c * ldy + i, s[c]);
     }
     for (; i < N; ++i)
       for (int c = 0; c < C; ++c) {
         double t = 0.0;
-        for (std::size_t j = 0; j < L; ++j) t += beta[j + c * L] * H[j * N + i];
-        Yhat[c * N + i] = t;
+        for (std::size_t j = 0; j < L; ++j) t += beta[j + c * L] * H[j * ldh + i];
+        Yhat[c * ldy + i] = t;
       }
   }
 
-  static ELMCAL_INLINE void output(const double* H, std::size_t N, std::size_t L, const double* beta,
-                                   std::size_t K, double* Yhat) noexcept {
+  static ELMCAL_INLINE void output(const double* H, std::size_t ldh, std::size_t N, std::size_t L,
+                                   const double* beta, std::size_t K, double* Yhat, std::size_t ldy) noexcept {
     for (std::size_t k = 0; k < K; k += 4) {
       const double* b = beta + k * L;
-      double* y = Yhat + k * N;
+      double* y = Yhat + k * ldy;
       switch (std::min<std::size_t>(4, K - k)) {
-        case 4: output_cols<4>(H, N, L, b, y); break;
-        case 3: output_cols<3>(H, N, L, b, y); break;
-        case 2: output_cols<2>(H, N, L, b, y); break;
-        default: output_cols<1>(H, N, L, b, y); break;
+        case 4: output_cols<4>(H, ldh, N, L, b, y, ldy); break;
+        case 3: output_cols<3>(H, ldh, N, L, b, y, ldy); break;
+        case 2: output_cols<2>(H, ldh, N, L, b, y, ldy); break;
+        default: output_cols<1>(H, ldh, N, L, b, y, ldy); break;
       }
     }
   }
@@ -275,14 +275,8 @@ struct Impl {
     return t;
   }
 
-  static ELMCAL_INLINE void axpy(double alpha, const double* x, double* y, std::size_t m) noexcept {
-    std::size_t i = 0;
-    for (; i + W <= m; i += W) store(y + i, load(y + i) + alpha * load(x + i));
-    for (; i < m; ++i) y[i] += alpha * x[i];
-  }
-
-  // For C columns c_0..c_{C-1} (rows j..N-1, the first at y[q]): c -= tau * v (v^T c), where
-  // v = (1, v_tail). The columns share the loads of v.
+  // For C columns, each given from row j on (m rows): c -= tau * v (v^T c), where v = (1, v_tail).
+  // The columns share the loads of v.
   template <int C>
   static ELMCAL_INLINE void reflect(const double* v_tail, double tau, double* const* cols, std::size_t m) noexcept {
     double* y[C];  // local copies: the stores below cannot then alias the pointers
@@ -522,9 +516,9 @@ struct Impl {
                           double* B) noexcept {                                                          \
     Impl<WIDTH>::normal_equations(hl, Xs, ldx, N, Y, ldy, K, H, G, B);                                  \
   }                                                                                                      \
-  ATTR void NAME##_output(const double* H, std::size_t N, std::size_t L, const double* beta,            \
-                          std::size_t K, double* Yhat) noexcept {                                        \
-    Impl<WIDTH>::output(H, N, L, beta, K, Yhat);                                                         \
+  ATTR void NAME##_output(const double* H, std::size_t ldh, std::size_t N, std::size_t L,                \
+                          const double* beta, std::size_t K, double* Yhat, std::size_t ldy) noexcept {   \
+    Impl<WIDTH>::output(H, ldh, N, L, beta, K, Yhat, ldy);                                               \
   }                                                                                                      \
   ATTR void NAME##_qr(double* A, std::size_t N, std::size_t L, std::size_t K, double* tau,                \
                       double* work) noexcept {                                                           \

@@ -29,9 +29,9 @@ struct Kernels {
   void (*normal_equations)(const HiddenLayer& hl, const double* Xs, std::size_t ldx, std::size_t N,
                            const double* Y, std::size_t ldy, std::size_t K, double* H, double* G,
                            double* B) noexcept;
-  //! Yhat (N x K, leading dim N) = H beta, H: N x L (leading dim N), beta: L x K (leading dim L).
-  void (*output)(const double* H, std::size_t N, std::size_t L, const double* beta, std::size_t K,
-                 double* Yhat) noexcept;
+  //! Yhat (N x K, leading dim ldy) = H beta, H: N x L (leading dim ldh), beta: L x K (leading dim L).
+  void (*output)(const double* H, std::size_t ldh, std::size_t N, std::size_t L, const double* beta,
+                 std::size_t K, double* Yhat, std::size_t ldy) noexcept;
   //! Householder QR in place (LAPACK dgeqrf layout) of the first L columns of A: N x (L + K)
   //! (leading dim N), N >= L, its reflectors applied to all L + K columns: R in the upper triangle
   //! of the first L columns, Q^T (extra columns) in the last K, the reflectors v (v_0 = 1 implied)

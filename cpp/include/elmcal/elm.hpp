@@ -122,7 +122,7 @@ class Elm {
  private:
   void draw(const Eigen::Ref<const MatrixX>& X);  // initialize() without the input checks
   void hidden_into(const Eigen::Ref<const MatrixX>& X, Eigen::Ref<MatrixX> H) const;
-  void output_into(const MatrixX& H, Eigen::Ref<MatrixX> Y) const;
+  void output_into(const Eigen::Ref<const MatrixX>& H, Eigen::Ref<MatrixX> Y) const;
   MatrixX standardized(const Eigen::Ref<const MatrixX>& X) const;
   detail::HiddenLayer layer() const noexcept;
   void check_fitted(const char* what) const;
