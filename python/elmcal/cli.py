@@ -255,6 +255,15 @@ def _add_cell_args(p, twin=True):
                    help="measurement volume [mm] in the user frame (default: the thesis's box)")
 
 
+def _add_compensation_args(p: argparse.ArgumentParser) -> None:
+    """A model, a CSV of targets and where to write the commands (compensate, export-pdl)."""
+    p.add_argument("model")
+    p.add_argument("targets")
+    p.add_argument("-o", "--output", required=True)
+    _add_cell_args(p, twin=False)
+    p.add_argument("--max-correction", type=float, default=10.0, help="bound on each correction [mm]")
+
+
 def _cell(args):
     from . import workflow as W
 
@@ -648,12 +657,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("compensate", help="compensated commands for the targets of a CSV (x_mm,y_mm,z_mm)")
-    p.add_argument("model")
-    p.add_argument("targets")
-    p.add_argument("-o", "--output", required=True)
-    _add_cell_args(p, twin=False)
+    _add_compensation_args(p)
     p.set_defaults(robot=None)
-    p.add_argument("--max-correction", type=float, default=10.0, help="bound on each correction [mm]")
     p.add_argument("--policy", choices=["skip", "clamp"], default="skip", help="outside the model's domain")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_compensate)
@@ -678,12 +683,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_iso9283)
 
     p = sub.add_parser("export-pdl", help="a PDL2 program with the compensated POS/JNTP arrays (C5G)")
-    p.add_argument("model")
-    p.add_argument("targets")
-    p.add_argument("-o", "--output", required=True)
+    _add_compensation_args(p)
     p.add_argument("--name", default="elmcal_compensated")
-    p.add_argument("--max-correction", type=float, default=10.0)
-    _add_cell_args(p, twin=False)
     p.set_defaults(func=cmd_export_pdl)
 
     p = sub.add_parser("convert", help="convert a foreign measurement file to the elmcal CSV")

@@ -146,7 +146,7 @@ TEST(ElmKernels, OutputLayerAndOneSample) {
     for (Eigen::Index K : {1, 4, 5}) {  // one pass of four outputs, and a remainder
       const MatrixX betaK = MatrixX::Random(37, K);
       MatrixX YK(203, K);
-      k->output(H.data(), 203, 37, betaK.data(), static_cast<std::size_t>(K), YK.data());
+      k->output(H.data(), 203, 203, 37, betaK.data(), static_cast<std::size_t>(K), YK.data(), 203);
       EXPECT_LE((YK - H * betaK).norm(), 1e-13 * (H * betaK).norm()) << k->name << " K=" << K;
     }
     const MatrixX beta = MatrixX::Random(37, 2);
