@@ -43,6 +43,10 @@ add_library(elmcal
   cpp/src/model_file.cpp
   cpp/src/compensator.cpp
   cpp/src/identification.cpp
+  cpp/src/joint_errors.cpp
+  cpp/src/calibration.cpp
+  cpp/src/calibrate.cpp
+  cpp/src/atomic_file.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp)
 add_library(elmcal::elmcal ALIAS elmcal)
 target_include_directories(elmcal PUBLIC
@@ -73,7 +77,7 @@ endif()
 if(ELMCAL_BUILD_PYTHON)
   find_package(Python 3.8 REQUIRED COMPONENTS Interpreter Development.Module)
   find_package(pybind11 CONFIG REQUIRED)
-  pybind11_add_module(_core MODULE cpp/python/bindings.cpp)
+  pybind11_add_module(_core MODULE cpp/python/bindings.cpp cpp/python/bind_calibration.cpp)
   target_link_libraries(_core PRIVATE elmcal::elmcal)
   install(TARGETS _core LIBRARY DESTINATION elmcal COMPONENT python)
 endif()

@@ -1,5 +1,7 @@
 // Python bindings of the elmcal C++ core (module elmcal._core).
 // Names mirror the C++ API one-to-one; arrays are NumPy float64.
+#include "bind_common.hpp"
+
 #include <elmcal/comau.hpp>
 #include <elmcal/compensator.hpp>
 #include <elmcal/identification.hpp>
@@ -20,83 +22,7 @@
 namespace py = pybind11;
 using namespace elmcal;
 
-namespace {
-
-using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
-Transform to_transform(const Eigen::Matrix4d& M) {
-  if (!M.allFinite()) throw InputError("transform has non-finite values");
-  if ((M.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
-    throw InputError("transform: last row must be [0, 0, 0, 1]");
-  const Matrix3 R = M.topLeftCorner<3, 3>();
-  if ((R.transpose() * R - Matrix3::Identity()).norm() > 1e-6 || R.determinant() < 0)
-    throw InputError("transform: the 3x3 block is not a rotation matrix");
-  Transform T = Transform::Identity();
-  T.matrix() = M;
-  return T;
-}
-
-std::string shape_of(const py::array& a) {
-  std::ostringstream os;
-  os << "(";
-  for (py::ssize_t i = 0; i < a.ndim(); ++i) os << (i ? ", " : "") << a.shape(i);
-  os << (a.ndim() == 1 ? ",)" : ")");
-  return os.str();
-}
-
-// Validates an (n,) or (N, n) joint array; returns N (0 for a single vector).
-py::ssize_t check_joint_array(const Array& q, int n, const char* what) {
-  if (!(q.ndim() == 1 && q.shape(0) == n) && !(q.ndim() == 2 && q.shape(1) == n))
-    throw InputError(std::string(what) + ": expected shape (" + std::to_string(n) + ",) or (N, " +
-                     std::to_string(n) + "), got " + shape_of(q));
-  const double* d = q.data();
-  for (py::ssize_t i = 0; i < q.size(); ++i)
-    if (!std::isfinite(d[i])) {
-      std::ostringstream os;
-      os << what << ": non-finite value " << d[i];
-      if (q.ndim() == 2) os << " at row " << i / n << ", column " << i % n;
-      else os << " at index " << i;
-      throw InputError(os.str());
-    }
-  return q.ndim() == 2 ? q.shape(0) : 0;
-}
-
-// Validates a (4, 4) or (N, 4, 4) array of transforms; returns N (0 for one).
-py::ssize_t check_transform_array(const Array& T, const char* what) {
-  if (!(T.ndim() == 2 && T.shape(0) == 4 && T.shape(1) == 4) &&
-      !(T.ndim() == 3 && T.shape(1) == 4 && T.shape(2) == 4))
-    throw InputError(std::string(what) + ": expected shape (4, 4) or (N, 4, 4), got " + shape_of(T));
-  return T.ndim() == 3 ? T.shape(0) : 0;
-}
-
-Transform transform_at(const Array& T, py::ssize_t i) {
-  Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> M(T.data() + 16 * i);
-  return to_transform(M);
-}
-
-py::array make_transforms(py::ssize_t N) {
-  if (N == 0) return Array({4, 4});
-  return Array({N, py::ssize_t(4), py::ssize_t(4)});
-}
-
-void put_transform(py::array& out, py::ssize_t i, const Transform& T) {
-  auto* d = static_cast<double*>(out.mutable_data()) + 16 * i;
-  Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> M(d);
-  M = T.matrix();
-}
-
-comau::Config to_config(const py::object& c) {
-  if (py::isinstance<py::str>(c)) return comau::parse_cnfg(c.cast<std::string>());
-  return c.cast<comau::Config>();
-}
-
-Vector6 vec6(const Array& q, const char* what) {
-  check_joint_array(q, 6, what);
-  if (q.ndim() != 1) throw InputError(std::string(what) + ": expected shape (6,), got " + shape_of(q));
-  return Eigen::Map<const Vector6>(q.data());
-}
-
-}  // namespace
+using namespace elmcal::py_bind;
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "elmcal C++ core: robot model (URDF/KDL), Comau conventions, IK";
@@ -401,7 +327,6 @@ PYBIND11_MODULE(_core, m) {
       .def_readonly("underdetermined", &FitReport::underdetermined)
       .def_readonly("warning", &FitReport::warning);
 
-  using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   py::class_<Elm>(m, "Elm")
       .def(py::init<const ElmOptions&>(), py::arg("options"))
       .def("fit", [](Elm& e, const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y) {
@@ -472,97 +397,6 @@ PYBIND11_MODULE(_core, m) {
   m.def("kfold_rmse", &kfold_rmse, py::arg("X"), py::arg("Y"), py::arg("k"), py::arg("options"),
         py::arg("shuffle_seed") = 1);
 
-  // --- Compensation -----------------------------------------------------------------
-  py::enum_<CompStatus>(m, "CompStatus")
-      .value("ok", CompStatus::Ok).value("clamped", CompStatus::Clamped)
-      .value("outside_domain", CompStatus::OutsideDomain).value("not_converged", CompStatus::NotConverged)
-      .value("unreachable", CompStatus::Unreachable).value("invalid_input", CompStatus::InvalidInput);
-  py::enum_<ModelInputs>(m, "ModelInputs").value("xyz", ModelInputs::Xyz).value("joints", ModelInputs::Joints);
-  py::enum_<DomainPolicy>(m, "DomainPolicy").value("skip", DomainPolicy::Skip).value("clamp", DomainPolicy::Clamp);
-  py::class_<Domain>(m, "Domain")
-      .def(py::init<>())
-      .def_static("from_samples", &Domain::from_samples, py::arg("X"), py::arg("margin") = 0.05,
-                  py::arg("distance_factor") = 2.0)
-      .def_readwrite("lower", &Domain::lower)
-      .def_readwrite("upper", &Domain::upper)
-      .def_readwrite("samples", &Domain::samples)
-      .def_readwrite("max_distance", &Domain::max_distance);
-  py::class_<CompensatorOptions>(m, "CompensatorOptions")
-      .def(py::init([](double tol, int iters, double maxc, DomainPolicy pol) {
-             CompensatorOptions o;
-             o.tolerance_m = tol;
-             o.max_iterations = iters;
-             o.max_correction_m = maxc;
-             o.policy = pol;
-             return o;
-           }),
-           py::arg("tolerance_m") = 1e-7, py::arg("max_iterations") = 20, py::arg("max_correction_m") = 0.01,
-           py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"))
-      .def_readwrite("tolerance_m", &CompensatorOptions::tolerance_m)
-      .def_readwrite("max_iterations", &CompensatorOptions::max_iterations)
-      .def_readwrite("max_correction_m", &CompensatorOptions::max_correction_m)
-      .def_readwrite("policy", &CompensatorOptions::policy);
-  py::class_<Compensator>(m, "Compensator")
-      .def(py::init([](const Elm& e, ModelInputs in, double a, double b, const Domain& d, const CompensatorOptions& o,
-                       std::optional<RobotModel> robot, const Eigen::Matrix4d& Twf, const py::object& cnfg) {
-             auto r = robot ? std::make_shared<const RobotModel>(*robot) : nullptr;
-             return std::make_unique<Compensator>(e, in, a, b, d, o, r, to_transform(Twf), to_config(cnfg));
-           }),
-           py::arg("model"), py::arg("inputs"), py::arg("input_to_model"), py::arg("model_to_m"), py::arg("domain"),
-           py::arg("options"), py::arg("robot") = py::none(), py::arg("T_world_frame") = Eigen::Matrix4d::Identity(),
-           py::arg("cnfg") = "")
-      .def_static("from_model_file", [](const std::string& path, const CompensatorOptions& o, std::optional<RobotModel> robot,
-                                        const Eigen::Matrix4d& Twf, const py::object& cnfg) {
-             auto r = robot ? std::make_shared<const RobotModel>(*robot) : nullptr;
-             return Compensator::from_model_file(path, o, r, to_transform(Twf), to_config(cnfg));
-           },
-           py::arg("path"), py::arg_v("options", CompensatorOptions(), "CompensatorOptions()"), py::arg("robot") = py::none(),
-           py::arg("T_world_frame") = Eigen::Matrix4d::Identity(), py::arg("cnfg") = "")
-      .def_property_readonly("inputs", &Compensator::inputs)
-      .def_property_readonly("has_robot", &Compensator::has_robot)
-      .def_property_readonly("domain", &Compensator::domain)
-      .def("predict_error", &Compensator::predict_error, py::arg("input_si"))
-      .def("update", [](const Compensator& c, const Eigen::Matrix4d& T, const Array& seed) {
-             CompensatorInput in;
-             in.T_frame_target = to_transform(T);
-             in.q_seed = vec6(seed, "q_seed");
-             CompensatorOutput out;
-             const CompStatus s = c.update(in, out);
-             py::dict d;
-             d["status"] = s;
-             d["T_frame_command"] = Eigen::Matrix4d(out.T_frame_command.matrix());
-             d["q_command"] = out.q_command;
-             d["predicted_error_m"] = out.predicted_error_m;
-             d["iterations"] = out.iterations;
-             d["in_domain"] = out.in_domain;
-             d["calculation_duration_us"] = out.calculation_duration_us;
-             return d;
-           }, py::arg("T_frame_target"), py::arg("q_seed") = Vector6::Zero())
-      .def("compensate", [](const Compensator& c, const Array& T, const Array& seed) {
-             const py::ssize_t N = check_transform_array(T, "T_frame_target");
-             if (N == 0) throw InputError("compensate: expected (N, 4, 4) targets");
-             Array cmd({N, py::ssize_t(4), py::ssize_t(4)}), Q({N, py::ssize_t(6)}), E({N, py::ssize_t(3)});
-             py::array_t<int> st(N), it(N);
-             Vector6 q = vec6(seed, "q_seed");
-             for (py::ssize_t i = 0; i < N; ++i) {
-               CompensatorInput in;
-               in.T_frame_target = transform_at(T, i);
-               in.q_seed = q;
-               CompensatorOutput out;
-               const CompStatus s = c.update(in, out);
-               st.mutable_data()[i] = static_cast<int>(s);
-               it.mutable_data()[i] = out.iterations;
-               Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(cmd.mutable_data() + 16 * i) = out.T_frame_command.matrix();
-               Eigen::Map<Vector6>(Q.mutable_data() + 6 * i) = out.q_command;
-               Eigen::Map<Vector3>(E.mutable_data() + 3 * i) = out.predicted_error_m;
-               if (c.has_robot() && s != CompStatus::Unreachable && s != CompStatus::InvalidInput) q = out.q_command;
-             }
-             return py::make_tuple(cmd, Q, st, it, E);
-           }, py::arg("T_frame_target"), py::arg("q_seed") = Vector6::Zero(),
-           "Compensate N targets in order (each IK seeded by the previous command): "
-           "(commands (N,4,4), joints (N,6), status codes (N,), iterations (N,), predicted errors [m] (N,3)).");
-  m.def("comp_status_name", [](CompStatus s) { return std::string(to_string(s)); });
-
   // --- Kinematic identification ---------------------------------------------------
   py::class_<IdentificationOptions>(m, "IdentificationOptions")
       .def(py::init([](bool jo, bool zo, bool base, bool tool, double rank_tol, int iters, double huber_m, double outl) {
@@ -580,13 +414,6 @@ PYBIND11_MODULE(_core, m) {
            py::arg("joint_origins") = true, py::arg("zero_offsets") = true, py::arg("base") = true,
            py::arg("tool_point") = true, py::arg("rank_tol") = 1e-7, py::arg("max_iterations") = 30,
            py::arg("huber_m") = 0.0, py::arg("outlier_sigmas") = 6.0);
-  py::class_<ParamEstimate>(m, "ParamEstimate")
-      .def_readonly("name", &ParamEstimate::name)
-      .def_readonly("value", &ParamEstimate::value)
-      .def_readonly("std", &ParamEstimate::std)
-      .def_readonly("identified", &ParamEstimate::identified)
-      .def_readonly("reason", &ParamEstimate::reason)
-      .def("__repr__", [](const ParamEstimate& p) { return "<ParamEstimate " + p.name + (p.identified ? "" : " (not identified)") + ">"; });
   py::class_<IdentificationResult>(m, "IdentificationResult")
       .def_readonly("calibrated", &IdentificationResult::calibrated)
       .def_property_readonly("T_meas_base", [](const IdentificationResult& r) -> Eigen::Matrix4d { return r.T_meas_base.matrix(); })
@@ -607,4 +434,6 @@ PYBIND11_MODULE(_core, m) {
           return identify(nominal, Q, P, to_transform(T0), p0, o);
         }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("p_tip0"),
         py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"));
+
+  bind_calibration(m);  // bind_calibration.cpp: calibration, joint errors, compensation
 }

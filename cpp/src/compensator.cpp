@@ -1,8 +1,10 @@
+#include "atomic_file.hpp"
+
 #include <elmcal/compensator.hpp>
 #include <elmcal/error.hpp>
 #include <elmcal/model_file.hpp>
 
-#include <nlohmann/json.hpp>
+#include <Eigen/LU>
 
 #include <algorithm>
 #include <vector>
@@ -50,99 +52,74 @@ Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, d
   return d;
 }
 
-Compensator::Compensator(Elm model, ModelInputs inputs, double input_to_model, double model_to_m, Domain domain,
-                         CompensatorOptions options, std::shared_ptr<const RobotModel> robot,
-                         const Transform& T_world_frame, const comau::Config& cfg)
-    : model_(std::move(model)), inputs_(inputs), in_scale_(input_to_model), out_scale_(model_to_m),
-      domain_(std::move(domain)), opt_(options), robot_(std::move(robot)), T_world_frame_(T_world_frame), cfg_(cfg) {
-  if (!model_.is_fitted()) throw InputError("compensator: the error model is not fitted");
-  if (model_.n_outputs() != 3)
-    throw InputError("compensator: the error model must predict 3 outputs (dx, dy, dz), it has " +
-                     std::to_string(model_.n_outputs()));
-  if (inputs_ == ModelInputs::Xyz && model_.n_inputs() != 3)
-    throw InputError("compensator: an XYZ model must take 3 inputs, it takes " + std::to_string(model_.n_inputs()));
-  if (inputs_ == ModelInputs::Joints) {
-    if (!robot_) throw InputError("compensator: a joint-space model needs a robot");
-    if (model_.n_inputs() != robot_->dof())
-      throw InputError("compensator: the model takes " + std::to_string(model_.n_inputs()) + " joints, the robot has " +
-                       std::to_string(robot_->dof()));
+Compensator::Compensator(std::shared_ptr<const Calibration> calibration, CompensatorOptions options)
+    : cal_(std::move(calibration)), opt_(options) {
+  if (!cal_) throw InputError("compensator: no calibration");
+  if (!(opt_.tolerance_m > 0) || opt_.max_iterations < 1 || !(opt_.max_correction_m > 0) ||
+      !std::isfinite(opt_.tolerance_m) || !std::isfinite(opt_.max_correction_m) || opt_.max_iterations > 10000)
+    throw InputError("compensator: tolerance_m and max_correction_m must be finite and > 0, max_iterations in 1..10000");
+  if (cal_->dof() != 6)
+    throw InputError("compensator: the robot must have 6 joints, '" + cal_->nominal().name() + "' has " +
+                     std::to_string(cal_->dof()));
+  robot_ = std::make_shared<const RobotModel>(cal_->nominal().with_tool(cal_->T_tip_tool()));
+  T_world_frame_ = cal_->T_base_targets();
+  try {
+    ik_ = std::make_unique<AnalyticIK>(*robot_);
+  } catch (const KinematicsError&) {
+    nik_ = std::make_unique<NumericIK>(*robot_);  // not ortho-parallel: Newton from the seed, KDL as fallback
   }
-  if (!(opt_.tolerance_m > 0) || opt_.max_iterations < 1 || !(opt_.max_correction_m > 0))
-    throw InputError("compensator: tolerance, max_iterations and max_correction_m must be positive");
-  if (!domain_.empty() && (domain_.lower.size() != model_.n_inputs() || domain_.upper.size() != model_.n_inputs() ||
-                           (domain_.samples.size() && domain_.samples.cols() != model_.n_inputs())))
-    throw InputError("compensator: the domain has another number of inputs than the model");
-  if (robot_) {
-    if (robot_->dof() != 6)
-      throw InputError("compensator: the robot must have 6 joints, '" + robot_->name() + "' has " +
-                       std::to_string(robot_->dof()));
-    try {
-      ik_ = std::make_unique<AnalyticIK>(*robot_);
-    } catch (const KinematicsError&) {
-      nik_ = std::make_unique<NumericIK>(*robot_);  // not ortho-parallel: KDL, not real-time
-    }
-  }
-  x_buf_.resize(model_.n_inputs());
 }
-
-namespace {
-double unit_factor(const std::string& name, bool input, const std::string& src) {
-  auto ends = [&](const char* s) {
-    const std::string e(s);
-    return name.size() > e.size() && name.compare(name.size() - e.size(), e.size(), e) == 0;
-  };
-  if (ends("_mm")) return input ? 1000.0 : 1e-3;
-  if (ends("_m") || ends("_rad")) return 1.0;
-  if (ends("_deg")) return input ? 180.0 / M_PI : M_PI / 180.0;
-  throw InputError("model file " + src + ": cannot tell the unit of '" + name + "' (expected _m, _mm, _rad or _deg)");
-}
-}  // namespace
 
 Compensator Compensator::from_model_file(const std::string& path, CompensatorOptions options,
                                          std::shared_ptr<const RobotModel> robot, const Transform& T_world_frame,
-                                         const comau::Config& cfg) {
-  ModelMeta meta;
-  Elm elm = load_model(path, &meta);
-  const std::string src = "'" + path + "'";
-  if (robot && !meta.robot_urdf_digest.empty() && meta.robot_urdf_digest != robot->urdf_digest())
-    throw InputError("model file " + src + " belongs to robot '" + meta.robot_name + "' (URDF digest " +
-                     meta.robot_urdf_digest + "), not to '" + robot->name() + "' (digest " + robot->urdf_digest() + ")");
-  if (meta.inputs.empty()) throw InputError("model file " + src + ": no inputs named");
-  const std::string& first = meta.inputs.front();
-  const bool joints = first.size() > 1 && first[0] == 'j' && std::isdigit(static_cast<unsigned char>(first[1]));
-  const double in_f = unit_factor(first, true, src);
-  for (const auto& n : meta.inputs)
-    if (unit_factor(n, true, src) != in_f) throw InputError("model file " + src + ": inputs mix units");
-  const double out_f = unit_factor(meta.outputs.at(0), false, src);
-  for (const auto& n : meta.outputs)
-    if (unit_factor(n, false, src) != out_f) throw InputError("model file " + src + ": outputs mix units");
-  Domain dom;
-  const nlohmann::json extra = nlohmann::json::parse(meta.extra_json);
-  if (extra.contains("domain")) {
-    const auto& d = extra["domain"];
-    try {
-      const auto lo = d.at("lower").get<std::vector<double>>(), hi = d.at("upper").get<std::vector<double>>();
-      dom.lower = Eigen::Map<const Eigen::VectorXd>(lo.data(), static_cast<Eigen::Index>(lo.size()));
-      dom.upper = Eigen::Map<const Eigen::VectorXd>(hi.data(), static_cast<Eigen::Index>(hi.size()));
-      const auto rows = d.at("samples").get<std::vector<std::vector<double>>>();
-      dom.samples.resize(static_cast<Eigen::Index>(rows.size()), dom.lower.size());
-      for (std::size_t i = 0; i < rows.size(); ++i) {
-        if (static_cast<Eigen::Index>(rows[i].size()) != dom.lower.size())
-          throw InputError("model file " + src + ": extra.domain.samples row " + std::to_string(i) + " has the wrong length");
-        for (std::size_t j = 0; j < rows[i].size(); ++j)
-          dom.samples(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = rows[i][j];
-      }
-      dom.max_distance = d.at("max_distance").get<double>();
-    } catch (const nlohmann::json::exception& e) {
-      throw InputError("model file " + src + ": malformed extra.domain: " + e.what());
-    }
+                                         const std::string& cnfg) {
+  std::string head = detail::read_file(path, "calibration file");
+  std::shared_ptr<const Calibration> cal;
+  if (head.find("\"elmcal-model\"") != std::string::npos && head.find("\"elmcal-calibration\"") == std::string::npos) {
+    if (!robot)
+      throw InputError("'" + path + "' is an error model of 'elmcal fit' (format elmcal-model): give the robot it "
+                       "belongs to, or re-run 'elmcal fit' to write a calibration file");
+    CalibrationCell cell;
+    cell.targets_in_measurement_frame = false;
+    cell.T_base_uframe = robot->T_world_base().inverse() * T_world_frame;
+    cell.cnfg = cnfg;
+    const RobotModel bare = robot->with_base(Transform::Identity()).with_tool(Transform::Identity());
+    cal = Calibration::from_model_file(path, bare, cell, robot->T_flange_tcp());
+  } else {
+    cal = Calibration::from_json(head, "'" + path + "'");
+    if (robot && robot->urdf_digest() != cal->nominal_urdf_digest())
+      throw InputError("calibration file '" + path + "' belongs to robot '" + cal->nominal().name() + "' (URDF digest " +
+                       cal->nominal_urdf_digest() + "), not to '" + robot->name() + "' (digest " + robot->urdf_digest() + ")");
   }
-  return Compensator(std::move(elm), joints ? ModelInputs::Joints : ModelInputs::Xyz, in_f, out_f, std::move(dom),
-                     options, std::move(robot), T_world_frame, cfg);
+  return Compensator(std::move(cal), options);
+}
+
+bool Compensator::newton_ik(const Transform& T, const Vector6& seed, Vector6& q) const noexcept {
+  // Gauss-Newton on the 6-D pose error with the geometric Jacobian: fixed-size, no allocation.
+  Eigen::Matrix<double, 6, 6> J;
+  Vector6 x = seed;
+  for (int it = 0; it < 12; ++it) {
+    const Transform F = robot_->fk_unchecked(x);
+    Vector6 err;
+    err.head<3>() = T.translation() - F.translation();
+    const Eigen::AngleAxisd aa(T.linear() * F.linear().transpose());
+    err.tail<3>() = aa.angle() * aa.axis();
+    if (err.head<3>().norm() < 1e-10 && err.tail<3>().norm() < 1e-10) {
+      q = x;
+      return robot_->within_limits(q, 1e-9);
+    }
+    robot_->jacobian(x, J);
+    const Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> lu(J);
+    if (!(std::abs(J.determinant()) > 1e-12)) return false;
+    x += lu.solve(err);
+    if (!x.allFinite()) return false;
+  }
+  return false;
 }
 
 bool Compensator::solve_ik(const Transform& T, const Vector6& seed, Vector6& q) const noexcept {
   if (ik_) return ik_->solve_nearest(T, seed, q) == IkStatus::Ok;
+  if (newton_ik(T, seed, q)) return true;
   try {
     const NumericIkResult r = nik_->solve(T, seed);
     if (r.status != IkStatus::Ok) return false;
@@ -151,43 +128,6 @@ bool Compensator::solve_ik(const Transform& T, const Vector6& seed, Vector6& q) 
   } catch (...) {  // allocation failure: report as unreachable rather than throw
     return false;
   }
-}
-
-bool Compensator::inside(const double* x) const noexcept {
-  if (domain_.empty()) return true;
-  const Eigen::Index n = domain_.lower.size();
-  for (Eigen::Index i = 0; i < n; ++i)
-    if (!(x[i] >= domain_.lower[i] && x[i] <= domain_.upper[i])) return false;
-  if (domain_.max_distance <= 0 || domain_.samples.rows() == 0) return true;
-  const double r2 = domain_.max_distance * domain_.max_distance;
-  const Eigen::Map<const Eigen::RowVectorXd> xv(x, n);
-  for (Eigen::Index s = 0; s < domain_.samples.rows(); ++s)
-    if ((domain_.samples.row(s) - xv).squaredNorm() <= r2) return true;  // early exit
-  return false;
-}
-
-bool Compensator::evaluate(const double* input_si, int n, Vector3& e_m) const noexcept {
-  for (int i = 0; i < n; ++i) x_buf_[i] = input_si[i] * in_scale_;
-  bool ok = inside(x_buf_.data());
-  if (!ok) {
-    if (opt_.policy == DomainPolicy::Skip) return false;
-    for (int i = 0; i < n; ++i) x_buf_[i] = std::min(std::max(x_buf_[i], domain_.lower[i]), domain_.upper[i]);
-  }
-  model_.predict_one(x_buf_.data(), y_buf_);
-  e_m << y_buf_[0] * out_scale_, y_buf_[1] * out_scale_, y_buf_[2] * out_scale_;
-  return ok;
-}
-
-Vector3 Compensator::predict_error(const Eigen::Ref<const Eigen::VectorXd>& input_si) const {
-  if (input_si.size() != model_.n_inputs())
-    throw InputError("predict_error: expected " + std::to_string(model_.n_inputs()) + " inputs, got " +
-                     std::to_string(input_si.size()));
-  Vector3 e;
-  const Eigen::VectorXd x = input_si;
-  for (int i = 0; i < model_.n_inputs(); ++i) x_buf_[i] = x[i] * in_scale_;
-  model_.predict_one(x_buf_.data(), y_buf_);
-  e << y_buf_[0] * out_scale_, y_buf_[1] * out_scale_, y_buf_[2] * out_scale_;
-  return e;
 }
 
 CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& out) const noexcept {
@@ -200,37 +140,22 @@ CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& ou
   out.in_domain = true;
   out.predicted_error_m.setZero();
   if (!in.T_frame_target.matrix().allFinite() || !in.q_seed.allFinite()) return finish(CompStatus::InvalidInput);
-  const Vector3 p_t = in.T_frame_target.translation();
-  Transform T = in.T_frame_target;
+  // Work in the base frame: the target, and the command c (TCP position for the nominal controller).
+  const Transform T_target = T_world_frame_ * in.T_frame_target;
+  const Vector3 p_t = T_target.translation();
+  Transform T = T_target;
   Vector3 c = p_t;
   Vector6 q = in.q_seed;
-  bool clamped = false, converged = false, unreachable = false;
+  bool clamped = false, converged = false;
   for (int k = 0; k < opt_.max_iterations; ++k) {
     out.iterations = k + 1;
-    Vector3 e;
-    bool ok;
-    if (inputs_ == ModelInputs::Xyz) {
-      ok = evaluate(c.data(), 3, e);
-    } else {
-      T.translation() = c;
-      Vector6 qn;
-      if (!solve_ik(T_world_frame_ * T, q, qn)) {
-        unreachable = true;
-        break;
-      }
-      q = qn;
-      ok = evaluate(q.data(), 6, e);
-    }
-    if (!ok) {
-      out.in_domain = false;
-      if (opt_.policy == DomainPolicy::Skip) {
-        c = p_t;
-        e.setZero();
-        converged = true;
-        out.predicted_error_m = e;
-        break;
-      }
-    }
+    T.translation() = c;
+    Vector6 qn;
+    if (!solve_ik(T, q, qn)) return finish(CompStatus::Unreachable);
+    q = qn;
+    PredictionFlags flags;
+    const Vector3 e = cal_->predict_base(q.data(), opt_.policy, &flags) - c;
+    if (!flags.ok()) out.in_domain = false;
     out.predicted_error_m = e;
     Vector3 c_new = p_t - e;
     const double corr = (c_new - p_t).norm();
@@ -246,9 +171,8 @@ CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& ou
     }
   }
   T.translation() = c;
-  out.T_frame_command = T;
-  if (robot_ && !unreachable && !solve_ik(T_world_frame_ * T, in.q_seed, out.q_command)) unreachable = true;
-  if (unreachable) return finish(CompStatus::Unreachable);
+  out.T_frame_command = T_world_frame_.inverse() * T;
+  if (!solve_ik(T, q, out.q_command)) return finish(CompStatus::Unreachable);
   if (!out.in_domain) return finish(CompStatus::OutsideDomain);
   if (!converged) return finish(CompStatus::NotConverged);
   return finish(clamped ? CompStatus::Clamped : CompStatus::Ok);

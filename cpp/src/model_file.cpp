@@ -1,3 +1,5 @@
+#include "atomic_file.hpp"
+
 #include <elmcal/error.hpp>
 #include <elmcal/model_file.hpp>
 
@@ -31,15 +33,6 @@ json vector_json(const Eigen::VectorXd& v) {
   json a = json::array();
   for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v[i]);
   return a;
-}
-
-std::string now_utc() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
 }
 
 struct Reader {
@@ -102,7 +95,7 @@ std::string model_to_json(const Elm& elm, const ModelMeta& meta) {
   j["biases"] = vector_json(elm.biases());
   j["output_weights"] = matrix_rows(elm.output_weights());
   j["training"] = {{"n", meta.n_train}, {"rmse", meta.train_rmse}, {"train_time_s", meta.train_time_s},
-                   {"created", meta.created.empty() ? now_utc() : meta.created}};
+                   {"created", meta.created.empty() ? detail::now_utc() : meta.created}};
   if (!meta.robot_name.empty() || !meta.robot_urdf_digest.empty())
     j["robot"] = {{"name", meta.robot_name}, {"urdf_digest", meta.robot_urdf_digest}};
   json extra;
@@ -188,33 +181,12 @@ Elm model_from_json(const std::string& text, ModelMeta* meta, const std::string&
 }
 
 void save_model(const std::string& path, const Elm& elm, ModelMeta meta) {
-  if (meta.created.empty()) meta.created = now_utc();
-  const std::string text = model_to_json(elm, meta);
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  {
-    std::FILE* f = std::fopen(tmp.c_str(), "wb");
-    if (!f) throw Error("cannot write model file '" + path + "': " + std::strerror(errno));
-    const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size() && std::fflush(f) == 0 &&
-                    ::fsync(::fileno(f)) == 0;
-    const int err = errno;
-    if (std::fclose(f) != 0 || !ok) {
-      std::remove(tmp.c_str());
-      throw Error("cannot write model file '" + path + "': " + std::strerror(err));
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    std::remove(tmp.c_str());
-    throw Error("cannot write model file '" + path + "': " + std::strerror(err));
-  }
+  if (meta.created.empty()) meta.created = detail::now_utc();
+  detail::write_file_atomic(path, model_to_json(elm, meta), "model file");
 }
 
 Elm load_model(const std::string& path, ModelMeta* meta) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error("cannot open model file '" + path + "'");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return model_from_json(ss.str(), meta, "'" + path + "'");
+  return model_from_json(detail::read_file(path, "model file"), meta, "'" + path + "'");
 }
 
 }  // namespace elmcal

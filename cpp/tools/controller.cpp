@@ -31,10 +31,13 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 const char* kUsage =
-    "usage: elmcal-controller (--robot PRESET | --urdf FILE) --model MODEL.json [options]\n"
+    "usage: elmcal-controller --model CALIBRATION.json [--robot PRESET | --urdf FILE] [options]\n"
+    "  --model FILE           a calibration file (elmcal calibrate/fit), or an elmcal-model file with --robot\n"
+    "  --robot/--urdf         the robot: checked against a calibration file's digest\n"
     "  --targets FILE|-       target poses, one per line: x_mm,y_mm,z_mm[,e1,e2,e3] (default: stdin)\n"
-    "  --uframe X,Y,Z,E1,E2,E3  user frame of the targets [mm, ZYZ deg] (default 0,0,0,0,0,30)\n"
-    "  --cnfg CNFG            configuration of the first IK seed (default W)\n"
+    "  --uframe X,Y,Z,E1,E2,E3  user frame of the targets [mm, ZYZ deg] (default: the calibration's cell;\n"
+    "                         for elmcal-model files 0,0,0,0,0,30)\n"
+    "  --cnfg CNFG            configuration of the first IK seed (default: the calibration's cell, else W)\n"
     "  --orientation E1,E2,E3 TCP orientation when a line gives none (default 0,90,0)\n"
     "  --cycle-ms T           cycle time (default 2 like the C5G; >= 0.4), or --fast: as fast as possible\n"
     "  --max-correction MM    bound on each correction (default 10)\n"
@@ -133,7 +136,7 @@ int main(int argc, char** argv) {
   std::string robot_name, urdf, model, targets = "-", output = "-", twin, cnfg = "W", policy = "skip";
   std::vector<double> uframe{0, 0, 0, 0, 0, 30}, ori{0, 90, 0};
   double cycle_ms = 2.0, max_corr_mm = 10.0;
-  bool fast = false, json = false, rt = false;
+  bool fast = false, json = false, rt = false, uframe_given = false, cnfg_given = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto val = [&]() -> std::string {
@@ -145,9 +148,9 @@ int main(int argc, char** argv) {
     else if (a == "--model") model = val();
     else if (a == "--targets") targets = val();
     else if (a == "--output") output = val();
-    else if (a == "--uframe") uframe = numbers(val(), "--uframe", 6);
+    else if (a == "--uframe") uframe = numbers(val(), "--uframe", 6), uframe_given = true;
     else if (a == "--orientation") ori = numbers(val(), "--orientation", 3);
-    else if (a == "--cnfg") cnfg = val();
+    else if (a == "--cnfg") cnfg = val(), cnfg_given = true;
     else if (a == "--cycle-ms") cycle_ms = numbers(val(), "--cycle-ms", 1)[0];
     else if (a == "--max-correction") max_corr_mm = numbers(val(), "--max-correction", 1)[0];
     else if (a == "--policy") policy = val();
@@ -160,21 +163,40 @@ int main(int argc, char** argv) {
       return 0;
     } else die("unknown option '" + a + "'\n" + kUsage);
   }
-  if (model.empty() || (robot_name.empty() == urdf.empty())) die(std::string("need --model and one of --robot/--urdf\n") + kUsage);
+  if (model.empty() || (!robot_name.empty() && !urdf.empty())) die(std::string("need --model and at most one of --robot/--urdf\n") + kUsage);
   if (!fast && cycle_ms < 0.4) die("--cycle-ms must be at least 0.4, got " + std::to_string(cycle_ms));
   if (policy != "skip" && policy != "clamp") die("--policy must be skip or clamp, got '" + policy + "'");
   if (!twin.empty() && twin != "thesis") die("--twin: only 'thesis' is built into the C++ tool (the Python twins: elmcal validate)");
 
   try {
-    auto robot = std::make_shared<const RobotModel>(robot_name.empty() ? RobotModel::from_urdf_file(urdf)
-                                                                        : RobotModel::preset(robot_name));
-    const Transform T_world_uf = comau::pos_to_transform({uframe[0], uframe[1], uframe[2], uframe[3], uframe[4], uframe[5], ""});
-    const comau::Config cfg = comau::parse_cnfg(cnfg);
+    std::shared_ptr<const RobotModel> given;
+    if (!robot_name.empty() || !urdf.empty())
+      given = std::make_shared<const RobotModel>(robot_name.empty() ? RobotModel::from_urdf_file(urdf)
+                                                                    : RobotModel::preset(robot_name));
+    const Transform T_uf = comau::pos_to_transform({uframe[0], uframe[1], uframe[2], uframe[3], uframe[4], uframe[5], ""});
     CompensatorOptions opt;
     opt.max_correction_m = max_corr_mm / 1000.0;
     opt.policy = policy == "clamp" ? DomainPolicy::Clamp : DomainPolicy::Skip;
-    const Compensator comp = Compensator::from_model_file(model, opt, robot, T_world_uf, cfg);
-    const AnalyticIK ik(*robot);
+    // A calibration file carries its robot and cell (--robot only checks the digest; --uframe/--cnfg
+    // override the cell); an error model of `elmcal fit` takes them from the options.
+    Compensator comp = Compensator::from_model_file(model, opt, given, given ? given->T_world_base() * T_uf : T_uf, cnfg);
+    if (uframe_given || cnfg_given) {
+      CalibrationCell cell = comp.calibration().cell();
+      if (uframe_given) {
+        cell.targets_in_measurement_frame = false;
+        cell.T_base_uframe = T_uf;
+      }
+      if (cnfg_given) cell.cnfg = cnfg;
+      comp = Compensator(comp.calibration().with_cell(cell), opt);
+    }
+    const std::shared_ptr<const RobotModel> robot = std::make_shared<const RobotModel>(comp.robot());
+    const Transform T_world_uf = comp.T_world_frame();
+    const comau::Config cfg = comau::parse_cnfg(comp.calibration().cell().cnfg);
+    std::unique_ptr<AnalyticIK> aik;
+    try {
+      aik = std::make_unique<AnalyticIK>(*robot);
+    } catch (const KinematicsError&) {
+    }
 
     // Read the targets (before the loop: the loop itself does no I/O).
     std::ifstream file;
@@ -232,7 +254,14 @@ int main(int argc, char** argv) {
     std::vector<CompStatus> st(n);
     std::vector<double> latency(n), wake_late(n);
     Vector6 seed;
-    if (n > 0 && ik.solve(T_world_uf * poses[0].T, cfg, seed) != IkStatus::Ok) seed.setZero();
+    if (n > 0) {  // the first seed, before the loop: closed form with the cell's cnfg, or numerical IK
+      if (aik) {
+        if (aik->solve(T_world_uf * poses[0].T, cfg, seed) != IkStatus::Ok) seed.setZero();
+      } else {
+        const NumericIkResult r0 = NumericIK(*robot).solve(T_world_uf * poses[0].T, Vector6::Zero());
+        if (r0.status == IkStatus::Ok) seed = r0.q;
+      }
+    }
     std::string sched = "normal scheduling";
     if (rt) {
       sched_param sp{};
@@ -298,7 +327,7 @@ int main(int argc, char** argv) {
       const RobotModel real = robot->perturbed(GeometricPerturbation::thesis());
       for (std::size_t i = 0; i < n; ++i) {
         Vector6 q0;
-        if (st[i] == CompStatus::Unreachable || ik.solve(T_world_uf * poses[i].T, cfg, q0) != IkStatus::Ok) continue;
+        if (st[i] == CompStatus::Unreachable || !aik || aik->solve(T_world_uf * poses[i].T, cfg, q0) != IkStatus::Ok) continue;
         const Vector3 p = poses[i].T.translation();
         const double eb = ((T_world_uf.inverse() * real.fk(q0)).translation() - p).norm() * 1000.0;
         const double ea = ((T_world_uf.inverse() * real.fk(outs[i].q_command)).translation() - p).norm() * 1000.0;

@@ -43,9 +43,30 @@ struct Fixture {
     elm = Elm(o);
     elm.fit(X_mm, E_mm);
   }
-  Compensator make(CompensatorOptions opt = {}) const {
-    return Compensator(elm, ModelInputs::Xyz, 1000.0, 1e-3, Domain::from_samples(X_mm), opt, robot, uf,
-                       comau::parse_cnfg("W"));
+  // The ELM as a calibration's learned residual on the point in the user frame (what `elmcal fit` makes).
+  std::shared_ptr<const Calibration> calibration() const {
+    Calibration::Parts parts;
+    parts.kind = "learned";
+    parts.nominal_urdf = robot->urdf();
+    parts.base_link = robot->base_link();
+    parts.tip_link = robot->tip_link();
+    parts.T_meas_base = uf.inverse();
+    parts.cell.targets_in_measurement_frame = false;
+    parts.cell.T_base_uframe = uf;
+    parts.cell.cnfg = "W";
+    LearnedResidual lr;
+    lr.elm = elm;
+    lr.inputs = lr.domain_inputs = ResidualInputs::Point;
+    lr.T_base_frame = uf;
+    lr.domain = Domain::from_samples(X_mm);
+    parts.residual = lr;
+    return Calibration::create(parts);
+  }
+  Compensator make(CompensatorOptions opt = {}) const { return Compensator(calibration(), opt); }
+  //! The model's error [m] at a point [m] of the user frame.
+  Vector3 e_hat(const Vector3& p) const {
+    const MatrixX y = elm.predict((p * 1000.0).transpose());
+    return y.row(0).transpose() * 1e-3;
   }
   Transform target(double x, double y, double z) const {
     return comau::pos_to_transform({x, y, z, 0, 90, 0, ""});
@@ -64,12 +85,12 @@ TEST(Compensator, FixedPointLandsOnTarget) {
     ASSERT_EQ(c.update(in, out), CompStatus::Ok);
     // The command is the model's fixed point: command + e_hat(command) = target.
     const Vector3 cmd = out.T_frame_command.translation();
-    EXPECT_LT((cmd + c.predict_error(cmd) - p / 1000.0).norm(), 1e-6) << "iterations " << out.iterations;
+    EXPECT_LT((cmd + f.e_hat(cmd) - p / 1000.0).norm(), 1e-6) << "iterations " << out.iterations;
     EXPECT_GT(out.iterations, 1);
     // Take the model as the real robot's error: the fixed point lands on the target
     // (checked above, <= 1 um), a one-shot correction target - e_hat(target) does not.
-    const Vector3 one = p / 1000.0 - c.predict_error(p / 1000.0);
-    EXPECT_GT((one + c.predict_error(one) - p / 1000.0).norm(), 10e-6);
+    const Vector3 one = p / 1000.0 - f.e_hat(p / 1000.0);
+    EXPECT_GT((one + f.e_hat(one) - p / 1000.0).norm(), 10e-6);
     // The joints reach the command pose.
     EXPECT_LT(((f.uf.inverse() * f.robot->fk(out.q_command)).translation() - cmd).norm(), 1e-9);
     EXPECT_GT(out.calculation_duration_us, 0.0);
@@ -97,12 +118,13 @@ TEST(Compensator, GuardAndBounds) {
   const Fixture f;
   CompensatorOutput out;
   CompensatorInput in;
-  // Far outside the training box: Skip sends the target unchanged.
+  // Far outside the training box: Skip leaves the learned part out, so for a purely learned
+  // calibration the command is the target (to the IK round trip).
   in.T_frame_target = f.target(300, 900, 1700);
   const Compensator skip = f.make();
   EXPECT_EQ(skip.update(in, out), CompStatus::OutsideDomain);
   EXPECT_FALSE(out.in_domain);
-  EXPECT_LT((out.T_frame_command.translation() - in.T_frame_target.translation()).norm(), 1e-15);
+  EXPECT_LT((out.T_frame_command.translation() - in.T_frame_target.translation()).norm(), 1e-9);
   // Clamp evaluates at the box edge; the correction stays bounded.
   CompensatorOptions o;
   o.policy = DomainPolicy::Clamp;
@@ -121,12 +143,20 @@ TEST(Compensator, GuardAndBounds) {
 
 TEST(Compensator, SetUpErrors) {
   const Fixture f;
-  EXPECT_THROW(Compensator(f.elm, ModelInputs::Joints, 1, 1, Domain{}, {}, nullptr), InputError);  // joints need a robot
   ElmOptions o;
   o.hidden = 5;
   Elm one_output(o);
   one_output.fit(f.X_mm, f.X_mm.col(0));
-  EXPECT_THROW(Compensator(one_output, ModelInputs::Xyz, 1, 1, Domain{}, {}), InputError);
+  Calibration::Parts parts;
+  parts.nominal_urdf = f.robot->urdf();
+  LearnedResidual lr;
+  lr.elm = one_output;
+  lr.inputs = ResidualInputs::Point;
+  parts.residual = lr;
+  EXPECT_THROW(Calibration::create(parts), InputError);  // a residual must predict (dx, dy, dz)
+  CompensatorOptions bad;
+  bad.max_iterations = 0;
+  EXPECT_THROW(Compensator(f.calibration(), bad), InputError);
   // A model file of another robot is refused.
   ModelMeta meta;
   meta.inputs = {"x_mm", "y_mm", "z_mm"};
@@ -141,22 +171,48 @@ TEST(Compensator, SetUpErrors) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("belongs to robot 'other'"), std::string::npos) << e.what();
   }
-  const Compensator no_robot = Compensator::from_model_file(path, {});
-  EXPECT_EQ(no_robot.inputs(), ModelInputs::Xyz);
+  // An error model without the robot it belongs to: named, not guessed.
+  try {
+    Compensator::from_model_file(path, {});
+    ADD_FAILURE() << "accepted an error model without a robot";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("give the robot"), std::string::npos) << e.what();
+  }
   std::remove(path.c_str());
 }
 
-TEST(Compensator, NumericIkForOtherChains) {
+TEST(Compensator, NewtonIkForOtherChains) {
   const Fixture f;
-  auto ur10 = std::make_shared<const RobotModel>(RobotModel::from_urdf_file(std::string(ELMCAL_ROBOT_DIR) + "/ur10.urdf"));
-  // the NS-trained model is used only as an error field here; frame: UR base, targets ~0.5-1 m away
-  const Compensator c(f.elm, ModelInputs::Xyz, 1000.0 / 0.6, 1e-3, Domain{}, {}, ur10);
-  EXPECT_TRUE(c.has_robot());
+  const RobotModel ur10 = RobotModel::from_urdf_file(std::string(ELMCAL_ROBOT_DIR) + "/ur10.urdf");
+  // A UR10 calibration with a joint error of 1 mrad on joint 2 (offset): the UR wrist is not spherical.
+  Calibration::Parts parts;
+  parts.nominal_urdf = ur10.urdf();
+  std::vector<JointHarmonics> hs(6);
+  hs[1].harmonics = 0;
+  hs[1].offset_rad = 1e-3;
+  hs[1].lower_rad = -3.2;
+  hs[1].upper_rad = 3.2;
+  parts.joint_errors = JointErrorModel(hs, 0.0);
+  parts.cell.targets_in_measurement_frame = false;
+  const Compensator c(Calibration::create(parts), {});
   EXPECT_FALSE(c.analytic_ik());
   CompensatorInput in;
   in.T_frame_target = comau::pos_to_transform({600, -300, 500, 0, 180, 0, ""});
   in.q_seed << 0.0, -1.2, 1.5, -1.9, -1.57, 0.0;
   CompensatorOutput out;
   ASSERT_EQ(c.update(in, out), CompStatus::Ok);
-  EXPECT_LT((ur10->fk(out.q_command).translation() - out.T_frame_command.translation()).norm(), 1e-6);
+  // The command's joints reach the command pose, and their predicted real point is the target.
+  EXPECT_LT((c.robot().fk(out.q_command).translation() - out.T_frame_command.translation()).norm(), 1e-9);
+  const Vector3 real = c.calibration().predict_base(out.q_command.data());
+  EXPECT_LT((real - in.T_frame_target.translation()).norm(), 1e-6);
+  EXPECT_GT((out.T_frame_command.translation() - in.T_frame_target.translation()).norm(), 1e-4);  // ~1 mrad x ~1 m
+  // Seeded by the last command, the step allocates nothing (Newton IK, fixed-size).
+  in.q_seed = out.q_command;
+  const long before = elmcal_test::allocation_count();
+  for (int k = 0; k < 50; ++k) {
+    in.T_frame_target.translation().x() += 1e-4;
+    c.update(in, out);
+    in.q_seed = out.q_command;
+  }
+  EXPECT_EQ(elmcal_test::allocation_count() - before, 0);
 }

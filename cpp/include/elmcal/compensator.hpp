@@ -9,7 +9,7 @@
 //! `update(input, output) -> CompStatus` with preallocated state: noexcept,
 //! no heap allocation, the output carrying its own calculation time.
 
-#include <elmcal/elm.hpp>
+#include <elmcal/calibration.hpp>
 #include <elmcal/ik.hpp>
 
 #include <cstdint>
@@ -22,34 +22,12 @@ namespace elmcal {
 enum class CompStatus : std::uint8_t {
   Ok,             //!< corrected command, converged, inside the model's domain
   Clamped,        //!< corrected, but the correction was limited to max_correction_m
-  OutsideDomain,  //!< the target lies outside the model's domain: policy Skip sent it uncorrected, Clamp used the nearest domain point
+  OutsideDomain,  //!< outside a learned part's domain: Skip left that part out, Clamp held it at the domain's edge
   NotConverged,   //!< fixed point not reached within max_iterations (command is the last iterate)
   Unreachable,    //!< IK of the command failed (no joints in the output)
   InvalidInput,   //!< non-finite target or seed
 };
 const char* to_string(CompStatus s) noexcept;
-
-//! What the error model takes as input.
-enum class ModelInputs { Xyz, Joints };
-
-//! What to do with a target outside the domain of validity.
-enum class DomainPolicy {
-  Skip,   //!< send the target uncorrected (status OutsideDomain)
-  Clamp,  //!< evaluate the model at the nearest point of the input box (status OutsideDomain)
-};
-
-//! The volume a model was trained in, in the model's own input units:
-//! per-input ranges and the distance to the nearest training sample.
-struct Domain {
-  Eigen::VectorXd lower, upper;  //!< per-input range (with the margin already applied)
-  MatrixX samples;               //!< training inputs, one per row (may be a subsample)
-  double max_distance = 0;       //!< max distance to the nearest sample; 0 disables that test
-  bool empty() const noexcept { return lower.size() == 0; }
-  //! Build from training inputs: ranges widened by `margin` x range, max_distance =
-  //! `distance_factor` x the 95th percentile of the samples' nearest-neighbour distances.
-  static Domain from_samples(const Eigen::Ref<const MatrixX>& X, double margin = 0.05,
-                             double distance_factor = 2.0);
-};
 
 struct CompensatorOptions {
   double tolerance_m = 1e-7;       //!< fixed-point stop: change of the command [m]
@@ -68,7 +46,7 @@ struct CompensatorInput {
 struct CompensatorOutput {
   Transform T_frame_command = Transform::Identity();  //!< corrected TCP pose to command [m]
   Vector6 q_command = Vector6::Zero();  //!< joints of the command [rad] (when a robot is set)
-  Vector3 predicted_error_m = Vector3::Zero();  //!< e-hat at the command [m]
+  Vector3 predicted_error_m = Vector3::Zero();  //!< e-hat at the command [m] (predicted real - commanded, base frame)
   int iterations = 0;                   //!< fixed-point iterations used
   bool in_domain = true;
   double calculation_duration_us = 0;   //!< time spent in update() [us]
@@ -76,55 +54,50 @@ struct CompensatorOutput {
 
 class Compensator {
  public:
-  //! `model` maps inputs (xyz of the TCP in the frame, or joints) to the error.
-  //! input_to_model: factor from SI (m or rad) to the model's input units;
-  //! model_to_m: factor from the model's output units to m.
-  //! `robot` (optional for Xyz models, 6 joints) gives the joints of the command
-  //! through the analytic IK, or KDL's numerical IK for chains of another shape;
-  //! T_world_frame places the compensation frame in the robot's world.
-  //! \throws InputError / KinematicsError on inconsistent set-up.
-  Compensator(Elm model, ModelInputs inputs, double input_to_model, double model_to_m, Domain domain,
-              CompensatorOptions options, std::shared_ptr<const RobotModel> robot = nullptr,
-              const Transform& T_world_frame = Transform::Identity(), const comau::Config& cfg = {});
+  //! Compensation through a calibration, for a controller that runs the nominal
+  //! kinematics: the command is the TCP pose whose nominal IK gives joints whose
+  //! *predicted real* point (Calibration::predict_base) is the target. Targets are
+  //! in the calibration cell's target frame (measurement frame or user frame).
+  //! Joints come from the closed-form IK where the nominal chain is ortho-parallel
+  //! with a spherical wrist, else from a fixed-size Newton IK seeded by the last
+  //! command (allocation-free; KDL's numerical IK only when Newton fails).
+  //! \throws InputError / KinematicsError on an inconsistent set-up.
+  explicit Compensator(std::shared_ptr<const Calibration> calibration, CompensatorOptions options = {});
 
-  //! From an elmcal model file (inputs x_m/x_mm or j1_rad/j1_deg..., outputs dx_mm/dx_m...;
-  //! domain from the file's "extra.domain"). With a robot, the file's URDF digest must match.
+  //! From a calibration file (version 2 or 1), or an error model of `elmcal fit`
+  //! (format elmcal-model) with the robot it belongs to: then `robot` (with its
+  //! $BASE and $TOOL), T_world_frame (the user frame) and `cfg` give the cell.
+  //! With a calibration file and a robot, the robot's URDF digest must match the file's.
   static Compensator from_model_file(const std::string& path, CompensatorOptions options,
                                      std::shared_ptr<const RobotModel> robot = nullptr,
                                      const Transform& T_world_frame = Transform::Identity(),
-                                     const comau::Config& cfg = {});
+                                     const std::string& cnfg = "");
 
-  //! One compensation step. noexcept, allocation-free.
+  //! One compensation step. noexcept; allocation-free unless the Newton IK fails (then KDL).
   CompStatus update(const CompensatorInput& in, CompensatorOutput& out) const noexcept;
 
-  ModelInputs inputs() const noexcept { return inputs_; }
-  const Domain& domain() const noexcept { return domain_; }
+  const Calibration& calibration() const noexcept { return *cal_; }
+  std::shared_ptr<const Calibration> calibration_ptr() const noexcept { return cal_; }
   const CompensatorOptions& options() const noexcept { return opt_; }
-  bool has_robot() const noexcept { return static_cast<bool>(robot_); }
+  //! The nominal controller's robot (nominal chain, TCP = the calibration's tool).
+  const RobotModel& robot() const noexcept { return *robot_; }
+  bool has_robot() const noexcept { return true; }
   //! True when the joints come from the closed-form IK (real-time); false when the
-  //! robot is not ortho-parallel and KDL's numerical IK is used (allocates, ~70 us).
+  //! Newton IK is used (real-time from a close seed, KDL's numerical IK as fallback).
   bool analytic_ik() const noexcept { return static_cast<bool>(ik_); }
-  //! The model's error prediction [m] at a TCP position [m] (Xyz) or joints [rad] (Joints); not RT.
-  Vector3 predict_error(const Eigen::Ref<const Eigen::VectorXd>& input_si) const;
+  //! Target frame in the robot's world (base) frame.
+  const Transform& T_world_frame() const noexcept { return T_world_frame_; }
 
  private:
-  // e-hat [m] at SI input; returns false when outside the domain (value per policy).
-  bool evaluate(const double* input_si, int n, Vector3& e_m) const noexcept;
-  bool inside(const double* x_model) const noexcept;
   bool solve_ik(const Transform& T_world_tcp, const Vector6& seed, Vector6& q) const noexcept;
+  bool newton_ik(const Transform& T_world_tcp, const Vector6& seed, Vector6& q) const noexcept;
 
-  Elm model_;
-  ModelInputs inputs_;
-  double in_scale_, out_scale_;
-  Domain domain_;
+  std::shared_ptr<const Calibration> cal_;
   CompensatorOptions opt_;
   std::shared_ptr<const RobotModel> robot_;
   std::unique_ptr<AnalyticIK> ik_;
-  std::unique_ptr<NumericIK> nik_;  // fallback for chains of another shape
+  std::unique_ptr<NumericIK> nik_;
   Transform T_world_frame_;
-  comau::Config cfg_;
-  mutable Eigen::VectorXd x_buf_;  // model-unit input
-  mutable double y_buf_[3];
 };
 
 }  // namespace elmcal

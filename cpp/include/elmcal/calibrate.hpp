@@ -1,0 +1,79 @@
+#pragma once
+//! \file calibrate.hpp
+//! From measurements to a Calibration, one pipeline: registration of the
+//! measurement frame (Kabsch, then least squares through the nominal chain) ->
+//! kinematic identification -> joint harmonics (ridge through the Jacobian, K and
+//! lambda by CV) -> a learned residual only where CV says it helps. Every candidate
+//! is scored by the same k-fold CV (each fold refits every stage on the other
+//! folds); the one with the smallest mean out-of-fold error is fitted on all the
+//! data. Units: SI in, SI out.
+
+#include <elmcal/calibration.hpp>
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace elmcal {
+
+//! The candidates calibrate() knows, in the order it reports them.
+const std::vector<std::string>& calibration_candidates();
+
+struct CalibrateOptions {
+  std::vector<std::string> candidates = calibration_candidates();  //!< subset of calibration_candidates()
+  int folds = 5;                          //!< CV folds (>= 2)
+  int max_identification_poses = 3000;    //!< per fold, evenly spaced: bounds the time of a fold's identification
+  int max_residual_poses = 3000;          //!< training rows of a learned residual, evenly spaced
+  double huber_m = 0.0;                   //!< robust loss threshold [m] (0: least squares)
+  std::uint64_t seed = 0;                 //!< folds and ELM weights
+  Vector3 tool_start_m = Vector3::Zero(); //!< start of the measured point on the tip link [m]
+  JointErrorOptions joint_errors;
+  std::vector<int> hidden_grid = {10, 20, 40, 80, 160, 320};  //!< learned residual: hidden sizes (capped at N/2)
+  std::vector<double> lambda_grid = {1e-8, 1e-6, 1e-4, 1e-2, 1.0};  //!< learned residual: ridge lambdas
+  double domain_margin = 0.05;            //!< learned residual's domain: range margin (fraction)
+  double domain_distance_factor = 2.0;    //!< ... and nearest-sample distance factor
+  //! Called with a stage name and a fraction done in [0, 1] (may be empty).
+  std::function<void(const std::string&, double)> progress;
+};
+
+//! Out-of-fold errors of one candidate [m] (norms of measured - predicted).
+struct CandidateScore {
+  std::string kind;
+  double mean_m = 0, rms_m = 0, p95_m = 0, max_m = 0;
+  double time_s = 0;  //!< time spent fitting this candidate over the folds
+};
+
+struct CalibrateReport {
+  std::vector<CandidateScore> cv;   //!< in the order of the candidates
+  std::string chosen;
+  std::string reason;               //!< why it was chosen, in words
+  int n = 0, folds = 0;
+  double registration_rms_m = 0;
+  std::optional<IdentificationResult> identification;  //!< kinematic stage on all the data (when a candidate used it)
+  std::optional<JointErrorFit> joint_errors;           //!< harmonic stage on all the data (when a candidate used it)
+  double time_s = 0;
+};
+
+struct CalibrateResult {
+  std::shared_ptr<const Calibration> calibration;
+  CalibrateReport report;
+};
+
+//! Calibrate `nominal` from joints Q (N x dof) [rad] and measured points P (N x 3) [m]
+//! in the measurement frame. \throws InputError on bad shapes, non-finite values,
+//! too few poses or unknown candidates.
+CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                          const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& options = {});
+
+//! Rigid transform (R, t) minimising sum |R a_i + t - b_i|^2 (Kabsch, no scale); rows are points.
+Transform kabsch(const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const MatrixX>& B);
+
+//! Measurement frame -> base and the measured point on the tip link: Kabsch from
+//! `tool_start_m`, then least squares through the chain (base and tool point only).
+IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                    const Eigen::Ref<const MatrixX>& P, const Vector3& tool_start_m,
+                                    double huber_m = 0.0);
+
+}  // namespace elmcal

@@ -1,0 +1,145 @@
+#pragma once
+//! \file calibration.hpp
+//! One calibration model for everything that predicts where the robot really
+//! goes: the nominal URDF (embedded), the identified kinematic parameters (the
+//! calibrated chain), per-joint harmonic transmission errors, an optional learned
+//! residual with its domain, the registration T_meas_base, the measured point on
+//! the tip link, and the cell the calibration is used in. Immutable once built and
+//! shared (std::shared_ptr<const Calibration>) by whoever uses it: evaluation,
+//! the Compensator, the controller, the bindings.
+//!
+//! Prediction (SI): p_base(q) = T_base_tip(q + dq(q)) * p_tip + R_base_res * r(x(q)),
+//! dq from the joint harmonics, r the learned residual [mm -> m]; p_meas = T_meas_base * p_base.
+//!
+//! The file (`elmcal-calibration`, version 2, JSON, mm and degrees, names carry
+//! units) is described in the README; version-1 files still load.
+
+#include <elmcal/domain.hpp>
+#include <elmcal/elm.hpp>
+#include <elmcal/identification.hpp>
+#include <elmcal/joint_errors.hpp>
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace elmcal {
+
+//! The largest number of joints a Calibration predicts for allocation-free.
+constexpr int kMaxJoints = 16;
+
+//! Where targets live and how the controller picks its arm configuration.
+struct CalibrationCell {
+  //! true: targets are given in the measurement (tracker) frame; false: in the user frame below.
+  bool targets_in_measurement_frame = true;
+  Transform T_base_uframe = Transform::Identity();  //!< user frame in the robot's base frame [m]
+  std::string cnfg;                                //!< arm configuration flags (Comau), "" = nearest to the seed
+  Vector3 orientation_zyz_deg{0.0, 90.0, 0.0};     //!< TCP orientation of targets that give none [deg]
+};
+
+//! What a learned residual takes as input.
+enum class ResidualInputs {
+  Joints,  //!< the joints [deg]
+  Point,   //!< the point the kinematic part predicts [mm], in the residual's frame
+};
+
+//! A learned residual: outputs (dx, dy, dz) [mm] in its frame, valid inside its domain.
+struct LearnedResidual {
+  Elm elm;
+  ResidualInputs inputs = ResidualInputs::Joints;
+  Transform T_base_frame = Transform::Identity();  //!< frame of point inputs and of the outputs, in the base frame
+  Domain domain;                                   //!< over `domain_inputs`, in their units (deg or mm)
+  ResidualInputs domain_inputs = ResidualInputs::Joints;  //!< what the domain is over
+};
+
+//! Status bits of one prediction.
+struct PredictionFlags {
+  bool joints_in_range = true;     //!< every harmonic series inside its fitted range (+ margin)
+  bool residual_in_domain = true;  //!< the learned residual inside its domain
+  bool ok() const noexcept { return joints_in_range && residual_in_domain; }
+};
+
+class Calibration {
+ public:
+  //! Everything a calibration is made of (see the members' accessors).
+  struct Parts {
+    std::string kind = "nominal";  //!< e.g. "kinematic", "joint_harmonics", "joint_harmonics+learned"
+    std::string nominal_urdf;      //!< the nominal robot's URDF text
+    std::string base_link, tip_link;
+    std::vector<ParamEstimate> parameters;  //!< identified kinematic parameters (joint ones build the chain)
+    Transform T_meas_base = Transform::Identity();
+    Transform T_tip_tool = Transform::Identity();  //!< the measured point / TCP on the tip link [m]
+    JointErrorModel joint_errors;
+    std::optional<LearnedResidual> residual;
+    CalibrationCell cell;
+    std::string report_json = "{}";  //!< what produced it (CV table, hold-out, data): stored verbatim
+  };
+
+  //! \throws UrdfError / InputError when the parts do not fit together.
+  static std::shared_ptr<const Calibration> create(Parts parts);
+  //! Read a calibration file (version 2 or 1). For version 1 files whose nominal
+  //! robot is not embedded, the nominal is looked up among the presets by digest.
+  //! \throws Error naming the file, the field and what was expected.
+  static std::shared_ptr<const Calibration> load(const std::string& path);
+  static std::shared_ptr<const Calibration> from_json(const std::string& text, const std::string& source = "<string>");
+  //! An error model of `elmcal fit` (model file version 1: an ELM on commanded xyz [mm]
+  //! or joints [deg] in the user frame) as a calibration with the nominal chain.
+  static std::shared_ptr<const Calibration> from_model_file(const std::string& path, const RobotModel& nominal,
+                                                            const CalibrationCell& cell,
+                                                            const Transform& T_flange_tcp = Transform::Identity());
+
+  std::string to_json() const;
+  //! Write atomically. \throws Error naming the path; the old file is left as it was.
+  void save(const std::string& path) const;
+
+  //! The same calibration seen from another tracker set-up.
+  std::shared_ptr<const Calibration> with_registration(const Transform& T_meas_base) const;
+  //! The same with another cell.
+  std::shared_ptr<const Calibration> with_cell(const CalibrationCell& cell) const;
+
+  //! Predicted point in the base frame [m]. q has dof() entries. noexcept, allocation-free
+  //! (dof() <= kMaxJoints). Not re-entrant when a learned residual is present (its ELM's scratch).
+  Vector3 predict_base(const double* q, DomainPolicy policy = DomainPolicy::Skip,
+                       PredictionFlags* flags = nullptr) const noexcept;
+  //! Predicted point in the measurement frame [m].
+  Vector3 predict(const double* q, DomainPolicy policy = DomainPolicy::Skip, PredictionFlags* flags = nullptr) const noexcept;
+  //! Batch versions: Q (N x dof) [rad] -> N x 3 [m]. \throws InputError on a wrong shape.
+  MatrixX predict_base(const Eigen::Ref<const MatrixX>& Q, DomainPolicy policy = DomainPolicy::Skip) const;
+  MatrixX predict(const Eigen::Ref<const MatrixX>& Q, DomainPolicy policy = DomainPolicy::Skip) const;
+  //! Per row: true when joints and residual are inside their domains.
+  std::vector<bool> in_domain(const Eigen::Ref<const MatrixX>& Q) const;
+
+  const std::string& kind() const noexcept { return p_.kind; }
+  int dof() const noexcept { return nominal_->dof(); }
+  const RobotModel& nominal() const noexcept { return *nominal_; }
+  std::shared_ptr<const RobotModel> nominal_ptr() const noexcept { return nominal_; }
+  //! The calibrated chain (nominal + identified joint parameters), no base or tool transform.
+  const RobotModel& chain() const noexcept { return *chain_; }
+  const std::string& nominal_urdf_digest() const noexcept { return digest_; }
+  const std::vector<ParamEstimate>& parameters() const noexcept { return p_.parameters; }
+  const Transform& T_meas_base() const noexcept { return p_.T_meas_base; }
+  const Transform& T_tip_tool() const noexcept { return p_.T_tip_tool; }
+  const JointErrorModel& joint_errors() const noexcept { return p_.joint_errors; }
+  const std::optional<LearnedResidual>& residual() const noexcept { return p_.residual; }
+  const CalibrationCell& cell() const noexcept { return p_.cell; }
+  //! The target frame in the base frame: T_meas_base^-1 or the cell's user frame.
+  Transform T_base_targets() const noexcept;
+  const std::string& report_json() const noexcept { return p_.report_json; }
+
+ private:
+  explicit Calibration(Parts p);
+  Parts p_;
+  std::shared_ptr<const RobotModel> nominal_, chain_;
+  std::string digest_;
+};
+
+//! The nominal chain with the identified joint parameters of `params`
+//! ("<joint>.origin_{x,y,z,rx,ry,rz}", "<joint>.zero"; base.* and tool.* are ignored).
+//! \throws InputError for a parameter that names no joint of the chain.
+RobotModel calibrated_chain(const RobotModel& nominal, const std::vector<ParamEstimate>& params);
+
+//! The version this build writes.
+constexpr int kCalibrationFormatVersion = 2;
+
+}  // namespace elmcal

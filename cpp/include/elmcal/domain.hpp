@@ -1,0 +1,32 @@
+#pragma once
+//! \file domain.hpp
+//! Where a learned model may be used: the volume it was trained in, and what to
+//! do outside it. Learned models never extrapolate silently: outside their
+//! domain they are skipped or clamped, and the caller is told.
+
+#include <elmcal/types.hpp>
+
+namespace elmcal {
+
+//! What to do with an input outside a learned model's domain.
+enum class DomainPolicy {
+  Skip,   //!< leave the learned part out (the kinematic part still applies)
+  Clamp,  //!< evaluate the learned part at the nearest point of its range
+};
+
+//! The volume a model was trained in, in the model's own input units:
+//! per-input ranges and the distance to the nearest training sample.
+struct Domain {
+  Eigen::VectorXd lower, upper;  //!< per-input range (with the margin already applied)
+  MatrixX samples;               //!< training inputs, one per row (may be a subsample)
+  double max_distance = 0;       //!< max distance to the nearest sample; 0 disables that test
+  bool empty() const noexcept { return lower.size() == 0; }
+  //! True when x (size = lower.size()) lies inside. noexcept, allocation-free.
+  bool contains(const double* x) const noexcept;
+  //! Build from training inputs: ranges widened by `margin` x range, max_distance =
+  //! `distance_factor` x the 95th percentile of the samples' nearest-neighbour distances.
+  static Domain from_samples(const Eigen::Ref<const MatrixX>& X, double margin = 0.05,
+                             double distance_factor = 2.0);
+};
+
+}  // namespace elmcal

@@ -1,0 +1,275 @@
+// Bindings of calibration.hpp, calibrate.hpp, joint_errors.hpp, domain.hpp, compensator.hpp.
+#include "bind_common.hpp"
+
+#include <elmcal/calibrate.hpp>
+#include <elmcal/compensator.hpp>
+
+#include <pybind11/functional.h>
+
+namespace elmcal::py_bind {
+
+namespace {
+
+// pybind11 holders cannot be shared_ptr<const T>: Python holds shared_ptr<Calibration> to the
+// same immutable object (no method of it mutates; the const is cast away only for the holder).
+using CalPtr = std::shared_ptr<Calibration>;
+CalPtr hold(std::shared_ptr<const Calibration> c) { return std::const_pointer_cast<Calibration>(std::move(c)); }
+
+MatrixX joints_matrix(const Array& Q, int dof, const char* what) {
+  const py::ssize_t N = check_joint_array(Q, dof, what);
+  const py::ssize_t rows = N == 0 ? 1 : N;
+  return Eigen::Map<const RowMat>(Q.data(), rows, dof);
+}
+
+}  // namespace
+
+void bind_calibration(py::module_& m) {
+  py::enum_<DomainPolicy>(m, "DomainPolicy").value("skip", DomainPolicy::Skip).value("clamp", DomainPolicy::Clamp);
+  py::class_<Domain>(m, "Domain")
+      .def(py::init<>())
+      .def_static("from_samples", &Domain::from_samples, py::arg("X"), py::arg("margin") = 0.05,
+                  py::arg("distance_factor") = 2.0)
+      .def_readwrite("lower", &Domain::lower)
+      .def_readwrite("upper", &Domain::upper)
+      .def_readwrite("samples", &Domain::samples)
+      .def_readwrite("max_distance", &Domain::max_distance);
+
+  // --- joint errors -------------------------------------------------------------------
+  py::class_<JointHarmonics>(m, "JointHarmonics")
+      .def_readonly("harmonics", &JointHarmonics::harmonics)
+      .def_readonly("offset_rad", &JointHarmonics::offset_rad)
+      .def_readonly("sin_rad", &JointHarmonics::sin_rad)
+      .def_readonly("cos_rad", &JointHarmonics::cos_rad)
+      .def_readonly("lower_rad", &JointHarmonics::lower_rad)
+      .def_readonly("upper_rad", &JointHarmonics::upper_rad);
+  py::class_<JointErrorModel>(m, "JointErrorModel")
+      .def_property_readonly("joints", &JointErrorModel::joints)
+      .def_property_readonly("margin_rad", &JointErrorModel::margin_rad)
+      .def_property_readonly("empty", &JointErrorModel::empty)
+      .def("delta", [](const JointErrorModel& jm, const Array& q, DomainPolicy pol) {
+             const MatrixX Q = joints_matrix(q, jm.dof(), "q");
+             RowMat D(Q.rows(), Q.cols());
+             py::list inside;
+             for (Eigen::Index i = 0; i < Q.rows(); ++i) {
+               const Eigen::VectorXd qi = Q.row(i).transpose();
+               Eigen::VectorXd d(Q.cols());
+               inside.append(jm.delta(qi.data(), d.data(), pol));
+               D.row(i) = d.transpose();
+             }
+             return py::make_tuple(D, inside);
+           }, py::arg("q"), py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"),
+           "(dq (N, dof) [rad], inside per row)");
+  py::class_<JointErrorOptions>(m, "JointErrorOptions")
+      .def(py::init<>())
+      .def_readwrite("harmonics_grid", &JointErrorOptions::harmonics_grid)
+      .def_readwrite("lambda_grid", &JointErrorOptions::lambda_grid)
+      .def_readwrite("min_lever_ratio", &JointErrorOptions::min_lever_ratio)
+      .def_readwrite("max_features_per_equation", &JointErrorOptions::max_features_per_equation)
+      .def_readwrite("margin_deg", &JointErrorOptions::margin_deg);
+  py::class_<JointErrorCvRow>(m, "JointErrorCvRow")
+      .def_readonly("harmonics", &JointErrorCvRow::harmonics)
+      .def_readonly("lambda_", &JointErrorCvRow::lambda)
+      .def_readonly("cv_rms_m", &JointErrorCvRow::cv_rms_m);
+  py::class_<JointErrorFit>(m, "JointErrorFit")
+      .def_readonly("model", &JointErrorFit::model)
+      .def_readonly("harmonics", &JointErrorFit::harmonics)
+      .def_readonly("lambda_", &JointErrorFit::lambda)
+      .def_readonly("cv_rms_m", &JointErrorFit::cv_rms_m)
+      .def_readonly("cv_rms_none_m", &JointErrorFit::cv_rms_none_m)
+      .def_readonly("joints", &JointErrorFit::joints)
+      .def_readonly("table", &JointErrorFit::table)
+      .def_readonly("out_of_fold_m", &JointErrorFit::out_of_fold_m)
+      .def_readonly("time_s", &JointErrorFit::time_s);
+  m.def("fit_joint_errors", [](const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& R,
+                               const std::vector<int>& fold, const JointErrorOptions& o) {
+          py::gil_scoped_release rel;
+          return fit_joint_errors(robot, Q, R, fold, o);
+        }, py::arg("robot"), py::arg("Q"), py::arg("R"), py::arg("fold"),
+        py::arg_v("options", JointErrorOptions(), "JointErrorOptions()"));
+
+  // --- calibration ----------------------------------------------------------------------
+  py::class_<CalibrationCell>(m, "CalibrationCell")
+      .def(py::init<>())
+      .def_readwrite("targets_in_measurement_frame", &CalibrationCell::targets_in_measurement_frame)
+      .def_property("T_base_uframe", [](const CalibrationCell& c) -> Eigen::Matrix4d { return c.T_base_uframe.matrix(); },
+                    [](CalibrationCell& c, const Eigen::Matrix4d& T) { c.T_base_uframe = to_transform(T); })
+      .def_readwrite("cnfg", &CalibrationCell::cnfg)
+      .def_readwrite("orientation_zyz_deg", &CalibrationCell::orientation_zyz_deg);
+  py::class_<ParamEstimate>(m, "ParamEstimate")
+      .def_readonly("name", &ParamEstimate::name)
+      .def_readonly("value", &ParamEstimate::value)
+      .def_readonly("std", &ParamEstimate::std)
+      .def_readonly("identified", &ParamEstimate::identified)
+      .def_readonly("reason", &ParamEstimate::reason)
+      .def("__repr__", [](const ParamEstimate& p) { return "<ParamEstimate " + p.name + (p.identified ? "" : " (not identified)") + ">"; });
+  py::class_<Calibration, CalPtr>(m, "Calibration")
+      .def_static("load", [](const std::string& p) { return hold(Calibration::load(p)); }, py::arg("path"))
+      .def_static("from_json", [](const std::string& t, const std::string& s) { return hold(Calibration::from_json(t, s)); },
+                  py::arg("text"), py::arg("source") = "<string>")
+      .def_static("from_model_file", [](const std::string& p, const RobotModel& r, const CalibrationCell& c,
+                                        const Eigen::Matrix4d& T) { return hold(Calibration::from_model_file(p, r, c, to_transform(T))); },
+                  py::arg("path"), py::arg("nominal"), py::arg("cell"), py::arg("T_flange_tcp") = Eigen::Matrix4d::Identity())
+      .def("to_json", &Calibration::to_json)
+      .def("save", &Calibration::save, py::arg("path"))
+      .def("with_registration", [](const Calibration& c, const Eigen::Matrix4d& T) { return hold(c.with_registration(to_transform(T))); },
+           py::arg("T_meas_base"))
+      .def("with_cell", [](const Calibration& c, const CalibrationCell& cell) { return hold(c.with_cell(cell)); }, py::arg("cell"))
+      .def("predict", [](const Calibration& c, const Array& Q, DomainPolicy pol) -> RowMat {
+             return c.predict(joints_matrix(Q, c.dof(), "Q"), pol);
+           }, py::arg("Q"), py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"),
+           "Predicted measured points (N, 3) [m] in the measurement frame for joints (N, dof) [rad].")
+      .def("predict_base", [](const Calibration& c, const Array& Q, DomainPolicy pol) -> RowMat {
+             return c.predict_base(joints_matrix(Q, c.dof(), "Q"), pol);
+           }, py::arg("Q"), py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"))
+      .def("in_domain", [](const Calibration& c, const Array& Q) { return c.in_domain(joints_matrix(Q, c.dof(), "Q")); },
+           py::arg("Q"))
+      .def_property_readonly("kind", &Calibration::kind)
+      .def_property_readonly("dof", &Calibration::dof)
+      .def_property_readonly("nominal", &Calibration::nominal)
+      .def_property_readonly("chain", &Calibration::chain)
+      .def_property_readonly("nominal_urdf_digest", &Calibration::nominal_urdf_digest)
+      .def_property_readonly("parameters", &Calibration::parameters)
+      .def_property_readonly("T_meas_base", [](const Calibration& c) -> Eigen::Matrix4d { return c.T_meas_base().matrix(); })
+      .def_property_readonly("T_tip_tool", [](const Calibration& c) -> Eigen::Matrix4d { return c.T_tip_tool().matrix(); })
+      .def_property_readonly("T_base_targets", [](const Calibration& c) -> Eigen::Matrix4d { return c.T_base_targets().matrix(); })
+      .def_property_readonly("joint_errors", &Calibration::joint_errors)
+      .def_property_readonly("has_residual", [](const Calibration& c) { return c.residual().has_value(); })
+      .def_property_readonly("cell", &Calibration::cell)
+      .def_property_readonly("report_json", &Calibration::report_json)
+      .def("__repr__", [](const Calibration& c) { return "<Calibration '" + c.kind() + "' of " + c.nominal().name() + ">"; });
+
+  py::class_<CalibrateOptions>(m, "CalibrateOptions")
+      .def(py::init<>())
+      .def_readwrite("candidates", &CalibrateOptions::candidates)
+      .def_readwrite("folds", &CalibrateOptions::folds)
+      .def_readwrite("max_identification_poses", &CalibrateOptions::max_identification_poses)
+      .def_readwrite("max_residual_poses", &CalibrateOptions::max_residual_poses)
+      .def_readwrite("huber_m", &CalibrateOptions::huber_m)
+      .def_readwrite("seed", &CalibrateOptions::seed)
+      .def_readwrite("tool_start_m", &CalibrateOptions::tool_start_m)
+      .def_readwrite("joint_errors", &CalibrateOptions::joint_errors)
+      .def_readwrite("hidden_grid", &CalibrateOptions::hidden_grid)
+      .def_readwrite("lambda_grid", &CalibrateOptions::lambda_grid)
+      .def_readwrite("domain_margin", &CalibrateOptions::domain_margin)
+      .def_readwrite("domain_distance_factor", &CalibrateOptions::domain_distance_factor)
+      .def_readwrite("progress", &CalibrateOptions::progress);
+  py::class_<CandidateScore>(m, "CandidateScore")
+      .def_readonly("kind", &CandidateScore::kind)
+      .def_readonly("mean_m", &CandidateScore::mean_m)
+      .def_readonly("rms_m", &CandidateScore::rms_m)
+      .def_readonly("p95_m", &CandidateScore::p95_m)
+      .def_readonly("max_m", &CandidateScore::max_m)
+      .def_readonly("time_s", &CandidateScore::time_s);
+  py::class_<CalibrateReport>(m, "CalibrateReport")
+      .def_readonly("cv", &CalibrateReport::cv)
+      .def_readonly("chosen", &CalibrateReport::chosen)
+      .def_readonly("reason", &CalibrateReport::reason)
+      .def_readonly("n", &CalibrateReport::n)
+      .def_readonly("folds", &CalibrateReport::folds)
+      .def_readonly("registration_rms_m", &CalibrateReport::registration_rms_m)
+      .def_readonly("identification", &CalibrateReport::identification)
+      .def_readonly("joint_errors", &CalibrateReport::joint_errors)
+      .def_readonly("time_s", &CalibrateReport::time_s);
+  py::class_<CalibrateResult>(m, "CalibrateResult")
+      .def_property_readonly("calibration", [](const CalibrateResult& r) { return hold(r.calibration); })
+      .def_readonly("report", &CalibrateResult::report);
+  m.def("calibration_candidates", &calibration_candidates);
+  m.def("calibrate", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                        const CalibrateOptions& o) {
+          CalibrateOptions oo = o;
+          if (oo.progress) {  // the callback is Python: take the GIL for it only
+            auto cb = o.progress;
+            oo.progress = [cb](const std::string& s, double f) {
+              py::gil_scoped_acquire g;
+              cb(s, f);
+            };
+          }
+          py::gil_scoped_release rel;
+          return calibrate(nominal, Q, P, oo);
+        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg_v("options", CalibrateOptions(), "CalibrateOptions()"));
+  m.def("kabsch", [](const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const MatrixX>& B) -> Eigen::Matrix4d {
+          return kabsch(A, B).matrix();
+        }, py::arg("A"), py::arg("B"));
+  m.def("register_frame", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                             const Vector3& tool_start_m, double huber_m) {
+          py::gil_scoped_release rel;
+          return register_frame(nominal, Q, P, tool_start_m, huber_m);
+        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("tool_start_m") = Vector3::Zero(), py::arg("huber_m") = 0.0);
+
+  // --- compensation ---------------------------------------------------------------------
+  py::enum_<CompStatus>(m, "CompStatus")
+      .value("ok", CompStatus::Ok).value("clamped", CompStatus::Clamped)
+      .value("outside_domain", CompStatus::OutsideDomain).value("not_converged", CompStatus::NotConverged)
+      .value("unreachable", CompStatus::Unreachable).value("invalid_input", CompStatus::InvalidInput);
+  const CompensatorOptions dflt;
+  py::class_<CompensatorOptions>(m, "CompensatorOptions")
+      .def(py::init([](double tol, int iters, double maxc, DomainPolicy pol) {
+             CompensatorOptions o;
+             o.tolerance_m = tol;
+             o.max_iterations = iters;
+             o.max_correction_m = maxc;
+             o.policy = pol;
+             return o;
+           }),
+           py::arg("tolerance_m") = dflt.tolerance_m, py::arg("max_iterations") = dflt.max_iterations,
+           py::arg("max_correction_m") = dflt.max_correction_m, py::arg_v("policy", dflt.policy, "DomainPolicy.skip"))
+      .def_readwrite("tolerance_m", &CompensatorOptions::tolerance_m)
+      .def_readwrite("max_iterations", &CompensatorOptions::max_iterations)
+      .def_readwrite("max_correction_m", &CompensatorOptions::max_correction_m)
+      .def_readwrite("policy", &CompensatorOptions::policy);
+  py::class_<CompensatorOutput>(m, "CompensatorOutput")
+      .def_property_readonly("T_frame_command", [](const CompensatorOutput& o) -> Eigen::Matrix4d { return o.T_frame_command.matrix(); })
+      .def_readonly("q_command", &CompensatorOutput::q_command)
+      .def_readonly("predicted_error_m", &CompensatorOutput::predicted_error_m)
+      .def_readonly("iterations", &CompensatorOutput::iterations)
+      .def_readonly("in_domain", &CompensatorOutput::in_domain)
+      .def_readonly("calculation_duration_us", &CompensatorOutput::calculation_duration_us);
+  py::class_<Compensator>(m, "Compensator")
+      .def(py::init([](CalPtr cal, const CompensatorOptions& o) { return std::make_unique<Compensator>(std::move(cal), o); }),
+           py::arg("calibration"), py::arg_v("options", CompensatorOptions(), "CompensatorOptions()"))
+      .def_static("from_model_file", [](const std::string& path, const CompensatorOptions& o, std::optional<RobotModel> robot,
+                                        const Eigen::Matrix4d& Twf, const std::string& cnfg) {
+             auto r = robot ? std::make_shared<const RobotModel>(*robot) : nullptr;
+             return Compensator::from_model_file(path, o, r, to_transform(Twf), cnfg);
+           },
+           py::arg("path"), py::arg_v("options", CompensatorOptions(), "CompensatorOptions()"), py::arg("robot") = py::none(),
+           py::arg("T_world_frame") = Eigen::Matrix4d::Identity(), py::arg("cnfg") = "")
+      .def_property_readonly("calibration", [](const Compensator& c) { return hold(c.calibration_ptr()); })
+      .def_property_readonly("has_robot", &Compensator::has_robot)
+      .def_property_readonly("analytic_ik", &Compensator::analytic_ik)
+      .def_property_readonly("options", &Compensator::options)
+      .def("update", [](const Compensator& c, const Eigen::Matrix4d& T, const Array& seed) {
+             CompensatorInput in;
+             in.T_frame_target = to_transform(T);
+             in.q_seed = vec6(seed, "q_seed");
+             CompensatorOutput out;
+             const CompStatus s = c.update(in, out);
+             return py::make_tuple(s, out);
+           }, py::arg("T_frame_target"), py::arg("q_seed") = Vector6::Zero(), "(status, CompensatorOutput)")
+      .def("compensate", [](const Compensator& c, const Array& T, const Array& seed) {
+             const py::ssize_t N = check_transform_array(T, "T_frame_target");
+             if (N == 0) throw InputError("compensate: expected (N, 4, 4) targets");
+             Array cmd({N, py::ssize_t(4), py::ssize_t(4)}), Q({N, py::ssize_t(6)}), E({N, py::ssize_t(3)});
+             py::array_t<int> st(N), it(N);
+             Vector6 q = vec6(seed, "q_seed");
+             for (py::ssize_t i = 0; i < N; ++i) {
+               CompensatorInput in;
+               in.T_frame_target = transform_at(T, i);
+               in.q_seed = q;
+               CompensatorOutput out;
+               const CompStatus s = c.update(in, out);
+               st.mutable_data()[i] = static_cast<int>(s);
+               it.mutable_data()[i] = out.iterations;
+               Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(cmd.mutable_data() + 16 * i) = out.T_frame_command.matrix();
+               Eigen::Map<Vector6>(Q.mutable_data() + 6 * i) = out.q_command;
+               Eigen::Map<Vector3>(E.mutable_data() + 3 * i) = out.predicted_error_m;
+               if (s != CompStatus::Unreachable && s != CompStatus::InvalidInput) q = out.q_command;
+             }
+             return py::make_tuple(cmd, Q, st, it, E);
+           }, py::arg("T_frame_target"), py::arg("q_seed") = Vector6::Zero(),
+           "Compensate N targets in order (each IK seeded by the previous command): "
+           "(commands (N,4,4), joints (N,6), status codes (N,), iterations (N,), predicted errors [m] (N,3)).");
+  m.def("comp_status_name", [](CompStatus s) { return std::string(to_string(s)); });
+}
+
+}  // namespace elmcal::py_bind

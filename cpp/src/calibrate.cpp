@@ -1,0 +1,326 @@
+#include <elmcal/calibrate.hpp>
+#include <elmcal/error.hpp>
+
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+namespace elmcal {
+
+const std::vector<std::string>& calibration_candidates() {
+  static const std::vector<std::string> k = {"nominal",    "kinematic",       "learned",
+                                             "hybrid",     "hybrid_xyz",      "joint_harmonics",
+                                             "joint_harmonics+learned"};
+  return k;
+}
+
+Transform kabsch(const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const MatrixX>& B) {
+  if (A.cols() != 3 || B.cols() != 3 || A.rows() != B.rows() || A.rows() < 3)
+    throw InputError("kabsch: need two N x 3 point sets with N >= 3");
+  const Vector3 a = A.colwise().mean().transpose(), b = B.colwise().mean().transpose();
+  const Matrix3 H = (A.rowwise() - a.transpose()).transpose() * (B.rowwise() - b.transpose());
+  Eigen::JacobiSVD<Matrix3> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Matrix3 D = Matrix3::Identity();
+  D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1.0 : 1.0;
+  Transform T = Transform::Identity();
+  T.linear() = svd.matrixV() * D * svd.matrixU().transpose();
+  T.translation() = b - T.linear() * a;
+  return T;
+}
+
+namespace {
+
+MatrixX points_base(const RobotModel& chain, const Eigen::Ref<const MatrixX>& Q, const Vector3& p_tip) {
+  MatrixX out(Q.rows(), 3);
+  for (Eigen::Index i = 0; i < Q.rows(); ++i) out.row(i) = (chain.fk_chain(Q.row(i).transpose()) * p_tip).transpose();
+  return out;
+}
+
+MatrixX rows_of(const Eigen::Ref<const MatrixX>& X, const std::vector<Eigen::Index>& idx) {
+  MatrixX out(static_cast<Eigen::Index>(idx.size()), X.cols());
+  for (std::size_t r = 0; r < idx.size(); ++r) out.row(static_cast<Eigen::Index>(r)) = X.row(idx[r]);
+  return out;
+}
+
+std::vector<Eigen::Index> evenly(const std::vector<Eigen::Index>& idx, int at_most) {
+  if (static_cast<int>(idx.size()) <= at_most) return idx;
+  std::vector<Eigen::Index> out;
+  for (int k = 0; k < at_most; ++k)
+    out.push_back(idx[static_cast<std::size_t>(static_cast<double>(k) * static_cast<double>(idx.size() - 1) / (at_most - 1))]);
+  return out;
+}
+
+// Measured points in the base frame of a registration.
+MatrixX to_base(const Transform& T_meas_base, const Eigen::Ref<const MatrixX>& P) {
+  const Transform T = T_meas_base.inverse();
+  MatrixX out(P.rows(), 3);
+  for (Eigen::Index i = 0; i < P.rows(); ++i) out.row(i) = (T * Vector3(P.row(i).transpose())).transpose();
+  return out;
+}
+
+// One fitted first stage: chain, registration, measured point.
+struct Stage {
+  std::vector<ParamEstimate> params;
+  Transform T_meas_base = Transform::Identity();
+  Vector3 p_tip = Vector3::Zero();
+  double rms_m = 0;
+};
+
+struct Pipeline {
+  const RobotModel& nominal;
+  const CalibrateOptions& o;
+
+  Stage registered(const MatrixX& Q, const MatrixX& P) const {
+    const IdentificationResult r = register_frame(nominal, Q, P, o.tool_start_m, o.huber_m);
+    return {{}, r.T_meas_base, r.p_tip, r.rms_final_m};
+  }
+  std::pair<Stage, IdentificationResult> identified(const MatrixX& Q, const MatrixX& P, const Stage& reg) const {
+    IdentificationOptions io;
+    io.huber_m = o.huber_m;
+    IdentificationResult r = identify(nominal, Q, P, reg.T_meas_base, reg.p_tip, io);
+    Stage s{r.params, r.T_meas_base, r.p_tip, r.rms_final_m};
+    return {s, std::move(r)};
+  }
+  Calibration::Parts parts(const std::string& kind, const Stage& s) const {
+    Calibration::Parts p;
+    p.kind = kind;
+    p.nominal_urdf = nominal.urdf();
+    p.base_link = nominal.base_link();
+    p.tip_link = nominal.tip_link();
+    p.parameters = s.params;
+    p.T_meas_base = s.T_meas_base;
+    p.T_tip_tool = Transform::Identity();
+    p.T_tip_tool.translation() = s.p_tip;
+    p.cell.targets_in_measurement_frame = true;
+    p.cell.orientation_zyz_deg = Vector3(0, 0, 0);
+    return p;
+  }
+  // A learned residual on the rows `idx` of the calibration `c`'s base-frame residuals.
+  LearnedResidual learned(const Calibration& c, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                          std::vector<Eigen::Index> idx, ResidualInputs inputs) const {
+    idx = evenly(idx, o.max_residual_poses);
+    const MatrixX Qs = rows_of(Q, idx), Ps = rows_of(P, idx);
+    const MatrixX R = (to_base(c.T_meas_base(), Ps) - c.predict_base(Qs)) * 1000.0;  // mm
+    MatrixX X;
+    if (inputs == ResidualInputs::Joints) X = Qs * (180.0 / M_PI);
+    else X = c.predict_base(Qs) * 1000.0;
+    std::vector<int> grid;
+    for (int h : o.hidden_grid)
+      if (h <= std::max<Eigen::Index>(10, Qs.rows() / 2)) grid.push_back(h);
+    ElmOptions eo;
+    eo.init = Init::Standardized;
+    eo.solver = Solver::Ridge;
+    eo.seed = o.seed + 1;
+    eo.hidden = grid.front();
+    const Selection sel = select_by_loo(X, R, grid, o.lambda_grid, eo);
+    eo.hidden = sel.hidden;
+    eo.lambda = sel.lambda;
+    LearnedResidual lr;
+    lr.elm = Elm(eo);
+    lr.elm.fit(X, R);
+    lr.inputs = inputs;
+    lr.domain_inputs = ResidualInputs::Joints;
+    lr.domain = Domain::from_samples(Qs * (180.0 / M_PI), o.domain_margin, o.domain_distance_factor);
+    return lr;
+  }
+};
+
+void check(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+           const CalibrateOptions& o) {
+  if (Q.cols() != nominal.dof())
+    throw InputError("calibrate: " + std::to_string(Q.cols()) + " joint columns, robot '" + nominal.name() + "' has " +
+                     std::to_string(nominal.dof()) + " joints");
+  if (P.cols() != 3 || P.rows() != Q.rows())
+    throw InputError("calibrate: measured points must be N x 3 with N = " + std::to_string(Q.rows()));
+  if (Q.rows() < 12)
+    throw InputError("calibrate: " + std::to_string(Q.rows()) + " poses are too few (need at least 12)");
+  if (!Q.allFinite() || !P.allFinite()) throw InputError("calibrate: non-finite joints or measured points");
+  if (o.folds < 2 || o.folds > Q.rows() / 3)
+    throw InputError("calibrate: folds must be in 2.." + std::to_string(Q.rows() / 3) + ", got " + std::to_string(o.folds));
+  if (o.candidates.empty()) throw InputError("calibrate: no candidate");
+  for (const auto& k : o.candidates)
+    if (std::find(calibration_candidates().begin(), calibration_candidates().end(), k) == calibration_candidates().end()) {
+      std::string known;
+      for (const auto& c : calibration_candidates()) known += (known.empty() ? "" : ", ") + c;
+      throw InputError("calibrate: unknown candidate '" + k + "' (known: " + known + ")");
+    }
+  if (o.max_identification_poses < 12 || o.max_residual_poses < 12)
+    throw InputError("calibrate: max_identification_poses and max_residual_poses must be at least 12");
+  if (o.hidden_grid.empty() || o.lambda_grid.empty()) throw InputError("calibrate: empty hidden or lambda grid");
+}
+
+CandidateScore score(const std::string& kind, const Eigen::Ref<const MatrixX>& E) {
+  std::vector<double> d(static_cast<std::size_t>(E.rows()));
+  for (Eigen::Index i = 0; i < E.rows(); ++i) d[static_cast<std::size_t>(i)] = E.row(i).norm();
+  CandidateScore s;
+  s.kind = kind;
+  const double n = static_cast<double>(d.size());
+  s.mean_m = std::accumulate(d.begin(), d.end(), 0.0) / n;
+  s.rms_m = std::sqrt(std::inner_product(d.begin(), d.end(), d.begin(), 0.0) / n);
+  s.max_m = *std::max_element(d.begin(), d.end());
+  std::vector<double> v = d;
+  const auto k = static_cast<std::size_t>(0.95 * (n - 1));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  s.p95_m = v[k];
+  return s;
+}
+
+bool uses(const std::vector<std::string>& ks, const std::string& k) { return std::find(ks.begin(), ks.end(), k) != ks.end(); }
+
+}  // namespace
+
+IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                    const Eigen::Ref<const MatrixX>& P, const Vector3& tool_start_m, double huber_m) {
+  if (Q.rows() < 12) throw InputError("registration: " + std::to_string(Q.rows()) + " poses are too few (need at least 12)");
+  const Transform T0 = kabsch(points_base(nominal, Q, tool_start_m), P);
+  IdentificationOptions io;
+  io.joint_origins = io.zero_offsets = false;
+  io.base = io.tool_point = true;
+  io.huber_m = huber_m;
+  return identify(nominal, Q, P, T0, tool_start_m, io);
+}
+
+CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                          const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto since = [](std::chrono::steady_clock::time_point t) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+  };
+  check(nominal, Q, P, o);
+  auto progress = [&](const std::string& stage, double f) {
+    if (o.progress) o.progress(stage, f);
+  };
+  const auto& ks = o.candidates;
+  const bool need_kin = uses(ks, "kinematic") || uses(ks, "hybrid") || uses(ks, "hybrid_xyz") ||
+                        uses(ks, "joint_harmonics") || uses(ks, "joint_harmonics+learned");
+  const bool need_harm = uses(ks, "joint_harmonics") || uses(ks, "joint_harmonics+learned");
+  const Eigen::Index N = Q.rows();
+  const Pipeline pl{nominal, o};
+  // Folds: a seeded permutation split in k nearly equal parts.
+  std::vector<Eigen::Index> perm(static_cast<std::size_t>(N));
+  std::iota(perm.begin(), perm.end(), 0);
+  std::mt19937_64 rng(o.seed);
+  std::shuffle(perm.begin(), perm.end(), rng);
+  std::vector<int> fold(static_cast<std::size_t>(N));
+  for (Eigen::Index r = 0; r < N; ++r)
+    fold[static_cast<std::size_t>(perm[static_cast<std::size_t>(r)])] = static_cast<int>(r * o.folds / N);
+  std::vector<Eigen::Index> all(static_cast<std::size_t>(N));
+  std::iota(all.begin(), all.end(), 0);
+
+  CalibrateResult out;
+  CalibrateReport& rep = out.report;
+  rep.n = static_cast<int>(N);
+  rep.folds = o.folds;
+  // Stage 1 on all the data.
+  progress("registration", 0.0);
+  const MatrixX Qm = Q, Pm = P;
+  const Stage reg_all = pl.registered(Qm, Pm);
+  rep.registration_rms_m = reg_all.rms_m;
+  Stage kin_all = reg_all;
+  if (need_kin) {
+    progress("identification", 0.0);
+    auto r = pl.identified(Qm, Pm, reg_all);
+    kin_all = r.first;
+    rep.identification = std::move(r.second);
+  }
+  // Stage 1 per fold.
+  std::vector<Stage> reg_f(static_cast<std::size_t>(o.folds)), kin_f(static_cast<std::size_t>(o.folds));
+  std::vector<std::vector<Eigen::Index>> train(static_cast<std::size_t>(o.folds)), test(static_cast<std::size_t>(o.folds));
+  std::vector<double> time_of(ks.size(), 0.0);
+  auto kidx = [&](const std::string& k) { return static_cast<std::size_t>(std::find(ks.begin(), ks.end(), k) - ks.begin()); };
+  for (int f = 0; f < o.folds; ++f) {
+    const auto fs = static_cast<std::size_t>(f);
+    for (Eigen::Index i = 0; i < N; ++i) (fold[static_cast<std::size_t>(i)] == f ? test : train)[fs].push_back(i);
+    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(o.folds) + ": identification",
+             static_cast<double>(f) / o.folds);
+    const auto sub = evenly(train[fs], o.max_identification_poses);
+    const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);
+    auto t = std::chrono::steady_clock::now();
+    reg_f[fs] = pl.registered(Qs, Ps);
+    if (uses(ks, "nominal")) time_of[kidx("nominal")] += since(t);
+    t = std::chrono::steady_clock::now();
+    if (need_kin) kin_f[fs] = pl.identified(Qs, Ps, reg_f[fs]).first;
+    if (uses(ks, "kinematic")) time_of[kidx("kinematic")] += since(t);
+  }
+  // Stage 2: joint harmonics, K and lambda by CV on the same folds.
+  if (need_harm) {
+    progress("joint harmonics", 0.0);
+    const auto t = std::chrono::steady_clock::now();
+    RobotModel chain = calibrated_chain(nominal, kin_all.params);
+    Transform tool = Transform::Identity();
+    tool.translation() = kin_all.p_tip;
+    chain = chain.with_tool(tool);
+    const MatrixX R_all = to_base(kin_all.T_meas_base, Pm) - points_base(calibrated_chain(nominal, kin_all.params), Qm, kin_all.p_tip);
+    std::vector<MatrixX> R_fold;
+    for (int f = 0; f < o.folds; ++f) {
+      const Stage& s = kin_f[static_cast<std::size_t>(f)];
+      R_fold.push_back(to_base(s.T_meas_base, Pm) - points_base(calibrated_chain(nominal, s.params), Qm, s.p_tip));
+    }
+    rep.joint_errors = fit_joint_errors(chain, Qm, R_all, fold, o.joint_errors, &R_fold);
+    if (uses(ks, "joint_harmonics")) time_of[kidx("joint_harmonics")] += since(t);
+  }
+  // Every candidate, fold by fold: fit on the other folds, score on this one.
+  std::vector<MatrixX> E(ks.size(), MatrixX(N, 3));
+  for (int f = 0; f < o.folds; ++f) {
+    const auto fs = static_cast<std::size_t>(f);
+    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(o.folds) + ": candidates",
+             static_cast<double>(f) / o.folds);
+    const MatrixX Qt = rows_of(Q, test[fs]), Pt = rows_of(P, test[fs]);
+    for (std::size_t c = 0; c < ks.size(); ++c) {
+      const auto t = std::chrono::steady_clock::now();
+      const std::string& k = ks[c];
+      const bool on_nominal = k == "nominal" || k == "learned";
+      Calibration::Parts parts = pl.parts(k, on_nominal ? reg_f[fs] : kin_f[fs]);
+      if (k == "joint_harmonics" || k == "joint_harmonics+learned") parts.joint_errors = rep.joint_errors->fold_models[fs];
+      auto cal = Calibration::create(parts);
+      if (k == "learned" || k == "hybrid" || k == "hybrid_xyz" || k == "joint_harmonics+learned") {
+        parts.residual = pl.learned(*cal, Q, P, train[fs], k == "hybrid_xyz" ? ResidualInputs::Point : ResidualInputs::Joints);
+        cal = Calibration::create(std::move(parts));
+      }
+      const MatrixX pred = cal->predict(Qt);
+      for (std::size_t r = 0; r < test[fs].size(); ++r)
+        E[c].row(test[fs][r]) = Pt.row(static_cast<Eigen::Index>(r)) - pred.row(static_cast<Eigen::Index>(r));
+      time_of[c] += since(t);
+    }
+  }
+  std::size_t best = 0;
+  for (std::size_t c = 0; c < ks.size(); ++c) {
+    rep.cv.push_back(score(ks[c], E[c]));
+    rep.cv.back().time_s = time_of[c];
+    if (rep.cv[c].mean_m < rep.cv[best].mean_m) best = c;
+  }
+  rep.chosen = ks[best];
+  {
+    std::ostringstream os;
+    os.precision(4);
+    os << "smallest mean out-of-fold error (" << rep.cv[best].mean_m * 1000 << " mm over " << o.folds << " folds)";
+    for (const auto& s : rep.cv)
+      if (s.kind != rep.chosen && s.mean_m < rep.cv[best].mean_m * 1.02)
+        os << "; '" << s.kind << "' is within 2 % (" << s.mean_m * 1000 << " mm)";
+    if (rep.joint_errors && (rep.chosen == "joint_harmonics" || rep.chosen == "joint_harmonics+learned"))
+      os << "; joint harmonics K = " << rep.joint_errors->harmonics << ", lambda = " << rep.joint_errors->lambda;
+    rep.reason = os.str();
+  }
+  // The chosen candidate on all the data.
+  progress("final fit: " + rep.chosen, 0.0);
+  const std::string& k = rep.chosen;
+  const bool on_nominal = k == "nominal" || k == "learned";
+  Calibration::Parts parts = pl.parts(k, on_nominal ? reg_all : kin_all);
+  if (k == "joint_harmonics" || k == "joint_harmonics+learned") parts.joint_errors = rep.joint_errors->model;
+  auto cal = Calibration::create(parts);
+  if (k == "learned" || k == "hybrid" || k == "hybrid_xyz" || k == "joint_harmonics+learned") {
+    parts.residual = pl.learned(*cal, Q, P, all, k == "hybrid_xyz" ? ResidualInputs::Point : ResidualInputs::Joints);
+    cal = Calibration::create(std::move(parts));
+  }
+  out.calibration = std::move(cal);
+  rep.time_s = since(t0);
+  progress("done", 1.0);
+  return out;
+}
+
+}  // namespace elmcal

@@ -1,0 +1,322 @@
+#include <elmcal/error.hpp>
+#include <elmcal/joint_errors.hpp>
+
+#include <Eigen/Cholesky>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+namespace elmcal {
+
+JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad)
+    : joints_(std::move(joints)), margin_rad_(margin_rad) {
+  if (!(margin_rad_ >= 0) || !std::isfinite(margin_rad_))
+    throw InputError("joint errors: the margin must be finite and >= 0, got " + std::to_string(margin_rad_));
+  for (std::size_t j = 0; j < joints_.size(); ++j) {
+    const JointHarmonics& h = joints_[j];
+    const std::string w = "joint errors: joint " + std::to_string(j + 1) + ": ";
+    if (h.harmonics < -1) throw InputError(w + "harmonics must be >= -1, got " + std::to_string(h.harmonics));
+    if (h.harmonics < 0) continue;
+    if (h.sin_rad.size() != h.harmonics || h.cos_rad.size() != h.harmonics)
+      throw InputError(w + std::to_string(h.harmonics) + " harmonics but " + std::to_string(h.sin_rad.size()) +
+                       " sine and " + std::to_string(h.cos_rad.size()) + " cosine coefficients");
+    if (!std::isfinite(h.offset_rad) || !h.sin_rad.allFinite() || !h.cos_rad.allFinite())
+      throw InputError(w + "non-finite coefficient");
+    if (!(h.lower_rad <= h.upper_rad) || !std::isfinite(h.lower_rad) || !std::isfinite(h.upper_rad))
+      throw InputError(w + "fitted range must be finite with lower <= upper");
+  }
+}
+
+bool JointErrorModel::empty() const noexcept {
+  return std::none_of(joints_.begin(), joints_.end(), [](const JointHarmonics& h) { return h.harmonics >= 0; });
+}
+
+bool JointErrorModel::delta(const double* q, double* dq, DomainPolicy policy) const noexcept {
+  bool inside = true;
+  for (std::size_t j = 0; j < joints_.size(); ++j) {
+    const JointHarmonics& h = joints_[j];
+    dq[j] = 0.0;
+    if (h.harmonics < 0) continue;
+    double x = q[j];
+    const double lo = h.lower_rad - margin_rad_, hi = h.upper_rad + margin_rad_;
+    if (!(x >= lo && x <= hi)) {
+      inside = false;
+      if (policy == DomainPolicy::Skip || !std::isfinite(x)) continue;
+      x = std::min(std::max(x, lo), hi);
+    }
+    const double s1 = std::sin(x), c1 = std::cos(x);
+    double s = s1, c = c1, v = h.offset_rad;
+    for (int k = 0; k < h.harmonics; ++k) {
+      v += h.sin_rad[k] * s + h.cos_rad[k] * c;
+      const double sn = s * c1 + c * s1;  // sin((k+2)x), cos((k+2)x) by the angle-sum recurrence
+      c = c * c1 - s * s1;
+      s = sn;
+    }
+    dq[j] = v;
+  }
+  return inside;
+}
+
+namespace {
+
+// Basis of one joint at K harmonics: [1, sin x, cos x, sin 2x, cos 2x, ...] (1 + 2K),
+// so that the basis at K is a prefix of the basis at any larger K.
+void basis_row(double x, int K, double* out) {
+  out[0] = 1.0;
+  const double s1 = std::sin(x), c1 = std::cos(x);
+  double s = s1, c = c1;
+  for (int k = 0; k < K; ++k) {
+    out[1 + 2 * k] = s;
+    out[2 + 2 * k] = c;
+    const double sn = s * c1 + c * s1;
+    c = c * c1 - s * s1;
+    s = sn;
+  }
+}
+
+// Everything the CV needs, computed once at K_max: per-fold Grams and right-hand sides.
+struct Design {
+  int m = 0, Kmax = 0, nb = 0, folds = 0;  // modelled joints, harmonics, basis size per joint
+  std::vector<int> joints;
+  std::vector<std::vector<Eigen::Index>> rows;  // rows of each fold
+  std::vector<MatrixX> Phi;                     // per joint: N x nb
+  std::vector<MatrixX> Jt;                      // per pose: 3 x m translational Jacobian columns
+  std::vector<MatrixX> G;                       // per fold: (m nb) x (m nb)
+
+  Eigen::Index col(int jj, int a) const { return static_cast<Eigen::Index>(jj) * nb + a; }
+
+  // b_f = sum_{i in f} D_i^T r_i at K_max.
+  Eigen::VectorXd rhs(const Eigen::Ref<const MatrixX>& R, int f) const {
+    Eigen::VectorXd b = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(m) * nb);
+    for (Eigen::Index i : rows[static_cast<std::size_t>(f)]) {
+      const Eigen::VectorXd u = Jt[static_cast<std::size_t>(i)].transpose() * R.row(i).transpose();
+      for (int jj = 0; jj < m; ++jj) b.segment(col(jj, 0), nb) += u[jj] * Phi[static_cast<std::size_t>(jj)].row(i).transpose();
+    }
+    return b;
+  }
+  std::vector<Eigen::Index> index(int K) const {
+    std::vector<Eigen::Index> idx;
+    for (int jj = 0; jj < m; ++jj)
+      for (int a = 0; a < 1 + 2 * K; ++a) idx.push_back(col(jj, a));
+    return idx;
+  }
+  // Prediction of the residual at row i with weights w over index(K).
+  Vector3 predict(Eigen::Index i, const Eigen::VectorXd& w, int K) const {
+    Eigen::VectorXd s(m);
+    const int n = 1 + 2 * K;
+    for (int jj = 0; jj < m; ++jj)
+      s[jj] = Phi[static_cast<std::size_t>(jj)].row(i).head(n).dot(w.segment(static_cast<Eigen::Index>(jj) * n, n));
+    return Jt[static_cast<std::size_t>(i)] * s;
+  }
+};
+
+Eigen::VectorXd solve_ridge(const MatrixX& G, const Eigen::VectorXd& b, double lambda_rel) {
+  const Eigen::Index n = G.rows();
+  const double lam = lambda_rel * std::max(G.trace() / static_cast<double>(n), 1e-300);
+  MatrixX A = G;
+  A.diagonal().array() += lam;
+  Eigen::LLT<MatrixX> llt(A);
+  if (llt.info() == Eigen::Success) return llt.solve(b);
+  return A.ldlt().solve(b);
+}
+
+MatrixX sub(const MatrixX& G, const std::vector<Eigen::Index>& idx) {
+  MatrixX S(static_cast<Eigen::Index>(idx.size()), static_cast<Eigen::Index>(idx.size()));
+  for (std::size_t c = 0; c < idx.size(); ++c)
+    for (std::size_t r = 0; r < idx.size(); ++r) S(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = G(idx[r], idx[c]);
+  return S;
+}
+
+Eigen::VectorXd sub(const Eigen::VectorXd& b, const std::vector<Eigen::Index>& idx) {
+  Eigen::VectorXd s(static_cast<Eigen::Index>(idx.size()));
+  for (std::size_t r = 0; r < idx.size(); ++r) s[static_cast<Eigen::Index>(r)] = b[idx[r]];
+  return s;
+}
+
+}  // namespace
+
+JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q,
+                               const Eigen::Ref<const MatrixX>& R, const std::vector<int>& fold,
+                               const JointErrorOptions& o, const std::vector<MatrixX>* R_per_fold) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const Eigen::Index N = Q.rows();
+  const int dof = robot.dof();
+  if (Q.cols() != dof)
+    throw InputError("joint errors: expected " + std::to_string(dof) + " joint columns, got " + std::to_string(Q.cols()));
+  if (R.rows() != N || R.cols() != 3)
+    throw InputError("joint errors: residuals must be N x 3 with N = " + std::to_string(N) + ", got " +
+                     std::to_string(R.rows()) + " x " + std::to_string(R.cols()));
+  if (static_cast<Eigen::Index>(fold.size()) != N)
+    throw InputError("joint errors: " + std::to_string(fold.size()) + " fold labels for " + std::to_string(N) + " rows");
+  if (!Q.allFinite() || !R.allFinite()) throw InputError("joint errors: joints or residuals have non-finite values");
+  if (o.harmonics_grid.empty() || o.lambda_grid.empty()) throw InputError("joint errors: empty harmonics or lambda grid");
+  for (int K : o.harmonics_grid)
+    if (K < 0 || K > 4096) throw InputError("joint errors: harmonics must be in 0..4096, got " + std::to_string(K));
+  for (double l : o.lambda_grid)
+    if (!(l > 0) || !std::isfinite(l)) throw InputError("joint errors: lambda must be finite and > 0");
+  if (!(o.margin_deg >= 0) || !std::isfinite(o.margin_deg)) throw InputError("joint errors: margin_deg must be >= 0");
+  Design d;
+  d.folds = fold.empty() ? 0 : *std::max_element(fold.begin(), fold.end()) + 1;
+  if (d.folds < 2 || *std::min_element(fold.begin(), fold.end()) < 0)
+    throw InputError("joint errors: need fold labels 0..k-1 with k >= 2");
+  d.rows.resize(static_cast<std::size_t>(d.folds));
+  for (Eigen::Index i = 0; i < N; ++i) d.rows[static_cast<std::size_t>(fold[static_cast<std::size_t>(i)])].push_back(i);
+  for (const auto& r : d.rows)
+    if (r.empty()) throw InputError("joint errors: a CV fold is empty (fewer rows than folds?)");
+  if (R_per_fold && static_cast<int>(R_per_fold->size()) != d.folds)
+    throw InputError("joint errors: R_per_fold has " + std::to_string(R_per_fold->size()) + " matrices for " +
+                     std::to_string(d.folds) + " folds");
+
+  JointErrorFit out;
+  // Translational Jacobians; which revolute joints have a lever worth modelling.
+  std::vector<Matrix6X> J(static_cast<std::size_t>(N));
+  VectorX lever = VectorX::Zero(dof);
+  for (Eigen::Index i = 0; i < N; ++i) {
+    J[static_cast<std::size_t>(i)] = robot.jacobian(Q.row(i).transpose());
+    lever += J[static_cast<std::size_t>(i)].topRows<3>().colwise().squaredNorm().transpose();
+  }
+  lever = (lever / static_cast<double>(N)).cwiseSqrt();
+  for (int j = 0; j < dof; ++j)
+    if (robot.joint(j).type != JointType::Prismatic && robot.joint(j).type != JointType::Fixed &&
+        lever[j] >= o.min_lever_ratio * lever.maxCoeff() && lever[j] > 0)
+      d.joints.push_back(j);
+  d.m = static_cast<int>(d.joints.size());
+  out.joints = d.joints;
+  out.cv_rms_none_m = std::sqrt(R.rowwise().squaredNorm().sum() / static_cast<double>(N));
+  std::vector<int> grid;
+  for (int K : o.harmonics_grid)
+    if (d.m > 0 && static_cast<double>(d.m) * (1 + 2 * K) <= o.max_features_per_equation * 3.0 * static_cast<double>(N))
+      grid.push_back(K);
+  std::sort(grid.begin(), grid.end());
+  std::vector<JointHarmonics> none(static_cast<std::size_t>(dof));
+  if (grid.empty()) {  // nothing to model (no lever, or too few poses for even the offsets)
+    out.model = JointErrorModel(none, o.margin_deg * M_PI / 180.0);
+    out.cv_rms_m = out.cv_rms_none_m;
+    out.out_of_fold_m = MatrixX::Zero(N, 3);
+    out.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return out;
+  }
+  d.Kmax = grid.back();
+  d.nb = 1 + 2 * d.Kmax;
+  d.Phi.assign(static_cast<std::size_t>(d.m), MatrixX(N, d.nb));
+  d.Jt.resize(static_cast<std::size_t>(N));
+  std::vector<double> row(static_cast<std::size_t>(d.nb));
+  for (Eigen::Index i = 0; i < N; ++i) {
+    d.Jt[static_cast<std::size_t>(i)].resize(3, d.m);
+    for (int jj = 0; jj < d.m; ++jj) {
+      const int j = d.joints[static_cast<std::size_t>(jj)];
+      d.Jt[static_cast<std::size_t>(i)].col(jj) = J[static_cast<std::size_t>(i)].block<3, 1>(0, j);
+      basis_row(Q(i, j), d.Kmax, row.data());
+      for (int a = 0; a < d.nb; ++a) d.Phi[static_cast<std::size_t>(jj)](i, a) = row[static_cast<std::size_t>(a)];
+    }
+  }
+  J.clear();
+  // Per-fold Grams: block (j, j') = Phi_j^T diag(J_j . J_j') Phi_j' over the fold's rows.
+  const Eigen::Index nf = static_cast<Eigen::Index>(d.m) * d.nb;
+  d.G.assign(static_cast<std::size_t>(d.folds), MatrixX::Zero(nf, nf));
+  for (int f = 0; f < d.folds; ++f) {
+    const auto& rows = d.rows[static_cast<std::size_t>(f)];
+    const Eigen::Index nr = static_cast<Eigen::Index>(rows.size());
+    std::vector<MatrixX> P(static_cast<std::size_t>(d.m), MatrixX(nr, d.nb));
+    for (int jj = 0; jj < d.m; ++jj)
+      for (Eigen::Index r = 0; r < nr; ++r) P[static_cast<std::size_t>(jj)].row(r) = d.Phi[static_cast<std::size_t>(jj)].row(rows[static_cast<std::size_t>(r)]);
+    MatrixX& G = d.G[static_cast<std::size_t>(f)];
+    for (int a = 0; a < d.m; ++a)
+      for (int b = a; b < d.m; ++b) {
+        Eigen::VectorXd w(nr);
+        for (Eigen::Index r = 0; r < nr; ++r)
+          w[r] = d.Jt[static_cast<std::size_t>(rows[static_cast<std::size_t>(r)])].col(a).dot(
+              d.Jt[static_cast<std::size_t>(rows[static_cast<std::size_t>(r)])].col(b));
+        const MatrixX blk = P[static_cast<std::size_t>(a)].transpose() * (w.asDiagonal() * P[static_cast<std::size_t>(b)]);
+        G.block(d.col(a, 0), d.col(b, 0), d.nb, d.nb) = blk;
+        if (b != a) G.block(d.col(b, 0), d.col(a, 0), d.nb, d.nb) = blk.transpose();
+      }
+  }
+  MatrixX Gall = MatrixX::Zero(nf, nf);
+  for (const auto& G : d.G) Gall += G;
+  std::vector<Eigen::VectorXd> bf(static_cast<std::size_t>(d.folds));
+  std::vector<double> rr(static_cast<std::size_t>(d.folds), 0.0);
+  Eigen::VectorXd ball = Eigen::VectorXd::Zero(nf);
+  for (int f = 0; f < d.folds; ++f) {
+    bf[static_cast<std::size_t>(f)] = d.rhs(R, f);
+    ball += bf[static_cast<std::size_t>(f)];
+    for (Eigen::Index i : d.rows[static_cast<std::size_t>(f)]) rr[static_cast<std::size_t>(f)] += R.row(i).squaredNorm();
+  }
+  // CV over (K, lambda): held-out SSE = r'r - 2 w'b_f + w'G_f w, from the Grams alone.
+  double best = std::numeric_limits<double>::infinity();
+  for (int K : grid) {
+    const auto idx = d.index(K);
+    const MatrixX GK = sub(Gall, idx);
+    const Eigen::VectorXd bK = sub(ball, idx);
+    std::vector<MatrixX> GfK;
+    std::vector<Eigen::VectorXd> bfK;
+    for (int f = 0; f < d.folds; ++f) {
+      GfK.push_back(sub(d.G[static_cast<std::size_t>(f)], idx));
+      bfK.push_back(sub(bf[static_cast<std::size_t>(f)], idx));
+    }
+    for (double lam : o.lambda_grid) {
+      double sse = 0;
+      for (int f = 0; f < d.folds; ++f) {
+        const auto fs = static_cast<std::size_t>(f);
+        const Eigen::VectorXd w = solve_ridge(GK - GfK[fs], bK - bfK[fs], lam);
+        sse += rr[fs] - 2 * w.dot(bfK[fs]) + w.dot(GfK[fs] * w);
+      }
+      const double rms = std::sqrt(std::max(sse, 0.0) / static_cast<double>(N));
+      out.table.push_back({K, lam, rms});
+      // ties and near-ties (0.5 %) go to the simpler model: the grid is sorted by K
+      if (rms < best * 0.995 || (rms < best && K == out.harmonics)) {
+        best = rms;
+        out.harmonics = K;
+        out.lambda = lam;
+      }
+    }
+  }
+  out.cv_rms_m = best;
+  // The chosen model on all rows, and the out-of-fold predictions at (K, lambda).
+  const int K = out.harmonics;
+  const auto idx = d.index(K);
+  const MatrixX GK = sub(Gall, idx);
+  const Eigen::VectorXd w = solve_ridge(GK, sub(ball, idx), out.lambda);
+  const int n = 1 + 2 * K;
+  auto model_of = [&](const Eigen::VectorXd& wk) {
+    std::vector<JointHarmonics> hs(static_cast<std::size_t>(dof));
+    for (int jj = 0; jj < d.m; ++jj) {
+      const int j = d.joints[static_cast<std::size_t>(jj)];
+      JointHarmonics& h = hs[static_cast<std::size_t>(j)];
+      h.harmonics = K;
+      h.offset_rad = wk[static_cast<Eigen::Index>(jj) * n];
+      h.sin_rad.resize(K);
+      h.cos_rad.resize(K);
+      for (int k = 0; k < K; ++k) {
+        h.sin_rad[k] = wk[static_cast<Eigen::Index>(jj) * n + 1 + 2 * k];
+        h.cos_rad[k] = wk[static_cast<Eigen::Index>(jj) * n + 2 + 2 * k];
+      }
+      h.lower_rad = Q.col(j).minCoeff();
+      h.upper_rad = Q.col(j).maxCoeff();
+    }
+    return JointErrorModel(std::move(hs), o.margin_deg * M_PI / 180.0);
+  };
+  out.model = model_of(w);
+  out.out_of_fold_m.resize(N, 3);
+  for (int f = 0; f < d.folds; ++f) {
+    const auto fs = static_cast<std::size_t>(f);
+    const MatrixX Gtr = GK - sub(d.G[fs], idx);
+    Eigen::VectorXd btr;
+    if (R_per_fold) {
+      btr = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(idx.size()));
+      for (int g = 0; g < d.folds; ++g)
+        if (g != f) btr += sub(d.rhs((*R_per_fold)[fs], g), idx);
+    } else {
+      btr = sub(ball, idx) - sub(bf[fs], idx);
+    }
+    const Eigen::VectorXd wf = solve_ridge(Gtr, btr, out.lambda);
+    for (Eigen::Index i : d.rows[fs]) out.out_of_fold_m.row(i) = d.predict(i, wf, K).transpose();
+    out.fold_models.push_back(model_of(wf));
+  }
+  out.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+}  // namespace elmcal
