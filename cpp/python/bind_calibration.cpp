@@ -187,6 +187,14 @@ void bind_calibration(py::module_& m) {
           py::gil_scoped_release rel;
           return calibrate(nominal, Q, P, oo);
         }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg_v("options", CalibrateOptions(), "CalibrateOptions()"));
+  m.def("fit_candidate", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                            const std::string& kind, const CalibrateOptions& o) {
+          CalibrateOptions oo = o;
+          oo.progress = nullptr;
+          py::gil_scoped_release rel;
+          return hold(fit_candidate(nominal, Q, P, kind, oo));
+        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("kind"),
+        py::arg_v("options", CalibrateOptions(), "CalibrateOptions()"));
   m.def("kabsch", [](const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const MatrixX>& B) -> Eigen::Matrix4d {
           return kabsch(A, B).matrix();
         }, py::arg("A"), py::arg("B"));

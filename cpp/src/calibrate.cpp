@@ -100,6 +100,22 @@ struct Pipeline {
     p.cell.orientation_zyz_deg = Vector3(0, 0, 0);
     return p;
   }
+  // One candidate on all the rows, from the stage-1 fits (and the harmonic model, when the kind uses it).
+  std::shared_ptr<const Calibration> final_fit(const std::string& k, const Eigen::Ref<const MatrixX>& Q,
+                                               const Eigen::Ref<const MatrixX>& P, const Stage& reg, const Stage& kin,
+                                               const JointErrorModel* harmonics) const {
+    const bool on_nominal = k == "nominal" || k == "learned";
+    Calibration::Parts p = parts(k, on_nominal ? reg : kin);
+    if ((k == "joint_harmonics" || k == "joint_harmonics+learned") && harmonics) p.joint_errors = *harmonics;
+    auto cal = Calibration::create(p);
+    if (k == "learned" || k == "hybrid" || k == "hybrid_xyz" || k == "joint_harmonics+learned") {
+      std::vector<Eigen::Index> all(static_cast<std::size_t>(Q.rows()));
+      std::iota(all.begin(), all.end(), 0);
+      p.residual = learned(*cal, Q, P, all, k == "hybrid_xyz" ? ResidualInputs::Point : ResidualInputs::Joints);
+      cal = Calibration::create(std::move(p));
+    }
+    return cal;
+  }
   // A learned residual on the rows `idx` of the calibration `c`'s base-frame residuals.
   LearnedResidual learned(const Calibration& c, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
                           std::vector<Eigen::Index> idx, ResidualInputs inputs) const {
@@ -209,9 +225,6 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   std::vector<int> fold(static_cast<std::size_t>(N));
   for (Eigen::Index r = 0; r < N; ++r)
     fold[static_cast<std::size_t>(perm[static_cast<std::size_t>(r)])] = static_cast<int>(r * o.folds / N);
-  std::vector<Eigen::Index> all(static_cast<std::size_t>(N));
-  std::iota(all.begin(), all.end(), 0);
-
   CalibrateResult out;
   CalibrateReport& rep = out.report;
   rep.n = static_cast<int>(N);
@@ -308,19 +321,44 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   }
   // The chosen candidate on all the data.
   progress("final fit: " + rep.chosen, 0.0);
-  const std::string& k = rep.chosen;
-  const bool on_nominal = k == "nominal" || k == "learned";
-  Calibration::Parts parts = pl.parts(k, on_nominal ? reg_all : kin_all);
-  if (k == "joint_harmonics" || k == "joint_harmonics+learned") parts.joint_errors = rep.joint_errors->model;
-  auto cal = Calibration::create(parts);
-  if (k == "learned" || k == "hybrid" || k == "hybrid_xyz" || k == "joint_harmonics+learned") {
-    parts.residual = pl.learned(*cal, Q, P, all, k == "hybrid_xyz" ? ResidualInputs::Point : ResidualInputs::Joints);
-    cal = Calibration::create(std::move(parts));
-  }
+  auto cal = pl.final_fit(rep.chosen, Q, P, reg_all, kin_all, rep.joint_errors ? &rep.joint_errors->model : nullptr);
   out.calibration = std::move(cal);
   rep.time_s = since(t0);
   progress("done", 1.0);
   return out;
+}
+
+}  // namespace elmcal
+
+namespace elmcal {
+
+std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                                 const Eigen::Ref<const MatrixX>& P, const std::string& kind,
+                                                 const CalibrateOptions& o) {
+  CalibrateOptions one = o;
+  one.candidates = {kind};
+  check(nominal, Q, P, one);
+  const Pipeline pl{nominal, o};
+  const MatrixX Qm = Q, Pm = P;
+  const Stage reg = pl.registered(Qm, Pm);
+  Stage kin = reg;
+  if (kind != "nominal" && kind != "learned") kin = pl.identified(Qm, Pm, reg).first;
+  std::optional<JointErrorFit> h;
+  if (kind == "joint_harmonics" || kind == "joint_harmonics+learned") {
+    std::vector<int> fold(static_cast<std::size_t>(Q.rows()));
+    std::vector<Eigen::Index> perm(fold.size());
+    std::iota(perm.begin(), perm.end(), 0);
+    std::mt19937_64 rng(o.seed);
+    std::shuffle(perm.begin(), perm.end(), rng);
+    for (std::size_t r = 0; r < perm.size(); ++r)
+      fold[static_cast<std::size_t>(perm[r])] = static_cast<int>(r * static_cast<std::size_t>(o.folds) / perm.size());
+    Transform tool = Transform::Identity();
+    tool.translation() = kin.p_tip;
+    const RobotModel chain = calibrated_chain(nominal, kin.params);
+    const MatrixX R = to_base(kin.T_meas_base, Pm) - points_base(chain, Qm, kin.p_tip);
+    h = fit_joint_errors(chain.with_tool(tool), Qm, R, fold, o.joint_errors);
+  }
+  return pl.final_fit(kind, Q, P, reg, kin, h ? &h->model : nullptr);
 }
 
 }  // namespace elmcal

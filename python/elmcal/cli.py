@@ -256,12 +256,20 @@ def _add_cell_args(p, twin=True):
 
 
 def _add_compensation_args(p: argparse.ArgumentParser) -> None:
-    """A model, a CSV of targets and where to write the commands (compensate, export-pdl)."""
-    p.add_argument("model")
-    p.add_argument("targets")
+    """A calibration, a CSV of targets and where to write the commands (compensate, export-pdl)."""
+    p.add_argument("model", help="calibration file (elmcal calibrate / fit), or an elmcal-model file")
+    p.add_argument("targets", help="CSV with x_mm,y_mm,z_mm (and optionally e1_deg,e2_deg,e3_deg) per target")
     p.add_argument("-o", "--output", required=True)
-    _add_cell_args(p, twin=False)
-    p.add_argument("--max-correction", type=float, default=10.0, help="bound on each correction [mm]")
+    p.add_argument("--robot", default=None, help="check the calibration's robot (preset or URDF); for "
+                                                   "elmcal-model files the robot (default ns12-185)")
+    p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
+                   help="user frame of the targets in the base frame [mm, ZYZ deg] (default: the file's cell)")
+    p.add_argument("--cnfg", default=None, help="arm configuration for the first IK (default: the file's cell)")
+    p.add_argument("--orientation", type=_triple("--orientation"), default=None, metavar="E1,E2,E3",
+                   help="TCP orientation of targets that give none, ZYZ deg (default: the file's cell)")
+    p.add_argument("--max-correction", type=float, default=10.0, help="bound on each correction [mm] (default 10)")
+    p.add_argument("--policy", choices=["skip", "clamp"], default="skip",
+                   help="outside a learned part's domain: leave it out, or hold it at the edge (default skip)")
 
 
 def _cell(args):
@@ -337,12 +345,13 @@ def cmd_fit(args) -> int:
 
 
 def _is_calibration(path):
+    """True for an elmcal-calibration file (format field), false for an elmcal-model file."""
     try:
-        with open(path) as f:
-            head = f.read(200)
+        with open(path, "rb") as f:
+            head = f.read(400)
     except OSError:
         return False
-    return '"elmcal-calibration"' in head
+    return b'"elmcal-calibration"' in head
 
 
 def cmd_evaluate(args) -> int:
@@ -366,8 +375,8 @@ def cmd_evaluate(args) -> int:
               f"the other {res['n']}")
     if "kind" in res:
         print(f"{args.data}: {res['n']} poses; before: nominal robot (registered), after: calibration "
-              f"'{res['kind']}' (learned part applied to {res['in_domain_fraction'] * 100:.0f} % of the poses, "
-              "the rest outside its domain)")
+              f"'{res['kind']}' ({res['in_domain_fraction'] * 100:.0f} % of the poses inside the domain of its "
+              "learned parts)")
     else:
         print(f"{args.data}: {res['n']} poses; error |e| before and |e - e_hat| after the model")
     _print_stats("before", res["before"])
@@ -375,54 +384,70 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _calibration_for(args):
+    """The calibration a command uses, with the cell options the user gave (else the file's)."""
+    from . import calibration as C
+
+    if _is_calibration(args.model):
+        cal = C.Calibration.load(args.model)
+        if args.robot is not None:
+            r = load_robot(args.robot)
+            if r.urdf_digest() != cal.nominal_urdf_digest:
+                raise InputError(f"{args.model} belongs to robot '{cal.nominal.name}' (URDF digest "
+                                 f"{cal.nominal_urdf_digest}), not to '{r.name}' (digest {r.urdf_digest()})")
+    else:
+        comp = _core.Compensator.from_model_file(args.model, _core.CompensatorOptions(),
+                                                 load_robot(args.robot or "ns12-185"),
+                                                 comau.pos_to_transform(*(args.uframe or comau.THESIS_UFRAME)),
+                                                 args.cnfg if args.cnfg is not None else "W")
+        cal = comp.calibration
+    cell = cal.cell
+    if args.uframe is not None:
+        cell.targets_in_measurement_frame = False
+        cell.T_base_uframe = comau.pos_to_transform(*args.uframe)
+    if args.cnfg is not None:
+        cell.cnfg = args.cnfg
+    if args.orientation is not None:
+        cell.orientation_zyz_deg = np.asarray(args.orientation, float)
+    return cal.with_cell(cell)
+
+
+def _compensated(args, what):
+    """Targets of args.targets compensated through the calibration: (data, cal, out, keep)."""
+    from . import calibration as C
+    from . import measurements as M
+
+    cal = _calibration_for(args)
+    data = M.read(args.targets)
+    xyz = M.require(data, "xyz_mm", args.targets, what)
+    ori = data.get("orientation_deg")
+    o = ori if ori is not None else cal.cell.orientation_zyz_deg
+    opts = _core.CompensatorOptions(max_correction_m=args.max_correction / 1000.0,
+                                    policy=getattr(_core.DomainPolicy, getattr(args, "policy", "skip")))
+    out = C.compensate(cal, xyz, o, options=opts)
+    out["orientation_deg"] = np.broadcast_to(np.asarray(o, float), xyz.shape)
+    keep = np.array([st not in ("unreachable", "invalid_input") for st in out["status"]])
+    return data, cal, out, keep
+
+
 def cmd_compensate(args) -> int:
     from . import measurements as M
-    from . import workflow as W
 
-    data = M.read(args.targets)
-    xyz = M.require(data, "xyz_mm", args.targets, "compensation")
-    ori = data.get("orientation_deg")
-    if ori is not None and not np.allclose(ori, ori[0]):
-        raise InputError(f"{args.targets}: compensate takes one TCP orientation for all targets")
-    if _is_calibration(args.model):
-        from . import calibration as C
-
-        cal, d = C.Calibration.load(args.model)
-        nominal = C.nominal_for(d)
-        if nominal is None:
-            raise InputError(f"{args.model}: its nominal robot is not a shipped preset")
-        o = tuple(ori[0]) if ori is not None else args.orientation
-        out = C.compensate(cal, nominal, xyz, o, max_correction_mm=args.max_correction)
-        counts = {k: out["status"].count(k) for k in sorted(set(out["status"]))}
-        keep = np.array([st != "unreachable" for st in out["status"]])
-        _report_dropped(data["pose"], keep)
-        if not keep.any():
-            raise InputError(f"{args.targets}: no target could be compensated ({counts}); nothing written")
-        M.write(args.output, xyz_mm=out["xyz_mm"][keep], joints_deg=out["joints_deg"][keep],
-                pose=[p for p, k in zip(data["pose"], keep) if k], orientation_deg=np.tile(o, (int(keep.sum()), 1)),
-                comments=[f"elmcal compensate: calibration {args.model} ({cal.kind}); targets {args.targets} in the "
-                          "measurement frame; x_mm.. are the nominal controller's commanded TCP positions",
-                          "status: " + json.dumps(counts)])
-        if args.json:
-            print(json.dumps({"n": int(len(xyz)), "status": counts, "output": args.output}))
-        else:
-            print(f"wrote {args.output}: {int(keep.sum())} commands; status {counts}")
-        return 0
-    cell = _cell(args) if args.robot else None
-    comp = W.compensator(args.model, cell, args.max_correction, args.policy)
-    out = W.compensate(comp, cell, xyz, tuple(ori[0]) if ori is not None else args.orientation)
-    keep = ~np.isin(out["status"], [int(_core_status("unreachable")), int(_core_status("invalid_input"))])
+    data, cal, out, keep = _compensated(args, "compensation")
+    counts = {k: out["status"].count(k) for k in sorted(set(out["status"]))}
     _report_dropped(data["pose"], keep)
     if not keep.any():
-        raise InputError(f"{args.targets}: no target could be compensated; nothing written")
-    M.write(args.output, xyz_mm=out["xyz_mm"][keep], joints_deg=out["joints_deg"][keep] if cell else None,
-            orientation_deg=None if ori is None else ori[keep], pose=[p for p, k in zip(data["pose"], keep) if k],
-            comments=[f"elmcal compensate: model {args.model}; commands for {args.targets}",
-                      "status: " + json.dumps(W.status_counts(out["status"]))])
-    counts = W.status_counts(out["status"])
+        raise InputError(f"{args.targets}: no target could be compensated ({counts}); nothing written")
+    frame = "measurement frame" if cal.cell.targets_in_measurement_frame else "user frame"
+    M.write(args.output, xyz_mm=out["xyz_mm"][keep], joints_deg=out["joints_deg"][keep],
+            pose=[p for p, k in zip(data["pose"], keep) if k], orientation_deg=out["orientation_deg"][keep],
+            comments=[f"elmcal compensate: calibration {args.model} ({cal.kind}); targets {args.targets} in the "
+                      f"{frame}; x_mm.. are the nominal controller's commanded TCP positions in that frame",
+                      "status: " + json.dumps(counts)])
+    xyz = data["xyz_mm"]
     if args.json:
         print(json.dumps({"n": int(len(xyz)), "status": counts, "output": args.output,
-                          "max_correction_mm": float(np.linalg.norm(out["xyz_mm"] - xyz, axis=1).max())}))
+                          "max_correction_mm": float(np.linalg.norm(out["xyz_mm"][keep] - xyz[keep], axis=1).max())}))
     else:
         print(f"wrote {args.output}: {int(keep.sum())} commands; status {counts}")
     return 0
@@ -486,20 +511,17 @@ def cmd_iso9283(args) -> int:
 
 
 def cmd_export_pdl(args) -> int:
-    from . import measurements as M
     from . import workflow as W
 
-    cell = _cell(args)
-    data = M.read(args.targets)
-    xyz = M.require(data, "xyz_mm", args.targets, "export-pdl")
-    comp = W.compensator(args.model, cell, args.max_correction)
-    out = W.compensate(comp, cell, xyz, cell.orientation)
-    bad = ~np.isin(out["status"], [int(_core_status("ok")), int(_core_status("clamped"))])
-    if bad.any():
-        raise InputError(f"{args.targets}: {int(bad.sum())} target(s) could not be compensated "
-                         f"({W.status_counts(out['status'])}); nothing written")
-    W.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], cell.orientation, args.cnfg, args.uframe)
-    print(f"wrote {args.output}: {len(xyz)} compensated POS and JNTP")
+    data, cal, out, keep = _compensated(args, "export-pdl")
+    bad = [st not in ("ok", "clamped") for st in out["status"]]
+    if any(bad):
+        counts = {k: out["status"].count(k) for k in sorted(set(out["status"]))}
+        raise InputError(f"{args.targets}: {sum(bad)} target(s) could not be compensated ({counts}); nothing written")
+    uf = comau.transform_to_pos(cal.T_base_targets)
+    W.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
+                 cal.cell.cnfg, tuple(uf))
+    print(f"wrote {args.output}: {len(out['xyz_mm'])} compensated POS and JNTP")
     return 0
 
 
@@ -513,6 +535,19 @@ def cmd_convert(args) -> int:
     return 0
 
 
+def _progress(args):
+    """A progress line per stage on stderr (silent with --json or --quiet)."""
+    if getattr(args, "json", False) or getattr(args, "quiet", False):
+        return None
+    last = [None]
+
+    def show(stage, _fraction):
+        if stage != last[0]:
+            last[0] = stage
+            print(f"  ... {stage}", file=sys.stderr, flush=True)
+    return show
+
+
 def cmd_calibrate(args) -> int:
     from . import calibration as C
     from . import measurements as M
@@ -523,37 +558,42 @@ def cmd_calibrate(args) -> int:
     robot = load_robot(args.robot)
     if Q.shape[1] != robot.dof:
         raise InputError(f"{args.data}: {Q.shape[1]} joint columns, robot '{robot.name}' has {robot.dof} joints")
+    if args.holdout_every < 0 or args.holdout_every == 1:
+        raise InputError(f"--holdout-every must be 0 (none) or at least 2, got {args.holdout_every}")
     n = len(Q)
     test = (np.arange(n) % args.holdout_every == args.holdout_every - 1) if args.holdout_every > 1 else np.zeros(n, bool)
     tr = ~test
     kinds = tuple(args.candidates.split(",")) if args.candidates else C.CANDIDATES
-    bad = [k for k in kinds if k not in C.CANDIDATES]
-    if bad:
-        raise InputError(f"--candidates: unknown {bad} (known: {', '.join(C.CANDIDATES)})")
-    cal, rep = C.calibrate(robot, Q[tr], P[tr], args.tool_start, kinds, args.cv, args.robust, args.seed)
+    cal, rep = C.calibrate(robot, Q[tr], P[tr], args.tool_start, kinds, args.cv, args.robust, args.seed,
+                           progress=_progress(args))
     holdout = {}
     if test.any():
-        for kd in sorted({"nominal", "kinematic", rep["chosen"]} & set(kinds), key=kinds.index):
-            c = cal if kd == rep["chosen"] else C.fit_candidate(kd, robot, Q[tr], P[tr], args.tool_start, args.robust,
-                                                                  args.seed)[0]
-            holdout[kd] = C.error_stats(P[test] - c.predict_mm(Q[test]))
+        for kd in [k for k in kinds if k in ("nominal", "kinematic")] + [rep["chosen"]]:
+            if kd in holdout:
+                continue
+            c = cal if kd == rep["chosen"] else C.fit_candidate(kd, robot, Q[tr], P[tr], args.tool_start,
+                                                                args.robust, args.seed)
+            holdout[kd] = C.error_stats(P[test] - C.predict_mm(c, Q[test]))
     rep["holdout"] = holdout
     rep["n_holdout"] = int(test.sum())
-    cal.save(args.output, {"report": {k: v for k, v in rep.items() if k != "identification"},
-                           "identification": rep.get("identification")})
-    if args.urdf:
-        from .io import write_text_atomic
+    d = json.loads(cal.to_json())
+    d["report"] = {k: v for k, v in rep.items() if k != "identification"}
+    d["report"]["data"] = args.data
+    from .io import write_text_atomic
 
-        write_text_atomic(args.urdf, cal.robot.urdf)
+    write_text_atomic(args.output, json.dumps(d, indent=1))
+    if args.urdf:
+        write_text_atomic(args.urdf, C.calibrated_urdf(robot, cal))
     if args.json:
         print(json.dumps(rep))
         return 0
     print(f"calibration of '{robot.name}' on {rep['n']} poses ({rep['n_holdout']} held out, every "
           f"{args.holdout_every}th); {args.cv}-fold CV on the training poses [mm]:")
-    print(f"  {'model':<16} {'mean':>8} {'p95':>8} {'max':>8}")
+    print(f"  {'model':<24} {'mean':>8} {'p95':>8} {'max':>8} {'fit [s]':>8}")
     for kd, st in rep["cv"].items():
         mark = "  <- chosen" if kd == rep["chosen"] else ""
-        print(f"  {kd:<16} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}{mark}")
+        print(f"  {kd:<24} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f} {st['time_s']:8.2f}{mark}")
+    print(f"  chosen '{rep['chosen']}': {rep['reason']}")
     ident = rep.get("identification")
     if ident:
         dropped = [p["name"] for p in ident["params"] if not p["identified"]]
@@ -561,10 +601,15 @@ def cmd_calibrate(args) -> int:
               f"(in the file, each with its reason); observability index {ident['observability_index']:.3g}, "
               f"condition {ident['condition_number']:.3g}; RMS {ident['rms_start_mm']:.4f} -> "
               f"{ident['rms_final_mm']:.4f} mm; {ident['outliers']} outlier(s); {ident['time_s']:.2f} s")
+    jh = rep.get("joint_harmonics")
+    if jh:
+        print(f"  joint harmonics: K = {jh['harmonics']} on joints {jh['joints']}, lambda {jh['lambda']:g}; "
+              f"CV RMS {jh['cv_rms_none_mm']:.4f} -> {jh['cv_rms_mm']:.4f} mm; {jh['time_s']:.2f} s")
     if holdout:
         print("  held-out poses [mm]:")
         for kd, st in holdout.items():
-            print(f"  {kd:<16} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}")
+            print(f"  {kd:<24} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}")
+    print(f"  total {rep['time_s']:.1f} s")
     print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else ""))
     return 0
 
@@ -658,8 +703,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compensate", help="compensated commands for the targets of a CSV (x_mm,y_mm,z_mm)")
     _add_compensation_args(p)
-    p.set_defaults(robot=None)
-    p.add_argument("--policy", choices=["skip", "clamp"], default="skip", help="outside the model's domain")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_compensate)
 
@@ -701,12 +744,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--urdf", metavar="FILE", help="also write the calibrated URDF here")
     p.add_argument("--holdout-every", type=int, default=4, help="hold out every Nth pose for the report (0: none)")
     p.add_argument("--cv", type=int, default=5, help="folds of the cross-validation")
-    p.add_argument("--candidates", help="comma-separated subset of nominal,kinematic,learned,hybrid,hybrid_xyz,"
-                                        "hybrid_jacobian (default: all)")
+    p.add_argument("--candidates", help="comma-separated subset of " + ",".join(_core.calibration_candidates())
+                   + " (default: all)")
     p.add_argument("--tool-start", type=_triple("--tool-start"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="start value of the measured point in the flange frame [mm]")
     p.add_argument("--robust", action="store_true", help="Huber loss (0.3 mm) against outliers")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_calibrate)
 

@@ -67,6 +67,12 @@ struct CalibrateResult {
 CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                           const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& options = {});
 
+//! One candidate fitted on all the data, without the candidates' CV (the joint
+//! harmonics still choose K and lambda by their own CV).
+std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                                 const Eigen::Ref<const MatrixX>& P, const std::string& kind,
+                                                 const CalibrateOptions& options = {});
+
 //! Rigid transform (R, t) minimising sum |R a_i + t - b_i|^2 (Kabsch, no scale); rows are points.
 Transform kabsch(const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const MatrixX>& B);
 
