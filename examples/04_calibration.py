@@ -22,8 +22,8 @@ Q, P = np.radians(d["joints_deg"]), d["measured_mm"]       # P in the tracker fr
 ur10 = elmcal.load_robot("ur10")
 train = np.arange(len(Q)) % 4 != 3
 cal, report = C.calibrate(ur10, Q[train], P[train], (0, 0, 109), k=3)
-err = np.linalg.norm(P[~train] - cal.predict_mm(Q[~train]), axis=1)
+err = np.linalg.norm(P[~train] - C.predict_mm(cal, Q[~train]), axis=1)
 print(f"chosen '{report['chosen']}', held-out mean {err.mean():.3f} mm")
 assert err.mean() < 0.5
-moved = cal.reregister(Q[:31], P[:31])                      # a new tracker set-up from 31 poses
-print("re-registered on 31 poses:", np.linalg.norm(P[31:] - moved.predict_mm(Q[31:]), axis=1).mean().round(3), "mm")
+moved = C.reregistered(cal, Q[:31], P[:31])                      # a new tracker set-up from 31 poses
+print("re-registered on 31 poses:", np.linalg.norm(P[31:] - C.predict_mm(moved, Q[31:]), axis=1).mean().round(3), "mm")

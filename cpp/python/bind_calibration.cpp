@@ -21,6 +21,9 @@ MatrixX joints_matrix(const Array& Q, int dof, const char* what) {
   return Eigen::Map<const RowMat>(Q.data(), rows, dof);
 }
 
+// str or os.PathLike -> path text
+std::string path_of(const py::object& p) { return py::module_::import("os").attr("fspath")(p).cast<std::string>(); }
+
 }  // namespace
 
 void bind_calibration(py::module_& m) {
@@ -103,14 +106,14 @@ void bind_calibration(py::module_& m) {
       .def_readonly("reason", &ParamEstimate::reason)
       .def("__repr__", [](const ParamEstimate& p) { return "<ParamEstimate " + p.name + (p.identified ? "" : " (not identified)") + ">"; });
   py::class_<Calibration, CalPtr>(m, "Calibration")
-      .def_static("load", [](const std::string& p) { return hold(Calibration::load(p)); }, py::arg("path"))
+      .def_static("load", [](const py::object& p) { return hold(Calibration::load(path_of(p))); }, py::arg("path"))
       .def_static("from_json", [](const std::string& t, const std::string& s) { return hold(Calibration::from_json(t, s)); },
                   py::arg("text"), py::arg("source") = "<string>")
       .def_static("from_model_file", [](const std::string& p, const RobotModel& r, const CalibrationCell& c,
                                         const Eigen::Matrix4d& T) { return hold(Calibration::from_model_file(p, r, c, to_transform(T))); },
                   py::arg("path"), py::arg("nominal"), py::arg("cell"), py::arg("T_flange_tcp") = Eigen::Matrix4d::Identity())
       .def("to_json", &Calibration::to_json)
-      .def("save", &Calibration::save, py::arg("path"))
+      .def("save", [](const Calibration& c, const py::object& p) { c.save(path_of(p)); }, py::arg("path"))
       .def("with_registration", [](const Calibration& c, const Eigen::Matrix4d& T) { return hold(c.with_registration(to_transform(T))); },
            py::arg("T_meas_base"))
       .def("with_cell", [](const Calibration& c, const CalibrationCell& cell) { return hold(c.with_cell(cell)); }, py::arg("cell"))

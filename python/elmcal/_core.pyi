@@ -8,7 +8,7 @@ import numpy
 import numpy.typing
 import typing
 from . import comau
-__all__: list[str] = ['Activation', 'AnalyticIK', 'CompStatus', 'Compensator', 'CompensatorOptions', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelInputs', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamEstimate', 'Reachability', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'check_reachability', 'comau', 'comp_status_name', 'identify', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'parse_activation', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
+__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamEstimate', 'Reachability', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'parse_activation', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
 class Error(RuntimeError):
     pass
 class UrdfError(Error):
@@ -730,107 +730,47 @@ class Selection:
     @property
     def table(self) -> list[SelectionRow]:
         ...
-class CompStatus:
-    """
-    Members:
-    
-      ok
-    
-      clamped
-    
-      outside_domain
-    
-      not_converged
-    
-      unreachable
-    
-      invalid_input
-    """
-    __members__: typing.ClassVar[dict[str, CompStatus]]
-    clamped: typing.ClassVar[CompStatus]
-    invalid_input: typing.ClassVar[CompStatus]
-    not_converged: typing.ClassVar[CompStatus]
-    ok: typing.ClassVar[CompStatus]
-    outside_domain: typing.ClassVar[CompStatus]
-    unreachable: typing.ClassVar[CompStatus]
-    @typing.overload
-    def __eq__(self, other: CompStatus) -> bool:
+class IdentificationOptions:
+    def __init__(self, joint_origins: bool = True, zero_offsets: bool = True, base: bool = True, tool_point: bool = True, rank_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-07, max_iterations: typing.SupportsInt | typing.SupportsIndex = 30, huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, outlier_sigmas: typing.SupportsFloat | typing.SupportsIndex = 6.0) -> None:
         ...
-    @typing.overload
-    def __eq__(self, other: typing.Any) -> bool:
-        ...
-    def __getstate__(self) -> int:
-        ...
-    def __hash__(self) -> int:
-        ...
-    def __index__(self) -> int:
-        ...
-    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
-    def __int__(self) -> int:
-        ...
-    @typing.overload
-    def __ne__(self, other: CompStatus) -> bool:
-        ...
-    @typing.overload
-    def __ne__(self, other: typing.Any) -> bool:
-        ...
-    def __repr__(self) -> str:
-        ...
-    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
-    def __str__(self) -> str:
+class IdentificationResult:
+    def predict(self, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         ...
     @property
-    def name(self) -> str:
+    def T_meas_base(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
         ...
     @property
-    def value(self) -> int:
-        ...
-class ModelInputs:
-    """
-    Members:
-    
-      xyz
-    
-      joints
-    """
-    __members__: typing.ClassVar[dict[str, ModelInputs]]
-    joints: typing.ClassVar[ModelInputs]
-    xyz: typing.ClassVar[ModelInputs]
-    @typing.overload
-    def __eq__(self, other: ModelInputs) -> bool:
-        ...
-    @typing.overload
-    def __eq__(self, other: typing.Any) -> bool:
-        ...
-    def __getstate__(self) -> int:
-        ...
-    def __hash__(self) -> int:
-        ...
-    def __index__(self) -> int:
-        ...
-    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
-    def __int__(self) -> int:
-        ...
-    @typing.overload
-    def __ne__(self, other: ModelInputs) -> bool:
-        ...
-    @typing.overload
-    def __ne__(self, other: typing.Any) -> bool:
-        ...
-    def __repr__(self) -> str:
-        ...
-    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
-    def __str__(self) -> str:
+    def calibrated(self) -> RobotModel:
         ...
     @property
-    def name(self) -> str:
+    def condition_number(self) -> float:
         ...
     @property
-    def value(self) -> int:
+    def iterations(self) -> int:
+        ...
+    @property
+    def observability_index(self) -> float:
+        ...
+    @property
+    def outliers(self) -> list[int]:
+        ...
+    @property
+    def p_tip(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+        ...
+    @property
+    def params(self) -> list[...]:
+        ...
+    @property
+    def rank(self) -> int:
+        ...
+    @property
+    def rms_final_m(self) -> float:
+        ...
+    @property
+    def rms_start_m(self) -> float:
+        ...
+    @property
+    def time_s(self) -> float:
         ...
 class DomainPolicy:
     """
@@ -907,6 +847,399 @@ class Domain:
     @upper.setter
     def upper(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
         ...
+class JointHarmonics:
+    @property
+    def cos_rad(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def harmonics(self) -> int:
+        ...
+    @property
+    def lower_rad(self) -> float:
+        ...
+    @property
+    def offset_rad(self) -> float:
+        ...
+    @property
+    def sin_rad(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def upper_rad(self) -> float:
+        ...
+class JointErrorModel:
+    def delta(self, q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], policy: DomainPolicy = ...) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], list]:
+        """
+        (dq (N, dof) [rad], inside per row)
+        """
+    @property
+    def empty(self) -> bool:
+        ...
+    @property
+    def joints(self) -> list[JointHarmonics]:
+        ...
+    @property
+    def margin_rad(self) -> float:
+        ...
+class JointErrorOptions:
+    def __init__(self) -> None:
+        ...
+    @property
+    def harmonics_grid(self) -> list[int]:
+        ...
+    @harmonics_grid.setter
+    def harmonics_grid(self, arg0: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def lambda_grid(self) -> list[float]:
+        ...
+    @lambda_grid.setter
+    def lambda_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def margin_deg(self) -> float:
+        ...
+    @margin_deg.setter
+    def margin_deg(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_features_per_equation(self) -> float:
+        ...
+    @max_features_per_equation.setter
+    def max_features_per_equation(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def min_lever_ratio(self) -> float:
+        ...
+    @min_lever_ratio.setter
+    def min_lever_ratio(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+class JointErrorCvRow:
+    @property
+    def cv_rms_m(self) -> float:
+        ...
+    @property
+    def harmonics(self) -> int:
+        ...
+    @property
+    def lambda_(self) -> float:
+        ...
+class JointErrorFit:
+    @property
+    def cv_rms_m(self) -> float:
+        ...
+    @property
+    def cv_rms_none_m(self) -> float:
+        ...
+    @property
+    def harmonics(self) -> int:
+        ...
+    @property
+    def joints(self) -> list[int]:
+        ...
+    @property
+    def lambda_(self) -> float:
+        ...
+    @property
+    def model(self) -> JointErrorModel:
+        ...
+    @property
+    def out_of_fold_m(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def table(self) -> list[JointErrorCvRow]:
+        ...
+    @property
+    def time_s(self) -> float:
+        ...
+class CalibrationCell:
+    cnfg: str
+    targets_in_measurement_frame: bool
+    def __init__(self) -> None:
+        ...
+    @property
+    def T_base_uframe(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
+        ...
+    @T_base_uframe.setter
+    def T_base_uframe(self, arg1: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"]) -> None:
+        ...
+    @property
+    def orientation_zyz_deg(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+        ...
+    @orientation_zyz_deg.setter
+    def orientation_zyz_deg(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"]) -> None:
+        ...
+class ParamEstimate:
+    def __repr__(self) -> str:
+        ...
+    @property
+    def identified(self) -> bool:
+        ...
+    @property
+    def name(self) -> str:
+        ...
+    @property
+    def reason(self) -> str:
+        ...
+    @property
+    def std(self) -> float:
+        ...
+    @property
+    def value(self) -> float:
+        ...
+class Calibration:
+    @staticmethod
+    def from_json(text: str, source: str = '<string>') -> Calibration:
+        ...
+    @staticmethod
+    def from_model_file(path: str, nominal: RobotModel, cell: CalibrationCell, T_flange_tcp: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"] = ...) -> Calibration:
+        ...
+    @staticmethod
+    def load(path: typing.Any) -> Calibration:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def in_domain(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> list[bool]:
+        ...
+    def predict(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], policy: DomainPolicy = ...) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        Predicted measured points (N, 3) [m] in the measurement frame for joints (N, dof) [rad].
+        """
+    def predict_base(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], policy: DomainPolicy = ...) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    def save(self, path: typing.Any) -> None:
+        ...
+    def to_json(self) -> str:
+        ...
+    def with_cell(self, cell: CalibrationCell) -> Calibration:
+        ...
+    def with_registration(self, T_meas_base: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"]) -> Calibration:
+        ...
+    @property
+    def T_base_targets(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
+        ...
+    @property
+    def T_meas_base(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
+        ...
+    @property
+    def T_tip_tool(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
+        ...
+    @property
+    def cell(self) -> CalibrationCell:
+        ...
+    @property
+    def chain(self) -> RobotModel:
+        ...
+    @property
+    def dof(self) -> int:
+        ...
+    @property
+    def has_residual(self) -> bool:
+        ...
+    @property
+    def joint_errors(self) -> JointErrorModel:
+        ...
+    @property
+    def kind(self) -> str:
+        ...
+    @property
+    def nominal(self) -> RobotModel:
+        ...
+    @property
+    def nominal_urdf_digest(self) -> str:
+        ...
+    @property
+    def parameters(self) -> list[ParamEstimate]:
+        ...
+    @property
+    def report_json(self) -> str:
+        ...
+class CalibrateOptions:
+    joint_errors: JointErrorOptions
+    def __init__(self) -> None:
+        ...
+    @property
+    def candidates(self) -> list[str]:
+        ...
+    @candidates.setter
+    def candidates(self, arg0: collections.abc.Sequence[str]) -> None:
+        ...
+    @property
+    def domain_distance_factor(self) -> float:
+        ...
+    @domain_distance_factor.setter
+    def domain_distance_factor(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def domain_margin(self) -> float:
+        ...
+    @domain_margin.setter
+    def domain_margin(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def folds(self) -> int:
+        ...
+    @folds.setter
+    def folds(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def hidden_grid(self) -> list[int]:
+        ...
+    @hidden_grid.setter
+    def hidden_grid(self, arg0: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def huber_m(self) -> float:
+        ...
+    @huber_m.setter
+    def huber_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def lambda_grid(self) -> list[float]:
+        ...
+    @lambda_grid.setter
+    def lambda_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def max_identification_poses(self) -> int:
+        ...
+    @max_identification_poses.setter
+    def max_identification_poses(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_residual_poses(self) -> int:
+        ...
+    @max_residual_poses.setter
+    def max_residual_poses(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def progress(self) -> collections.abc.Callable[[str, typing.SupportsFloat | typing.SupportsIndex], None]:
+        ...
+    @progress.setter
+    def progress(self, arg0: collections.abc.Callable[[str, float], None]) -> None:
+        ...
+    @property
+    def seed(self) -> int:
+        ...
+    @seed.setter
+    def seed(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def tool_start_m(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+        ...
+    @tool_start_m.setter
+    def tool_start_m(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"]) -> None:
+        ...
+class CandidateScore:
+    @property
+    def kind(self) -> str:
+        ...
+    @property
+    def max_m(self) -> float:
+        ...
+    @property
+    def mean_m(self) -> float:
+        ...
+    @property
+    def p95_m(self) -> float:
+        ...
+    @property
+    def rms_m(self) -> float:
+        ...
+    @property
+    def time_s(self) -> float:
+        ...
+class CalibrateReport:
+    @property
+    def chosen(self) -> str:
+        ...
+    @property
+    def cv(self) -> list[CandidateScore]:
+        ...
+    @property
+    def folds(self) -> int:
+        ...
+    @property
+    def identification(self) -> IdentificationResult | None:
+        ...
+    @property
+    def joint_errors(self) -> JointErrorFit | None:
+        ...
+    @property
+    def n(self) -> int:
+        ...
+    @property
+    def reason(self) -> str:
+        ...
+    @property
+    def registration_rms_m(self) -> float:
+        ...
+    @property
+    def time_s(self) -> float:
+        ...
+class CalibrateResult:
+    @property
+    def calibration(self) -> Calibration:
+        ...
+    @property
+    def report(self) -> CalibrateReport:
+        ...
+class CompStatus:
+    """
+    Members:
+    
+      ok
+    
+      clamped
+    
+      outside_domain
+    
+      not_converged
+    
+      unreachable
+    
+      invalid_input
+    """
+    __members__: typing.ClassVar[dict[str, CompStatus]]
+    clamped: typing.ClassVar[CompStatus]
+    invalid_input: typing.ClassVar[CompStatus]
+    not_converged: typing.ClassVar[CompStatus]
+    ok: typing.ClassVar[CompStatus]
+    outside_domain: typing.ClassVar[CompStatus]
+    unreachable: typing.ClassVar[CompStatus]
+    @typing.overload
+    def __eq__(self, other: CompStatus) -> bool:
+        ...
+    @typing.overload
+    def __eq__(self, other: typing.Any) -> bool:
+        ...
+    def __getstate__(self) -> int:
+        ...
+    def __hash__(self) -> int:
+        ...
+    def __index__(self) -> int:
+        ...
+    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __int__(self) -> int:
+        ...
+    @typing.overload
+    def __ne__(self, other: CompStatus) -> bool:
+        ...
+    @typing.overload
+    def __ne__(self, other: typing.Any) -> bool:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __str__(self) -> str:
+        ...
+    @property
+    def name(self) -> str:
+        ...
+    @property
+    def value(self) -> int:
+        ...
 class CompensatorOptions:
     policy: DomainPolicy
     def __init__(self, tolerance_m: typing.SupportsFloat | typing.SupportsIndex = 1e-07, max_iterations: typing.SupportsInt | typing.SupportsIndex = 20, max_correction_m: typing.SupportsFloat | typing.SupportsIndex = 0.01, policy: DomainPolicy = ...) -> None:
@@ -929,94 +1262,66 @@ class CompensatorOptions:
     @tolerance_m.setter
     def tolerance_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
-class Compensator:
-    @staticmethod
-    def from_model_file(path: str, options: CompensatorOptions = ..., robot: RobotModel | None = None, T_world_frame: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"] = ..., cnfg: typing.Any = '') -> Compensator:
-        ...
-    def __init__(self, model: Elm, inputs: ModelInputs, input_to_model: typing.SupportsFloat | typing.SupportsIndex, model_to_m: typing.SupportsFloat | typing.SupportsIndex, domain: Domain, options: CompensatorOptions, robot: RobotModel | None = None, T_world_frame: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"] = ..., cnfg: typing.Any = '') -> None:
-        ...
-    def compensate(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], q_seed: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] = ...) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.float64]]:
-        """
-        Compensate N targets in order (each IK seeded by the previous command): (commands (N,4,4), joints (N,6), status codes (N,), iterations (N,), predicted errors [m] (N,3)).
-        """
-    def predict_error(self, input_si: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
-        ...
-    def update(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], q_seed: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] = ...) -> dict:
+class CompensatorOutput:
+    @property
+    def T_frame_command(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
         ...
     @property
-    def domain(self) -> Domain:
+    def calculation_duration_us(self) -> float:
         ...
     @property
-    def has_robot(self) -> bool:
-        ...
-    @property
-    def inputs(self) -> ModelInputs:
-        ...
-class IdentificationOptions:
-    def __init__(self, joint_origins: bool = True, zero_offsets: bool = True, base: bool = True, tool_point: bool = True, rank_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-07, max_iterations: typing.SupportsInt | typing.SupportsIndex = 30, huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, outlier_sigmas: typing.SupportsFloat | typing.SupportsIndex = 6.0) -> None:
-        ...
-class ParamEstimate:
-    def __repr__(self) -> str:
-        ...
-    @property
-    def identified(self) -> bool:
-        ...
-    @property
-    def name(self) -> str:
-        ...
-    @property
-    def reason(self) -> str:
-        ...
-    @property
-    def std(self) -> float:
-        ...
-    @property
-    def value(self) -> float:
-        ...
-class IdentificationResult:
-    def predict(self, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
-        ...
-    @property
-    def T_meas_base(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
-        ...
-    @property
-    def calibrated(self) -> RobotModel:
-        ...
-    @property
-    def condition_number(self) -> float:
+    def in_domain(self) -> bool:
         ...
     @property
     def iterations(self) -> int:
         ...
     @property
-    def observability_index(self) -> float:
+    def predicted_error_m(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
         ...
     @property
-    def outliers(self) -> list[int]:
+    def q_command(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[6, 1]"]:
+        ...
+class Compensator:
+    @staticmethod
+    def from_model_file(path: str, options: CompensatorOptions = ..., robot: RobotModel | None = None, T_world_frame: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"] = ..., cnfg: str = '') -> Compensator:
+        ...
+    def __init__(self, calibration: Calibration, options: CompensatorOptions = ...) -> None:
+        ...
+    def compensate(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], q_seed: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] = ...) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.float64]]:
+        """
+        Compensate N targets in order (each IK seeded by the previous command): (commands (N,4,4), joints (N,6), status codes (N,), iterations (N,), predicted errors [m] (N,3)).
+        """
+    def update(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], q_seed: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] = ...) -> tuple[CompStatus, CompensatorOutput]:
+        """
+        (status, CompensatorOutput)
+        """
+    @property
+    def analytic_ik(self) -> bool:
         ...
     @property
-    def p_tip(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+    def calibration(self) -> Calibration:
         ...
     @property
-    def params(self) -> list[ParamEstimate]:
+    def has_robot(self) -> bool:
         ...
     @property
-    def rank(self) -> int:
+    def options(self) -> CompensatorOptions:
         ...
-    @property
-    def rms_final_m(self) -> float:
-        ...
-    @property
-    def rms_start_m(self) -> float:
-        ...
-    @property
-    def time_s(self) -> float:
-        ...
+def calibrate(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], options: CalibrateOptions = ...) -> CalibrateResult:
+    ...
+def calibration_candidates() -> list[str]:
+    ...
 def check_reachability(ik: AnalyticIK, T_world_tcp: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], cnfg: typing.Any = '') -> Reachability:
     ...
 def comp_status_name(arg0: CompStatus) -> str:
     ...
+def fit_candidate(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], kind: str, options: CalibrateOptions = ...) -> Calibration:
+    ...
+def fit_joint_errors(robot: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], R: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], fold: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], options: JointErrorOptions = ...) -> JointErrorFit:
+    ...
 def identify(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], T_meas_base0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], p_tip0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"], options: IdentificationOptions = ...) -> IdentificationResult:
+    ...
+def kabsch(A: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], B: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
     ...
 def kfold_rmse(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], Y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], k: typing.SupportsInt | typing.SupportsIndex, options: ElmOptions, shuffle_seed: typing.SupportsInt | typing.SupportsIndex = 1) -> float:
     ...
@@ -1027,6 +1332,8 @@ def loo_residuals(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 
 def model_to_json(elm: Elm, meta: ModelMeta) -> str:
     ...
 def parse_activation(arg0: str) -> Activation:
+    ...
+def register_frame(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], tool_start_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> IdentificationResult:
     ...
 def rpy_to_matrix(roll: typing.SupportsFloat | typing.SupportsIndex, pitch: typing.SupportsFloat | typing.SupportsIndex, yaw: typing.SupportsFloat | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 3]"]:
     ...

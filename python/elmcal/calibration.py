@@ -194,8 +194,7 @@ def evaluate_file(path, data: dict, data_path="data", reregister=0) -> dict:
                              f"(the file has {len(Q)})")
         fit = np.unique(np.linspace(0, len(Q) - 1, reregister).astype(int))
         ev[fit] = False
-        R, t = kabsch(cal.predict_base(Q[fit]), P[fit] / 1000.0)
-        cal = cal.with_registration(_T(R, t))
+        cal = reregistered(cal, Q[fit], P[fit])
         before = P[ev] - registered_nominal_mm(nominal, Q[fit], P[fit], Q[ev], p0)
     else:
         before = P - registered_nominal_mm(nominal, Q, P, Q, p0)
@@ -206,6 +205,12 @@ def evaluate_file(path, data: dict, data_path="data", reregister=0) -> dict:
     if reregister:
         out["reregistered_on"] = int(len(Q) - ev.sum())
     return out
+
+
+def reregistered(cal, Q, P_mm):
+    """The calibration seen from a new tracker set-up, registered on a few poses (Kabsch)."""
+    R, t = kabsch(cal.predict_base(np.asarray(Q, float)), np.asarray(P_mm, float) / 1000.0)
+    return cal.with_registration(_T(R, t))
 
 
 def registered_nominal_mm(nominal, Q_fit, P_fit, Q_eval, p0_mm):

@@ -518,9 +518,14 @@ def cmd_export_pdl(args) -> int:
     if any(bad):
         counts = {k: out["status"].count(k) for k in sorted(set(out["status"]))}
         raise InputError(f"{args.targets}: {sum(bad)} target(s) could not be compensated ({counts}); nothing written")
-    uf = comau.transform_to_pos(cal.T_base_targets)
+    if args.uframe is not None:  # $UFRAME as the user wrote it (a z turn has two ZYZ spellings)
+        uf = args.uframe
+    elif not _is_calibration(args.model):
+        uf = comau.THESIS_UFRAME
+    else:
+        uf = tuple(round(float(v), 6) + 0.0 for v in comau.transform_to_pos(cal.T_base_targets))
     W.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
-                 cal.cell.cnfg, tuple(uf))
+                 cal.cell.cnfg, uf)
     print(f"wrote {args.output}: {len(out['xyz_mm'])} compensated POS and JNTP")
     return 0
 

@@ -216,13 +216,13 @@ def export_pdl(path, name, xyz_mm, joints_deg, orientation_deg, cnfg, uframe):
     from .io import write_text_atomic
 
     n = len(xyz_mm)
-    e = orientation_deg
+    E = np.broadcast_to(np.asarray(orientation_deg, float), (n, 3))  # one orientation or one per target
     u = ", ".join(f"{v:g}" for v in uframe)
     lines = [f"PROGRAM {name} &PA", "VAR vi_Idx : INTEGER", f"VAR wr_Pos : ARRAY[{n}] OF POSITION",
              f"VAR wr_JointPos : ARRAY[{n}] OF JOINTPOS FOR ARM[1]", "BEGIN", "  -- References",
              "  $TOOL := POS(0, 0, 0, 0, 0, 0, '')", "  $BASE := POS(0, 0, 0, 0, 0, 0, '')",
              f"  $UFRAME := POS({u}, '')", "  -- compensated cartesian targets (elmcal)"]
-    for i, p in enumerate(xyz_mm, 1):
+    for i, (p, e) in enumerate(zip(xyz_mm, E), 1):
         lines.append(f"  wr_Pos[{i}] := POS({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}, {e[0]:g}, {e[1]:g}, {e[2]:g}, '{cnfg}')")
     lines.append("  -- compensated joint targets (elmcal)")
     for i, q in enumerate(joints_deg, 1):

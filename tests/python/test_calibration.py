@@ -109,8 +109,8 @@ def test_choice_by_cv_never_picks_worse_and_file_round_trip(ur10, tmp_path):
     assert rep["chosen"] == min(rep["cv"], key=lambda k: rep["cv"][k]["mean_mm"])
     assert rep["chosen"] == "kinematic"  # pure geometric errors: nothing left to learn
     cal.save(tmp_path / "c.json")
-    back, d = C.Calibration.load(tmp_path / "c.json")
-    np.testing.assert_allclose(back.predict_mm(Q), cal.predict_mm(Q), atol=1e-9)
+    back = C.Calibration.load(tmp_path / "c.json")
+    assert np.array_equal(C.predict_mm(back, Q), C.predict_mm(cal, Q))  # bit-identical after save -> load
     (tmp_path / "t.json").write_text((tmp_path / "c.json").read_text()[:300])
     with pytest.raises(elmcal.InputError, match="not valid JSON"):
         C.Calibration.load(tmp_path / "t.json")
@@ -151,15 +151,16 @@ def test_ipa_series_b_within_and_across(series, ur10, tmp_path):
     assert 0.7 < reg.rms_final_m * 1000 < 1.3                 # nominal: ~1 mm
     p_tip = np.asarray(reg.p_tip) * 1000
     assert 85 < p_tip[2] < 100                                 # the measured point is not the 109 mm TCP
-    kin, _ = C.fit_candidate("kinematic", ur10, Q[~test], P[~test], (0, 0, 109))
-    e_kin = np.linalg.norm(P[test] - kin.predict_mm(Q[test]), axis=1).mean()
+    kin = C.fit_candidate("kinematic", ur10, Q[~test], P[~test], (0, 0, 109))
+    e_kin = np.linalg.norm(P[test] - C.predict_mm(kin, Q[test]), axis=1).mean()
     assert e_kin < 0.5
-    hyb, _ = C.fit_candidate("hybrid", ur10, Q[~test], P[~test], (0, 0, 109))
-    assert np.linalg.norm(P[test] - hyb.predict_mm(Q[test]), axis=1).mean() < e_kin
+    hyb = C.fit_candidate("joint_harmonics+learned", ur10, Q[~test], P[~test], (0, 0, 109))
+    e_hyb = np.linalg.norm(P[test] - C.predict_mm(hyb, Q[test]), axis=1).mean()
+    assert e_hyb < 0.16                                        # the bound within Series B
     # across: Series A joints lie outside the domain the residual was learned in
     A = M.read(series["A"])
     QA = np.radians(A["joints_deg"][::10])
-    assert hyb.in_domain(QA).mean() < 0.05
+    assert np.mean(hyb.in_domain(QA)) < 0.05
     hyb.save(tmp_path / "cal.json")
     p = subprocess.run([sys.executable, "-m", "elmcal", "evaluate", str(tmp_path / "cal.json"), str(series["A"]),
                         "--reregister", "31", "--json"], capture_output=True, text=True)
@@ -171,9 +172,7 @@ def test_ipa_series_b_within_and_across(series, ur10, tmp_path):
 
 def test_compensation_with_a_calibration_lands_on_target(ur10):
     Q, P, T, p_tip = synthetic(ur10, n=400)
-    ident = C.identify(ur10, Q, P, C.register(ur10, Q, P, (0, 0, 100)))
-    robot = elmcal.RobotModel.from_urdf_string(C.calibrated_urdf(ur10, ident))
-    cal = C.Calibration("kinematic", robot, ident.T_meas_base, np.asarray(ident.p_tip), nominal=ur10)
+    cal = C.fit_candidate("kinematic", ur10, Q, P, (0, 0, 100))
     # the "real" robot of the synthetic data, and targets for the measured point [mm, base frame]
     real = ur10.perturbed(elmcal.GeometricPerturbation({
         "shoulder_lift_joint": elmcal.JointPerturbation(zero_offset=0.002),
@@ -182,13 +181,12 @@ def test_compensation_with_a_calibration_lands_on_target(ur10):
     to_meas = lambda p_base_mm: p_base_mm @ T[:3, :3].T + T[:3, 3] * 1000
     targets = to_meas(np.array([[600.0, -300, 500], [-500, 400, 700], [300, 800, 200]]))  # tracker frame
     seed = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
-    out = C.compensate(cal, ur10, targets, (0, 180, 0), seed)
+    out = C.compensate(cal, targets, (0, 180, 0), seed)
     assert out["status"] == ["ok"] * 3 and (out["iterations"] > 1).all()
     landed = to_meas(C.points_base(real, np.radians(out["joints_deg"]), p_tip) * 1000)
     assert np.linalg.norm(landed - targets, axis=1).max() < 0.01
     # uncompensated: the nominal robot, registered, misses by about a millimetre or more
-    reg = C.register(ur10, Q, P, (0, 0, 100))
-    nominal = C.Calibration("nominal", ur10, reg.T_meas_base, np.asarray(reg.p_tip), nominal=ur10)
-    plain = C.compensate(nominal, ur10, targets, (0, 180, 0), seed, max_iterations=1)
+    nominal = C.fit_candidate("nominal", ur10, Q, P, (0, 0, 100))
+    plain = C.compensate(nominal, targets, (0, 180, 0), seed, options=elmcal._core.CompensatorOptions(max_iterations=1))
     missed = to_meas(C.points_base(real, np.radians(plain["joints_deg"]), p_tip) * 1000)
     assert np.linalg.norm(missed - targets, axis=1).min() > 0.5

@@ -55,7 +55,7 @@ def test_stdin_and_fast_mode(model):
 
 
 def test_bad_set_up_is_named(model):
-    assert "cannot open model file" in ctl("--robot", "ns12-185", "--model", "/nope.json").stderr
+    assert "cannot open calibration file" in ctl("--robot", "ns12-185", "--model", "/nope.json").stderr
     p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--cycle-ms", "0.1")
     assert p.returncode == 2 and "at least 0.4" in p.stderr
     p = ctl("--urdf", "/nope.urdf", "--model", str(model / "m.json"))
