@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
@@ -163,6 +164,7 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   }
   if (!parts.T_meas_base.matrix().allFinite() || !parts.T_tip_tool.matrix().allFinite())
     throw InputError("calibration: non-finite registration or tool");
+  if (parts.residual) parts.residual->domain.sort_samples();  // contains() searches them in this order
   Calibration c(std::move(parts));
   c.nominal_ = std::move(nominal);
   c.chain_ = std::move(chain);
@@ -187,11 +189,21 @@ Transform Calibration::T_base_targets() const noexcept {
 }
 
 Vector3 Calibration::predict_base(const double* q, DomainPolicy policy, PredictionFlags* flags) const noexcept {
+  return predict_impl(q, policy, flags, nullptr);
+}
+
+Vector3 Calibration::predict_base_known(const double* q, DomainPolicy policy, const PredictionFlags& known) const noexcept {
+  return predict_impl(q, policy, nullptr, &known);
+}
+
+Vector3 Calibration::predict_impl(const double* q, DomainPolicy policy, PredictionFlags* flags,
+                                  const PredictionFlags* known) const noexcept {
   const int n = dof();
   JointVector qe(n);
   PredictionFlags fl;
   if (!p_.joint_errors.empty()) {
     double dq[kMaxJoints];
+    // With a known decision, a joint inside its range stays evaluated there (the range check is cheap).
     fl.joints_in_range = p_.joint_errors.delta(q, dq, policy);
     for (int j = 0; j < n; ++j) qe[j] = q[j] + dq[j];
   } else {
@@ -206,7 +218,8 @@ Vector3 Calibration::predict_base(const double* q, DomainPolicy policy, Predicti
     for (int i = 0; i < 3; ++i) pf[i] = pv[i];
     double* d = r.domain_inputs == ResidualInputs::Joints ? qd : pf;
     bool use = true;
-    if (!r.domain.empty() && !r.domain.contains(d)) {
+    const bool inside = known ? known->residual_in_domain : (r.domain.empty() || r.domain.contains(d));
+    if (!inside) {
       fl.residual_in_domain = false;
       use = policy == DomainPolicy::Clamp;
       for (Eigen::Index j = 0; j < r.domain.lower.size(); ++j) d[j] = std::min(std::max(d[j], r.domain.lower[j]), r.domain.upper[j]);
@@ -521,9 +534,62 @@ bool Domain::contains(const double* x) const noexcept {
   if (max_distance <= 0 || samples.rows() == 0) return true;
   const double r2 = max_distance * max_distance;
   const Eigen::Map<const Eigen::RowVectorXd> xv(x, n);
-  for (Eigen::Index s = 0; s < samples.rows(); ++s)
-    if ((samples.row(s) - xv).squaredNorm() <= r2) return true;
+  const Eigen::Index m = samples.rows();
+  // Rows are sorted by their first input (sorted_by_first()): search outward from x's place in
+  // that order, only within max_distance along the first input, and stop at the first hit.
+  const double* c0 = samples.data();  // column 0 (column-major)
+  Eigen::Index hi = std::lower_bound(c0, c0 + m, x[0]) - c0, lo = hi - 1;
+  while (lo >= 0 || hi < m) {
+    if (hi < m) {
+      if (c0[hi] - x[0] > max_distance) hi = m;
+      else if ((samples.row(hi) - xv).squaredNorm() <= r2) return true;
+      else ++hi;
+    }
+    if (lo >= 0) {
+      if (x[0] - c0[lo] > max_distance) lo = -1;
+      else if ((samples.row(lo) - xv).squaredNorm() <= r2) return true;
+      else --lo;
+    }
+  }
   return false;
+}
+
+Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, double distance_factor) {
+  if (X.rows() < 2 || X.cols() < 1) throw InputError("domain: need at least 2 training samples");
+  if (!X.allFinite()) throw InputError("domain: training inputs have non-finite values");
+  Domain d;
+  const Eigen::VectorXd lo = X.colwise().minCoeff().transpose(), hi = X.colwise().maxCoeff().transpose();
+  const Eigen::VectorXd r = hi - lo;
+  d.lower = lo - margin * r;
+  d.upper = hi + margin * r;
+  // At most 2000 samples kept (evenly spaced rows): bounds the per-step search.
+  const Eigen::Index n = std::min<Eigen::Index>(X.rows(), 2000);
+  d.samples.resize(n, X.cols());
+  for (Eigen::Index i = 0; i < n; ++i) d.samples.row(i) = X.row(i * X.rows() / n);
+  // Typical spacing: the 95th percentile of the nearest-neighbour distances (the
+  // maximum would let one isolated pose open the domain to everything around it).
+  std::vector<double> nn(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    double best = std::numeric_limits<double>::infinity();
+    for (Eigen::Index j = 0; j < n; ++j)
+      if (j != i) best = std::min(best, (d.samples.row(i) - d.samples.row(j)).squaredNorm());
+    nn[static_cast<std::size_t>(i)] = std::sqrt(best);
+  }
+  const auto k95 = static_cast<std::size_t>(0.95 * static_cast<double>(n - 1));
+  std::nth_element(nn.begin(), nn.begin() + static_cast<std::ptrdiff_t>(k95), nn.end());
+  d.max_distance = distance_factor * nn[k95];
+  d.sort_samples();
+  return d;
+}
+
+void Domain::sort_samples() {
+  if (samples.rows() < 2) return;
+  std::vector<Eigen::Index> idx(static_cast<std::size_t>(samples.rows()));
+  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = static_cast<Eigen::Index>(i);
+  std::stable_sort(idx.begin(), idx.end(), [&](Eigen::Index a, Eigen::Index b) { return samples(a, 0) < samples(b, 0); });
+  MatrixX S(samples.rows(), samples.cols());
+  for (std::size_t i = 0; i < idx.size(); ++i) S.row(static_cast<Eigen::Index>(i)) = samples.row(idx[i]);
+  samples = std::move(S);
 }
 
 }  // namespace elmcal

@@ -25,32 +25,6 @@ const char* to_string(CompStatus s) noexcept {
   return "unknown";
 }
 
-Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, double distance_factor) {
-  if (X.rows() < 2 || X.cols() < 1) throw InputError("domain: need at least 2 training samples");
-  if (!X.allFinite()) throw InputError("domain: training inputs have non-finite values");
-  Domain d;
-  const Eigen::VectorXd lo = X.colwise().minCoeff().transpose(), hi = X.colwise().maxCoeff().transpose();
-  const Eigen::VectorXd r = hi - lo;
-  d.lower = lo - margin * r;
-  d.upper = hi + margin * r;
-  // At most 2000 samples kept (evenly spaced rows): bounds the per-step search.
-  const Eigen::Index n = std::min<Eigen::Index>(X.rows(), 2000);
-  d.samples.resize(n, X.cols());
-  for (Eigen::Index i = 0; i < n; ++i) d.samples.row(i) = X.row(i * X.rows() / n);
-  // Typical spacing: the 95th percentile of the nearest-neighbour distances (the
-  // maximum would let one isolated pose open the domain to everything around it).
-  std::vector<double> nn(static_cast<std::size_t>(n));
-  for (Eigen::Index i = 0; i < n; ++i) {
-    double best = std::numeric_limits<double>::infinity();
-    for (Eigen::Index j = 0; j < n; ++j)
-      if (j != i) best = std::min(best, (d.samples.row(i) - d.samples.row(j)).squaredNorm());
-    nn[static_cast<std::size_t>(i)] = std::sqrt(best);
-  }
-  const auto k95 = static_cast<std::size_t>(0.95 * static_cast<double>(n - 1));
-  std::nth_element(nn.begin(), nn.begin() + static_cast<std::ptrdiff_t>(k95), nn.end());
-  d.max_distance = distance_factor * nn[k95];
-  return d;
-}
 
 Compensator::Compensator(std::shared_ptr<const Calibration> calibration, CompensatorOptions options)
     : cal_(std::move(calibration)), opt_(options) {
@@ -147,29 +121,76 @@ CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& ou
   Vector3 c = p_t;
   Vector6 q = in.q_seed;
   bool clamped = false, converged = false;
-  for (int k = 0; k < opt_.max_iterations; ++k) {
-    out.iterations = k + 1;
-    T.translation() = c;
-    Vector6 qn;
-    if (!solve_ik(T, q, qn)) return finish(CompStatus::Unreachable);
-    q = qn;
-    PredictionFlags flags;
-    const Vector3 e = cal_->predict_base(q.data(), opt_.policy, &flags) - c;
-    if (!flags.ok()) out.in_domain = false;
-    out.predicted_error_m = e;
-    Vector3 c_new = p_t - e;
-    const double corr = (c_new - p_t).norm();
-    if (corr > opt_.max_correction_m) {
-      c_new = p_t + (c_new - p_t) * (opt_.max_correction_m / corr);
-      clamped = true;
+  PredictionFlags known;
+  if (ik_) {
+    // Closed-form IK: fixed point on the command, c <- p_t - e(c), e(c) = f(IK(c)) - c.
+    for (int k = 0; k < opt_.max_iterations; ++k) {
+      out.iterations = k + 1;
+      T.translation() = c;
+      Vector6 qn;
+      if (!solve_ik(T, q, qn)) return finish(CompStatus::Unreachable);
+      q = qn;
+      PredictionFlags flags;
+      const Vector3 f = k == 0 ? cal_->predict_base(q.data(), opt_.policy, &known)
+                               : cal_->predict_base_known(q.data(), opt_.policy, known);
+      const Vector3 e = f - c;
+      out.predicted_error_m = e;
+      Vector3 c_new = p_t - e;
+      const double corr = (c_new - p_t).norm();
+      clamped = corr > opt_.max_correction_m;
+      if (clamped) c_new = p_t + (c_new - p_t) * (opt_.max_correction_m / corr);
+      const double step = (c_new - c).norm();
+      c = c_new;
+      if (step < opt_.tolerance_m) {
+        converged = true;
+        break;
+      }
     }
-    const double step = (c_new - c).norm();
-    c = c_new;
-    if (step < opt_.tolerance_m) {
-      converged = true;
-      break;
+  } else {
+    // No closed form: Newton in joint space on [f(q) - p_t; log(R_t R(q)^T)] = 0, f the calibration's
+    // predicted point, R the nominal TCP orientation, with the nominal Jacobian (refreshed while the
+    // error is large): the same fixed point as above, c = p_nominal(q), without an IK per iteration.
+    Eigen::Matrix<double, 6, 6> J;
+    Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> lu;
+    bool fresh = false;
+    for (int k = 0; k < opt_.max_iterations && !converged; ++k) {
+      out.iterations = k + 1;
+      const Transform F = robot_->fk_unchecked(q);
+      const Vector3 f = k == 0 ? cal_->predict_base(q.data(), opt_.policy, &known)
+                               : cal_->predict_base_known(q.data(), opt_.policy, known);
+      Vector6 err;
+      err.head<3>() = p_t - f;
+      const Eigen::AngleAxisd aa(T_target.linear() * F.linear().transpose());
+      err.tail<3>() = aa.angle() * aa.axis();
+      c = F.translation();
+      out.predicted_error_m = f - c;
+      if (err.head<3>().norm() < opt_.tolerance_m && err.tail<3>().norm() < 1e-9) {
+        converged = true;
+        break;
+      }
+      if (!fresh || err.norm() > 1e-4) {
+        robot_->jacobian(q, J);
+        lu.compute(J);
+        if (!(std::abs(lu.determinant()) > 1e-12)) return finish(CompStatus::Unreachable);
+        fresh = true;
+      }
+      q += lu.solve(err);
+      if (!q.allFinite()) return finish(CompStatus::Unreachable);
+    }
+    const double corr = (c - p_t).norm();
+    if (corr > opt_.max_correction_m) {
+      c = p_t + (c - p_t) * (opt_.max_correction_m / corr);
+      clamped = true;
+    } else if (converged && robot_->within_limits(q, 1e-9)) {
+      out.in_domain = known.ok();
+      T.translation() = c;
+      out.T_frame_command = T_world_frame_.inverse() * T;
+      out.q_command = q;
+      if (!out.in_domain) return finish(CompStatus::OutsideDomain);
+      return finish(CompStatus::Ok);
     }
   }
+  out.in_domain = known.ok();
   T.translation() = c;
   out.T_frame_command = T_world_frame_.inverse() * T;
   if (!solve_ik(T, q, out.q_command)) return finish(CompStatus::Unreachable);

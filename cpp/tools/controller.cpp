@@ -34,7 +34,8 @@ const char* kUsage =
     "usage: elmcal-controller --model CALIBRATION.json [--robot PRESET | --urdf FILE] [options]\n"
     "  --model FILE           a calibration file (elmcal calibrate/fit), or an elmcal-model file with --robot\n"
     "  --robot/--urdf         the robot: checked against a calibration file's digest\n"
-    "  --targets FILE|-       target poses, one per line: x_mm,y_mm,z_mm[,e1,e2,e3] (default: stdin)\n"
+    "  --targets FILE|-       target poses, one per line: x_mm,y_mm,z_mm[,e1,e2,e3] (default: stdin), or a CSV\n"
+    "                         with a header naming x_mm,y_mm,z_mm[,e1_deg..][,j1_deg..j6_deg: the IK seed]\n"
     "  --uframe X,Y,Z,E1,E2,E3  user frame of the targets [mm, ZYZ deg] (default: the calibration's cell;\n"
     "                         for elmcal-model files 0,0,0,0,0,30)\n"
     "  --cnfg CNFG            configuration of the first IK seed (default: the calibration's cell, else W)\n"
@@ -69,17 +70,21 @@ std::vector<double> numbers(const std::string& text, const std::string& what, st
 struct Target {
   int line;
   Transform T;
+  bool has_seed = false;
+  Vector6 q_seed = Vector6::Zero();  // from j1_deg..j6_deg columns: the intended configuration [rad]
 };
 
 // Column positions of x, y, z (and e1, e2, e3 when >= 0) in a line; positional by default.
 struct Columns {
   int xyz[3] = {0, 1, 2};
   int e[3] = {3, 4, 5};
+  int j[6] = {-1, -1, -1, -1, -1, -1};  // j1_deg..j6_deg: the IK seed of that target
   bool named = false;
 };
 
 // Parses one target line; returns false with a reason for a bad line.
-bool parse_line(const std::string& raw, const double* ori, const Columns& cols, Transform& T, std::string& why) {
+bool parse_line(const std::string& raw, const double* ori, const Columns& cols, Target& t, std::string& why) {
+  Transform& T = t.T;
   std::vector<double> v;
   std::stringstream ss(raw);
   std::string tok;
@@ -108,6 +113,15 @@ bool parse_line(const std::string& raw, const double* ori, const Columns& cols, 
       return false;
     }
     const bool has_e = cols.e[0] >= 0;
+    if (cols.j[0] >= 0) {
+      const int need_j = *std::max_element(cols.j, cols.j + 6) + 1;
+      if (static_cast<int>(v.size()) < need_j) {
+        why = std::to_string(v.size()) + " values, the header names at least " + std::to_string(need_j);
+        return false;
+      }
+      for (int k = 0; k < 6; ++k) t.q_seed[k] = v[static_cast<std::size_t>(cols.j[k])] * M_PI / 180.0;
+      t.has_seed = true;
+    }
     T = comau::pos_to_transform({v[static_cast<std::size_t>(cols.xyz[0])], v[static_cast<std::size_t>(cols.xyz[1])],
                                  v[static_cast<std::size_t>(cols.xyz[2])],
                                  has_e ? v[static_cast<std::size_t>(cols.e[0])] : ori[0],
@@ -236,13 +250,16 @@ int main(int argc, char** argv) {
           if (cols.xyz[k] < 0) die("targets line " + std::to_string(no) + ": the header has no column '" + xyz[k] + "'");
           cols.e[k] = col(eul[k]);
         }
+        int nj = 0;
+        for (int k = 0; k < 6; ++k) nj += (cols.j[k] = col(("j" + std::to_string(k + 1) + "_deg").c_str())) >= 0;
+        if (nj != 0 && nj != 6) die("targets line " + std::to_string(no) + ": j1_deg..j6_deg must come together");
         if ((cols.e[0] < 0) != (cols.e[1] < 0) || (cols.e[0] < 0) != (cols.e[2] < 0))
           die("targets line " + std::to_string(no) + ": e1_deg, e2_deg, e3_deg must come together");
         continue;
       }
       Target t{no, Transform::Identity()};
       std::string why;
-      if (!parse_line(line, ori.data(), cols, t.T, why)) {
+      if (!parse_line(line, ori.data(), cols, t, why)) {
         std::fprintf(stderr, "elmcal-controller: line %d skipped: %s\n", no, why.c_str());
         ++bad;
         continue;
@@ -254,7 +271,9 @@ int main(int argc, char** argv) {
     std::vector<CompStatus> st(n);
     std::vector<double> latency(n), wake_late(n);
     Vector6 seed;
-    if (n > 0) {  // the first seed, before the loop: closed form with the cell's cnfg, or numerical IK
+    if (n > 0 && poses[0].has_seed) {
+      seed = poses[0].q_seed;
+    } else if (n > 0) {  // the first seed, before the loop: closed form with the cell's cnfg, or numerical IK
       if (aik) {
         if (aik->solve(T_world_uf * poses[0].T, cfg, seed) != IkStatus::Ok) seed.setZero();
       } else {
@@ -282,7 +301,7 @@ int main(int argc, char** argv) {
       const auto t0 = Clock::now();
       CompensatorInput ci;
       ci.T_frame_target = poses[i].T;
-      ci.q_seed = seed;
+      ci.q_seed = poses[i].has_seed ? poses[i].q_seed : seed;
       st[i] = comp.update(ci, outs[i]);
       const auto t1 = Clock::now();
       latency[i] = std::chrono::duration<double, std::micro>(t1 - t0).count();

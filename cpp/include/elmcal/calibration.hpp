@@ -102,6 +102,9 @@ class Calibration {
   //! (dof() <= kMaxJoints). Not re-entrant when a learned residual is present (its ELM's scratch).
   Vector3 predict_base(const double* q, DomainPolicy policy = DomainPolicy::Skip,
                        PredictionFlags* flags = nullptr) const noexcept;
+  //! As predict_base, with the domain decision given (no domain checks): for iterations
+  //! that move q by far less than the domain's scale (the compensator's fixed point).
+  Vector3 predict_base_known(const double* q, DomainPolicy policy, const PredictionFlags& known) const noexcept;
   //! Predicted point in the measurement frame [m].
   Vector3 predict(const double* q, DomainPolicy policy = DomainPolicy::Skip, PredictionFlags* flags = nullptr) const noexcept;
   //! Batch versions: Q (N x dof) [rad] -> N x 3 [m]. \throws InputError on a wrong shape.
@@ -129,6 +132,7 @@ class Calibration {
 
  private:
   explicit Calibration(Parts p);
+  Vector3 predict_impl(const double* q, DomainPolicy policy, PredictionFlags* flags, const PredictionFlags* known) const noexcept;
   Parts p_;
   std::shared_ptr<const RobotModel> nominal_, chain_;
   std::string digest_;

@@ -21,8 +21,11 @@ struct Domain {
   MatrixX samples;               //!< training inputs, one per row (may be a subsample)
   double max_distance = 0;       //!< max distance to the nearest sample; 0 disables that test
   bool empty() const noexcept { return lower.size() == 0; }
-  //! True when x (size = lower.size()) lies inside. noexcept, allocation-free.
+  //! True when x (size = lower.size()) lies inside. noexcept, allocation-free. Fast when the
+  //! samples are sorted by their first input (sort_samples(); a Calibration keeps them so).
   bool contains(const double* x) const noexcept;
+  //! Sort the samples by their first input (the set is unchanged).
+  void sort_samples();
   //! Build from training inputs: ranges widened by `margin` x range, max_distance =
   //! `distance_factor` x the 95th percentile of the samples' nearest-neighbour distances.
   static Domain from_samples(const Eigen::Ref<const MatrixX>& X, double margin = 0.05,
