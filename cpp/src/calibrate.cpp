@@ -71,6 +71,71 @@ struct Stage {
   double rms_m = 0;
 };
 
+// Derivatives of the base-frame residual model by the first stage's parameters, per pose
+// (rows 3i..3i+2): identified joint parameters (central differences through the chain), the
+// measured point on the tip (3) and the registration (3 translations, 3 rotations).
+struct FirstStage {
+  MatrixX X;
+  std::vector<std::size_t> params;  // indices into Stage::params, one per column
+};
+
+// Column of identified parameter `name` for pose i, by kind: a joint parameter (central
+// differences through the chain, filled by the caller), the measured point on the tip
+// ("tool.x": R_base_tip e_x), the registration ("base.x": e_x; "base.rx": -[p]x e_x).
+FirstStage first_stage_columns(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                               const Eigen::Ref<const MatrixX>& P_base, const Stage& s) {
+  FirstStage fs;
+  for (std::size_t k = 0; k < s.params.size(); ++k)
+    if (s.params[k].identified) fs.params.push_back(k);
+  const Eigen::Index N = Q.rows(), np = static_cast<Eigen::Index>(fs.params.size());
+  fs.X.resize(3 * N, np);
+  const RobotModel chain = calibrated_chain(nominal, s.params);
+  const double h = 1e-7;
+  for (Eigen::Index c = 0; c < np; ++c) {
+    const std::string& n = s.params[fs.params[static_cast<std::size_t>(c)]].name;
+    const int axis = n.back() - 'x';
+    if (n.rfind("tool.", 0) == 0) {
+      for (Eigen::Index i = 0; i < N; ++i) fs.X.block<3, 1>(3 * i, c) = chain.fk_chain(Q.row(i).transpose()).linear().col(axis);
+    } else if (n.rfind("base.r", 0) == 0) {
+      for (Eigen::Index i = 0; i < N; ++i) fs.X.block<3, 1>(3 * i, c) = -Vector3(P_base.row(i).transpose()).cross(Vector3::Unit(axis));
+    } else if (n.rfind("base.", 0) == 0) {
+      for (Eigen::Index i = 0; i < N; ++i) fs.X.block<3, 1>(3 * i, c) = Vector3::Unit(axis);
+    } else {
+      std::vector<ParamEstimate> a = s.params, b = s.params;
+      a[fs.params[static_cast<std::size_t>(c)]].value += h;
+      b[fs.params[static_cast<std::size_t>(c)]].value -= h;
+      const MatrixX d = (points_base(calibrated_chain(nominal, a), Q, s.p_tip) - points_base(calibrated_chain(nominal, b), Q, s.p_tip)) / (2 * h);
+      for (Eigen::Index i = 0; i < N; ++i) fs.X.block<3, 1>(3 * i, c) = d.row(i).transpose();
+    }
+  }
+  return fs;
+}
+
+// The first stage corrected by coefficients c of first_stage_columns().
+Stage corrected(const Stage& s, const FirstStage& fs, const VectorX& c) {
+  if (c.size() == 0) return s;
+  Stage out = s;
+  Vector3 dt = Vector3::Zero(), dr = Vector3::Zero();
+  for (std::size_t k = 0; k < fs.params.size(); ++k) {
+    ParamEstimate& p = out.params[fs.params[k]];
+    const double v = c[static_cast<Eigen::Index>(k)];
+    const int axis = p.name.back() - 'x';
+    if (p.name.rfind("tool.", 0) == 0) out.p_tip[axis] += v;
+    else if (p.name.rfind("base.r", 0) == 0) dr[axis] = v;
+    else if (p.name.rfind("base.", 0) == 0) dt[axis] = v;
+    else {
+      p.value += v;
+      p.identified = true;  // a fold may not have identified it: the correction belongs to the chain all the same
+      if (!p.reason.empty()) p.reason = "corrected by the joint-error fit: " + p.reason;
+    }
+  }
+  Transform E = Transform::Identity();
+  if (dr.norm() > 0) E.linear() = Eigen::AngleAxisd(dr.norm(), dr.normalized()).toRotationMatrix();
+  E.translation() = dt;
+  out.T_meas_base = s.T_meas_base * E;  // E^-1 p = p - dt - dr x p to first order
+  return out;
+}
+
 struct Pipeline {
   const RobotModel& nominal;
   const CalibrateOptions& o;
@@ -260,7 +325,10 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
     if (need_kin) kin_f[fs] = pl.identified(Qs, Ps, reg_f[fs]).first;
     if (uses(ks, "kinematic")) time_of[kidx("kinematic")] += since(t);
   }
-  // Stage 2: joint harmonics, K and lambda by CV on the same folds.
+  // Stage 2: joint harmonics, K and lambda by CV on the same folds, fitted together with a
+  // correction of stage 1 (which absorbed part of the joint errors).
+  Stage harm_all = kin_all;
+  std::vector<Stage> harm_f = kin_f;
   if (need_harm) {
     progress("joint harmonics", 0.0);
     const auto t = std::chrono::steady_clock::now();
@@ -274,7 +342,12 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
       const Stage& s = kin_f[static_cast<std::size_t>(f)];
       R_fold.push_back(to_base(s.T_meas_base, Pm) - points_base(calibrated_chain(nominal, s.params), Qm, s.p_tip));
     }
-    rep.joint_errors = fit_joint_errors(chain, Qm, R_all, fold, o.joint_errors, &R_fold);
+    const FirstStage fs = first_stage_columns(nominal, Qm, to_base(kin_all.T_meas_base, Pm), kin_all);
+    rep.joint_errors = fit_joint_errors(chain, Qm, R_all, fold, o.joint_errors, &R_fold, &fs.X);
+    harm_all = corrected(kin_all, fs, rep.joint_errors->first_stage_correction);
+    for (int f = 0; f < o.folds; ++f)
+      harm_f[static_cast<std::size_t>(f)] = corrected(kin_f[static_cast<std::size_t>(f)], fs,
+                                                     rep.joint_errors->fold_first_stage_corrections[static_cast<std::size_t>(f)]);
     if (uses(ks, "joint_harmonics")) time_of[kidx("joint_harmonics")] += since(t);
   }
   // Every candidate, fold by fold: fit on the other folds, score on this one.
@@ -288,8 +361,9 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
       const auto t = std::chrono::steady_clock::now();
       const std::string& k = ks[c];
       const bool on_nominal = k == "nominal" || k == "learned";
-      Calibration::Parts parts = pl.parts(k, on_nominal ? reg_f[fs] : kin_f[fs]);
-      if (k == "joint_harmonics" || k == "joint_harmonics+learned") parts.joint_errors = rep.joint_errors->fold_models[fs];
+      const bool harm = k == "joint_harmonics" || k == "joint_harmonics+learned";
+      Calibration::Parts parts = pl.parts(k, on_nominal ? reg_f[fs] : harm ? harm_f[fs] : kin_f[fs]);
+      if (harm) parts.joint_errors = rep.joint_errors->fold_models[fs];
       auto cal = Calibration::create(parts);
       if (k == "learned" || k == "hybrid" || k == "hybrid_xyz" || k == "joint_harmonics+learned") {
         parts.residual = pl.learned(*cal, Q, P, train[fs], k == "hybrid_xyz" ? ResidualInputs::Point : ResidualInputs::Joints);
@@ -321,7 +395,9 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   }
   // The chosen candidate on all the data.
   progress("final fit: " + rep.chosen, 0.0);
-  auto cal = pl.final_fit(rep.chosen, Q, P, reg_all, kin_all, rep.joint_errors ? &rep.joint_errors->model : nullptr);
+  const bool harm = rep.chosen == "joint_harmonics" || rep.chosen == "joint_harmonics+learned";
+  auto cal = pl.final_fit(rep.chosen, Q, P, reg_all, harm ? harm_all : kin_all,
+                          rep.joint_errors ? &rep.joint_errors->model : nullptr);
   out.calibration = std::move(cal);
   rep.time_s = since(t0);
   progress("done", 1.0);
@@ -356,7 +432,9 @@ std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, cons
     tool.translation() = kin.p_tip;
     const RobotModel chain = calibrated_chain(nominal, kin.params);
     const MatrixX R = to_base(kin.T_meas_base, Pm) - points_base(chain, Qm, kin.p_tip);
-    h = fit_joint_errors(chain.with_tool(tool), Qm, R, fold, o.joint_errors);
+    const FirstStage fs = first_stage_columns(nominal, Qm, to_base(kin.T_meas_base, Pm), kin);
+    h = fit_joint_errors(chain.with_tool(tool), Qm, R, fold, o.joint_errors, nullptr, &fs.X);
+    kin = corrected(kin, fs, h->first_stage_correction);
   }
   return pl.final_fit(kind, Q, P, reg, kin, h ? &h->model : nullptr);
 }

@@ -10,6 +10,7 @@
 #include <vector>
 #include <chrono>
 #include <cmath>
+#include <limits>
 
 namespace elmcal {
 
@@ -36,6 +37,7 @@ Compensator::Compensator(std::shared_ptr<const Calibration> calibration, Compens
     throw InputError("compensator: the robot must have 6 joints, '" + cal_->nominal().name() + "' has " +
                      std::to_string(cal_->dof()));
   robot_ = std::make_shared<const RobotModel>(cal_->nominal().with_tool(cal_->T_tip_tool()));
+  chain_tool_ = std::make_shared<const RobotModel>(cal_->chain().with_tool(cal_->T_tip_tool()));
   T_world_frame_ = cal_->T_base_targets();
   try {
     ik_ = std::make_unique<AnalyticIK>(*robot_);
@@ -152,31 +154,48 @@ CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& ou
     // error is large): the same fixed point as above, c = p_nominal(q), without an IK per iteration.
     Eigen::Matrix<double, 6, 6> J;
     Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> lu;
-    bool fresh = false;
-    for (int k = 0; k < opt_.max_iterations && !converged; ++k) {
-      out.iterations = k + 1;
-      const Transform F = robot_->fk_unchecked(q);
-      const Vector3 f = k == 0 ? cal_->predict_base(q.data(), opt_.policy, &known)
-                               : cal_->predict_base_known(q.data(), opt_.policy, known);
-      Vector6 err;
-      err.head<3>() = p_t - f;
-      const Eigen::AngleAxisd aa(T_target.linear() * F.linear().transpose());
-      err.tail<3>() = aa.angle() * aa.axis();
-      c = F.translation();
-      out.predicted_error_m = f - c;
-      if (err.head<3>().norm() < opt_.tolerance_m && err.tail<3>().norm() < 1e-9) {
-        converged = true;
-        break;
+    // From a far seed (the first target, a jump), plain Newton may wander: then seed again from
+    // the nominal IK of the target itself (Newton, or KDL's LMA: allocates, not real-time) and retry.
+    for (int attempt = 0; attempt < 2 && !converged; ++attempt) {
+      if (attempt == 1) {
+        Vector6 q0;
+        if (!solve_ik(T_target, in.q_seed, q0)) return finish(CompStatus::Unreachable);
+        q = q0;
       }
-      if (!fresh || err.norm() > 1e-4) {
-        robot_->jacobian(q, J);
-        lu.compute(J);
-        if (!(std::abs(lu.determinant()) > 1e-12)) return finish(CompStatus::Unreachable);
-        fresh = true;
+      bool fresh = false;
+      double last = std::numeric_limits<double>::infinity();
+      for (int k = 0; k < opt_.max_iterations && !converged; ++k) {
+        out.iterations += 1;
+        const Transform F = robot_->fk_unchecked(q);
+        const Vector3 f = k == 0 ? cal_->predict_base(q.data(), opt_.policy, &known)
+                                 : cal_->predict_base_known(q.data(), opt_.policy, known);
+        Vector6 err;
+        err.head<3>() = p_t - f;
+        const Eigen::AngleAxisd aa(T_target.linear() * F.linear().transpose());
+        err.tail<3>() = aa.angle() * aa.axis();
+        c = F.translation();
+        out.predicted_error_m = f - c;
+        if (err.head<3>().norm() < opt_.tolerance_m && err.tail<3>().norm() < 1e-8) {
+          converged = robot_->within_limits(q, 1e-9);
+          break;
+        }
+        // Jacobian: position rows of the calibrated chain, orientation rows of the nominal one;
+        // refreshed while the error is large or falls slowly (near singularities), else reused.
+        const double now = err.norm();
+        if (!fresh || now > 1e-4 || now > 0.1 * last) {
+          robot_->jacobian(q, J);
+          chain_tool_->jacobian(q, Jc_);
+          J.topRows<3>() = Jc_.topRows<3>();
+          lu.compute(J);
+          if (!(std::abs(lu.determinant()) > 1e-12)) break;
+          fresh = true;
+        }
+        last = now;
+        q += lu.solve(err);
+        if (!q.allFinite()) break;
       }
-      q += lu.solve(err);
-      if (!q.allFinite()) return finish(CompStatus::Unreachable);
     }
+    if (!converged && (c - p_t).norm() > opt_.max_correction_m) c = p_t;  // no usable iterate: fall back below
     const double corr = (c - p_t).norm();
     if (corr > opt_.max_correction_m) {
       c = p_t + (c - p_t) * (opt_.max_correction_m / corr);

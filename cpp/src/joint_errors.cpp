@@ -106,16 +106,20 @@ struct Design {
   std::vector<std::vector<Eigen::Index>> rows;  // rows of each fold
   std::vector<MatrixX> Phi;                     // per joint: N x nb
   std::vector<MatrixX> Jt;                      // per pose: 3 x m translational Jacobian columns
-  std::vector<MatrixX> G;                       // per fold: (m nb) x (m nb)
+  std::vector<MatrixX> G;                       // per fold: (m nb + p) x (m nb + p)
+  const MatrixX* X = nullptr;                   // 3N x p first-stage columns (unpenalised), or none
+  Eigen::Index p = 0;
 
   Eigen::Index col(int jj, int a) const { return static_cast<Eigen::Index>(jj) * nb + a; }
+  Eigen::Index nf() const { return static_cast<Eigen::Index>(m) * nb; }
 
   // b_f = sum_{i in f} D_i^T r_i at K_max.
   Eigen::VectorXd rhs(const Eigen::Ref<const MatrixX>& R, int f) const {
-    Eigen::VectorXd b = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(m) * nb);
+    Eigen::VectorXd b = Eigen::VectorXd::Zero(nf() + p);
     for (Eigen::Index i : rows[static_cast<std::size_t>(f)]) {
       const Eigen::VectorXd u = Jt[static_cast<std::size_t>(i)].transpose() * R.row(i).transpose();
       for (int jj = 0; jj < m; ++jj) b.segment(col(jj, 0), nb) += u[jj] * Phi[static_cast<std::size_t>(jj)].row(i).transpose();
+      if (p) b.tail(p) += X->middleRows(3 * i, 3).transpose() * R.row(i).transpose();
     }
     return b;
   }
@@ -123,6 +127,7 @@ struct Design {
     std::vector<Eigen::Index> idx;
     for (int jj = 0; jj < m; ++jj)
       for (int a = 0; a < 1 + 2 * K; ++a) idx.push_back(col(jj, a));
+    for (Eigen::Index c = 0; c < p; ++c) idx.push_back(nf() + c);
     return idx;
   }
   // Prediction of the residual at row i with weights w over index(K).
@@ -131,15 +136,21 @@ struct Design {
     const int n = 1 + 2 * K;
     for (int jj = 0; jj < m; ++jj)
       s[jj] = Phi[static_cast<std::size_t>(jj)].row(i).head(n).dot(w.segment(static_cast<Eigen::Index>(jj) * n, n));
-    return Jt[static_cast<std::size_t>(i)] * s;
+    Vector3 v = Jt[static_cast<std::size_t>(i)] * s;
+    if (p) v += X->middleRows(3 * i, 3) * w.tail(p);
+    return v;
   }
 };
 
-Eigen::VectorXd solve_ridge(const MatrixX& G, const Eigen::VectorXd& b, double lambda_rel) {
-  const Eigen::Index n = G.rows();
-  const double lam = lambda_rel * std::max(G.trace() / static_cast<double>(n), 1e-300);
+// Ridge on the first n - p entries (lambda relative to their mean Gram diagonal); the last p
+// (first-stage corrections) carry a scaled ridge of 1e-6 of their own diagonal: it keeps them
+// out of directions the data hardly see (where a linear step is no valid correction of a
+// nonlinear chain), and is negligible elsewhere.
+Eigen::VectorXd solve_ridge(const MatrixX& G, const Eigen::VectorXd& b, double lambda_rel, Eigen::Index p = 0) {
+  const Eigen::Index n = G.rows(), h = n - p;
   MatrixX A = G;
-  A.diagonal().array() += lam;
+  if (h > 0) A.diagonal().head(h).array() += lambda_rel * std::max(G.diagonal().head(h).mean(), 1e-300);
+  for (Eigen::Index c = h; c < n; ++c) A(c, c) += 1e-6 * std::max(G(c, c), 1e-300);
   Eigen::LLT<MatrixX> llt(A);
   if (llt.info() == Eigen::Success) return llt.solve(b);
   return A.ldlt().solve(b);
@@ -162,7 +173,8 @@ Eigen::VectorXd sub(const Eigen::VectorXd& b, const std::vector<Eigen::Index>& i
 
 JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q,
                                const Eigen::Ref<const MatrixX>& R, const std::vector<int>& fold,
-                               const JointErrorOptions& o, const std::vector<MatrixX>* R_per_fold) {
+                               const JointErrorOptions& o, const std::vector<MatrixX>* R_per_fold,
+                               const MatrixX* first_stage) {
   const auto t0 = std::chrono::steady_clock::now();
   const Eigen::Index N = Q.rows();
   const int dof = robot.dof();
@@ -188,6 +200,12 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
   for (Eigen::Index i = 0; i < N; ++i) d.rows[static_cast<std::size_t>(fold[static_cast<std::size_t>(i)])].push_back(i);
   for (const auto& r : d.rows)
     if (r.empty()) throw InputError("joint errors: a CV fold is empty (fewer rows than folds?)");
+  if (first_stage && (first_stage->rows() != 3 * N || !first_stage->allFinite()))
+    throw InputError("joint errors: first-stage columns must be a finite 3N x p matrix with N = " + std::to_string(N));
+  if (first_stage && first_stage->cols() > 0) {
+    d.X = first_stage;
+    d.p = first_stage->cols();
+  }
   if (R_per_fold && static_cast<int>(R_per_fold->size()) != d.folds)
     throw InputError("joint errors: R_per_fold has " + std::to_string(R_per_fold->size()) + " matrices for " +
                      std::to_string(d.folds) + " folds");
@@ -218,6 +236,11 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
     out.model = JointErrorModel(none, o.margin_deg * M_PI / 180.0);
     out.cv_rms_m = out.cv_rms_none_m;
     out.out_of_fold_m = MatrixX::Zero(N, 3);
+    out.fold_models.assign(static_cast<std::size_t>(d.folds), out.model);
+    if (d.p) {
+      out.first_stage_correction = VectorX::Zero(d.p);
+      out.fold_first_stage_corrections.assign(static_cast<std::size_t>(d.folds), VectorX::Zero(d.p));
+    }
     out.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return out;
   }
@@ -237,8 +260,8 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
   }
   J.clear();
   // Per-fold Grams: block (j, j') = Phi_j^T diag(J_j . J_j') Phi_j' over the fold's rows.
-  const Eigen::Index nf = static_cast<Eigen::Index>(d.m) * d.nb;
-  d.G.assign(static_cast<std::size_t>(d.folds), MatrixX::Zero(nf, nf));
+  const Eigen::Index nf = d.nf(), nt = nf + d.p;
+  d.G.assign(static_cast<std::size_t>(d.folds), MatrixX::Zero(nt, nt));
   for (int f = 0; f < d.folds; ++f) {
     const auto& rows = d.rows[static_cast<std::size_t>(f)];
     const Eigen::Index nr = static_cast<Eigen::Index>(rows.size());
@@ -256,12 +279,25 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
         G.block(d.col(a, 0), d.col(b, 0), d.nb, d.nb) = blk;
         if (b != a) G.block(d.col(b, 0), d.col(a, 0), d.nb, d.nb) = blk.transpose();
       }
+    if (d.p) {  // first-stage blocks: X^T X and X^T D (D_i = J_i (x) phi_i)
+      for (int a = 0; a < d.m; ++a) {
+        MatrixX A(nr, d.p);
+        for (Eigen::Index r = 0; r < nr; ++r) {
+          const Eigen::Index i = rows[static_cast<std::size_t>(r)];
+          A.row(r) = (d.X->middleRows(3 * i, 3).transpose() * d.Jt[static_cast<std::size_t>(i)].col(a)).transpose();
+        }
+        const MatrixX blk = A.transpose() * P[static_cast<std::size_t>(a)];
+        G.block(nf, d.col(a, 0), d.p, d.nb) = blk;
+        G.block(d.col(a, 0), nf, d.nb, d.p) = blk.transpose();
+      }
+      for (Eigen::Index i : rows) G.bottomRightCorner(d.p, d.p) += d.X->middleRows(3 * i, 3).transpose() * d.X->middleRows(3 * i, 3);
+    }
   }
-  MatrixX Gall = MatrixX::Zero(nf, nf);
+  MatrixX Gall = MatrixX::Zero(nt, nt);
   for (const auto& G : d.G) Gall += G;
   std::vector<Eigen::VectorXd> bf(static_cast<std::size_t>(d.folds));
   std::vector<double> rr(static_cast<std::size_t>(d.folds), 0.0);
-  Eigen::VectorXd ball = Eigen::VectorXd::Zero(nf);
+  Eigen::VectorXd ball = Eigen::VectorXd::Zero(nt);
   for (int f = 0; f < d.folds; ++f) {
     bf[static_cast<std::size_t>(f)] = d.rhs(R, f);
     ball += bf[static_cast<std::size_t>(f)];
@@ -283,7 +319,7 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
       double sse = 0;
       for (int f = 0; f < d.folds; ++f) {
         const auto fs = static_cast<std::size_t>(f);
-        const Eigen::VectorXd w = solve_ridge(GK - GfK[fs], bK - bfK[fs], lam);
+        const Eigen::VectorXd w = solve_ridge(GK - GfK[fs], bK - bfK[fs], lam, d.p);
         sse += rr[fs] - 2 * w.dot(bfK[fs]) + w.dot(GfK[fs] * w);
       }
       const double rms = std::sqrt(std::max(sse, 0.0) / static_cast<double>(N));
@@ -301,7 +337,8 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
   const int K = out.harmonics;
   const auto idx = d.index(K);
   const MatrixX GK = sub(Gall, idx);
-  const Eigen::VectorXd w = solve_ridge(GK, sub(ball, idx), out.lambda);
+  const Eigen::VectorXd w = solve_ridge(GK, sub(ball, idx), out.lambda, d.p);
+  if (d.p) out.first_stage_correction = w.tail(d.p);
   const int n = 1 + 2 * K;
   auto model_of = [&](const Eigen::VectorXd& wk) {
     std::vector<JointHarmonics> hs(static_cast<std::size_t>(dof));
@@ -334,7 +371,8 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
     } else {
       btr = sub(ball, idx) - sub(bf[fs], idx);
     }
-    const Eigen::VectorXd wf = solve_ridge(Gtr, btr, out.lambda);
+    const Eigen::VectorXd wf = solve_ridge(Gtr, btr, out.lambda, d.p);
+    if (d.p) out.fold_first_stage_corrections.push_back(wf.tail(d.p));
     for (Eigen::Index i : d.rows[fs]) out.out_of_fold_m.row(i) = d.predict(i, wf, K).transpose();
     out.fold_models.push_back(model_of(wf));
   }

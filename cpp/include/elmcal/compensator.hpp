@@ -95,6 +95,8 @@ class Compensator {
   std::shared_ptr<const Calibration> cal_;
   CompensatorOptions opt_;
   std::shared_ptr<const RobotModel> robot_;
+  std::shared_ptr<const RobotModel> chain_tool_;  // the calibrated chain with the tool (Newton's position rows)
+  mutable Eigen::Matrix<double, 6, 6> Jc_;         // its Jacobian (scratch: one Compensator per thread)
   std::unique_ptr<AnalyticIK> ik_;
   std::unique_ptr<NumericIK> nik_;
   Transform T_world_frame_;

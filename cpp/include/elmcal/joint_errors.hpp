@@ -73,6 +73,8 @@ struct JointErrorFit {
   std::vector<JointErrorCvRow> table;
   MatrixX out_of_fold_m;        //!< N x 3 out-of-fold predictions of the residual at the chosen K, lambda [m]
   std::vector<JointErrorModel> fold_models;  //!< the chosen (K, lambda) fitted without fold f, per fold
+  VectorX first_stage_correction;            //!< with first-stage columns: their coefficients (all rows)
+  std::vector<VectorX> fold_first_stage_corrections;  //!< ... per fold
   double time_s = 0;
 };
 
@@ -82,10 +84,15 @@ struct JointErrorFit {
 //! (0..k-1). With `R_per_fold` (one N x 3 matrix per fold: the residuals of that
 //! fold's own first-stage model), out_of_fold_m refits the chosen (K, lambda) per
 //! fold on those residuals, so that a two-stage CV refits both stages.
+//! With `first_stage` (3N x p, rows 3i..3i+2 for pose i: the derivatives of the predicted
+//! point [m] by the first stage's parameters), those columns are fitted together with the
+//! harmonics, unpenalised: the first stage is corrected for what it absorbed of the joint
+//! errors (first_stage_correction), as one Gauss-Newton step of the joint problem would.
 //! \throws InputError on mismatched shapes, non-finite values or bad folds.
 JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q,
                                const Eigen::Ref<const MatrixX>& R, const std::vector<int>& fold,
                                const JointErrorOptions& options = {},
-                               const std::vector<MatrixX>* R_per_fold = nullptr);
+                               const std::vector<MatrixX>* R_per_fold = nullptr,
+                               const MatrixX* first_stage = nullptr);
 
 }  // namespace elmcal
