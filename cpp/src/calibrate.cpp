@@ -108,6 +108,23 @@ FirstStage first_stage_columns(const RobotModel& nominal, const Eigen::Ref<const
       for (Eigen::Index i = 0; i < N; ++i) fs.X.block<3, 1>(3 * i, c) = d.row(i).transpose();
     }
   }
+  // Keep the columns the data see: a parameter whose effect is below 1e-4 of the strongest
+  // (e.g. the last joint's zero with the point on its axis) gets no linear correction.
+  const VectorX norm = fs.X.colwise().norm();
+  const double top = norm.size() ? norm.maxCoeff() : 0.0;
+  std::vector<std::size_t> keep;
+  for (Eigen::Index c = 0; c < np; ++c)
+    if (norm[c] >= 1e-4 * top) keep.push_back(static_cast<std::size_t>(c));
+  if (static_cast<Eigen::Index>(keep.size()) < np) {
+    MatrixX X(3 * N, static_cast<Eigen::Index>(keep.size()));
+    std::vector<std::size_t> params;
+    for (std::size_t k = 0; k < keep.size(); ++k) {
+      X.col(static_cast<Eigen::Index>(k)) = fs.X.col(static_cast<Eigen::Index>(keep[k]));
+      params.push_back(fs.params[keep[k]]);
+    }
+    fs.X = std::move(X);
+    fs.params = std::move(params);
+  }
   return fs;
 }
 
@@ -188,8 +205,18 @@ struct Pipeline {
     const MatrixX Qs = rows_of(Q, idx), Ps = rows_of(P, idx);
     const MatrixX R = (to_base(c.T_meas_base(), Ps) - c.predict_base(Qs)) * 1000.0;  // mm
     MatrixX X;
-    if (inputs == ResidualInputs::Joints) X = Qs * (180.0 / M_PI);
-    else X = c.predict_base(Qs) * 1000.0;
+    std::vector<int> used;
+    if (inputs == ResidualInputs::Joints) {
+      // joints that do not move in the data carry no information (and cannot be standardised)
+      for (int j = 0; j < Qs.cols(); ++j)
+        if (Qs.col(j).maxCoeff() - Qs.col(j).minCoeff() > 1e-9) used.push_back(j);
+      if (used.empty()) throw InputError("calibrate: no joint moves in the data: a joint-space residual cannot be learned");
+      X.resize(Qs.rows(), static_cast<Eigen::Index>(used.size()));
+      for (std::size_t k = 0; k < used.size(); ++k) X.col(static_cast<Eigen::Index>(k)) = Qs.col(used[k]) * (180.0 / M_PI);
+      if (static_cast<int>(used.size()) == Qs.cols()) used.clear();
+    } else {
+      X = c.predict_base(Qs) * 1000.0;
+    }
     std::vector<int> grid;
     for (int h : o.hidden_grid)
       if (h <= std::max<Eigen::Index>(10, Qs.rows() / 2)) grid.push_back(h);
@@ -205,6 +232,7 @@ struct Pipeline {
     lr.elm = Elm(eo);
     lr.elm.fit(X, R);
     lr.inputs = inputs;
+    lr.input_joints = used;
     lr.domain_inputs = ResidualInputs::Joints;
     lr.domain = Domain::from_samples(Qs * (180.0 / M_PI), o.domain_margin, o.domain_distance_factor);
     return lr;

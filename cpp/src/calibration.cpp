@@ -152,7 +152,12 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
                      std::to_string(nominal->dof()));
   if (parts.residual) {
     const LearnedResidual& r = *parts.residual;
-    const int n_in = r.inputs == ResidualInputs::Joints ? nominal->dof() : 3;
+    for (int j : r.input_joints)
+      if (j < 0 || j >= nominal->dof())
+        throw InputError("calibration: the learned residual's input joint " + std::to_string(j + 1) + " is not a joint");
+    const int n_in = r.inputs == ResidualInputs::Joints
+                         ? (r.input_joints.empty() ? nominal->dof() : static_cast<int>(r.input_joints.size()))
+                         : 3;
     if (!r.elm.is_fitted() || r.elm.n_outputs() != 3 || r.elm.n_inputs() != n_in)
       throw InputError("calibration: the learned residual must be a fitted ELM with " + std::to_string(n_in) +
                        " inputs and 3 outputs");
@@ -225,7 +230,13 @@ Vector3 Calibration::predict_impl(const double* q, DomainPolicy policy, Predicti
       for (Eigen::Index j = 0; j < r.domain.lower.size(); ++j) d[j] = std::min(std::max(d[j], r.domain.lower[j]), r.domain.upper[j]);
     }
     if (use) {
-      r.elm.predict_one(r.inputs == ResidualInputs::Joints ? qd : pf, y);
+      double xs[kMaxJoints];
+      const double* x = r.inputs == ResidualInputs::Joints ? qd : pf;
+      if (r.inputs == ResidualInputs::Joints && !r.input_joints.empty()) {
+        for (std::size_t k = 0; k < r.input_joints.size(); ++k) xs[k] = qd[r.input_joints[k]];
+        x = xs;
+      }
+      r.elm.predict_one(x, y);
       p += r.T_base_frame.linear() * (Vector3(y[0], y[1], y[2]) * 1e-3);
     }
   }
@@ -299,12 +310,16 @@ std::string Calibration::to_json() const {
     for (int i = 0; i < r.elm.n_inputs(); ++i)
       meta.inputs.push_back(r.inputs == ResidualInputs::Joints ? "j" + std::to_string(i + 1) + "_deg"
                                                                : std::string(1, "xyz"[i]) + "_mm");
+    if (r.inputs == ResidualInputs::Joints && !r.input_joints.empty()) {
+      meta.inputs.clear();
+      for (int j : r.input_joints) meta.inputs.push_back("j" + std::to_string(j + 1) + "_deg");
+    }
     meta.outputs = {"dx_mm", "dy_mm", "dz_mm"};
     meta.created = "-";
     residual = {{"inputs", residual_inputs_name(r.inputs)}, {"T_base_frame_m", transform_json(r.T_base_frame)},
                 {"model", json::parse(model_to_json(r.elm, meta))},
                 {"domain", r.domain.empty() ? json(nullptr) : domain_json(r.domain)},
-                {"domain_inputs", residual_inputs_name(r.domain_inputs)}};
+                {"domain_inputs", residual_inputs_name(r.domain_inputs)}, {"input_joints", r.input_joints}};
   }
   const auto& c = p_.cell;
   json j = {{"format", kFormat},
@@ -346,6 +361,14 @@ LearnedResidual read_residual(const Reader& r, const json& j, int dof, const std
   const std::string di = r.str(r.at(j, "domain_inputs", path), path + ".domain_inputs");
   if (di != "joints_deg" && di != "point_mm") r.fail(path + ".domain_inputs", "'" + di + "': expected joints_deg or point_mm");
   res.domain_inputs = di == "joints_deg" ? ResidualInputs::Joints : ResidualInputs::Point;
+  if (j.contains("input_joints")) {
+    const VectorX ij = r.vec(j["input_joints"], path + ".input_joints");
+    for (Eigen::Index k = 0; k < ij.size(); ++k) {
+      if (ij[k] != std::floor(ij[k]) || ij[k] < 0 || ij[k] >= dof)
+        r.fail(path + ".input_joints", "expected joint indices 0.." + std::to_string(dof - 1));
+      res.input_joints.push_back(static_cast<int>(ij[k]));
+    }
+  }
   const json& d = r.at(j, "domain", path);
   if (!d.is_null()) res.domain = r.domain(d, path + ".domain", res.domain_inputs == ResidualInputs::Joints ? dof : 3);
   return res;
@@ -559,7 +582,9 @@ Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, d
   if (!X.allFinite()) throw InputError("domain: training inputs have non-finite values");
   Domain d;
   const Eigen::VectorXd lo = X.colwise().minCoeff().transpose(), hi = X.colwise().maxCoeff().transpose();
-  const Eigen::VectorXd r = hi - lo;
+  // A column that does not move (a joint held still) keeps a rounding-sized margin, so that the
+  // same value computed again (e.g. by IK) is inside.
+  const Eigen::VectorXd r = (hi - lo).cwiseMax(1e-9 * lo.cwiseAbs().cwiseMax(hi.cwiseAbs()).cwiseMax(1.0) / std::max(margin, 1e-12));
   d.lower = lo - margin * r;
   d.upper = hi + margin * r;
   // At most 2000 samples kept (evenly spaced rows): bounds the per-step search.

@@ -243,16 +243,19 @@ def _triple(what):
 
 def _add_cell_args(p, twin=True):
     p.add_argument("--robot", default="ns12-185", help="preset name or URDF path (default: ns12-185)")
-    p.add_argument("--uframe", type=_pos_arg("--uframe"), default=comau.THESIS_UFRAME, metavar="X,Y,Z,E1,E2,E3",
-                   help="user frame of targets and measurements (default: the thesis's 0,0,0,0,0,30)")
-    p.add_argument("--cnfg", default="W", help="arm configuration for IK (default: W)")
-    p.add_argument("--orientation", type=_triple("--orientation"), default=(0.0, 90.0, 0.0), metavar="E1,E2,E3",
-                   help="TCP orientation of the poses, ZYZ deg (default: 0,90,0)")
+    p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
+                   help="user frame of targets and measurements [mm, ZYZ deg] (default: ns12-185 the thesis's "
+                        "0,0,0,0,0,30; other robots 0,0,0,0,0,0)")
+    p.add_argument("--cnfg", default=None, help="arm configuration for IK (default: ns12-185 W, others none)")
+    p.add_argument("--orientation", type=_triple("--orientation"), default=None, metavar="E1,E2,E3",
+                   help="TCP orientation of the poses, ZYZ deg (default: ns12-185 0,90,0; others 0,180,0)")
     if twin:
-        p.add_argument("--twin", default="realistic", help="twin preset (thesis, realistic) or TOML file")
-        p.add_argument("--twin-seed", type=int, default=1)
+        p.add_argument("--twin", default=None, help="twin preset (thesis, realistic, ur10) or TOML file "
+                                                    "(default: realistic for ns12-185, ur10 for ur10)")
+        p.add_argument("--twin-seed", type=int, default=1, help="seed of the twin's noise (default 1)")
     p.add_argument("--box", type=_box, default=None, metavar="X0,X1,Y0,Y1,Z0,Z1",
-                   help="measurement volume [mm] in the user frame (default: the thesis's box)")
+                   help="measurement volume [mm] in the user frame (default: ns12-185 the thesis's "
+                        "800,1400,-600,399,312,1311; ur10 -500,500,400,900,100,700)")
 
 
 def _add_compensation_args(p: argparse.ArgumentParser) -> None:
@@ -273,9 +276,21 @@ def _add_compensation_args(p: argparse.ArgumentParser) -> None:
 
 
 def _cell(args):
+    """The cell of a simulation command: the options given, the robot's defaults for the rest."""
     from . import workflow as W
 
-    return W.Cell(load_robot(args.robot), args.uframe, args.cnfg, args.orientation)
+    robot = load_robot(args.robot)
+    d = W.cell_defaults(args.robot)  # a preset name; a URDF path gets the generic defaults
+    for k in ("uframe", "cnfg", "orientation", "box"):
+        if getattr(args, k, None) is None:
+            setattr(args, k, d[k])
+    if args.box is None:
+        raise InputError(f"robot '{robot.name}' has no default measurement volume: give --box X0,X1,Y0,Y1,Z0,Z1 [mm]")
+    if hasattr(args, "twin") and args.twin is None:
+        if d["twin"] is None:
+            raise InputError(f"robot '{robot.name}' has no default twin: give --twin FILE.toml")
+        args.twin = d["twin"]
+    return W.Cell(robot, args.uframe, args.cnfg, args.orientation, d["home_deg"])
 
 
 def _twin(args, cell):
@@ -295,7 +310,7 @@ def cmd_simulate(args) -> int:
 
     cell = _cell(args)
     twin = _twin(args, cell)
-    d = W.simulate(cell, twin, args.poses, args.box or W.THESIS_BOX, seed=args.seed, dropout=args.dropout)
+    d = W.simulate(cell, twin, args.poses, args.box, seed=args.seed, dropout=args.dropout)
     M.write(args.output, joints_deg=d["joints_deg"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
             measured_mm=d["measured_mm"],
             comments=[f"elmcal simulate: robot {args.robot}, twin {args.twin} (seed {args.twin_seed}), "
@@ -349,8 +364,8 @@ def _is_calibration(path):
     try:
         with open(path, "rb") as f:
             head = f.read(400)
-    except OSError:
-        return False
+    except OSError as e:
+        raise InputError(f"cannot open '{path}': {e.strerror}") from None
     return b'"elmcal-calibration"' in head
 
 
@@ -463,7 +478,7 @@ def cmd_validate(args) -> int:
     twin = _twin(args, cell)
     model = args.model or os.path.join(tempfile.mkdtemp(prefix="elmcal-validate-"), "model.json")
     res = W.krypton_validate(cell, twin, model, n_programmed=args.poses, n_validation=args.validation,
-                             box_mm=args.box or W.THESIS_BOX, inputs=args.inputs, dropout=args.dropout,
+                             box_mm=args.box, inputs=args.inputs, dropout=args.dropout,
                              seed=args.seed)
     plot = None
     if args.plots:
@@ -495,7 +510,7 @@ def cmd_iso9283(args) -> int:
 
     cell = _cell(args)
     twin = _twin(args, cell)
-    box = args.box or W.THESIS_BOX
+    box = args.box
     before = W.iso9283(cell, twin, None, args.cycles, box)
     res = {"before": before}
     if args.model:

@@ -1,7 +1,9 @@
 """A digital twin that behaves like a real robot: geometric deviations, joint
 compliance under gravity and payload, gear backlash, thermal expansion,
 repeatability jitter and laser-tracker noise. Configured from a TOML file;
-presets ``thesis`` (link lengths only) and ``realistic`` (all of the above)."""
+presets ``thesis`` (link lengths only) and ``realistic`` (all of the above) for the
+NS 12-1.85, ``ur10`` (geometry and the gears' transmission errors, harmonics of the
+joint angle) for the UR10."""
 from __future__ import annotations
 
 import os
@@ -16,7 +18,7 @@ try:
 except ImportError:  # Python < 3.11
     import tomli as tomllib
 
-SECTIONS = {"geometry", "compliance", "backlash", "thermal", "repeatability", "measurement"}
+SECTIONS = {"geometry", "transmission", "compliance", "backlash", "thermal", "repeatability", "measurement"}
 G = 9.80665
 
 
@@ -107,6 +109,20 @@ class Twin:
             if float(c.get("payload_kg", 0.0)) > 0:
                 self.masses.append((nominal.tip_link, float(c["payload_kg"]),
                                     np.asarray(c.get("payload_com_mm", [0, 0, 0]), float) / 1000))
+        # transmission errors: per joint, harmonics of its own angle [urad]
+        self.transmission = []
+        for jname, d in config.get("transmission", {}).items():
+            if jname not in names:
+                raise InputError(f"{src}: transmission names joint '{jname}', which is not an actuated joint")
+            unknown = set(d) - {"harmonics", "sin_urad", "cos_urad"}
+            if unknown:
+                raise InputError(f"{src}: transmission.{jname}: unknown key(s) {sorted(unknown)}")
+            h = np.asarray(d.get("harmonics", []), float)
+            if h.ndim != 1 or np.any(h != np.round(h)) or np.any(h < 1):
+                raise InputError(f"{src}: transmission.{jname}.harmonics must be whole numbers >= 1")
+            a = _vec(d, "sin_urad", len(h), f"{src}: transmission.{jname}") * 1e-6
+            b = _vec(d, "cos_urad", len(h), f"{src}: transmission.{jname}") * 1e-6
+            self.transmission.append((names.index(jname), h, a, b))
         b = config.get("backlash")
         self.play = np.radians(_vec(b, "play_deg", n, src + ": backlash")) if b else np.zeros(n)
         self.rp_sigma = float(config.get("repeatability", {}).get("rp_mm", 0.0)) / 1000 / 3.62
@@ -157,6 +173,8 @@ class Twin:
             self.direction = np.where(d != 0, d, self.direction)
         self.q_last = q.copy()
         qa = q - 0.5 * self.play * self.direction
+        for j, h, a, b in self.transmission:
+            qa[j] = qa[j] + a @ np.sin(h * q[j]) + b @ np.cos(h * q[j])
         if self.stiffness is not None:
             qa = qa + self.gravity_torque(qa) / self.stiffness
         return qa

@@ -42,21 +42,60 @@ def pose_matrices(xyz_mm, orientation_deg=THESIS_ORIENTATION) -> np.ndarray:
     return T
 
 
+#: The cell a shipped robot is simulated in when the user gives none: user frame (POS),
+#: configuration, TCP orientation (ZYZ deg), measurement volume [mm] in the user frame,
+#: twin preset and the joints [deg] that seed a numerical IK.
+CELL_DEFAULTS = {
+    "ns12-185": {"uframe": comau.THESIS_UFRAME, "cnfg": "W", "orientation": THESIS_ORIENTATION,
+                 "box": THESIS_BOX, "twin": "realistic", "home_deg": None},
+    "ur10": {"uframe": (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), "cnfg": "", "orientation": (0.0, 180.0, 0.0),
+             "box": (-500.0, 500.0, 400.0, 900.0, 100.0, 700.0), "twin": "ur10",
+             "home_deg": (90.0, -90.0, 90.0, -90.0, -90.0, 0.0)},
+}
+
+
+def cell_defaults(robot_name: str) -> dict:
+    """CELL_DEFAULTS of a shipped robot; for any other robot the identity user frame, a
+    downward TCP and no box or twin (the user gives them)."""
+    return CELL_DEFAULTS.get(robot_name, {"uframe": (0.0,) * 6, "cnfg": "", "orientation": (0.0, 180.0, 0.0),
+                                          "box": None, "twin": None, "home_deg": None})
+
+
 class Cell:
     """A robot in its cell: model, user frame (where targets and measurements
-    live) and the arm configuration used for IK."""
+    live) and the arm configuration used for IK. Arms without a closed-form IK
+    (e.g. the UR family, a user's URDF) get KDL's numerical IK, each pose seeded by
+    the last solution (from `home_deg` for the first): not real-time, fine for planning."""
 
-    def __init__(self, robot, uframe=comau.THESIS_UFRAME, cnfg="W", orientation_deg=THESIS_ORIENTATION):
+    def __init__(self, robot, uframe=comau.THESIS_UFRAME, cnfg="W", orientation_deg=THESIS_ORIENTATION,
+                 home_deg=None):
+        from . import KinematicsError, NumericIK
+
         self.robot = robot
         self.uframe = comau.pos_to_transform(*uframe) if uframe is not None else np.eye(4)
         self.cnfg = cnfg
         self.orientation = tuple(orientation_deg)
-        self.ik = AnalyticIK(robot)
+        try:
+            self.ik, self.nik = AnalyticIK(robot), None
+        except KinematicsError:
+            self.ik, self.nik = None, NumericIK(robot)
+        self.home = np.radians(home_deg) if home_deg is not None else np.zeros(robot.dof)
 
     def joints_for(self, xyz_mm):
         """Nominal IK of positions [mm] in the user frame -> (Q [rad], reachable mask)."""
-        Q, st = self.ik.solve(self.uframe @ pose_matrices(xyz_mm, self.orientation), self.cnfg)
-        return Q, st == int(IkStatus.ok)
+        T = self.uframe @ pose_matrices(xyz_mm, self.orientation)
+        if self.ik is not None:
+            Q, st = self.ik.solve(T, self.cnfg)
+            return Q, st == int(IkStatus.ok)
+        Q, ok, seed = np.zeros((len(T), self.robot.dof)), np.zeros(len(T), bool), self.home
+        for i, Ti in enumerate(T):
+            r = self.nik.solve(Ti, seed)
+            if r.status != IkStatus.ok and not np.array_equal(seed, self.home):
+                r = self.nik.solve(Ti, self.home)
+            if r.status == IkStatus.ok:
+                Q[i], ok[i] = r.q, True
+                seed = np.asarray(r.q)
+        return Q, ok
 
     def to_uframe_mm(self, p_world_m):
         p = np.atleast_2d(p_world_m)

@@ -51,6 +51,7 @@ struct LearnedResidual {
   Transform T_base_frame = Transform::Identity();  //!< frame of point inputs and of the outputs, in the base frame
   Domain domain;                                   //!< over `domain_inputs`, in their units (deg or mm)
   ResidualInputs domain_inputs = ResidualInputs::Joints;  //!< what the domain is over
+  std::vector<int> input_joints;  //!< Joints inputs: which joints (0-based) feed the ELM; empty: all
 };
 
 //! Status bits of one prediction.
