@@ -31,7 +31,7 @@ void bind_calibration(py::module_& m) {
   py::class_<Domain>(m, "Domain")
       .def(py::init<>())
       .def_static("from_samples", &Domain::from_samples, py::arg("X"), py::arg("margin") = 0.05,
-                  py::arg("distance_factor") = 2.0)
+                  py::arg("distance_factor") = 2.0, py::arg("min_margin") = 0.0)
       .def_readwrite("lower", &Domain::lower)
       .def_readwrite("upper", &Domain::upper)
       .def_readwrite("samples", &Domain::samples)

@@ -234,7 +234,8 @@ struct Pipeline {
     lr.inputs = inputs;
     lr.input_joints = used;
     lr.domain_inputs = ResidualInputs::Joints;
-    lr.domain = Domain::from_samples(Qs * (180.0 / M_PI), o.domain_margin, o.domain_distance_factor);
+    lr.domain = Domain::from_samples(Qs * (180.0 / M_PI), o.domain_margin, o.domain_distance_factor,
+                                     o.joint_errors.margin_deg);  // the same least margin as the harmonics' ranges
     return lr;
   }
 };

@@ -577,16 +577,21 @@ bool Domain::contains(const double* x) const noexcept {
   return false;
 }
 
-Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, double distance_factor) {
+Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, double distance_factor,
+                            double min_margin) {
   if (X.rows() < 2 || X.cols() < 1) throw InputError("domain: need at least 2 training samples");
   if (!X.allFinite()) throw InputError("domain: training inputs have non-finite values");
   Domain d;
   const Eigen::VectorXd lo = X.colwise().minCoeff().transpose(), hi = X.colwise().maxCoeff().transpose();
-  // A column that does not move (a joint held still) keeps a rounding-sized margin, so that the
-  // same value computed again (e.g. by IK) is inside.
-  const Eigen::VectorXd r = (hi - lo).cwiseMax(1e-9 * lo.cwiseAbs().cwiseMax(hi.cwiseAbs()).cwiseMax(1.0) / std::max(margin, 1e-12));
-  d.lower = lo - margin * r;
-  d.upper = hi + margin * r;
+  if (!(margin >= 0) || !(min_margin >= 0) || !(distance_factor >= 0))
+    throw InputError("domain: margin, min_margin and distance_factor must be >= 0");
+  // margin x range, at least min_margin; a column that does not move (a joint held still) keeps at
+  // least a rounding-sized margin, so that the same value computed again (e.g. by IK) is inside.
+  const Eigen::VectorXd r = hi - lo;
+  const Eigen::VectorXd m =
+      (margin * r).cwiseMax(min_margin).cwiseMax(1e-9 * lo.cwiseAbs().cwiseMax(hi.cwiseAbs()).cwiseMax(1.0));
+  d.lower = lo - m;
+  d.upper = hi + m;
   // At most 2000 samples kept (evenly spaced rows): bounds the per-step search.
   const Eigen::Index n = std::min<Eigen::Index>(X.rows(), 2000);
   d.samples.resize(n, X.cols());

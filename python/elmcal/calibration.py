@@ -229,7 +229,11 @@ def compensate(cal, targets_mm, orientation_deg, seed_q=None, options=None):
     """Joint commands for a controller that runs the nominal kinematics, so that the
     measured point lands on the targets [mm] of the calibration's target frame (its
     cell: the measurement frame, or a user frame), by the C++ Compensator. One
-    orientation (ZYZ deg) or one per target. Returns commanded TCP positions in the
+    orientation (ZYZ deg) or one per target. Seeds [rad]: one joint vector, one per
+    target (e.g. the joints the targets were planned with), or None: with a closed-form
+    IK each target is seeded by the last command, otherwise each gets its own seed (the
+    numerical IK from the calibration's joint ranges), since a far jump could land a
+    Newton step on another arm configuration. Returns commanded TCP positions in the
     target frame [mm], joints [deg], iterations and status names per target."""
     from . import comau
 
@@ -237,29 +241,47 @@ def compensate(cal, targets_mm, orientation_deg, seed_q=None, options=None):
     X = np.atleast_2d(np.asarray(targets_mm, float))
     O = np.broadcast_to(np.asarray(orientation_deg, float), X.shape)
     T = np.stack([comau.pos_to_transform(*x, *o) for x, o in zip(X, O)])
-    if seed_q is None:
-        seed_q = _first_seed(comp, T[0])
-    cmd, Q, st, it, _ = comp.compensate(T, np.asarray(seed_q, float))
+    seeds = None if seed_q is None else np.asarray(seed_q, float)
+    if seeds is None and comp.analytic_ik:
+        seeds = _first_seed(comp, T[0])
+    if seeds is not None and seeds.ndim == 1:  # one seed: the targets in order, each seeded by the last command
+        cmd, Q, st, it, _ = comp.compensate(T, seeds)
+    else:
+        rows = [comp.compensate(T[i:i + 1], seeds[i] if seeds is not None else _first_seed(comp, T[i]))
+                for i in range(len(T))]
+        cmd, Q, st, it = (np.concatenate([r[k] for r in rows]) for k in range(4))
     return {"xyz_mm": cmd[:, :3, 3] * 1000.0, "joints_deg": np.degrees(Q), "iterations": it,
             "status": [_core.comp_status_name(_core.CompStatus(int(s))) for s in st]}
 
 
 def _first_seed(comp, T_frame_target):
-    """A seed for the first target: the cell's configuration, or the numerical IK."""
+    """A seed for the first target: the cell's configuration (closed-form IK), else the
+    numerical IK started from the middle of the joint ranges the calibration was fitted
+    on (the configuration family of its data), then from zero; a solution inside the
+    calibration's domain is preferred."""
     from . import AnalyticIK, IkStatus, KinematicsError, NumericIK
 
     cal = comp.calibration
     T = cal.T_base_targets @ T_frame_target
     robot = cal.nominal.with_tool(cal.T_tip_tool)
     try:
-        ik = AnalyticIK(robot)
-        q, st = ik.solve(T[None], cal.cell.cnfg or "")
+        q, st = AnalyticIK(robot).solve(T[None], cal.cell.cnfg or "")
         if int(st[0]) == int(IkStatus.ok):
             return q[0]
     except KinematicsError:
         pass
-    for q0 in (np.zeros(6), np.array([0, -1.57, 1.57, -1.57, -1.57, 0])):
+    starts = []
+    ranges = [(h.lower_rad, h.upper_rad) for h in cal.joint_errors.joints if h.harmonics >= 0]
+    if len(ranges) == cal.dof or ranges:
+        starts.append(np.array([0.5 * (h.lower_rad + h.upper_rad) if h.harmonics >= 0 else 0.0
+                                for h in cal.joint_errors.joints]) if cal.joint_errors.joints else np.zeros(cal.dof))
+    starts.append(np.zeros(cal.dof))
+    found = None
+    for q0 in starts:
         r = NumericIK(robot).solve(T, q0)
         if r.status == IkStatus.ok:
-            return np.asarray(r.q)
-    return np.zeros(6)
+            q = np.asarray(r.q)
+            if cal.in_domain(q[None])[0]:
+                return q
+            found = q if found is None else found
+    return found if found is not None else np.zeros(cal.dof)

@@ -439,7 +439,10 @@ def _compensated(args, what):
     o = ori if ori is not None else cal.cell.orientation_zyz_deg
     opts = _core.CompensatorOptions(max_correction_m=args.max_correction / 1000.0,
                                     policy=getattr(_core.DomainPolicy, getattr(args, "policy", "skip")))
-    out = C.compensate(cal, xyz, o, options=opts)
+    seeds = np.radians(data["joints_deg"]) if data.get("joints_deg") is not None else None  # planned joints
+    if seeds is not None and seeds.shape[1] != cal.dof:
+        raise InputError(f"{args.targets}: {seeds.shape[1]} joint columns, the calibration's robot has {cal.dof}")
+    out = C.compensate(cal, xyz, o, seed_q=seeds, options=opts)
     out["orientation_deg"] = np.broadcast_to(np.asarray(o, float), xyz.shape)
     keep = np.array([st not in ("unreachable", "invalid_input") for st in out["status"]])
     return data, cal, out, keep
@@ -529,10 +532,15 @@ def cmd_export_pdl(args) -> int:
     from . import workflow as W
 
     data, cal, out, keep = _compensated(args, "export-pdl")
-    bad = [st not in ("ok", "clamped") for st in out["status"]]
+    counts = {k: out["status"].count(k) for k in sorted(set(out["status"]))}
+    bad = [st not in ("ok", "clamped", "outside_domain") for st in out["status"]]
     if any(bad):
-        counts = {k: out["status"].count(k) for k in sorted(set(out["status"]))}
         raise InputError(f"{args.targets}: {sum(bad)} target(s) could not be compensated ({counts}); nothing written")
+    outside = [p for p, st in zip(data["pose"], out["status"]) if st == "outside_domain"]
+    if outside:
+        print(f"warning: {len(outside)} target(s) outside the calibration's domain, compensated without its learned "
+              "parts (--policy clamp holds them at the edge): pose " + ", ".join(map(str, outside[:20]))
+              + (" ..." if len(outside) > 20 else ""), file=sys.stderr)
     if args.uframe is not None:  # $UFRAME as the user wrote it (a z turn has two ZYZ spellings)
         uf = args.uframe
     elif not _is_calibration(args.model):

@@ -80,6 +80,7 @@ class Cell:
         except KinematicsError:
             self.ik, self.nik = None, NumericIK(robot)
         self.home = np.radians(home_deg) if home_deg is not None else np.zeros(robot.dof)
+        self.revolute = np.array([robot.joint(i).type != _core.JointType.prismatic for i in range(robot.dof)])
 
     def joints_for(self, xyz_mm):
         """Nominal IK of positions [mm] in the user frame -> (Q [rad], reachable mask)."""
@@ -93,8 +94,15 @@ class Cell:
             if r.status != IkStatus.ok and not np.array_equal(seed, self.home):
                 r = self.nik.solve(Ti, self.home)
             if r.status == IkStatus.ok:
-                Q[i], ok[i] = r.q, True
-                seed = np.asarray(r.q)
+                # revolute joints at the turn nearest the home configuration: the same pose gets the
+                # same joints whatever the order of the poses (a learned model's domain depends on it)
+                q = np.asarray(r.q, float)
+                turn = np.round((self.home - q) / (2 * np.pi)) * 2 * np.pi
+                q2 = np.where(self.revolute, q + turn, q)
+                if self.robot.within_limits(q2):
+                    q = q2
+                Q[i], ok[i] = q, True
+                seed = q
         return Q, ok
 
     def to_uframe_mm(self, p_world_m):

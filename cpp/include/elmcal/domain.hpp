@@ -26,10 +26,11 @@ struct Domain {
   bool contains(const double* x) const noexcept;
   //! Sort the samples by their first input (the set is unchanged).
   void sort_samples();
-  //! Build from training inputs: ranges widened by `margin` x range, max_distance =
-  //! `distance_factor` x the 95th percentile of the samples' nearest-neighbour distances.
+  //! Build from training inputs: ranges widened by `margin` x range (at least `min_margin`, in the
+  //! inputs' units), max_distance = `distance_factor` x the 95th percentile of the samples'
+  //! nearest-neighbour distances.
   static Domain from_samples(const Eigen::Ref<const MatrixX>& X, double margin = 0.05,
-                             double distance_factor = 2.0);
+                             double distance_factor = 2.0, double min_margin = 0.0);
 };
 
 }  // namespace elmcal
