@@ -91,6 +91,8 @@ void bind_calibration(py::module_& m) {
         py::arg_v("options", JointErrorOptions(), "JointErrorOptions()"));
 
   // --- calibration ----------------------------------------------------------------------
+  py::enum_<ResidualInputs>(m, "ResidualInputs")
+      .value("joints", ResidualInputs::Joints).value("point", ResidualInputs::Point);
   py::class_<CalibrationCell>(m, "CalibrationCell")
       .def(py::init<>())
       .def_readwrite("targets_in_measurement_frame", &CalibrationCell::targets_in_measurement_frame)
@@ -112,6 +114,11 @@ void bind_calibration(py::module_& m) {
       .def_static("from_model_file", [](const std::string& p, const RobotModel& r, const CalibrationCell& c,
                                         const Eigen::Matrix4d& T) { return hold(Calibration::from_model_file(p, r, c, to_transform(T))); },
                   py::arg("path"), py::arg("nominal"), py::arg("cell"), py::arg("T_flange_tcp") = Eigen::Matrix4d::Identity())
+      .def_static("from_error_model", [](const Elm& elm, ResidualInputs in, const Domain& dom, const RobotModel& r,
+                                         const CalibrationCell& c, const Eigen::Matrix4d& T) {
+             return hold(Calibration::from_error_model(elm, in, dom, r, c, to_transform(T)));
+           }, py::arg("elm"), py::arg("inputs"), py::arg("domain"), py::arg("nominal"), py::arg("cell"),
+           py::arg("T_flange_tcp") = Eigen::Matrix4d::Identity())
       .def("to_json", &Calibration::to_json)
       .def("save", [](const Calibration& c, const py::object& p) { c.save(path_of(p)); }, py::arg("path"))
       .def("with_registration", [](const Calibration& c, const Eigen::Matrix4d& T) { return hold(c.with_registration(to_transform(T))); },

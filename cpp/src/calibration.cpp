@@ -528,6 +528,16 @@ std::shared_ptr<const Calibration> Calibration::from_model_file(const std::strin
   for (const auto& n : meta.inputs)
     if (n.size() < want.size() || n.compare(n.size() - want.size(), want.size(), want) != 0)
       throw InputError(src + ": input '" + n + "': expected every input in " + want);
+  const json extra = json::parse(meta.extra_json);
+  Domain domain;
+  if (extra.contains("domain")) domain = Reader{src}.domain(extra["domain"], "extra.domain", elm.n_inputs());
+  return from_error_model(std::move(elm), joints ? ResidualInputs::Joints : ResidualInputs::Point, std::move(domain),
+                          nominal, cell, T_flange_tcp);
+}
+
+std::shared_ptr<const Calibration> Calibration::from_error_model(Elm elm, ResidualInputs inputs, Domain domain,
+                                                                 const RobotModel& nominal, const CalibrationCell& cell,
+                                                                 const Transform& T_flange_tcp) {
   Parts p;
   p.kind = "learned";
   p.nominal_urdf = nominal.urdf();
@@ -539,12 +549,11 @@ std::shared_ptr<const Calibration> Calibration::from_model_file(const std::strin
   p.T_meas_base = cell.T_base_uframe.inverse();
   p.cell.targets_in_measurement_frame = false;
   LearnedResidual lr;
-  lr.inputs = joints ? ResidualInputs::Joints : ResidualInputs::Point;
+  lr.inputs = inputs;
   lr.T_base_frame = cell.T_base_uframe;
   lr.elm = std::move(elm);
   lr.domain_inputs = lr.inputs;
-  const json extra = json::parse(meta.extra_json);
-  if (extra.contains("domain")) lr.domain = Reader{src}.domain(extra["domain"], "extra.domain", lr.elm.n_inputs());
+  lr.domain = std::move(domain);
   p.residual = std::move(lr);
   return create(std::move(p));
 }

@@ -8,7 +8,7 @@ import numpy
 import numpy.typing
 import typing
 from . import comau
-__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamEstimate', 'Reachability', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'parse_activation', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
+__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamEstimate', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'parse_activation', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
 class Error(RuntimeError):
     pass
 class UrdfError(Error):
@@ -819,7 +819,7 @@ class DomainPolicy:
         ...
 class Domain:
     @staticmethod
-    def from_samples(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], margin: typing.SupportsFloat | typing.SupportsIndex = 0.05, distance_factor: typing.SupportsFloat | typing.SupportsIndex = 2.0) -> Domain:
+    def from_samples(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], margin: typing.SupportsFloat | typing.SupportsIndex = 0.05, distance_factor: typing.SupportsFloat | typing.SupportsIndex = 2.0, min_margin: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> Domain:
         ...
     def __init__(self) -> None:
         ...
@@ -951,6 +951,51 @@ class JointErrorFit:
     @property
     def time_s(self) -> float:
         ...
+class ResidualInputs:
+    """
+    Members:
+    
+      joints
+    
+      point
+    """
+    __members__: typing.ClassVar[dict[str, ResidualInputs]]
+    joints: typing.ClassVar[ResidualInputs]
+    point: typing.ClassVar[ResidualInputs]
+    @typing.overload
+    def __eq__(self, other: ResidualInputs) -> bool:
+        ...
+    @typing.overload
+    def __eq__(self, other: typing.Any) -> bool:
+        ...
+    def __getstate__(self) -> int:
+        ...
+    def __hash__(self) -> int:
+        ...
+    def __index__(self) -> int:
+        ...
+    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __int__(self) -> int:
+        ...
+    @typing.overload
+    def __ne__(self, other: ResidualInputs) -> bool:
+        ...
+    @typing.overload
+    def __ne__(self, other: typing.Any) -> bool:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __str__(self) -> str:
+        ...
+    @property
+    def name(self) -> str:
+        ...
+    @property
+    def value(self) -> int:
+        ...
 class CalibrationCell:
     cnfg: str
     targets_in_measurement_frame: bool
@@ -987,6 +1032,9 @@ class ParamEstimate:
     def value(self) -> float:
         ...
 class Calibration:
+    @staticmethod
+    def from_error_model(elm: Elm, inputs: ResidualInputs, domain: Domain, nominal: RobotModel, cell: CalibrationCell, T_flange_tcp: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"] = ...) -> Calibration:
+        ...
     @staticmethod
     def from_json(text: str, source: str = '<string>') -> Calibration:
         ...

@@ -241,7 +241,7 @@ def _triple(what):
     return parse
 
 
-def _add_cell_args(p, twin=True):
+def _add_cell_args(p, twin=True, box=True):
     p.add_argument("--robot", default="ns12-185", help="preset name or URDF path (default: ns12-185)")
     p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
                    help="user frame of targets and measurements [mm, ZYZ deg] (default: ns12-185 the thesis's "
@@ -253,9 +253,10 @@ def _add_cell_args(p, twin=True):
         p.add_argument("--twin", default=None, help="twin preset (thesis, realistic, ur10) or TOML file "
                                                     "(default: realistic for ns12-185, ur10 for ur10)")
         p.add_argument("--twin-seed", type=int, default=1, help="seed of the twin's noise (default 1)")
-    p.add_argument("--box", type=_box, default=None, metavar="X0,X1,Y0,Y1,Z0,Z1",
-                   help="measurement volume [mm] in the user frame (default: ns12-185 the thesis's "
-                        "800,1400,-600,399,312,1311; ur10 -500,500,400,900,100,700)")
+    if box:
+        p.add_argument("--box", type=_box, default=None, metavar="X0,X1,Y0,Y1,Z0,Z1",
+                       help="measurement volume [mm] in the user frame (default: ns12-185 the thesis's "
+                            "800,1400,-600,399,312,1311; ur10 -500,500,400,900,100,700)")
 
 
 def _add_compensation_args(p: argparse.ArgumentParser) -> None:
@@ -282,9 +283,9 @@ def _cell(args):
     robot = load_robot(args.robot)
     d = W.cell_defaults(args.robot)  # a preset name; a URDF path gets the generic defaults
     for k in ("uframe", "cnfg", "orientation", "box"):
-        if getattr(args, k, None) is None:
+        if hasattr(args, k) and getattr(args, k) is None:
             setattr(args, k, d[k])
-    if args.box is None:
+    if hasattr(args, "box") and args.box is None:
         raise InputError(f"robot '{robot.name}' has no default measurement volume: give --box X0,X1,Y0,Y1,Z0,Z1 [mm]")
     if hasattr(args, "twin") and args.twin is None:
         if d["twin"] is None:
@@ -333,12 +334,12 @@ def cmd_fit(args) -> int:
     from . import workflow as W
 
     data = M.read(args.data)
-    robot = load_robot(args.robot) if args.robot else None
+    cell = _cell(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         est, X, names = W.fit(data, inputs=args.inputs, hidden=args.hidden, solver=args.solver, seed=args.seed,
                               path=args.data)
-    W.save_fit(args.output, est, X, names, robot=robot)
+    W.save_fit(args.output, est, X, names, cell)
     E = W.errors_mm(data, args.data)
     res = {"n": int(len(X)), "inputs": names, "hidden": int(est.hidden_), "lambda": float(est.alpha_),
            "train": W.error_stats(E - est.predict(X)), "before": W.error_stats(E),
@@ -360,13 +361,9 @@ def cmd_fit(args) -> int:
 
 
 def _is_calibration(path):
-    """True for an elmcal-calibration file (format field), false for an elmcal-model file."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(400)
-    except OSError as e:
-        raise InputError(f"cannot open '{path}': {e.strerror}") from None
-    return b'"elmcal-calibration"' in head
+    from .io import is_calibration_file
+
+    return is_calibration_file(path)
 
 
 def cmd_evaluate(args) -> int:
@@ -374,13 +371,14 @@ def cmd_evaluate(args) -> int:
     from . import workflow as W
 
     data = M.read(args.data)
-    if _is_calibration(args.model):
-        from . import calibration as C
+    from . import calibration as C
 
-        res = C.evaluate_file(args.model, data, args.data, args.reregister)
-    else:
+    if _is_calibration(args.model) and C.Calibration.load(args.model).cell.targets_in_measurement_frame:
+        res = C.evaluate_file(args.model, data, args.data, args.reregister)  # a calibration of `calibrate`
+    else:  # an error model of `fit`: measurements in its user frame
         if args.reregister:
-            raise InputError("--reregister applies to calibration files (from elmcal calibrate)")
+            raise InputError("--reregister applies to calibrations made by elmcal calibrate (tracker frame); "
+                             f"{args.model} is an error model of elmcal fit (user frame)")
         res = W.evaluate(args.model, data, args.data)
     if args.json:
         print(json.dumps(res))
@@ -541,12 +539,12 @@ def cmd_export_pdl(args) -> int:
         print(f"warning: {len(outside)} target(s) outside the calibration's domain, compensated without its learned "
               "parts (--policy clamp holds them at the edge): pose " + ", ".join(map(str, outside[:20]))
               + (" ..." if len(outside) > 20 else ""), file=sys.stderr)
-    if args.uframe is not None:  # $UFRAME as the user wrote it (a z turn has two ZYZ spellings)
+    if args.uframe is not None:  # $UFRAME as the user wrote it
         uf = args.uframe
-    elif not _is_calibration(args.model):
-        uf = comau.THESIS_UFRAME
     else:
-        uf = tuple(round(float(v), 6) + 0.0 for v in comau.transform_to_pos(cal.T_base_targets))
+        uf = [round(float(v), 6) + 0.0 for v in comau.transform_to_pos(cal.T_base_targets)]
+        if abs(uf[4]) < 1e-9:  # a turn about z alone: written as the last angle, like the thesis's POS(0,0,0,0,0,30,'')
+            uf[3], uf[5] = 0.0, round(uf[3] + uf[5], 6) + 0.0
     W.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
                  cal.cell.cnfg, uf)
     print(f"wrote {args.output}: {len(out['xyz_mm'])} compensated POS and JNTP")
@@ -716,7 +714,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hidden", type=lambda v: v if v == "auto" else int(v), default="auto")
     p.add_argument("--solver", choices=["cod", "ridge"], default="ridge")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--robot", help="tie the model to this robot (preset or URDF): its digest is stored")
+    _add_cell_args(p, twin=False, box=False)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_fit)
 

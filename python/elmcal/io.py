@@ -69,3 +69,14 @@ def read_elm_text(path):
         raise InputError(f"{path}: no data lines")
     a = np.array(rows)
     return a[:, 0], a[:, 1:]
+
+
+def is_calibration_file(path) -> bool:
+    """True for a calibration file (format elmcal-calibration), false for another JSON
+    (an elmcal-model file). \raises InputError when the file cannot be read."""
+    try:
+        with open(path, "rb") as f:
+            text = f.read()
+    except OSError as e:
+        raise InputError(f"cannot open '{path}': {e.strerror}") from None
+    return b'"elmcal-calibration"' in text  # JSON keys may come in any order

@@ -150,23 +150,56 @@ def fit(data: dict, inputs="xyz", hidden="auto", solver="ridge", seed=0, path="d
     return est, X, names
 
 
-def save_fit(path, est, X, names, robot=None, margin=0.05, distance_factor=2.0):
-    """Save the model with its domain of validity (ranges + nearest-sample distance)."""
+def calibration_cell(cell: Cell):
+    """The C++ CalibrationCell of a Cell: targets and measurements in its user frame."""
+    c = _core.CalibrationCell()
+    c.targets_in_measurement_frame = False
+    c.T_base_uframe = np.linalg.inv(cell.robot.T_world_base) @ cell.uframe
+    c.cnfg = cell.cnfg
+    c.orientation_zyz_deg = np.asarray(cell.orientation, float)
+    return c
+
+
+def save_fit(path, est, X, names, cell: Cell, margin=0.05, distance_factor=2.0):
+    """Save an error model as a calibration file (format elmcal-calibration): the cell's
+    nominal robot with the model as its learned residual, its domain of validity (ranges +
+    nearest-sample distance) and the cell (user frame, configuration, orientation)."""
+    inputs = _core.ResidualInputs.joints if names[0].startswith("j") else _core.ResidualInputs.point
     dom = _core.Domain.from_samples(X, margin, distance_factor)
-    extra = {"domain": {"lower": dom.lower.tolist(), "upper": dom.upper.tolist(),
-                        "samples": dom.samples.tolist(), "max_distance": dom.max_distance}}
-    save(path, est, inputs=names, outputs=["dx_mm", "dy_mm", "dz_mm"], robot=robot, extra=extra)
+    bare = cell.robot.with_base(np.eye(4)).with_tool(np.eye(4))
+    cal = _core.Calibration.from_error_model(est.elm_, inputs, dom, bare, calibration_cell(cell),
+                                             cell.robot.T_flange_tcp)
+    cal.save(str(path))
+    return cal
 
 
 def evaluate(model_path, data: dict, path="data") -> dict:
-    """before = |e|, after = |e - e_hat| on a measurement set."""
-    elm, meta = _core.load_model(str(model_path))
-    inputs = "joints" if meta.inputs[0].startswith("j") else "xyz"
-    X, names = model_inputs(data, inputs, path)
-    if names != list(meta.inputs):
-        raise InputError(f"{path}: the model takes {list(meta.inputs)}, the file has {names}")
+    """before = |e| = |measured - commanded|, after = |measured - predicted| on a
+    measurement set in the model's user frame (an error model of `elmcal fit`)."""
+    from .io import is_calibration_file
+
     E = errors_mm(data, path)
-    return {"n": int(len(E)), "before": error_stats(E), "after": error_stats(E - elm.predict(X))}
+    if not is_calibration_file(model_path):  # an elmcal-model file of elmcal 0.1
+        elm, meta = _core.load_model(str(model_path))
+        inputs = "joints" if meta.inputs[0].startswith("j") else "xyz"
+        X, names = model_inputs(data, inputs, path)
+        if names != list(meta.inputs):
+            raise InputError(f"{path}: the model takes {list(meta.inputs)}, the file has {names}")
+        return {"n": int(len(E)), "before": error_stats(E), "after": error_stats(E - elm.predict(X))}
+    cal = _core.Calibration.load(str(model_path))
+    if "joints_deg" in data and data["joints_deg"] is not None:
+        Q = np.radians(data["joints_deg"])
+        if Q.shape[1] != cal.dof:
+            raise InputError(f"{path}: {Q.shape[1]} joint columns, the calibration's robot has {cal.dof}")
+    else:  # the commanded poses through the nominal IK of the calibration's cell
+        c = cal.cell
+        cell = Cell(cal.nominal.with_tool(cal.T_tip_tool), comau.transform_to_pos(c.T_base_uframe), c.cnfg,
+                    tuple(c.orientation_zyz_deg))
+        Q, ok = cell.joints_for(M.require(data, "xyz_mm", path, "evaluation"))
+        if not ok.all():
+            raise InputError(f"{path}: {int((~ok).sum())} commanded pose(s) unreachable for the nominal robot")
+    P = M.require(data, "measured_mm", path, "evaluation")
+    return {"n": int(len(E)), "before": error_stats(E), "after": error_stats(P - cal.predict(Q) * 1000.0)}
 
 
 def compensator(model_path, cell: Cell | None, max_correction_mm=10.0, policy="skip"):
@@ -204,7 +237,7 @@ def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validatio
     measure before (nominal commands) and after (compensated commands): closed loop."""
     ident = simulate(cell, twin, n_programmed, box_mm, seed=seed, dropout=dropout)
     est, X, names = fit(ident, inputs=inputs, hidden=hidden, seed=seed)
-    save_fit(model_path, est, X, names, robot=cell.robot)
+    save_fit(model_path, est, X, names, cell)
     rng = np.random.default_rng(seed + 10_000)
     targets = sample_targets(4 * n_validation, box_mm, rng)
     Q, ok = cell.joints_for(targets)

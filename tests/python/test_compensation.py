@@ -43,7 +43,7 @@ def test_fixed_point_beats_one_shot_closed_loop(cell, tmp_path):
     twin = Twin.from_preset("thesis", cell.robot)
     ident = W.simulate(cell, twin, 400, seed=1)
     est, X, names = W.fit(ident)
-    W.save_fit(tmp_path / "m.json", est, X, names, robot=cell.robot)
+    W.save_fit(tmp_path / "m.json", est, X, names, cell)
     targets = W.sample_targets(60, rng=np.random.default_rng(9))
     Q0, ok = cell.joints_for(targets)
     targets = targets[ok]
@@ -61,7 +61,7 @@ def test_guard_stops_wild_corrections_outside_the_training_box(cell, tmp_path):
     small = (1000, 1200, -200, 0, 700, 900)
     ident = W.simulate(cell, twin, 150, small, seed=2)
     est, X, names = W.fit(ident)
-    W.save_fit(tmp_path / "m.json", est, X, names, robot=cell.robot)
+    W.save_fit(tmp_path / "m.json", est, X, names, cell)
     far = W.sample_targets(40, (800, 1400, 100, 399, 312, 600), np.random.default_rng(1))
     # without the guard the model extrapolates: its raw predictions there are off
     raw = est.predict(far)
@@ -78,17 +78,21 @@ def test_unreachable_target_and_other_robot(cell, tmp_path):
     twin = Twin.from_preset("thesis", cell.robot)
     ident = W.simulate(cell, twin, 100, seed=2)
     est, X, names = W.fit(ident)
-    W.save_fit(tmp_path / "m.json", est, X, names, robot=cell.robot)
+    W.save_fit(tmp_path / "m.json", est, X, names, cell)
     comp = W.compensator(tmp_path / "m.json", cell, policy="clamp")
     out = W.compensate(comp, cell, np.array([[5000.0, 0, 500]]))
     assert out["status"][0] == int(_core.CompStatus.unreachable)
     other = cell.robot.perturbed(elmcal.GeometricPerturbation.thesis())  # same URDF text -> same digest
-    W.save_fit(tmp_path / "o.json", est, X, names, robot=None)
-    m = json.loads((tmp_path / "m.json").read_text())
-    m["robot"]["urdf_digest"] = "ffffffffffffffff"
-    (tmp_path / "x.json").write_text(json.dumps(m))
+    assert other.urdf_digest() == cell.robot.urdf_digest()
+    ur10 = W.Cell(elmcal.load_robot("ur10"), (0, 0, 0, 0, 0, 0), "", (0, 180, 0))
     with pytest.raises(elmcal.InputError, match="belongs to robot"):
-        W.compensator(tmp_path / "x.json", W.Cell(other))
+        W.compensator(tmp_path / "m.json", ur10)
+    m = json.loads((tmp_path / "m.json").read_text())
+    assert m["format"] == "elmcal-calibration" and m["version"] == 2 and m["kind"] == "learned"
+    m["robot"]["nominal_urdf_digest"] = "ffffffffffffffff"  # edited by hand
+    (tmp_path / "x.json").write_text(json.dumps(m))
+    with pytest.raises(elmcal.InputError, match="does not match the embedded URDF"):
+        W.compensator(tmp_path / "x.json", cell)
 
 
 def test_measurement_csv_errors_name_the_problem(tmp_path):

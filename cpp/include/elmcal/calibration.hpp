@@ -90,6 +90,13 @@ class Calibration {
                                                             const CalibrationCell& cell,
                                                             const Transform& T_flange_tcp = Transform::Identity());
 
+  //! An error model e(x) [mm] learned on commanded points x [mm] (or joints [deg]) in the cell's
+  //! user frame, measured there (what `elmcal fit` makes): the nominal chain with a learned residual.
+  //! \throws InputError when the ELM, the domain and the inputs do not fit together.
+  static std::shared_ptr<const Calibration> from_error_model(Elm elm, ResidualInputs inputs, Domain domain,
+                                                             const RobotModel& nominal, const CalibrationCell& cell,
+                                                             const Transform& T_flange_tcp = Transform::Identity());
+
   std::string to_json() const;
   //! Write atomically. \throws Error naming the path; the old file is left as it was.
   void save(const std::string& path) const;
