@@ -26,7 +26,7 @@ void report(const char* what, std::vector<double> t) {
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: elmcal-bench-calibration CALIBRATION.json [N]\n");
+    std::fprintf(stderr, "usage: elmcal-bench-calibration CALIBRATION.json [N [TOLERANCE_M]]\n");
     return 2;
   }
   try {
@@ -94,20 +94,29 @@ int main(int argc, char** argv) {
         report(("  ... learned residual alone (ELM, " + std::to_string(res->elm.options().hidden) + " neurons)").c_str(), t);
       }
     }
-    const Compensator comp(cal, {});
-    int ok = 0;
+    CompensatorOptions copt;
+    if (argc > 3) copt.tolerance_m = std::atof(argv[3]);
+    const Compensator comp(cal, copt);
+    std::printf("  fixed-point tolerance %.3g m\n", copt.tolerance_m);
+    // Targets: where the calibration says joints q land; seeds: the nominal IK of the target (what a
+    // controller without the calibration would command), so each step does the whole correction.
+    const NumericIK nik(comp.robot());
+    int ok = 0, iters = 0;
     for (int i = 0; i < n; ++i) {
       CompensatorInput in;
       const Vector6& q = qs[static_cast<std::size_t>(i)];
       in.T_frame_target = comp.T_world_frame().inverse() * comp.robot().fk(q);
       in.T_frame_target.translation() = cal->T_base_targets().inverse() * cal->predict_base(q.data());
-      in.q_seed = q;
+      const NumericIkResult r = nik.solve(comp.T_world_frame() * in.T_frame_target, q);
+      in.q_seed = r.status == IkStatus::Ok ? Vector6(r.q) : q;
       CompensatorOutput out;
       ok += comp.update(in, out) == CompStatus::Ok;
+      iters += out.iterations;
       t[static_cast<std::size_t>(i)] = out.calculation_duration_us;
     }
     report(comp.analytic_ik() ? "Compensator::update (closed-form IK)" : "Compensator::update (Newton IK)", t);
-    std::printf("  status ok %d of %d; (checksum %.3g)\n", ok, n, sink.sum());
+    std::printf("  status ok %d of %d, %.2f iterations per step; (checksum %.3g)\n", ok, n,
+                static_cast<double>(iters) / n, sink.sum());
   } catch (const Error& e) {
     std::fprintf(stderr, "elmcal-bench-calibration: error: %s\n", e.what());
     return 2;

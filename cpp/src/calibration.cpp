@@ -174,6 +174,12 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   c.nominal_ = std::move(nominal);
   c.chain_ = std::move(chain);
   c.digest_ = c.nominal_->urdf_digest();
+  bool chain_nominal = true;
+  for (const auto& pe : c.p_.parameters)
+    if (pe.identified && pe.value != 0.0 && pe.name.rfind("base.", 0) != 0 && pe.name.rfind("tool.", 0) != 0)
+      chain_nominal = false;
+  c.point_only_ = chain_nominal && c.p_.joint_errors.empty() && c.p_.residual &&
+                  c.p_.residual->inputs == ResidualInputs::Point && c.p_.residual->domain_inputs == ResidualInputs::Point;
   return std::shared_ptr<const Calibration>(new Calibration(std::move(c)));
 }
 
@@ -216,30 +222,46 @@ Vector3 Calibration::predict_impl(const double* q, DomainPolicy policy, Predicti
   }
   Vector3 p = chain_->fk_chain(qe) * p_.T_tip_tool.translation();
   if (p_.residual) {
-    const LearnedResidual& r = *p_.residual;
-    double qd[kMaxJoints], pf[3], y[3];
+    double qd[kMaxJoints];
     for (int j = 0; j < n; ++j) qd[j] = q[j] * (180.0 / M_PI);
-    const Vector3 pv = r.T_base_frame.inverse() * p * 1000.0;
-    for (int i = 0; i < 3; ++i) pf[i] = pv[i];
-    double* d = r.domain_inputs == ResidualInputs::Joints ? qd : pf;
-    bool use = true;
-    const bool inside = known ? known->residual_in_domain : (r.domain.empty() || r.domain.contains(d));
-    if (!inside) {
-      fl.residual_in_domain = false;
-      use = policy == DomainPolicy::Clamp;
-      for (Eigen::Index j = 0; j < r.domain.lower.size(); ++j) d[j] = std::min(std::max(d[j], r.domain.lower[j]), r.domain.upper[j]);
-    }
-    if (use) {
-      double xs[kMaxJoints];
-      const double* x = r.inputs == ResidualInputs::Joints ? qd : pf;
-      if (r.inputs == ResidualInputs::Joints && !r.input_joints.empty()) {
-        for (std::size_t k = 0; k < r.input_joints.size(); ++k) xs[k] = qd[r.input_joints[k]];
-        x = xs;
-      }
-      r.elm.predict_one(x, y);
-      p += r.T_base_frame.linear() * (Vector3(y[0], y[1], y[2]) * 1e-3);
-    }
+    p += residual_at(p, qd, policy, fl, known);
   }
+  if (flags) *flags = fl;
+  return p;
+}
+
+// The learned residual [m, base frame] at the kinematic point p [m] and joints qd [deg] (may be null
+// when the residual and its domain are over the point).
+Vector3 Calibration::residual_at(const Vector3& p, const double* qd, DomainPolicy policy, PredictionFlags& fl,
+                                 const PredictionFlags* known) const noexcept {
+  const LearnedResidual& r = *p_.residual;
+  double qdd[kMaxJoints], pf[3], y[3];
+  const int n = dof();
+  for (int j = 0; j < n && qd; ++j) qdd[j] = qd[j];
+  const Vector3 pv = r.T_base_frame.inverse() * p * 1000.0;
+  for (int i = 0; i < 3; ++i) pf[i] = pv[i];
+  double* d = r.domain_inputs == ResidualInputs::Joints ? qdd : pf;
+  const bool inside = known ? known->residual_in_domain : (r.domain.empty() || r.domain.contains(d));
+  if (!inside) {
+    fl.residual_in_domain = false;
+    if (policy == DomainPolicy::Skip) return Vector3::Zero();
+    for (Eigen::Index j = 0; j < r.domain.lower.size(); ++j) d[j] = std::min(std::max(d[j], r.domain.lower[j]), r.domain.upper[j]);
+  }
+  double xs[kMaxJoints];
+  const double* x = r.inputs == ResidualInputs::Joints ? qdd : pf;
+  if (r.inputs == ResidualInputs::Joints && !r.input_joints.empty()) {
+    for (std::size_t k = 0; k < r.input_joints.size(); ++k) xs[k] = qdd[r.input_joints[k]];
+    x = xs;
+  }
+  r.elm.predict_one(x, y);
+  return r.T_base_frame.linear() * (Vector3(y[0], y[1], y[2]) * 1e-3);
+}
+
+Vector3 Calibration::predict_from_point(const Vector3& p_nominal, DomainPolicy policy, PredictionFlags* flags,
+                                        const PredictionFlags* known) const noexcept {
+  PredictionFlags fl;
+  Vector3 p = p_nominal;
+  if (p_.residual) p += residual_at(p_nominal, nullptr, policy, fl, known);
   if (flags) *flags = fl;
   return p;
 }

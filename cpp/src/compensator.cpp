@@ -124,7 +124,26 @@ CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& ou
   Vector6 q = in.q_seed;
   bool clamped = false, converged = false;
   PredictionFlags known;
-  if (ik_) {
+  if (cal_->point_only()) {
+    // The calibration depends on the nominal point alone: e(c) without IK; one IK at the end.
+    for (int k = 0; k < opt_.max_iterations; ++k) {
+      out.iterations = k + 1;
+      const Vector3 f = k == 0 ? cal_->predict_from_point(c, opt_.policy, &known)
+                               : cal_->predict_from_point(c, opt_.policy, nullptr, &known);
+      const Vector3 e = f - c;
+      out.predicted_error_m = e;
+      Vector3 c_new = p_t - e;
+      const double corr = (c_new - p_t).norm();
+      clamped = corr > opt_.max_correction_m;
+      if (clamped) c_new = p_t + (c_new - p_t) * (opt_.max_correction_m / corr);
+      const double step = (c_new - c).norm();
+      c = c_new;
+      if (step < opt_.tolerance_m) {
+        converged = true;
+        break;
+      }
+    }
+  } else if (ik_) {
     // Closed-form IK: fixed point on the command, c <- p_t - e(c), e(c) = f(IK(c)) - c.
     for (int k = 0; k < opt_.max_iterations; ++k) {
       out.iterations = k + 1;
@@ -185,14 +204,26 @@ CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& ou
         if (!fresh || now > 1e-4 || now > 0.1 * last) {
           robot_->jacobian(q, J);
           chain_tool_->jacobian(q, Jc_);
-          J.topRows<3>() = Jc_.topRows<3>();
+          // the joint errors move joint j by dq_j(q_j): d p / d q_j = J_j (1 + dq_j'(q_j))
+          double dd[6] = {0, 0, 0, 0, 0, 0};
+          if (!cal_->joint_errors().empty()) cal_->joint_errors().derivative(q.data(), dd);
+          for (int j = 0; j < 6; ++j) J.block<3, 1>(0, j) = Jc_.block<3, 1>(0, j) * (1.0 + dd[j]);
           lu.compute(J);
           if (!(std::abs(lu.determinant()) > 1e-12)) break;
           fresh = true;
         }
+        const double prev = last;
         last = now;
         q += lu.solve(err);
         if (!q.allFinite()) break;
+        // Linear convergence at the observed rate (now / previous): when the step just taken is
+        // predicted to leave well under half the tolerance, stop without evaluating the model
+        // once more (a third of the step's time).
+        if (k > 0 && now * (now / prev) < 0.5 * opt_.tolerance_m && err.tail<3>().norm() < 1e-8) {
+          c = robot_->fk_unchecked(q).translation();
+          converged = robot_->within_limits(q, 1e-9);
+          break;
+        }
       }
     }
     if (!converged && (c - p_t).norm() > opt_.max_correction_m) c = p_t;  // no usable iterate: fall back below

@@ -62,7 +62,40 @@ double series(const JointHarmonics& h, double x) noexcept {
   return (acc[0] + acc[1]) + (acc[2] + acc[3]);
 }
 
+// d/dx of series(): sum_k k (a_k cos(k x) - b_k sin(k x)), the same recurrences.
+double series_derivative(const JointHarmonics& h, double x) noexcept {
+  const int K = h.harmonics;
+  double sk[4], ck[4];
+  sk[0] = std::sin(x);
+  ck[0] = std::cos(x);
+  for (int i = 1; i < 4; ++i) {
+    sk[i] = sk[i - 1] * ck[0] + ck[i - 1] * sk[0];
+    ck[i] = ck[i - 1] * ck[0] - sk[i - 1] * sk[0];
+  }
+  const double s4 = sk[3], c4 = ck[3];
+  double acc[4] = {0, 0, 0, 0};
+  int k = 0;
+  for (; k + 4 <= K; k += 4) {
+    for (int i = 0; i < 4; ++i) {
+      acc[i] += (k + i + 1) * (h.sin_rad[k + i] * ck[i] - h.cos_rad[k + i] * sk[i]);
+      const double sn = sk[i] * c4 + ck[i] * s4;
+      ck[i] = ck[i] * c4 - sk[i] * s4;
+      sk[i] = sn;
+    }
+  }
+  for (int i = 0; k < K; ++k, ++i) acc[i] += (k + 1) * (h.sin_rad[k] * ck[i] - h.cos_rad[k] * sk[i]);
+  return (acc[0] + acc[1]) + (acc[2] + acc[3]);
+}
+
 }  // namespace
+
+void JointErrorModel::derivative(const double* q, double* d) const noexcept {
+  for (std::size_t j = 0; j < joints_.size(); ++j) {
+    const JointHarmonics& h = joints_[j];
+    const double x = q[j];
+    d[j] = (h.harmonics > 0 && x >= h.lower_rad - margin_rad_ && x <= h.upper_rad + margin_rad_) ? series_derivative(h, x) : 0.0;
+  }
+}
 
 bool JointErrorModel::delta(const double* q, double* dq, DomainPolicy policy) const noexcept {
   bool inside = true;

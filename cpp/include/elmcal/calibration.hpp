@@ -113,6 +113,15 @@ class Calibration {
   //! As predict_base, with the domain decision given (no domain checks): for iterations
   //! that move q by far less than the domain's scale (the compensator's fixed point).
   Vector3 predict_base_known(const double* q, DomainPolicy policy, const PredictionFlags& known) const noexcept;
+  //! True when the prediction depends on the joints only through the nominal point (no
+  //! identified joint parameters, no joint errors, a learned residual on the point with its
+  //! domain over the point): then predict_from_point() gives it without joints (an error
+  //! model of `elmcal fit`), and a compensator needs no IK inside its fixed point.
+  bool point_only() const noexcept { return point_only_; }
+  //! For point_only() calibrations: the predicted point [m] (base frame) where the nominal
+  //! chain puts the tool at p_nominal [m] (base frame). noexcept, allocation-free.
+  Vector3 predict_from_point(const Vector3& p_nominal, DomainPolicy policy, PredictionFlags* flags,
+                             const PredictionFlags* known = nullptr) const noexcept;
   //! Predicted point in the measurement frame [m].
   Vector3 predict(const double* q, DomainPolicy policy = DomainPolicy::Skip, PredictionFlags* flags = nullptr) const noexcept;
   //! Batch versions: Q (N x dof) [rad] -> N x 3 [m]. \throws InputError on a wrong shape.
@@ -144,6 +153,9 @@ class Calibration {
   Parts p_;
   std::shared_ptr<const RobotModel> nominal_, chain_;
   std::string digest_;
+  bool point_only_ = false;
+  Vector3 residual_at(const Vector3& p, const double* qd, DomainPolicy policy, PredictionFlags& fl,
+                      const PredictionFlags* known) const noexcept;
 };
 
 //! The nominal chain with the identified joint parameters of `params`

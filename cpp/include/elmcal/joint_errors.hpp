@@ -42,6 +42,8 @@ class JointErrorModel {
   //! range + margin: with Skip that joint's dq is 0, with Clamp the series is
   //! evaluated at the range's end. noexcept, allocation-free.
   bool delta(const double* q, double* dq, DomainPolicy policy) const noexcept;
+  //! d(dq_j)/dq_j at q (0 outside a joint's range + margin or without a series). noexcept.
+  void derivative(const double* q, double* d) const noexcept;
 
  private:
   std::vector<JointHarmonics> joints_;
