@@ -39,12 +39,20 @@ demo: python cpp
 	$(EL) export-pdl $(DEMO_OUT)/model.json $(DEMO_OUT)/validation.csv -o $(DEMO_OUT)/compensated.pdl
 	$(CTL) --robot ns12-185 --model $(DEMO_OUT)/model.json --targets $(DEMO_OUT)/validation.csv \
 	  --cycle-ms 2 --output $(DEMO_OUT)/controller-commands.csv
+	$(EL) simulate --robot ur10 --poses 2000 --seed 1 -o $(DEMO_OUT)/ur10_twin_identification.csv
+	$(EL) simulate --robot ur10 --poses 200 --seed 2 -o $(DEMO_OUT)/ur10_twin_validation.csv
+	$(EL) calibrate $(DEMO_OUT)/ur10_twin_identification.csv --robot ur10 --quiet -o $(DEMO_OUT)/ur10_twin_calibration.json
+	$(EL) evaluate $(DEMO_OUT)/ur10_twin_calibration.json $(DEMO_OUT)/ur10_twin_validation.csv
+	$(CTL) --model $(DEMO_OUT)/ur10_twin_calibration.json --targets $(DEMO_OUT)/ur10_twin_validation.csv \
+	  --cycle-ms 2 --output $(DEMO_OUT)/ur10-controller-commands.csv
 	@if [ -d $(IPA) ]; then \
 	  $(EL) convert --from ipa $(IPA)/Series_B/measurements_joint_configurations.csv -o $(DEMO_OUT)/ipa_B.csv && \
 	  $(EL) calibrate $(DEMO_OUT)/ipa_B.csv --robot ur10 --tool-start 0,0,109 -o $(DEMO_OUT)/ur10_calibration_B.json \
-	    --urdf $(DEMO_OUT)/ur10_calibrated_B.urdf; \
+	    --urdf $(DEMO_OUT)/ur10_calibrated_B.urdf --quiet && \
+	  $(EL) convert --from ipa $(IPA)/Series_A/measurements_grid.csv -o $(DEMO_OUT)/ipa_A.csv && \
+	  $(EL) evaluate $(DEMO_OUT)/ur10_calibration_B.json $(DEMO_OUT)/ipa_A.csv --reregister 31; \
 	else echo "(IPA UR10 data not found at $(IPA): real-data calibration skipped)"; fi
-	@echo "demo outputs (plots, model, measurements, PDL2 program, controller commands, UR10 calibration): $(DEMO_OUT)/"
+	@echo "demo outputs (plots, model, measurements, PDL2 program, controller commands, UR10 twin and IPA calibrations): $(DEMO_OUT)/"
 
 test: python cpp
 	cd $(CPP_BUILD) && ctest --output-on-failure -j$(JOBS)
@@ -56,6 +64,10 @@ bench: python cpp
 	$(CPP_BUILD)/cpp/bench/elmcal-bench-elm
 	$(VPY) -m pip install -q hpelm && $(VPY) benchmarks/bench_elm.py
 	$(CPP_BUILD)/cpp/bench/elmcal-bench-compensator
+	@if [ -d $(IPA) ]; then \
+	  $(EL) convert --from ipa $(IPA)/Series_A/measurements_grid.csv -o build/bench-ipa-A.csv >/dev/null && \
+	  $(EL) calibrate build/bench-ipa-A.csv --robot ur10 --tool-start 0,0,109 --quiet -o build/bench-calA.json && \
+	  $(CPP_BUILD)/cpp/bench/elmcal-bench-calibration build/bench-calA.json 5000; fi
 	$(EL) simulate --twin thesis --poses 800 -o build/bench-id.csv >/dev/null
 	$(EL) fit build/bench-id.csv -o build/bench-model-20.json --hidden 20 --robot ns12-185 >/dev/null
 	$(EL) simulate --twin thesis --poses 5000 --seed 9 -o build/bench-targets.csv >/dev/null
