@@ -60,22 +60,12 @@ int main(int argc, char** argv) {
   o.lambda = 1e-8;
   Elm elm(o);
   elm.fit(X, E);
-  // The ELM as a calibration's learned residual (inputs: the point in the user frame), as `elmcal fit` makes it.
-  Calibration::Parts parts;
-  parts.kind = "learned";
-  parts.nominal_urdf = robot->urdf();
-  parts.base_link = robot->base_link();
-  parts.tip_link = robot->tip_link();
-  parts.T_meas_base = uf.inverse();
-  parts.cell.targets_in_measurement_frame = false;
-  parts.cell.T_base_uframe = uf;
-  LearnedResidual lr;
-  lr.elm = elm;
-  lr.inputs = lr.domain_inputs = ResidualInputs::Point;
-  lr.T_base_frame = uf;
-  lr.domain = Domain::from_samples(X);
-  parts.residual = lr;
-  const Compensator comp(Calibration::create(parts), {});
+  // The ELM as a calibration's learned residual on the point in the user frame, as `elmcal fit` makes it.
+  CalibrationCell cell;
+  cell.targets_in_measurement_frame = false;
+  cell.T_base_uframe = uf;
+  cell.cnfg = "W";
+  const Compensator comp(Calibration::from_error_model(elm, ResidualInputs::Point, Domain::from_samples(X), *robot, cell), {});
   const int n = quick ? 20000 : 200000;
   std::vector<Transform> targets;
   sample(n, Xt, Et, &targets);

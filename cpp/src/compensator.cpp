@@ -124,36 +124,25 @@ CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& ou
   Vector6 q = in.q_seed;
   bool clamped = false, converged = false;
   PredictionFlags known;
-  if (cal_->point_only()) {
-    // The calibration depends on the nominal point alone: e(c) without IK; one IK at the end.
+  if (cal_->point_only() || ik_) {
+    // Fixed point on the command, c <- p_t - e(c), e(c) = f(c) - c, with f the predicted real point
+    // of command c: from the nominal point alone (an error model of `fit`: no IK inside the loop),
+    // or through the closed-form IK of c.
+    const bool point = cal_->point_only();
     for (int k = 0; k < opt_.max_iterations; ++k) {
       out.iterations = k + 1;
-      const Vector3 f = k == 0 ? cal_->predict_from_point(c, opt_.policy, &known)
-                               : cal_->predict_from_point(c, opt_.policy, nullptr, &known);
-      const Vector3 e = f - c;
-      out.predicted_error_m = e;
-      Vector3 c_new = p_t - e;
-      const double corr = (c_new - p_t).norm();
-      clamped = corr > opt_.max_correction_m;
-      if (clamped) c_new = p_t + (c_new - p_t) * (opt_.max_correction_m / corr);
-      const double step = (c_new - c).norm();
-      c = c_new;
-      if (step < opt_.tolerance_m) {
-        converged = true;
-        break;
+      Vector3 f;
+      if (point) {
+        f = k == 0 ? cal_->predict_from_point(c, opt_.policy, &known)
+                   : cal_->predict_from_point(c, opt_.policy, nullptr, &known);
+      } else {
+        T.translation() = c;
+        Vector6 qn;
+        if (!solve_ik(T, q, qn)) return finish(CompStatus::Unreachable);
+        q = qn;
+        f = k == 0 ? cal_->predict_base(q.data(), opt_.policy, &known)
+                   : cal_->predict_base_known(q.data(), opt_.policy, known);
       }
-    }
-  } else if (ik_) {
-    // Closed-form IK: fixed point on the command, c <- p_t - e(c), e(c) = f(IK(c)) - c.
-    for (int k = 0; k < opt_.max_iterations; ++k) {
-      out.iterations = k + 1;
-      T.translation() = c;
-      Vector6 qn;
-      if (!solve_ik(T, q, qn)) return finish(CompStatus::Unreachable);
-      q = qn;
-      PredictionFlags flags;
-      const Vector3 f = k == 0 ? cal_->predict_base(q.data(), opt_.policy, &known)
-                               : cal_->predict_base_known(q.data(), opt_.policy, known);
       const Vector3 e = f - c;
       out.predicted_error_m = e;
       Vector3 c_new = p_t - e;

@@ -38,7 +38,9 @@ namespace {
 // sum_k a_k sin(k x) + b_k cos(k x), k = 1..K. Four interleaved angle-sum recurrences
 // (k = m, m+1, m+2, m+3 advanced by 4x each step): independent chains, so the CPU overlaps
 // them (one chain is latency-bound: ~2.5 us for 5 joints x 128 harmonics, four: ~0.6 us).
-double series(const JointHarmonics& h, double x) noexcept {
+// With Derivative, d/dx of it: sum_k k (a_k cos(k x) - b_k sin(k x)), by the same recurrences.
+template <bool Derivative>
+double sum_series(const JointHarmonics& h, double x) noexcept {
   const int K = h.harmonics;
   double sk[4], ck[4];
   sk[0] = std::sin(x);
@@ -47,43 +49,21 @@ double series(const JointHarmonics& h, double x) noexcept {
     sk[i] = sk[i - 1] * ck[0] + ck[i - 1] * sk[0];
     ck[i] = ck[i - 1] * ck[0] - sk[i - 1] * sk[0];
   }
+  auto term = [&](int k, int i) {  // harmonic k + 1 from chain i
+    return Derivative ? (k + 1) * (h.sin_rad[k] * ck[i] - h.cos_rad[k] * sk[i]) : h.sin_rad[k] * sk[i] + h.cos_rad[k] * ck[i];
+  };
   const double s4 = sk[3], c4 = ck[3];
   double acc[4] = {0, 0, 0, 0};
   int k = 0;
   for (; k + 4 <= K; k += 4) {
     for (int i = 0; i < 4; ++i) {
-      acc[i] += h.sin_rad[k + i] * sk[i] + h.cos_rad[k + i] * ck[i];
+      acc[i] += term(k + i, i);
       const double sn = sk[i] * c4 + ck[i] * s4;
       ck[i] = ck[i] * c4 - sk[i] * s4;
       sk[i] = sn;
     }
   }
-  for (int i = 0; k < K; ++k, ++i) acc[i] += h.sin_rad[k] * sk[i] + h.cos_rad[k] * ck[i];
-  return (acc[0] + acc[1]) + (acc[2] + acc[3]);
-}
-
-// d/dx of series(): sum_k k (a_k cos(k x) - b_k sin(k x)), the same recurrences.
-double series_derivative(const JointHarmonics& h, double x) noexcept {
-  const int K = h.harmonics;
-  double sk[4], ck[4];
-  sk[0] = std::sin(x);
-  ck[0] = std::cos(x);
-  for (int i = 1; i < 4; ++i) {
-    sk[i] = sk[i - 1] * ck[0] + ck[i - 1] * sk[0];
-    ck[i] = ck[i - 1] * ck[0] - sk[i - 1] * sk[0];
-  }
-  const double s4 = sk[3], c4 = ck[3];
-  double acc[4] = {0, 0, 0, 0};
-  int k = 0;
-  for (; k + 4 <= K; k += 4) {
-    for (int i = 0; i < 4; ++i) {
-      acc[i] += (k + i + 1) * (h.sin_rad[k + i] * ck[i] - h.cos_rad[k + i] * sk[i]);
-      const double sn = sk[i] * c4 + ck[i] * s4;
-      ck[i] = ck[i] * c4 - sk[i] * s4;
-      sk[i] = sn;
-    }
-  }
-  for (int i = 0; k < K; ++k, ++i) acc[i] += (k + 1) * (h.sin_rad[k] * ck[i] - h.cos_rad[k] * sk[i]);
+  for (int i = 0; k < K; ++k, ++i) acc[i] += term(k, i);
   return (acc[0] + acc[1]) + (acc[2] + acc[3]);
 }
 
@@ -93,7 +73,7 @@ void JointErrorModel::derivative(const double* q, double* d) const noexcept {
   for (std::size_t j = 0; j < joints_.size(); ++j) {
     const JointHarmonics& h = joints_[j];
     const double x = q[j];
-    d[j] = (h.harmonics > 0 && x >= h.lower_rad - margin_rad_ && x <= h.upper_rad + margin_rad_) ? series_derivative(h, x) : 0.0;
+    d[j] = (h.harmonics > 0 && x >= h.lower_rad - margin_rad_ && x <= h.upper_rad + margin_rad_) ? sum_series<true>(h, x) : 0.0;
   }
 }
 
@@ -110,7 +90,7 @@ bool JointErrorModel::delta(const double* q, double* dq, DomainPolicy policy) co
       if (policy == DomainPolicy::Skip || !std::isfinite(x)) continue;
       x = std::min(std::max(x, lo), hi);
     }
-    dq[j] = h.offset_rad + series(h, x);
+    dq[j] = h.offset_rad + sum_series<false>(h, x);
   }
   return inside;
 }

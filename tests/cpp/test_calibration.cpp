@@ -137,6 +137,12 @@ TEST(JointErrors, SeriesMatchesDirectSum) {
     for (int k = 0; k < 7; ++k) want += hs[0].sin_rad[k] * std::sin((k + 1) * x) + hs[0].cos_rad[k] * std::cos((k + 1) * x);
     EXPECT_NEAR(dq[0], want, 1e-18);
     EXPECT_EQ(dq[1], 0.0);  // joint 2 has no series
+    // the derivative (the compensator's Jacobian uses it) against central differences
+    double d[2], qp[2] = {x + 1e-6, 0}, qm[2] = {x - 1e-6, 0}, a[2], b[2];
+    m.derivative(q, d);
+    m.delta(qp, a, DomainPolicy::Clamp);
+    m.delta(qm, b, DomainPolicy::Clamp);
+    EXPECT_NEAR(d[0], (a[0] - b[0]) / 2e-6, 1e-9);
   }
   // Outside the range + margin: Skip -> 0 and reported, Clamp -> the edge value.
   double q[2] = {3.5, 0}, dq[2], edge[2], qe[2] = {3.01, 0};

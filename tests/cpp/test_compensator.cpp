@@ -45,22 +45,11 @@ struct Fixture {
   }
   // The ELM as a calibration's learned residual on the point in the user frame (what `elmcal fit` makes).
   std::shared_ptr<const Calibration> calibration() const {
-    Calibration::Parts parts;
-    parts.kind = "learned";
-    parts.nominal_urdf = robot->urdf();
-    parts.base_link = robot->base_link();
-    parts.tip_link = robot->tip_link();
-    parts.T_meas_base = uf.inverse();
-    parts.cell.targets_in_measurement_frame = false;
-    parts.cell.T_base_uframe = uf;
-    parts.cell.cnfg = "W";
-    LearnedResidual lr;
-    lr.elm = elm;
-    lr.inputs = lr.domain_inputs = ResidualInputs::Point;
-    lr.T_base_frame = uf;
-    lr.domain = Domain::from_samples(X_mm);
-    parts.residual = lr;
-    return Calibration::create(parts);
+    CalibrationCell cell;
+    cell.targets_in_measurement_frame = false;
+    cell.T_base_uframe = uf;
+    cell.cnfg = "W";
+    return Calibration::from_error_model(elm, ResidualInputs::Point, Domain::from_samples(X_mm), *robot, cell);
   }
   Compensator make(CompensatorOptions opt = {}) const { return Compensator(calibration(), opt); }
   //! The model's error [m] at a point [m] of the user frame.
