@@ -39,9 +39,19 @@ namespace {
 // (k = m, m+1, m+2, m+3 advanced by 4x each step): independent chains, so the CPU overlaps
 // them (one chain is latency-bound: ~2.5 us for 5 joints x 128 harmonics, four: ~0.6 us).
 // With Derivative, d/dx of it: sum_k k (a_k cos(k x) - b_k sin(k x)), by the same recurrences.
+// The four chains are the four lanes of one AVX2 vector: the clone for x86-64-v3 runs them as
+// such (GCC target_clones, picked at load time; plain C++ with raw pointers inside, so no inline
+// template of another library is compiled for AVX2 -- see the ODR note in DEVELOPERS.md).
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define ELMCAL_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define ELMCAL_CLONES
+#endif
+
+typedef double v4d __attribute__((vector_size(32)));  // four chains, one lane each
+
 template <bool Derivative>
-double sum_series(const JointHarmonics& h, double x) noexcept {
-  const int K = h.harmonics;
+inline __attribute__((always_inline)) double sum_series_raw(const double* a, const double* b, int K, double x) noexcept {
   double sk[4], ck[4];
   sk[0] = std::sin(x);
   ck[0] = std::cos(x);
@@ -49,22 +59,42 @@ double sum_series(const JointHarmonics& h, double x) noexcept {
     sk[i] = sk[i - 1] * ck[0] + ck[i - 1] * sk[0];
     ck[i] = ck[i - 1] * ck[0] - sk[i - 1] * sk[0];
   }
-  auto term = [&](int k, int i) {  // harmonic k + 1 from chain i
-    return Derivative ? (k + 1) * (h.sin_rad[k] * ck[i] - h.cos_rad[k] * sk[i]) : h.sin_rad[k] * sk[i] + h.cos_rad[k] * ck[i];
-  };
   const double s4 = sk[3], c4 = ck[3];
-  double acc[4] = {0, 0, 0, 0};
+  v4d S = {sk[0], sk[1], sk[2], sk[3]}, C = {ck[0], ck[1], ck[2], ck[3]}, acc = {0, 0, 0, 0};
+  v4d kk = {1, 2, 3, 4};
+  const v4d four = {4, 4, 4, 4};
   int k = 0;
-  for (; k + 4 <= K; k += 4) {
-    for (int i = 0; i < 4; ++i) {
-      acc[i] += term(k + i, i);
-      const double sn = sk[i] * c4 + ck[i] * s4;
-      ck[i] = ck[i] * c4 - sk[i] * s4;
-      sk[i] = sn;
+  for (; k + 4 <= K; k += 4) {  // harmonics k+1..k+4 from lanes 0..3
+    v4d A, B;
+    __builtin_memcpy(&A, a + k, sizeof A);
+    __builtin_memcpy(&B, b + k, sizeof B);
+    if (Derivative) {
+      acc += kk * (A * C - B * S);
+      kk += four;
+    } else {
+      acc += A * S + B * C;
     }
+    const v4d Sn = S * c4 + C * s4;
+    C = C * c4 - S * s4;
+    S = Sn;
   }
-  for (int i = 0; k < K; ++k, ++i) acc[i] += term(k, i);
-  return (acc[0] + acc[1]) + (acc[2] + acc[3]);
+  double r = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+  for (int i = 0; k < K; ++k, ++i)
+    r += Derivative ? (k + 1) * (a[k] * C[i] - b[k] * S[i]) : a[k] * S[i] + b[k] * C[i];
+  return r;
+}
+
+ELMCAL_CLONES double series_value(const double* a, const double* b, int K, double x) noexcept {
+  return sum_series_raw<false>(a, b, K, x);
+}
+ELMCAL_CLONES double series_slope(const double* a, const double* b, int K, double x) noexcept {
+  return sum_series_raw<true>(a, b, K, x);
+}
+
+template <bool Derivative>
+double sum_series(const JointHarmonics& h, double x) noexcept {
+  return Derivative ? series_slope(h.sin_rad.data(), h.cos_rad.data(), h.harmonics, x)
+                    : series_value(h.sin_rad.data(), h.cos_rad.data(), h.harmonics, x);
 }
 
 }  // namespace
