@@ -1,5 +1,7 @@
 cmake_minimum_required(VERSION 3.18)
-project(elmcal VERSION 0.1.0 LANGUAGES CXX)
+# One version source: the VERSION file (pyproject.toml reads it too).
+file(STRINGS ${CMAKE_CURRENT_SOURCE_DIR}/VERSION ELMCAL_VERSION LIMIT_COUNT 1)
+project(elmcal VERSION ${ELMCAL_VERSION} LANGUAGES CXX)
 
 option(ELMCAL_BUILD_TESTS "Build the C++ tests (GoogleTest, ctest)" OFF)
 option(ELMCAL_BUILD_PYTHON "Build the Python module elmcal._core" OFF)
@@ -18,10 +20,9 @@ endif()
 
 # Dependencies: Debian packages libeigen3-dev, liborocos-kdl-dev, liburdfdom-dev.
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(orocos_kdl REQUIRED)
+include(cmake/elmcalKDL.cmake)  # elmcal::kdl
 find_package(urdfdom REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
-find_library(ELMCAL_KDL_LIBRARY NAMES orocos-kdl REQUIRED)
 
 # Robot presets: URDF text compiled into the library (same files as the Python package data).
 set(ELMCAL_ROBOT_DIR ${CMAKE_CURRENT_SOURCE_DIR}/python/elmcal/robots)
@@ -47,16 +48,17 @@ add_library(elmcal
   cpp/src/calibration.cpp
   cpp/src/calibrate.cpp
   cpp/src/atomic_file.cpp
+  cpp/src/version.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp)
 add_library(elmcal::elmcal ALIAS elmcal)
 target_include_directories(elmcal PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
   $<INSTALL_INTERFACE:include>)
-target_include_directories(elmcal SYSTEM PUBLIC ${orocos_kdl_INCLUDE_DIRS})
 target_link_libraries(elmcal
-  PUBLIC Eigen3::Eigen ${ELMCAL_KDL_LIBRARY}
+  PUBLIC Eigen3::Eigen elmcal::kdl
   PRIVATE urdfdom::urdfdom_model nlohmann_json::nlohmann_json)
 target_compile_options(elmcal PRIVATE -Wall -Wextra -Wpedantic)
+target_compile_definitions(elmcal PRIVATE ELMCAL_VERSION="${PROJECT_VERSION}")
 # The kernels pass vector types only between always-inline functions: no ABI to keep.
 set_source_files_properties(cpp/src/elm_kernels.cpp PROPERTIES COMPILE_OPTIONS "-Wno-psabi;-ffp-contract=fast")
 set_target_properties(elmcal PROPERTIES EXPORT_NAME elmcal)
@@ -97,5 +99,5 @@ configure_package_config_file(cmake/elmcalConfig.cmake.in
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/elmcalConfigVersion.cmake
   COMPATIBILITY SameMinorVersion)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/elmcalConfig.cmake
-  ${CMAKE_CURRENT_BINARY_DIR}/elmcalConfigVersion.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/elmcalConfigVersion.cmake ${CMAKE_CURRENT_SOURCE_DIR}/cmake/elmcalKDL.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/elmcal COMPONENT dev)

@@ -11,7 +11,7 @@ CPP_BUILD := build/cpp
 JOBS     ?= 2
 DEB_PKGS := g++ make libeigen3-dev liborocos-kdl-dev liburdfdom-dev libgtest-dev nlohmann-json3-dev
 PY_TOOLS := pip scikit-build-core pybind11 cmake ninja
-SOURCES  := $(shell find cpp python -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.pyi' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' \) 2>/dev/null) CMakeLists.txt pyproject.toml cmake/elmcalConfig.cmake.in
+SOURCES  := VERSION $(shell find cpp python tests/cpp examples cmake -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.pyi' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' -o -name '*.cmake' -o -name '*.toml' \) 2>/dev/null) CMakeLists.txt pyproject.toml
 
 .PHONY: demo test bench deps python cpp clean stubs
 .DEFAULT_GOAL := demo
@@ -96,20 +96,20 @@ $(STAMPS)/venv: $(STAMPS)/deb
 	$(VPY) -m pip install -q --upgrade $(PY_TOOLS)
 	@touch $@
 
-# The Python package (C++ core + bindings) with its test extras; incremental
-# CMake build in build/py, rebuilt only when a source changed.
+# One build of the C++ core for everything: pip (scikit-build-core) configures and builds
+# build/cpp with the tests, tools, benchmarks and examples on, installs the Python package
+# from it, and ctest runs in the same tree. Incremental: rebuilt only when a source changed.
+PY_BUILD_OPTS := -C build-dir=$(CPP_BUILD) -C cmake.define.ELMCAL_BUILD_TESTS=ON \
+  -C cmake.define.ELMCAL_BUILD_TOOLS=ON -C cmake.define.ELMCAL_BUILD_BENCHMARKS=ON \
+  -C cmake.define.ELMCAL_BUILD_EXAMPLES=ON -C build.verbose=false
 $(STAMPS)/python: $(STAMPS)/venv $(SOURCES)
-	$(VPY) -m pip install -q --no-build-isolation ".[test]"
+	$(VPY) -m pip install -q --no-build-isolation $(PY_BUILD_OPTS) ".[test]"
 	@touch $@
 
 python: $(STAMPS)/python
 
-# The C++ library, tests, tools and benchmarks (ninja decides what is stale).
-cpp: $(STAMPS)/venv
-	@$(VENV)/bin/cmake -S . -B $(CPP_BUILD) -G Ninja --log-level=WARNING \
-	  -DCMAKE_MAKE_PROGRAM=$(abspath $(VENV))/bin/ninja \
-	  -DCMAKE_BUILD_TYPE=Release -DELMCAL_BUILD_TESTS=ON -DELMCAL_BUILD_BENCHMARKS=ON -DELMCAL_BUILD_TOOLS=ON \
-	  -DELMCAL_BUILD_EXAMPLES=ON
+# The C++ library, tests, tools and benchmarks: built by the step above; ninja checks it is current.
+cpp: $(STAMPS)/python
 	$(VENV)/bin/cmake --build $(CPP_BUILD) -j$(JOBS)
 
 # Type stubs of the compiled module (committed; tests check they name every binding).

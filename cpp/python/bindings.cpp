@@ -10,6 +10,7 @@
 #include <elmcal/error.hpp>
 #include <elmcal/ik.hpp>
 #include <elmcal/robot_model.hpp>
+#include <elmcal/version.hpp>
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
@@ -25,6 +26,7 @@ using namespace elmcal;
 using namespace elmcal::py_bind;
 
 PYBIND11_MODULE(_core, m) {
+  m.attr("__version__") = elmcal::version();
   m.doc() = "elmcal C++ core: robot model (URDF/KDL), Comau conventions, IK";
 
   // Base registered first: pybind11 tries translators newest first, so the

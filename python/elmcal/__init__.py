@@ -31,7 +31,7 @@ from ._core import (
 )
 from . import comau
 
-__version__ = "0.1.0"
+from ._core import __version__  # the VERSION file, through the C++ core
 
 __all__ = [
     "AnalyticIK", "Error", "GeometricPerturbation", "IkSolution", "IkStatus", "InputError",

@@ -10,7 +10,7 @@ add_executable(elmcal_tests
   test_calibration.cpp)
 # test_elm_kernels.cpp reaches the internal kernels header.
 target_include_directories(elmcal_tests PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)
-target_link_libraries(elmcal_tests PRIVATE elmcal::elmcal GTest::gtest_main ${ELMCAL_KDL_LIBRARY})
+target_link_libraries(elmcal_tests PRIVATE elmcal::elmcal GTest::gtest_main elmcal::kdl)
 target_compile_definitions(elmcal_tests PRIVATE
   ELMCAL_TEST_DATA="${PROJECT_SOURCE_DIR}/python/elmcal/data"
   ELMCAL_ROBOT_DIR="${ELMCAL_ROBOT_DIR}")

@@ -1,0 +1,7 @@
+#include <elmcal/version.hpp>
+
+namespace elmcal {
+
+const char* version() noexcept { return ELMCAL_VERSION; }
+
+}  // namespace elmcal
