@@ -46,6 +46,8 @@ add_library(elmcal
   cpp/src/identification.cpp
   cpp/src/joint_errors.cpp
   cpp/src/calibration.cpp
+  cpp/src/calibration_file.cpp
+  cpp/src/domain.cpp
   cpp/src/calibrate.cpp
   cpp/src/atomic_file.cpp
   cpp/src/version.cpp

@@ -5,6 +5,8 @@
 // as fast as possible) and emits joint commands as CSV. Reports latency
 // p50/p99/max, deadline misses and status counts; with --twin thesis also the
 // error the twin reaches before (nominal IK) and after (compensated).
+#include "atomic_file.hpp"  // cpp/src: the core's atomic writer
+
 #include <elmcal/compensator.hpp>
 #include <elmcal/error.hpp>
 
@@ -149,7 +151,7 @@ double pct(std::vector<double> v, double p) {
 int main(int argc, char** argv) {
   std::string robot_name, urdf, model, targets = "-", output = "-", twin, cnfg = "W", policy = "skip";
   std::vector<double> uframe{0, 0, 0, 0, 0, 30}, ori{0, 90, 0};
-  double cycle_ms = 2.0, max_corr_mm = 10.0;
+  double cycle_ms = 2.0, max_corr_mm = CompensatorOptions{}.max_correction_m * 1000.0;  // the library's default
   bool fast = false, json = false, rt = false, uframe_given = false, cnfg_given = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -327,13 +329,7 @@ int main(int argc, char** argv) {
     if (output == "-") {
       if (!json) std::fputs(csv.str().c_str(), stdout);
     } else {
-      const std::string tmp = output + ".tmp";
-      {
-        std::ofstream f(tmp);
-        f << csv.str();
-        if (!f) die("cannot write '" + output + "'");
-      }
-      if (std::rename(tmp.c_str(), output.c_str()) != 0) die("cannot write '" + output + "'");
+      detail::write_file_atomic(output, csv.str(), "commands file");  // the core's one atomic writer
     }
 
     // Stats.

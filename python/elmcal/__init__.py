@@ -1,7 +1,9 @@
 """elmcal: absolute calibration of industrial robot arms.
 
-The C++ core (``elmcal._core``) holds the robot model, the Comau conventions
-and the IK solvers; this package re-exports it and adds the data, the CLI and
+The C++ core (``elmcal._core``, seen through ``elmcal.core``) holds the robot
+model, the Comau conventions, the IK solvers, the ELM, the calibration model and
+the compensation engine; this package re-exports its public face and adds the
+data, the services a script calls (``calibration``, ``workflow``), the CLI and
 NumPy conveniences. Units: SI (m, rad) in the API, mm and degrees in files,
 CLI and reports.
 """
@@ -10,7 +12,14 @@ from __future__ import annotations
 import os
 from importlib import resources
 
-from ._core import (
+from .core import (
+    CalibrateOptions,
+    Calibration,
+    CompensatorOptions,
+    Compensator,
+    CompStatus,
+    DomainPolicy,
+    ElmOptions,
     AnalyticIK,
     Error,
     GeometricPerturbation,
@@ -30,10 +39,13 @@ from ._core import (
     rpy_to_matrix,
 )
 from . import comau
+from .elm import ELMClassifier, ELMRegressor
 
-from ._core import __version__  # the VERSION file, through the C++ core
+from .core import __version__  # the VERSION file, through the C++ core
 
 __all__ = [
+    "CalibrateOptions", "Calibration", "CompensatorOptions", "Compensator", "CompStatus", "DomainPolicy",
+    "ELMClassifier", "ELMRegressor", "ElmOptions", "__version__",
     "AnalyticIK", "Error", "GeometricPerturbation", "IkSolution", "IkStatus", "InputError",
     "JointPerturbation", "JointType", "KinematicsError", "NumericIK", "NumericIkResult",
     "Reachability", "RobotModel", "Segment", "UrdfError", "check_reachability", "comau",

@@ -14,16 +14,16 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from . import InputError, RobotModel, _core
-from .io import write_text_atomic
+from . import InputError, RobotModel, core
+from .workflow import error_stats  # one definition: mean / rms / p95 / max of the norms
 
-CANDIDATES = tuple(_core.calibration_candidates())
-Calibration = _core.Calibration
+CANDIDATES = tuple(core.calibration_candidates())
+Calibration = core.Calibration
 
 
 def kabsch(A, B):
     """R, t minimising |R A_i + t - B_i| (Kabsch/Umeyama without scale)."""
-    T = _core.kabsch(np.asarray(A, float), np.asarray(B, float))
+    T = core.kabsch(np.asarray(A, float), np.asarray(B, float))
     return T[:3, :3], T[:3, 3]
 
 
@@ -61,19 +61,19 @@ def _huber(robust):
 def register(robot, Q, P_mm, p_tip0_mm=(0, 0, 0), robust=False):
     """Tracker -> base transform and measured point on the flange (C++ register_frame)."""
     Q, P = check_inputs(Q, P_mm, "registration")
-    return _core.register_frame(robot, Q, P / 1000.0, np.asarray(p_tip0_mm, float) / 1000.0, _huber(robust))
+    return core.register_frame(robot, Q, P / 1000.0, np.asarray(p_tip0_mm, float) / 1000.0, _huber(robust))
 
 
 def identify(robot, Q, P_mm, start, robust=False):
     """Full kinematic identification starting from a registration result."""
     Q, P = check_inputs(Q, P_mm, "identification")
-    opts = _core.IdentificationOptions(huber_m=_huber(robust))
-    return _core.identify(robot, Q, P / 1000.0, start.T_meas_base, np.asarray(start.p_tip), opts)
+    opts = core.IdentificationOptions(huber_m=_huber(robust))
+    return core.identify(robot, Q, P / 1000.0, start.T_meas_base, np.asarray(start.p_tip), opts)
 
 
 def options(kinds=CANDIDATES, k=5, robust=False, seed=0, p_tip0_mm=(0, 0, 0), progress=None):
     """The C++ CalibrateOptions (its defaults) with the arguments a script gives."""
-    o = _core.CalibrateOptions()
+    o = core.CalibrateOptions()
     bad = [kd for kd in kinds if kd not in CANDIDATES]
     if bad:
         raise InputError(f"unknown candidate(s) {bad} (known: {', '.join(CANDIDATES)})")
@@ -104,7 +104,7 @@ def calibrated_urdf(nominal: RobotModel, ident) -> str:
             o = ET.SubElement(j, "origin")
         xyz = np.array([float(v) for v in o.get("xyz", "0 0 0").split()])
         rpy = np.array([float(v) for v in o.get("rpy", "0 0 0").split()])
-        R = _core.rpy_to_matrix(*rpy) @ _core.rpy_to_matrix(*r)
+        R = core.rpy_to_matrix(*rpy) @ core.rpy_to_matrix(*r)
         if z:
             ax = j.find("axis")
             a = np.array([float(v) for v in ax.get("xyz").split()])
@@ -117,16 +117,10 @@ def calibrated_urdf(nominal: RobotModel, ident) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def error_stats(E_mm):
-    d = np.linalg.norm(E_mm, axis=1)
-    return {"mean_mm": float(d.mean()), "rms_mm": float(np.sqrt(np.mean(d ** 2))),
-            "p95_mm": float(np.percentile(d, 95)), "max_mm": float(d.max())}
-
-
 def fit_candidate(kind, nominal, Q, P_mm, p_tip0_mm, robust=False, seed=0):
     """One candidate fitted on (Q, P) without the candidates' CV. Returns a Calibration."""
     Q, P = check_inputs(Q, P_mm)
-    return _core.fit_candidate(nominal, Q, P / 1000.0, kind, options((kind,), 5, robust, seed, p_tip0_mm))
+    return core.fit_candidate(nominal, Q, P / 1000.0, kind, options((kind,), 5, robust, seed, p_tip0_mm))
 
 
 def predict_mm(cal, Q):
@@ -164,7 +158,7 @@ def calibrate(nominal, Q, P_mm, p_tip0_mm=(0, 0, 0), kinds=CANDIDATES, k=5, robu
     """Choose among the candidates by k-fold CV (smallest mean error), then fit the
     chosen one on all the data (C++ elmcal::calibrate). Returns (Calibration, report dict)."""
     Q, P_mm = check_inputs(Q, P_mm)
-    res = _core.calibrate(nominal, Q, P_mm / 1000.0, options(kinds, k, robust, seed, p_tip0_mm, progress))
+    res = core.calibrate(nominal, Q, P_mm / 1000.0, options(kinds, k, robust, seed, p_tip0_mm, progress))
     return res.calibration, report_dict(res.report)
 
 
@@ -237,7 +231,7 @@ def compensate(cal, targets_mm, orientation_deg, seed_q=None, options=None):
     target frame [mm], joints [deg], iterations and status names per target."""
     from . import comau
 
-    comp = _core.Compensator(cal, options or _core.CompensatorOptions())
+    comp = core.Compensator(cal, options or core.CompensatorOptions())
     X = np.atleast_2d(np.asarray(targets_mm, float))
     O = np.broadcast_to(np.asarray(orientation_deg, float), X.shape)
     T = np.stack([comau.pos_to_transform(*x, *o) for x, o in zip(X, O)])
@@ -251,7 +245,7 @@ def compensate(cal, targets_mm, orientation_deg, seed_q=None, options=None):
                 for i in range(len(T))]
         cmd, Q, st, it = (np.concatenate([r[k] for r in rows]) for k in range(4))
     return {"xyz_mm": cmd[:, :3, 3] * 1000.0, "joints_deg": np.degrees(Q), "iterations": it,
-            "status": [_core.comp_status_name(_core.CompStatus(int(s))) for s in st]}
+            "status": [core.comp_status_name(core.CompStatus(int(s))) for s in st]}
 
 
 def _first_seed(comp, T_frame_target):

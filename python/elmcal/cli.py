@@ -8,7 +8,7 @@ import sys
 import numpy as np
 
 from . import AnalyticIK, Error, InputError, IkStatus, KinematicsError, NumericIK, check_reachability, load_robot
-from . import _core, comau
+from . import comau, core
 
 
 def _pos_arg(what):
@@ -102,11 +102,11 @@ def cmd_info(args) -> int:
             "joints": robot.joint_names, "urdf_digest": robot.urdf_digest(),
             "lower_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.lower_limits],
             "upper_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.upper_limits],
-            "elm_simd_level": _core.simd_level(),
+            "elm_simd_level": core.simd_level(),
         }))
     else:
         print(robot.summary(), end="")
-        print(f"ELM kernels: {_core.simd_level()} (set ELMCAL_SIMD=baseline to force the portable ones)")
+        print(f"ELM kernels: {core.simd_level()} (set ELMCAL_SIMD=baseline to force the portable ones)")
     return 0
 
 
@@ -128,7 +128,7 @@ def cmd_demo(args) -> int:
     print("\n== Kinematics timings through Python (this machine) ==")
     t = bench.kinematics_timings(robot, n_single=2000, n_batch=10000, n_kdl=200)
     print(bench.format_table(t, "  per call; *_batch = one vectorised call over N = 10,000, per item"))
-    print(f"\n== ELM kernels: {_core.simd_level()} (ELMCAL_SIMD=baseline forces the portable ones) ==")
+    print(f"\n== ELM kernels: {core.simd_level()} (ELMCAL_SIMD=baseline forces the portable ones) ==")
     return 0
 
 
@@ -271,7 +271,9 @@ def _add_compensation_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cnfg", default=None, help="arm configuration for the first IK (default: the file's cell)")
     p.add_argument("--orientation", type=_triple("--orientation"), default=None, metavar="E1,E2,E3",
                    help="TCP orientation of targets that give none, ZYZ deg (default: the file's cell)")
-    p.add_argument("--max-correction", type=float, default=10.0, help="bound on each correction [mm] (default 10)")
+    max_corr_mm = core.CompensatorOptions().max_correction_m * 1000.0  # the C++ default
+    p.add_argument("--max-correction", type=float, default=max_corr_mm,
+                   help=f"bound on each correction [mm] (default {max_corr_mm:g})")
     p.add_argument("--policy", choices=["skip", "clamp"], default="skip",
                    help="outside a learned part's domain: leave it out, or hold it at the edge (default skip)")
 
@@ -409,7 +411,7 @@ def _calibration_for(args):
                 raise InputError(f"{args.model} belongs to robot '{cal.nominal.name}' (URDF digest "
                                  f"{cal.nominal_urdf_digest}), not to '{r.name}' (digest {r.urdf_digest()})")
     else:
-        comp = _core.Compensator.from_model_file(args.model, _core.CompensatorOptions(),
+        comp = core.Compensator.from_model_file(args.model, core.CompensatorOptions(),
                                                  load_robot(args.robot or "ns12-185"),
                                                  comau.pos_to_transform(*(args.uframe or comau.THESIS_UFRAME)),
                                                  args.cnfg if args.cnfg is not None else "W")
@@ -435,8 +437,8 @@ def _compensated(args, what):
     xyz = M.require(data, "xyz_mm", args.targets, what)
     ori = data.get("orientation_deg")
     o = ori if ori is not None else cal.cell.orientation_zyz_deg
-    opts = _core.CompensatorOptions(max_correction_m=args.max_correction / 1000.0,
-                                    policy=getattr(_core.DomainPolicy, getattr(args, "policy", "skip")))
+    opts = core.CompensatorOptions(max_correction_m=args.max_correction / 1000.0,
+                                    policy=getattr(core.DomainPolicy, getattr(args, "policy", "skip")))
     seeds = np.radians(data["joints_deg"]) if data.get("joints_deg") is not None else None  # planned joints
     if seeds is not None and seeds.shape[1] != cal.dof:
         raise InputError(f"{args.targets}: {seeds.shape[1]} joint columns, the calibration's robot has {cal.dof}")
@@ -648,9 +650,8 @@ def _report_dropped(poses, keep):
 
 
 def _core_status(name):
-    from . import _core
 
-    return getattr(_core.CompStatus, name)
+    return getattr(core.CompStatus, name)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -769,8 +770,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, metavar="CALIBRATION.json")
     p.add_argument("--urdf", metavar="FILE", help="also write the calibrated URDF here")
     p.add_argument("--holdout-every", type=int, default=4, help="hold out every Nth pose for the report (0: none)")
-    p.add_argument("--cv", type=int, default=5, help="folds of the cross-validation")
-    p.add_argument("--candidates", help="comma-separated subset of " + ",".join(_core.calibration_candidates())
+    folds = core.CalibrateOptions().folds  # the C++ default
+    p.add_argument("--cv", type=int, default=folds, help=f"folds of the cross-validation (default {folds})")
+    p.add_argument("--candidates", help="comma-separated subset of " + ",".join(core.calibration_candidates())
                    + " (default: all)")
     p.add_argument("--tool-start", type=_triple("--tool-start"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="start value of the measured point in the flange frame [mm]")

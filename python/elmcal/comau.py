@@ -4,19 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._core import InputError
+from .core import InputError
 from .io import parse_number
-from ._core.comau import (
-    Config,
-    Frames,
-    format_cnfg,
-    matrix_to_zyz,
-    parse_cnfg,
-    pos_to_transform,
-    transform_to_pos,
-    turn_of,
-    zyz_to_matrix,
-)
+from .core import comau_native as _native
+
+Config, Frames = _native.Config, _native.Frames
+format_cnfg, matrix_to_zyz, parse_cnfg = _native.format_cnfg, _native.matrix_to_zyz, _native.parse_cnfg
+pos_to_transform, transform_to_pos = _native.pos_to_transform, _native.transform_to_pos
+turn_of, zyz_to_matrix = _native.turn_of, _native.zyz_to_matrix
 
 __all__ = [
     "Config", "Frames", "format_cnfg", "frames", "matrix_to_zyz", "parse_cnfg", "parse_pos",

@@ -3,7 +3,7 @@
 ``ELMRegressor`` and ``ELMClassifier`` follow scikit-learn's conventions
 (``fit``/``predict``/``score``, ``get_params``/``set_params``) and work in
 ``cross_val_score`` and ``GridSearchCV``; the arithmetic is the C++ core's
-``elmcal._core.Elm``."""
+``elmcal.core.Elm``."""
 from __future__ import annotations
 
 import json
@@ -11,8 +11,8 @@ import warnings
 
 import numpy as np
 
-from . import _core
-from ._core import InputError
+from . import core
+from .core import InputError
 
 try:  # scikit-learn is optional; with it the estimators are full sklearn citizens
     from sklearn.base import BaseEstimator, ClassifierMixin, RegressorMixin
@@ -62,7 +62,7 @@ def _as_2d(X, what="X"):
 
 
 def _options(hidden, activation, init, solver, alpha, seed):
-    return _core.ElmOptions(hidden=int(hidden), activation=activation, init=init, solver=solver,
+    return core.ElmOptions(hidden=int(hidden), activation=activation, init=init, solver=solver,
                             lambda_=float(alpha), seed=int(seed))
 
 
@@ -112,12 +112,12 @@ class ELMRegressor(RegressorMixin, _ELMBase):
             if hidden != "auto":
                 raise InputError(f"n_hidden must be an integer or 'auto', got '{hidden}'")
             grid = [h for h in HIDDEN_GRID if h <= max(10, X.shape[0] // 2)]
-            sel = _core.select_by_loo(X, Y, grid, list(LAMBDA_GRID),
+            sel = core.select_by_loo(X, Y, grid, list(LAMBDA_GRID),
                                       _options(grid[0], self.activation, self.init, "ridge", 1.0, self.random_state))
             hidden, alpha, solver = sel.hidden, sel.lambda_, "ridge"
             self.selection_ = sel
         self.hidden_, self.alpha_ = int(hidden), float(alpha)
-        self.elm_ = _core.Elm(_options(hidden, self.activation, self.init, solver, alpha, self.random_state))
+        self.elm_ = core.Elm(_options(hidden, self.activation, self.init, solver, alpha, self.random_state))
         self.fit_report_ = self.elm_.fit(X, Y)
         self._warn(self.fit_report_)
         self.n_features_in_ = X.shape[1]
@@ -147,7 +147,7 @@ class ELMClassifier(ClassifierMixin, _ELMBase):
         self.classes_, codes = np.unique(y, return_inverse=True)
         if self.classes_.size < 2:
             raise InputError("ELMClassifier needs at least 2 distinct labels")
-        self.elm_ = _core.Elm(_options(self.n_hidden, self.activation, self.init, self.solver, self.alpha,
+        self.elm_ = core.Elm(_options(self.n_hidden, self.activation, self.init, self.solver, self.alpha,
                                        self.random_state))
         self.fit_report_ = self.elm_.fit_labels(X, codes.astype(np.int64).tolist())
         self._warn(self.fit_report_)
@@ -168,9 +168,9 @@ def save(path, estimator, inputs=None, outputs=None, robot=None, extra=None):
     model file (atomic). inputs/outputs: names with units; robot: a RobotModel
     the model belongs to; extra: a JSON-serialisable dict stored verbatim."""
     elm = getattr(estimator, "elm_", estimator)
-    if not isinstance(elm, _core.Elm) or not elm.is_fitted:
+    if not isinstance(elm, core.Elm) or not elm.is_fitted:
         raise InputError("save: expected a fitted ELM estimator")
-    meta = _core.ModelMeta()
+    meta = core.ModelMeta()
     meta.inputs = list(inputs) if inputs is not None else [f"x{i}" for i in range(elm.n_inputs)]
     meta.outputs = list(outputs) if outputs is not None else [f"y{i}" for i in range(elm.n_outputs)]
     rep = getattr(estimator, "fit_report_", None)
@@ -182,9 +182,9 @@ def save(path, estimator, inputs=None, outputs=None, robot=None, extra=None):
         meta.robot_name = robot.name
         meta.robot_urdf_digest = robot.urdf_digest()
     meta.extra_json = json.dumps(extra or {})
-    _core.save_model(str(path), elm, meta)
+    core.save_model(str(path), elm, meta)
 
 
 def load(path):
     """(Elm, ModelMeta) from an elmcal model file."""
-    return _core.load_model(str(path))
+    return core.load_model(str(path))

@@ -8,7 +8,7 @@ import tempfile
 
 import numpy as np
 
-from ._core import InputError
+from .core import InputError
 
 
 @contextlib.contextmanager

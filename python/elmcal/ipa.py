@@ -9,7 +9,7 @@ import numpy as np
 
 from . import comau, rpy_to_matrix
 from . import measurements as M
-from ._core import InputError
+from .core import InputError
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
           "wrist_3_joint"]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._core import InputError
+from .core import InputError
 from .io import atomic_path, parse_number
 
 XYZ = ["x_mm", "y_mm", "z_mm"]

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import AnalyticIK, IkStatus, InputError, _core
+from . import AnalyticIK, IkStatus, InputError, core
 from . import comau
 from . import measurements as M
 from .elm import ELMRegressor, save
@@ -80,7 +80,7 @@ class Cell:
         except KinematicsError:
             self.ik, self.nik = None, NumericIK(robot)
         self.home = np.radians(home_deg) if home_deg is not None else np.zeros(robot.dof)
-        self.revolute = np.array([robot.joint(i).type != _core.JointType.prismatic for i in range(robot.dof)])
+        self.revolute = np.array([robot.joint(i).type != core.JointType.prismatic for i in range(robot.dof)])
 
     def joints_for(self, xyz_mm):
         """Nominal IK of positions [mm] in the user frame -> (Q [rad], reachable mask)."""
@@ -152,7 +152,7 @@ def fit(data: dict, inputs="xyz", hidden="auto", solver="ridge", seed=0, path="d
 
 def calibration_cell(cell: Cell):
     """The C++ CalibrationCell of a Cell: targets and measurements in its user frame."""
-    c = _core.CalibrationCell()
+    c = core.CalibrationCell()
     c.targets_in_measurement_frame = False
     c.T_base_uframe = np.linalg.inv(cell.robot.T_world_base) @ cell.uframe
     c.cnfg = cell.cnfg
@@ -164,10 +164,10 @@ def save_fit(path, est, X, names, cell: Cell, margin=0.05, distance_factor=2.0):
     """Save an error model as a calibration file (format elmcal-calibration): the cell's
     nominal robot with the model as its learned residual, its domain of validity (ranges +
     nearest-sample distance) and the cell (user frame, configuration, orientation)."""
-    inputs = _core.ResidualInputs.joints if names[0].startswith("j") else _core.ResidualInputs.point
-    dom = _core.Domain.from_samples(X, margin, distance_factor)
+    inputs = core.ResidualInputs.joints if names[0].startswith("j") else core.ResidualInputs.point
+    dom = core.Domain.from_samples(X, margin, distance_factor)
     bare = cell.robot.with_base(np.eye(4)).with_tool(np.eye(4))
-    cal = _core.Calibration.from_error_model(est.elm_, inputs, dom, bare, calibration_cell(cell),
+    cal = core.Calibration.from_error_model(est.elm_, inputs, dom, bare, calibration_cell(cell),
                                              cell.robot.T_flange_tcp)
     cal.save(str(path))
     return cal
@@ -180,13 +180,13 @@ def evaluate(model_path, data: dict, path="data") -> dict:
 
     E = errors_mm(data, path)
     if not is_calibration_file(model_path):  # an elmcal-model file of elmcal 0.1
-        elm, meta = _core.load_model(str(model_path))
+        elm, meta = core.load_model(str(model_path))
         inputs = "joints" if meta.inputs[0].startswith("j") else "xyz"
         X, names = model_inputs(data, inputs, path)
         if names != list(meta.inputs):
             raise InputError(f"{path}: the model takes {list(meta.inputs)}, the file has {names}")
         return {"n": int(len(E)), "before": error_stats(E), "after": error_stats(E - elm.predict(X))}
-    cal = _core.Calibration.load(str(model_path))
+    cal = core.Calibration.load(str(model_path))
     if "joints_deg" in data and data["joints_deg"] is not None:
         Q = np.radians(data["joints_deg"])
         if Q.shape[1] != cal.dof:
@@ -203,11 +203,11 @@ def evaluate(model_path, data: dict, path="data") -> dict:
 
 
 def compensator(model_path, cell: Cell | None, max_correction_mm=10.0, policy="skip"):
-    opts = _core.CompensatorOptions(max_correction_m=max_correction_mm / 1000.0,
-                                    policy=getattr(_core.DomainPolicy, policy))
+    opts = core.CompensatorOptions(max_correction_m=max_correction_mm / 1000.0,
+                                    policy=getattr(core.DomainPolicy, policy))
     if cell is None:
-        return _core.Compensator.from_model_file(str(model_path), opts)
-    return _core.Compensator.from_model_file(str(model_path), opts, cell.robot, cell.uframe, cell.cnfg)
+        return core.Compensator.from_model_file(str(model_path), opts)
+    return core.Compensator.from_model_file(str(model_path), opts, cell.robot, cell.uframe, cell.cnfg)
 
 
 def compensate(comp, cell: Cell | None, xyz_mm, orientation_deg=THESIS_ORIENTATION) -> dict:
@@ -222,7 +222,7 @@ def compensate(comp, cell: Cell | None, xyz_mm, orientation_deg=THESIS_ORIENTATI
             "predicted_error_mm": E * 1000.0}
 
 
-STATUS_NAMES = {int(v): k for k, v in _core.CompStatus.__members__.items()}
+STATUS_NAMES = {int(v): k for k, v in core.CompStatus.__members__.items()}
 
 
 def status_counts(st) -> dict:
@@ -245,7 +245,7 @@ def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validatio
     pre = cell.to_uframe_mm(twin.measure(Q)) - targets
     comp = compensator(model_path, cell)
     out = compensate(comp, cell, targets, cell.orientation)
-    good = np.isin(out["status"], [int(_core.CompStatus.ok), int(_core.CompStatus.clamped)])
+    good = np.isin(out["status"], [int(core.CompStatus.ok), int(core.CompStatus.clamped)])
     Qc = np.where(good[:, None], np.radians(out["joints_deg"]), Q)
     post = cell.to_uframe_mm(twin.measure(Qc)) - targets
     return {"pre": error_stats(pre), "post": error_stats(post), "n_identification": int(len(X)),

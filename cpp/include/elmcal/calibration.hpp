@@ -43,6 +43,8 @@ enum class ResidualInputs {
   Joints,  //!< the joints [deg]
   Point,   //!< the point the kinematic part predicts [mm], in the residual's frame
 };
+//! "joints_deg" or "point_mm" (the file's names).
+const char* residual_inputs_name(ResidualInputs i) noexcept;
 
 //! A learned residual: outputs (dx, dy, dz) [mm] in its frame, valid inside its domain.
 struct LearnedResidual {

@@ -1,0 +1,371 @@
+// The calibration file (elmcal-calibration, JSON): writing version 2, reading versions 2 and 1,
+// and the conversion of elmcal 0.1's error models (elmcal-model). Every error names the field.
+#include "atomic_file.hpp"
+
+#include <elmcal/calibration.hpp>
+#include <elmcal/error.hpp>
+#include <elmcal/model_file.hpp>
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+
+namespace elmcal {
+
+using json = nlohmann::json;
+
+namespace {
+
+constexpr const char* kFormat = "elmcal-calibration";
+
+json transform_json(const Transform& T) {
+  json rows = json::array();
+  for (int r = 0; r < 4; ++r) rows.push_back({T(r, 0), T(r, 1), T(r, 2), T(r, 3)});
+  return rows;
+}
+
+json vec_json(const Eigen::Ref<const VectorX>& v) {
+  json a = json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v[i]);
+  return a;
+}
+
+json domain_json(const Domain& d) {
+  json s = json::array();
+  for (Eigen::Index i = 0; i < d.samples.rows(); ++i) s.push_back(vec_json(d.samples.row(i).transpose()));
+  return {{"lower", vec_json(d.lower)}, {"upper", vec_json(d.upper)}, {"samples", s}, {"max_distance", d.max_distance}};
+}
+
+// Reads fields with errors that name the file and the field.
+struct Reader {
+  std::string src;
+  [[noreturn]] void fail(const std::string& path, const std::string& what) const {
+    throw InputError("calibration file " + src + ": " + (path.empty() ? "" : "field '" + path + "': ") + what);
+  }
+  const json& at(const json& j, const std::string& key, const std::string& path) const {
+    if (!j.is_object()) fail(path, "expected an object");
+    auto it = j.find(key);
+    if (it == j.end()) fail(path.empty() ? key : path + "." + key, "missing");
+    return *it;
+  }
+  double num(const json& j, const std::string& path) const {
+    if (!j.is_number()) fail(path, "expected a number, got " + std::string(j.type_name()));
+    const double v = j.get<double>();
+    if (!std::isfinite(v)) fail(path, "not finite");
+    return v;
+  }
+  std::string str(const json& j, const std::string& path) const {
+    if (!j.is_string()) fail(path, "expected a string, got " + std::string(j.type_name()));
+    return j.get<std::string>();
+  }
+  bool boolean(const json& j, const std::string& path) const {
+    if (!j.is_boolean()) fail(path, "expected true or false");
+    return j.get<bool>();
+  }
+  int integer(const json& j, const std::string& path, int lo, int hi) const {
+    const double v = num(j, path);
+    if (v != std::floor(v) || v < lo || v > hi)
+      fail(path, "expected a whole number in " + std::to_string(lo) + ".." + std::to_string(hi));
+    return static_cast<int>(v);
+  }
+  VectorX vec(const json& j, const std::string& path, Eigen::Index n = -1) const {
+    if (!j.is_array()) fail(path, "expected an array");
+    if (n >= 0 && static_cast<Eigen::Index>(j.size()) != n)
+      fail(path, "expected " + std::to_string(n) + " values, got " + std::to_string(j.size()));
+    VectorX v(static_cast<Eigen::Index>(j.size()));
+    for (std::size_t i = 0; i < j.size(); ++i) v[static_cast<Eigen::Index>(i)] = num(j[i], path + "[" + std::to_string(i) + "]");
+    return v;
+  }
+  Transform transform(const json& j, const std::string& path) const {
+    if (!j.is_array() || j.size() != 4) fail(path, "expected a 4 x 4 matrix");
+    Eigen::Matrix4d M;
+    for (int r = 0; r < 4; ++r) M.row(r) = vec(j[static_cast<std::size_t>(r)], path, 4).transpose();
+    const Matrix3 R = M.topLeftCorner<3, 3>();
+    if ((R.transpose() * R - Matrix3::Identity()).norm() > 1e-6 || R.determinant() < 0 ||
+        (M.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-12)
+      fail(path, "not a rigid transform (rotation part not orthonormal, or last row not 0 0 0 1)");
+    Transform T = Transform::Identity();
+    T.linear() = R;
+    T.translation() = M.topRightCorner<3, 1>();
+    return T;
+  }
+  Domain domain(const json& j, const std::string& path, Eigen::Index n) const {
+    Domain d;
+    d.lower = vec(at(j, "lower", path), path + ".lower", n);
+    d.upper = vec(at(j, "upper", path), path + ".upper", n);
+    const json& s = at(j, "samples", path);
+    if (!s.is_array()) fail(path + ".samples", "expected an array of rows");
+    d.samples.resize(static_cast<Eigen::Index>(s.size()), n);
+    for (std::size_t i = 0; i < s.size(); ++i)
+      d.samples.row(static_cast<Eigen::Index>(i)) = vec(s[i], path + ".samples[" + std::to_string(i) + "]", n).transpose();
+    d.max_distance = num(at(j, "max_distance", path), path + ".max_distance");
+    if (d.max_distance < 0) fail(path + ".max_distance", "must be >= 0");
+    return d;
+  }
+};
+
+std::shared_ptr<const RobotModel> preset_by_digest(const std::string& digest) {
+  for (const auto& name : RobotModel::preset_names()) {
+    auto r = std::make_shared<const RobotModel>(RobotModel::preset(name));
+    if (r->urdf_digest() == digest) return r;
+  }
+  return nullptr;
+}
+
+
+}  // namespace
+
+std::string Calibration::to_json() const {
+  json params = json::array();
+  for (const auto& p : p_.parameters) {
+    const bool angle = p.name.find(".origin_r") != std::string::npos || p.name.find(".zero") != std::string::npos ||
+                       p.name.rfind("base.r", 0) == 0;
+    params.push_back({{"name", p.name}, {"unit", angle ? "rad" : "m"}, {"value", p.value}, {"std", p.std},
+                      {"identified", p.identified}, {"reason", p.reason}});
+  }
+  json joints = json::array();
+  const auto names = nominal_->joint_names();
+  for (std::size_t j = 0; j < p_.joint_errors.joints().size(); ++j) {
+    const JointHarmonics& h = p_.joint_errors.joints()[j];
+    json e = {{"joint", names[j]}, {"harmonics", h.harmonics}};
+    if (h.harmonics >= 0) {
+      e["offset_rad"] = h.offset_rad;
+      e["sin_rad"] = vec_json(h.sin_rad);
+      e["cos_rad"] = vec_json(h.cos_rad);
+      e["range_rad"] = {h.lower_rad, h.upper_rad};
+    }
+    joints.push_back(e);
+  }
+  json residual = nullptr;
+  if (p_.residual) {
+    const LearnedResidual& r = *p_.residual;
+    ModelMeta meta;
+    for (int i = 0; i < r.elm.n_inputs(); ++i)
+      meta.inputs.push_back(r.inputs == ResidualInputs::Joints ? "j" + std::to_string(i + 1) + "_deg"
+                                                               : std::string(1, "xyz"[i]) + "_mm");
+    if (r.inputs == ResidualInputs::Joints && !r.input_joints.empty()) {
+      meta.inputs.clear();
+      for (int j : r.input_joints) meta.inputs.push_back("j" + std::to_string(j + 1) + "_deg");
+    }
+    meta.outputs = {"dx_mm", "dy_mm", "dz_mm"};
+    meta.created = "-";
+    residual = {{"inputs", residual_inputs_name(r.inputs)}, {"T_base_frame_m", transform_json(r.T_base_frame)},
+                {"model", json::parse(model_to_json(r.elm, meta))},
+                {"domain", r.domain.empty() ? json(nullptr) : domain_json(r.domain)},
+                {"domain_inputs", residual_inputs_name(r.domain_inputs)}, {"input_joints", r.input_joints}};
+  }
+  const auto& c = p_.cell;
+  json j = {{"format", kFormat},
+            {"version", kCalibrationFormatVersion},
+            {"kind", p_.kind},
+            {"created", detail::now_utc()},
+            {"robot", {{"name", nominal_->name()}, {"base_link", nominal_->base_link()}, {"tip_link", nominal_->tip_link()},
+                       {"dof", dof()}, {"joint_names", names}, {"nominal_urdf_digest", digest_},
+                       {"nominal_urdf", p_.nominal_urdf}}},
+            {"kinematics", {{"parameters", params}}},
+            {"registration", {{"T_meas_base_m", transform_json(p_.T_meas_base)},
+                              {"T_tip_tool_m", transform_json(p_.T_tip_tool)}}},
+            {"joint_errors", {{"margin_rad", p_.joint_errors.margin_rad()}, {"joints", joints}}},
+            {"residual", residual},
+            {"cell", {{"targets_frame", c.targets_in_measurement_frame ? "measurement" : "user"},
+                      {"T_base_uframe_m", transform_json(c.T_base_uframe)},
+                      {"cnfg", c.cnfg},
+                      {"orientation_zyz_deg", vec_json(c.orientation_zyz_deg)}}},
+            {"report", json::parse(p_.report_json)}};
+  return j.dump(1);
+}
+
+void Calibration::save(const std::string& path) const { detail::write_file_atomic(path, to_json(), "calibration file"); }
+
+std::shared_ptr<const Calibration> Calibration::load(const std::string& path) {
+  return from_json(detail::read_file(path, "calibration file"), "'" + path + "'");
+}
+
+namespace {
+
+LearnedResidual read_residual(const Reader& r, const json& j, int dof, const std::string& path) {
+  LearnedResidual res;
+  const std::string in = r.str(r.at(j, "inputs", path), path + ".inputs");
+  if (in == "joints_deg") res.inputs = ResidualInputs::Joints;
+  else if (in == "point_mm") res.inputs = ResidualInputs::Point;
+  else r.fail(path + ".inputs", "'" + in + "': expected joints_deg or point_mm");
+  res.T_base_frame = r.transform(r.at(j, "T_base_frame_m", path), path + ".T_base_frame_m");
+  res.elm = model_from_json(r.at(j, "model", path).dump(), nullptr, r.src + " field '" + path + ".model'");
+  const std::string di = r.str(r.at(j, "domain_inputs", path), path + ".domain_inputs");
+  if (di != "joints_deg" && di != "point_mm") r.fail(path + ".domain_inputs", "'" + di + "': expected joints_deg or point_mm");
+  res.domain_inputs = di == "joints_deg" ? ResidualInputs::Joints : ResidualInputs::Point;
+  if (j.contains("input_joints")) {
+    const VectorX ij = r.vec(j["input_joints"], path + ".input_joints");
+    for (Eigen::Index k = 0; k < ij.size(); ++k) {
+      if (ij[k] != std::floor(ij[k]) || ij[k] < 0 || ij[k] >= dof)
+        r.fail(path + ".input_joints", "expected joint indices 0.." + std::to_string(dof - 1));
+      res.input_joints.push_back(static_cast<int>(ij[k]));
+    }
+  }
+  const json& d = r.at(j, "domain", path);
+  if (!d.is_null()) res.domain = r.domain(d, path + ".domain", res.domain_inputs == ResidualInputs::Joints ? dof : 3);
+  return res;
+}
+
+// Version 1 (written by the Python calibrate of elmcal 0.1): calibrated URDF, registration,
+// an ELM residual in the base frame (joints or predicted xyz) and a joint-space domain.
+std::shared_ptr<const Calibration> from_v1(const Reader& r, const json& j) {
+  const json& robot = r.at(j, "robot", "");
+  const std::string digest = r.str(r.at(robot, "nominal_urdf_digest", "robot"), "robot.nominal_urdf_digest");
+  auto nominal = preset_by_digest(digest);
+  if (!nominal)
+    r.fail("robot.nominal_urdf_digest", "a version-1 file does not embed its nominal URDF and digest " + digest +
+                                            " is no shipped preset: re-run elmcal calibrate to write version 2");
+  const json& res = r.at(j, "residual", "");
+  if (!res.is_null() && res.value("type", "") == "jacobian")
+    r.fail("residual", "version 1's 'hybrid_jacobian' residual has no version-2 equivalent (joint harmonics replace "
+                       "it): re-run elmcal calibrate");
+  Calibration::Parts p;
+  p.kind = r.str(r.at(j, "kind", ""), "kind");
+  p.nominal_urdf = nominal->urdf();
+  p.base_link = nominal->base_link();
+  p.tip_link = nominal->tip_link();
+  // The calibrated chain is stored as URDF: recover its joint parameters as origin deltas.
+  const RobotModel cal = RobotModel::from_urdf_string(r.str(r.at(robot, "calibrated_urdf", "robot"), "robot.calibrated_urdf"),
+                                                      nominal->base_link(), nominal->tip_link(),
+                                                      r.src + " robot.calibrated_urdf");
+  if (cal.dof() != nominal->dof()) r.fail("robot.calibrated_urdf", "has another number of joints than the nominal");
+  for (int i = 0; i < nominal->dof(); ++i) {
+    const Segment& a = nominal->joint(i);
+    const Segment& b = cal.joint(i);
+    const Vector3 dx = b.T_parent_joint.translation() - a.T_parent_joint.translation();
+    const Matrix3 dR = a.T_parent_joint.linear().transpose() * b.T_parent_joint.linear();
+    const Vector3 rpy(std::atan2(dR(2, 1), dR(2, 2)), -std::asin(std::max(-1.0, std::min(1.0, dR(2, 0)))),
+                      std::atan2(dR(1, 0), dR(0, 0)));
+    const char* ax[3] = {"x", "y", "z"};
+    for (int k = 0; k < 3; ++k) {
+      p.parameters.push_back({a.joint_name + ".origin_" + ax[k], dx[k], 0, true, ""});
+      p.parameters.push_back({a.joint_name + ".origin_r" + ax[k], rpy[k], 0, true, ""});
+    }
+  }
+  const json& reg = r.at(j, "registration", "");
+  p.T_meas_base = r.transform(r.at(reg, "T_meas_base", "registration"), "registration.T_meas_base");
+  p.T_tip_tool.translation() = r.vec(r.at(reg, "p_tip_mm", "registration"), "registration.p_tip_mm", 3) * 1e-3;
+  if (!res.is_null()) {
+    LearnedResidual lr;
+    const std::string in = res.value("inputs", "joints");
+    lr.inputs = in == "xyz" ? ResidualInputs::Point : ResidualInputs::Joints;
+    lr.elm = model_from_json(r.at(res, "model", "residual").dump(), nullptr, r.src + " field 'residual.model'");
+    const json& d = r.at(j, "domain", "");
+    if (!d.is_null()) lr.domain = r.domain(d, "domain", nominal->dof());
+    p.residual = std::move(lr);
+  }
+  return Calibration::create(std::move(p));
+}
+
+}  // namespace
+
+std::shared_ptr<const Calibration> Calibration::from_json(const std::string& text, const std::string& src) {
+  const Reader r{src};
+  json j;
+  try {
+    j = json::parse(text);
+  } catch (const json::parse_error& e) {
+    throw InputError("calibration file " + src + ": not valid JSON (truncated or corrupt) at byte " +
+                     std::to_string(e.byte));
+  }
+  try {
+    if (!j.is_object() || !j.contains("format")) r.fail("", "not an elmcal calibration file (no 'format' field)");
+    const std::string fmt = r.str(j["format"], "format");
+    if (fmt == "elmcal-model")
+      r.fail("format", "this is an error model of 'elmcal fit' (format elmcal-model), not a calibration: give the "
+                       "robot and cell it belongs to (Calibration::from_model_file), or re-run 'elmcal fit' to write a "
+                       "calibration file");
+    if (fmt != kFormat) r.fail("format", "'" + fmt + "': expected '" + kFormat + "'");
+    const int version = r.integer(r.at(j, "version", ""), "version", 0, 1000000);
+    if (version == 1) return from_v1(r, j);
+    if (version != kCalibrationFormatVersion)
+      r.fail("version", std::to_string(version) + " is not supported (this build reads 1 and 2)");
+    Parts p;
+    p.kind = r.str(r.at(j, "kind", ""), "kind");
+    const json& robot = r.at(j, "robot", "");
+    p.nominal_urdf = r.str(r.at(robot, "nominal_urdf", "robot"), "robot.nominal_urdf");
+    p.base_link = r.str(r.at(robot, "base_link", "robot"), "robot.base_link");
+    p.tip_link = r.str(r.at(robot, "tip_link", "robot"), "robot.tip_link");
+    const std::string digest = r.str(r.at(robot, "nominal_urdf_digest", "robot"), "robot.nominal_urdf_digest");
+    const json& params = r.at(r.at(j, "kinematics", ""), "parameters", "kinematics");
+    if (!params.is_array()) r.fail("kinematics.parameters", "expected an array");
+    for (std::size_t i = 0; i < params.size(); ++i) {
+      const std::string w = "kinematics.parameters[" + std::to_string(i) + "]";
+      const json& q = params[i];
+      p.parameters.push_back({r.str(r.at(q, "name", w), w + ".name"), r.num(r.at(q, "value", w), w + ".value"),
+                              r.num(r.at(q, "std", w), w + ".std"), r.boolean(r.at(q, "identified", w), w + ".identified"),
+                              r.str(r.at(q, "reason", w), w + ".reason")});
+    }
+    const json& reg = r.at(j, "registration", "");
+    p.T_meas_base = r.transform(r.at(reg, "T_meas_base_m", "registration"), "registration.T_meas_base_m");
+    p.T_tip_tool = r.transform(r.at(reg, "T_tip_tool_m", "registration"), "registration.T_tip_tool_m");
+    // The nominal robot first: its dof sizes what follows.
+    const RobotModel nominal = RobotModel::from_urdf_string(p.nominal_urdf, p.base_link, p.tip_link, src + " robot.nominal_urdf");
+    if (nominal.urdf_digest() != digest)
+      r.fail("robot.nominal_urdf_digest", digest + " does not match the embedded URDF (" + nominal.urdf_digest() +
+                                               "): the file was edited or is corrupt");
+    const int dof = nominal.dof();
+    const json& je = r.at(j, "joint_errors", "");
+    const json& jj = r.at(je, "joints", "joint_errors");
+    if (!jj.is_array() || (!jj.empty() && static_cast<int>(jj.size()) != dof))
+      r.fail("joint_errors.joints", "expected " + std::to_string(dof) + " entries (one per joint) or none");
+    std::vector<JointHarmonics> hs;
+    for (std::size_t i = 0; i < jj.size(); ++i) {
+      const std::string w = "joint_errors.joints[" + std::to_string(i) + "]";
+      JointHarmonics h;
+      h.harmonics = r.integer(r.at(jj[i], "harmonics", w), w + ".harmonics", -1, 4096);
+      if (h.harmonics >= 0) {
+        h.offset_rad = r.num(r.at(jj[i], "offset_rad", w), w + ".offset_rad");
+        h.sin_rad = r.vec(r.at(jj[i], "sin_rad", w), w + ".sin_rad", h.harmonics);
+        h.cos_rad = r.vec(r.at(jj[i], "cos_rad", w), w + ".cos_rad", h.harmonics);
+        const VectorX range = r.vec(r.at(jj[i], "range_rad", w), w + ".range_rad", 2);
+        h.lower_rad = range[0];
+        h.upper_rad = range[1];
+      }
+      hs.push_back(h);
+    }
+    p.joint_errors = JointErrorModel(std::move(hs), r.num(r.at(je, "margin_rad", "joint_errors"), "joint_errors.margin_rad"));
+    const json& res = r.at(j, "residual", "");
+    if (!res.is_null()) p.residual = read_residual(r, res, dof, "residual");
+    const json& c = r.at(j, "cell", "");
+    const std::string tf = r.str(r.at(c, "targets_frame", "cell"), "cell.targets_frame");
+    if (tf != "measurement" && tf != "user") r.fail("cell.targets_frame", "'" + tf + "': expected measurement or user");
+    p.cell.targets_in_measurement_frame = tf == "measurement";
+    p.cell.T_base_uframe = r.transform(r.at(c, "T_base_uframe_m", "cell"), "cell.T_base_uframe_m");
+    p.cell.cnfg = r.str(r.at(c, "cnfg", "cell"), "cell.cnfg");
+    p.cell.orientation_zyz_deg = r.vec(r.at(c, "orientation_zyz_deg", "cell"), "cell.orientation_zyz_deg", 3);
+    p.report_json = j.contains("report") ? j["report"].dump() : "{}";
+    return create(std::move(p));
+  } catch (const json::exception& e) {
+    throw InputError("calibration file " + src + ": malformed: " + e.what());
+  } catch (const UrdfError& e) {
+    throw InputError("calibration file " + src + ": " + e.what());
+  }
+}
+
+std::shared_ptr<const Calibration> Calibration::from_model_file(const std::string& path, const RobotModel& nominal,
+                                                                const CalibrationCell& cell, const Transform& T_flange_tcp) {
+  ModelMeta meta;
+  Elm elm = load_model(path, &meta);
+  const std::string src = "model file '" + path + "'";
+  if (!meta.robot_urdf_digest.empty() && meta.robot_urdf_digest != nominal.urdf_digest())
+    throw InputError(src + " belongs to robot '" + meta.robot_name + "' (URDF digest " + meta.robot_urdf_digest +
+                     "), not to '" + nominal.name() + "' (digest " + nominal.urdf_digest() + ")");
+  if (meta.inputs.empty() || meta.outputs.size() != 3) throw InputError(src + ": expected named inputs and 3 outputs");
+  for (const auto& o : meta.outputs)
+    if (o.size() < 3 || o.compare(o.size() - 3, 3, "_mm") != 0)
+      throw InputError(src + ": output '" + o + "': only error models in mm (dx_mm, dy_mm, dz_mm) convert");
+  const bool joints = meta.inputs[0].size() > 1 && meta.inputs[0][0] == 'j';
+  const std::string want = joints ? "_deg" : "_mm";
+  for (const auto& n : meta.inputs)
+    if (n.size() < want.size() || n.compare(n.size() - want.size(), want.size(), want) != 0)
+      throw InputError(src + ": input '" + n + "': expected every input in " + want);
+  const json extra = json::parse(meta.extra_json);
+  Domain domain;
+  if (extra.contains("domain")) domain = Reader{src}.domain(extra["domain"], "extra.domain", elm.n_inputs());
+  return from_error_model(std::move(elm), joints ? ResidualInputs::Joints : ResidualInputs::Point, std::move(domain),
+                          nominal, cell, T_flange_tcp);
+}
+
+}  // namespace elmcal

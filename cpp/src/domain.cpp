@@ -1,0 +1,84 @@
+#include <elmcal/domain.hpp>
+#include <elmcal/error.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+namespace elmcal {
+
+bool Domain::contains(const double* x) const noexcept {
+  if (empty()) return true;
+  const Eigen::Index n = lower.size();
+  for (Eigen::Index i = 0; i < n; ++i)
+    if (!(x[i] >= lower[i] && x[i] <= upper[i])) return false;
+  if (max_distance <= 0 || samples.rows() == 0) return true;
+  const double r2 = max_distance * max_distance;
+  const Eigen::Map<const Eigen::RowVectorXd> xv(x, n);
+  const Eigen::Index m = samples.rows();
+  // Rows are sorted by their first input (sorted_by_first()): search outward from x's place in
+  // that order, only within max_distance along the first input, and stop at the first hit.
+  const double* c0 = samples.data();  // column 0 (column-major)
+  Eigen::Index hi = std::lower_bound(c0, c0 + m, x[0]) - c0, lo = hi - 1;
+  while (lo >= 0 || hi < m) {
+    if (hi < m) {
+      if (c0[hi] - x[0] > max_distance) hi = m;
+      else if ((samples.row(hi) - xv).squaredNorm() <= r2) return true;
+      else ++hi;
+    }
+    if (lo >= 0) {
+      if (x[0] - c0[lo] > max_distance) lo = -1;
+      else if ((samples.row(lo) - xv).squaredNorm() <= r2) return true;
+      else --lo;
+    }
+  }
+  return false;
+}
+
+Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, double distance_factor,
+                            double min_margin) {
+  if (X.rows() < 2 || X.cols() < 1) throw InputError("domain: need at least 2 training samples");
+  if (!X.allFinite()) throw InputError("domain: training inputs have non-finite values");
+  Domain d;
+  const Eigen::VectorXd lo = X.colwise().minCoeff().transpose(), hi = X.colwise().maxCoeff().transpose();
+  if (!(margin >= 0) || !(min_margin >= 0) || !(distance_factor >= 0))
+    throw InputError("domain: margin, min_margin and distance_factor must be >= 0");
+  // margin x range, at least min_margin; a column that does not move (a joint held still) keeps at
+  // least a rounding-sized margin, so that the same value computed again (e.g. by IK) is inside.
+  const Eigen::VectorXd r = hi - lo;
+  const Eigen::VectorXd m =
+      (margin * r).cwiseMax(min_margin).cwiseMax(1e-9 * lo.cwiseAbs().cwiseMax(hi.cwiseAbs()).cwiseMax(1.0));
+  d.lower = lo - m;
+  d.upper = hi + m;
+  // At most 2000 samples kept (evenly spaced rows): bounds the per-step search.
+  const Eigen::Index n = std::min<Eigen::Index>(X.rows(), 2000);
+  d.samples.resize(n, X.cols());
+  for (Eigen::Index i = 0; i < n; ++i) d.samples.row(i) = X.row(i * X.rows() / n);
+  // Typical spacing: the 95th percentile of the nearest-neighbour distances (the
+  // maximum would let one isolated pose open the domain to everything around it).
+  std::vector<double> nn(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    double best = std::numeric_limits<double>::infinity();
+    for (Eigen::Index j = 0; j < n; ++j)
+      if (j != i) best = std::min(best, (d.samples.row(i) - d.samples.row(j)).squaredNorm());
+    nn[static_cast<std::size_t>(i)] = std::sqrt(best);
+  }
+  const auto k95 = static_cast<std::size_t>(0.95 * static_cast<double>(n - 1));
+  std::nth_element(nn.begin(), nn.begin() + static_cast<std::ptrdiff_t>(k95), nn.end());
+  d.max_distance = distance_factor * nn[k95];
+  d.sort_samples();
+  return d;
+}
+
+void Domain::sort_samples() {
+  if (samples.rows() < 2) return;
+  std::vector<Eigen::Index> idx(static_cast<std::size_t>(samples.rows()));
+  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = static_cast<Eigen::Index>(i);
+  std::stable_sort(idx.begin(), idx.end(), [&](Eigen::Index a, Eigen::Index b) { return samples(a, 0) < samples(b, 0); });
+  MatrixX S(samples.rows(), samples.cols());
+  for (std::size_t i = 0; i < idx.size(); ++i) S.row(static_cast<Eigen::Index>(i)) = samples.row(idx[i]);
+  samples = std::move(S);
+}
+
+}  // namespace elmcal
