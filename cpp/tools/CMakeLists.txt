@@ -1,5 +1,5 @@
-# Command-line tools.
-add_executable(elmcal-controller controller.cpp)
-target_link_libraries(elmcal-controller PRIVATE elmcal::elmcal)
-target_include_directories(elmcal-controller PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)  # atomic_file.hpp
+# Command-line tools. elmcal-controller: target reader, loop, reporter and a thin main.
+add_executable(elmcal-controller controller/main.cpp controller/targets.cpp controller/loop.cpp controller/report.cpp)
+target_link_libraries(elmcal-controller PRIVATE elmcal::elmcal nlohmann_json::nlohmann_json)
+target_compile_options(elmcal-controller PRIVATE -Wall -Wextra)
 install(TARGETS elmcal-controller RUNTIME DESTINATION bin COMPONENT dev)
