@@ -2,6 +2,7 @@
 #include "bind_common.hpp"
 
 #include <elmcal/calibrate.hpp>
+#include <elmcal/identification.hpp>
 #include <elmcal/compensator.hpp>
 
 #include <pybind11/functional.h>
@@ -27,6 +28,51 @@ std::string path_of(const py::object& p) { return py::module_::import("os").attr
 }  // namespace
 
 void bind_calibration(py::module_& m) {
+  py::class_<ParamEstimate>(m, "ParamEstimate")
+      .def_readonly("name", &ParamEstimate::name)
+      .def_readonly("value", &ParamEstimate::value)
+      .def_readonly("std", &ParamEstimate::std)
+      .def_readonly("identified", &ParamEstimate::identified)
+      .def_readonly("reason", &ParamEstimate::reason)
+      .def("__repr__", [](const ParamEstimate& p) { return "<ParamEstimate " + p.name + (p.identified ? "" : " (not identified)") + ">"; });
+  // --- Kinematic identification ---------------------------------------------------
+  py::class_<IdentificationOptions>(m, "IdentificationOptions")
+      .def(py::init([](bool jo, bool zo, bool base, bool tool, double rank_tol, int iters, double huber_m, double outl) {
+             IdentificationOptions o;
+             o.joint_origins = jo;
+             o.zero_offsets = zo;
+             o.base = base;
+             o.tool_point = tool;
+             o.rank_tol = rank_tol;
+             o.max_iterations = iters;
+             o.huber_m = huber_m;
+             o.outlier_sigmas = outl;
+             return o;
+           }),
+           py::arg("joint_origins") = true, py::arg("zero_offsets") = true, py::arg("base") = true,
+           py::arg("tool_point") = true, py::arg("rank_tol") = 1e-7, py::arg("max_iterations") = 30,
+           py::arg("huber_m") = 0.0, py::arg("outlier_sigmas") = 6.0);
+  py::class_<IdentificationResult>(m, "IdentificationResult")
+      .def_readonly("calibrated", &IdentificationResult::calibrated)
+      .def_property_readonly("T_meas_base", [](const IdentificationResult& r) -> Eigen::Matrix4d { return r.T_meas_base.matrix(); })
+      .def_readonly("p_tip", &IdentificationResult::p_tip)
+      .def_readonly("params", &IdentificationResult::params)
+      .def_readonly("rank", &IdentificationResult::rank)
+      .def_readonly("observability_index", &IdentificationResult::observability_index)
+      .def_readonly("condition_number", &IdentificationResult::condition_number)
+      .def_readonly("rms_start_m", &IdentificationResult::rms_start_m)
+      .def_readonly("rms_final_m", &IdentificationResult::rms_final_m)
+      .def_readonly("iterations", &IdentificationResult::iterations)
+      .def_readonly("outliers", &IdentificationResult::outliers)
+      .def_readonly("time_s", &IdentificationResult::time_s)
+      .def("predict", [](const IdentificationResult& r, const Eigen::Ref<const MatrixX>& Q) -> RowMat { return r.predict(Q); }, py::arg("Q"));
+  m.def("identify", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                       const Eigen::Matrix4d& T0, const Vector3& p0, const IdentificationOptions& o) {
+          py::gil_scoped_release r;
+          return identify(nominal, Q, P, to_transform(T0), p0, o);
+        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("p_tip0"),
+        py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"));
+
   py::enum_<DomainPolicy>(m, "DomainPolicy").value("skip", DomainPolicy::Skip).value("clamp", DomainPolicy::Clamp);
   py::class_<Domain>(m, "Domain")
       .def(py::init<>())
@@ -100,13 +146,6 @@ void bind_calibration(py::module_& m) {
                     [](CalibrationCell& c, const Eigen::Matrix4d& T) { c.T_base_uframe = to_transform(T); })
       .def_readwrite("cnfg", &CalibrationCell::cnfg)
       .def_readwrite("orientation_zyz_deg", &CalibrationCell::orientation_zyz_deg);
-  py::class_<ParamEstimate>(m, "ParamEstimate")
-      .def_readonly("name", &ParamEstimate::name)
-      .def_readonly("value", &ParamEstimate::value)
-      .def_readonly("std", &ParamEstimate::std)
-      .def_readonly("identified", &ParamEstimate::identified)
-      .def_readonly("reason", &ParamEstimate::reason)
-      .def("__repr__", [](const ParamEstimate& p) { return "<ParamEstimate " + p.name + (p.identified ? "" : " (not identified)") + ">"; });
   py::class_<Calibration, CalPtr>(m, "Calibration")
       .def_static("load", [](const py::object& p) { return hold(Calibration::load(path_of(p))); }, py::arg("path"))
       .def_static("from_json", [](const std::string& t, const std::string& s) { return hold(Calibration::from_json(t, s)); },

@@ -93,6 +93,8 @@ inline Vector6 vec6(const Array& q, const char* what) {
 
 using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+void bind_kinematics(py::module_& m);
+void bind_elm(py::module_& m);
 void bind_calibration(py::module_& m);
 
 }  // namespace elmcal::py_bind
