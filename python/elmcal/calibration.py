@@ -10,11 +10,13 @@ predicts the point in the robot's base frame and its registration T_meas_base ma
 it into the tracker frame."""
 from __future__ import annotations
 
+import json
 import xml.etree.ElementTree as ET
 
 import numpy as np
 
 from . import InputError, RobotModel, core
+from .io import write_text_atomic
 from .workflow import error_stats  # one definition: mean / rms / p95 / max of the norms
 
 CANDIDATES = tuple(core.calibration_candidates())
@@ -279,3 +281,109 @@ def _first_seed(comp, T_frame_target):
                 return q
             found = q if found is None else found
     return found if found is not None else np.zeros(cal.dof)
+
+
+# --- services a script (and the CLI) calls ----------------------------------------------
+
+def calibrate_with_holdout(robot, data: dict, data_path="data", holdout_every=4, p_tip0_mm=(0, 0, 0),
+                           kinds=CANDIDATES, k=None, robust=False, seed=0, progress=None):
+    """`elmcal calibrate`: hold out every Nth pose (0: none), calibrate on the rest (CV choice),
+    and report the held-out error of the chosen model and of the nominal and kinematic ones.
+    Returns (Calibration, report dict with cv, chosen, reason, identification, holdout, ...)."""
+    from . import measurements as M
+
+    Q = np.radians(M.require(data, "joints_deg", data_path, "calibration"))
+    P = M.require(data, "measured_mm", data_path, "calibration")
+    if Q.shape[1] != robot.dof:
+        raise InputError(f"{data_path}: {Q.shape[1]} joint columns, robot '{robot.name}' has {robot.dof} joints")
+    if holdout_every < 0 or holdout_every == 1:
+        raise InputError(f"--holdout-every must be 0 (none) or at least 2, got {holdout_every}")
+    n = len(Q)
+    test = (np.arange(n) % holdout_every == holdout_every - 1) if holdout_every > 1 else np.zeros(n, bool)
+    tr = ~test
+    k = core.CalibrateOptions().folds if k is None else k
+    cal, rep = calibrate(robot, Q[tr], P[tr], p_tip0_mm, kinds, k, robust, seed, progress)
+    holdout = {}
+    if test.any():
+        for kd in [kd for kd in kinds if kd in ("nominal", "kinematic")] + [rep["chosen"]]:
+            if kd not in holdout:
+                c = cal if kd == rep["chosen"] else fit_candidate(kd, robot, Q[tr], P[tr], p_tip0_mm, robust, seed)
+                holdout[kd] = error_stats(P[test] - predict_mm(c, Q[test]))
+    rep["holdout"], rep["n_holdout"], rep["holdout_every"] = holdout, int(test.sum()), holdout_every
+    return cal, rep
+
+
+def save_with_report(path, cal, report: dict, data_path=None):
+    """The calibration file with the report of what made it under "report" (atomic write)."""
+    d = json.loads(cal.to_json())
+    d["report"] = {k: v for k, v in report.items() if k != "identification"}
+    if data_path is not None:
+        d["report"]["data"] = str(data_path)
+    write_text_atomic(path, json.dumps(d, indent=1))
+
+
+def load_for_cell(path, robot=None, uframe=None, cnfg=None, orientation=None):
+    """The calibration in `path` with the cell options given (None: the file's). `robot` (a preset
+    name or URDF path) is checked against the file's digest; an elmcal-model file of elmcal 0.1
+    needs it (default ns12-185, the thesis's frame)."""
+    from . import comau, load_robot
+    from .io import is_calibration_file
+
+    if is_calibration_file(path):
+        cal = Calibration.load(str(path))
+        if robot is not None:
+            r = load_robot(robot)
+            if r.urdf_digest() != cal.nominal_urdf_digest:
+                raise InputError(f"{path} belongs to robot '{cal.nominal.name}' (URDF digest "
+                                 f"{cal.nominal_urdf_digest}), not to '{r.name}' (digest {r.urdf_digest()})")
+    else:
+        comp = core.Compensator.from_model_file(str(path), core.CompensatorOptions(), load_robot(robot or "ns12-185"),
+                                                comau.pos_to_transform(*(uframe or comau.THESIS_UFRAME)),
+                                                cnfg if cnfg is not None else "W")
+        cal = comp.calibration
+    cell = cal.cell
+    if uframe is not None:
+        cell.targets_in_measurement_frame = False
+        cell.T_base_uframe = comau.pos_to_transform(*uframe)
+    if cnfg is not None:
+        cell.cnfg = cnfg
+    if orientation is not None:
+        cell.orientation_zyz_deg = np.asarray(orientation, float)
+    return cal.with_cell(cell)
+
+
+def compensate_data(cal, data: dict, data_path="targets", max_correction_mm=None, policy="skip"):
+    """Compensate the targets of a measurement-CSV dict (x_mm.., optional e*_deg orientations and
+    j*_deg planned joints as seeds). Returns the compensate() dict plus "orientation_deg" and
+    "keep" (the targets that have joints)."""
+    from . import measurements as M
+
+    xyz = M.require(data, "xyz_mm", data_path, "compensation")
+    ori = data.get("orientation_deg")
+    o = ori if ori is not None else cal.cell.orientation_zyz_deg
+    d = core.CompensatorOptions()
+    opts = core.CompensatorOptions(max_correction_m=d.max_correction_m if max_correction_mm is None
+                                   else max_correction_mm / 1000.0, policy=getattr(core.DomainPolicy, policy))
+    seeds = np.radians(data["joints_deg"]) if data.get("joints_deg") is not None else None
+    if seeds is not None and seeds.shape[1] != cal.dof:
+        raise InputError(f"{data_path}: {seeds.shape[1]} joint columns, the calibration's robot has {cal.dof}")
+    out = compensate(cal, xyz, o, seed_q=seeds, options=opts)
+    out["orientation_deg"] = np.broadcast_to(np.asarray(o, float), xyz.shape)
+    out["keep"] = np.array([st not in ("unreachable", "invalid_input") for st in out["status"]])
+    out["status_counts"] = {s: out["status"].count(s) for s in sorted(set(out["status"]))}
+    return out
+
+
+def evaluate_any(model_path, data: dict, data_path="data", reregister=0) -> dict:
+    """`elmcal evaluate`: a calibration of `calibrate` (tracker frame: the nominal registered on the
+    data before, the calibration after, optionally re-registered on N poses) or an error model of
+    `fit` (user frame: |e| before, |measured - predicted| after)."""
+    from . import workflow as W
+    from .io import is_calibration_file
+
+    if is_calibration_file(model_path) and Calibration.load(str(model_path)).cell.targets_in_measurement_frame:
+        return evaluate_file(model_path, data, data_path, reregister)
+    if reregister:
+        raise InputError("--reregister applies to calibrations made by elmcal calibrate (tracker frame); "
+                         f"{model_path} is an error model of elmcal fit (user frame)")
+    return W.evaluate(model_path, data, data_path)

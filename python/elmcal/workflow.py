@@ -10,7 +10,7 @@ import numpy as np
 from . import AnalyticIK, IkStatus, InputError, core
 from . import comau
 from . import measurements as M
-from .elm import ELMRegressor, save
+from .elm import ELMRegressor
 
 #: Default measurement volume [mm] in the user frame: the thesis's box.
 THESIS_BOX = (800.0, 1400.0, -600.0, 399.0, 312.0, 1311.0)

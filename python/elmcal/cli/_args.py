@@ -1,0 +1,145 @@
+"""Argument helpers shared by the command modules: value parsers, the option groups of a
+cell and of compensation, and the small printers. No computation lives here."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .. import InputError, comau, core, load_robot
+
+def _pos_arg(what):
+    def parse(text):
+        try:
+            return comau.parse_pos(text, what)
+        except InputError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+    return parse
+
+
+def _add_robot_args(p):
+    p.add_argument("--robot", default="ns12-185", help="preset name or URDF path (default: ns12-185)")
+    p.add_argument("--base", type=_pos_arg("--base"), metavar="X,Y,Z,E1,E2,E3",
+                   help="$BASE: world -> robot base [mm, ZYZ deg]")
+    p.add_argument("--uframe", type=_pos_arg("--uframe"), metavar="X,Y,Z,E1,E2,E3",
+                   help="$UFRAME: world -> user frame [mm, ZYZ deg]")
+    p.add_argument("--tool", type=_pos_arg("--tool"), metavar="X,Y,Z,E1,E2,E3",
+                   help="$TOOL: flange -> TCP [mm, ZYZ deg]")
+    p.add_argument("--json", action="store_true", help="print only one JSON object on stdout")
+
+
+def _setup(args):
+    fr = comau.frames(args.base, args.uframe, args.tool)
+    robot = load_robot(args.robot).with_base(fr.base).with_tool(fr.tool)
+    return robot, fr
+
+
+def _fmt(v, nd=3):
+    return ", ".join(f"{x:.{nd}f}" for x in v)
+
+
+def _box(text):
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--box: '{text}' is not six numbers x0,x1,y0,y1,z0,z1") from None
+    if len(v) != 6:
+        raise argparse.ArgumentTypeError(f"--box: expected x0,x1,y0,y1,z0,z1 [mm], got {len(v)} values")
+    return tuple(v)
+
+
+def _triple(what):
+    def parse(text):
+        try:
+            v = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what}: '{text}' is not three numbers") from None
+        if len(v) != 3:
+            raise argparse.ArgumentTypeError(f"{what}: expected 3 comma-separated values, got {len(v)}")
+        return v
+    return parse
+
+
+def _add_cell_args(p, twin=True, box=True):
+    p.add_argument("--robot", default="ns12-185", help="preset name or URDF path (default: ns12-185)")
+    p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
+                   help="user frame of targets and measurements [mm, ZYZ deg] (default: ns12-185 the thesis's "
+                        "0,0,0,0,0,30; other robots 0,0,0,0,0,0)")
+    p.add_argument("--cnfg", default=None, help="arm configuration for IK (default: ns12-185 W, others none)")
+    p.add_argument("--orientation", type=_triple("--orientation"), default=None, metavar="E1,E2,E3",
+                   help="TCP orientation of the poses, ZYZ deg (default: ns12-185 0,90,0; others 0,180,0)")
+    if twin:
+        p.add_argument("--twin", default=None, help="twin preset (thesis, realistic, ur10) or TOML file "
+                                                    "(default: realistic for ns12-185, ur10 for ur10)")
+        p.add_argument("--twin-seed", type=int, default=1, help="seed of the twin's noise (default 1)")
+    if box:
+        p.add_argument("--box", type=_box, default=None, metavar="X0,X1,Y0,Y1,Z0,Z1",
+                       help="measurement volume [mm] in the user frame (default: ns12-185 the thesis's "
+                            "800,1400,-600,399,312,1311; ur10 -500,500,400,900,100,700)")
+
+
+def _add_compensation_args(p: argparse.ArgumentParser) -> None:
+    """A calibration, a CSV of targets and where to write the commands (compensate, export-pdl)."""
+    p.add_argument("model", help="calibration file (elmcal calibrate / fit), or an elmcal-model file")
+    p.add_argument("targets", help="CSV with x_mm,y_mm,z_mm (and optionally e1_deg,e2_deg,e3_deg) per target")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--robot", default=None, help="check the calibration's robot (preset or URDF); for "
+                                                   "elmcal-model files the robot (default ns12-185)")
+    p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
+                   help="user frame of the targets in the base frame [mm, ZYZ deg] (default: the file's cell)")
+    p.add_argument("--cnfg", default=None, help="arm configuration for the first IK (default: the file's cell)")
+    p.add_argument("--orientation", type=_triple("--orientation"), default=None, metavar="E1,E2,E3",
+                   help="TCP orientation of targets that give none, ZYZ deg (default: the file's cell)")
+    max_corr_mm = core.CompensatorOptions().max_correction_m * 1000.0  # the C++ default
+    p.add_argument("--max-correction", type=float, default=max_corr_mm,
+                   help=f"bound on each correction [mm] (default {max_corr_mm:g})")
+    p.add_argument("--policy", choices=["skip", "clamp"], default="skip",
+                   help="outside a learned part's domain: leave it out, or hold it at the edge (default skip)")
+
+
+def _cell(args):
+    """The cell of a simulation command: the options given, the robot's defaults for the rest."""
+    from .. import workflow as W
+
+    robot = load_robot(args.robot)
+    d = W.cell_defaults(args.robot)  # a preset name; a URDF path gets the generic defaults
+    for k in ("uframe", "cnfg", "orientation", "box"):
+        if hasattr(args, k) and getattr(args, k) is None:
+            setattr(args, k, d[k])
+    if hasattr(args, "box") and args.box is None:
+        raise InputError(f"robot '{robot.name}' has no default measurement volume: give --box X0,X1,Y0,Y1,Z0,Z1 [mm]")
+    if hasattr(args, "twin") and args.twin is None:
+        if d["twin"] is None:
+            raise InputError(f"robot '{robot.name}' has no default twin: give --twin FILE.toml")
+        args.twin = d["twin"]
+    return W.Cell(robot, args.uframe, args.cnfg, args.orientation, d["home_deg"])
+
+
+def _twin(args, cell):
+    from ..twin import Twin
+
+    return Twin.from_preset(args.twin, cell.robot, seed=args.twin_seed)
+
+
+def _print_stats(label, st):
+    print(f"  {label:<8} mean {st['mean_mm']:.4f}  rms {st['rms_mm']:.4f}  p95 {st['p95_mm']:.4f}  "
+          f"max {st['max_mm']:.4f} mm")
+
+
+def _progress(args):
+    """A progress line per stage on stderr (silent with --json or --quiet)."""
+    if getattr(args, "json", False) or getattr(args, "quiet", False):
+        return None
+    last = [None]
+
+    def show(stage, _fraction):
+        if stage != last[0]:
+            last[0] = stage
+            print(f"  ... {stage}", file=sys.stderr, flush=True)
+    return show
+
+
+def _report_dropped(poses, keep):
+    dropped = [p for p, k in zip(poses, keep) if not k]
+    if dropped:
+        print(f"warning: {len(dropped)} target(s) unreachable, left out of the output: pose "
+              + ", ".join(map(str, dropped[:20])) + (" ..." if len(dropped) > 20 else ""), file=sys.stderr)

@@ -1,0 +1,100 @@
+"""`pos-to-jnt`, `jnt-to-pos`, `info`, `demo`: the kinematics commands."""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from .. import AnalyticIK, InputError, IkStatus, KinematicsError, NumericIK, check_reachability, comau, core, load_robot
+from ._args import _fmt, _setup
+
+def cmd_pos_to_jnt(args) -> int:
+    robot, fr = _setup(args)
+    pos = [float(x) for x in args.values]
+    if not np.all(np.isfinite(pos)):
+        raise InputError("POS values must be finite")
+    T_world_tcp = fr.uframe @ comau.pos_to_transform(*pos)
+    cfg = comau.parse_cnfg(args.cnfg)
+    try:
+        ik = AnalyticIK(robot)
+    except KinematicsError:
+        ik = None
+    if ik is not None:
+        verdict = check_reachability(ik, T_world_tcp, cfg)
+        if verdict.status not in (IkStatus.ok, IkStatus.singular):
+            print(f"elmcal: error: POS({_fmt(pos, 3)}, '{args.cnfg}') is not reachable: {verdict.reason}",
+                  file=sys.stderr)
+            return 3
+        q = verdict.q
+    else:  # any other chain: numerical IK from the zero configuration
+        res = NumericIK(robot).solve(T_world_tcp, np.zeros(robot.dof))
+        if res.status != IkStatus.ok:
+            print(f"elmcal: error: numerical IK did not converge (position error "
+                  f"{res.position_error_m * 1000:.3f} mm)", file=sys.stderr)
+            return 3
+        q = res.q
+    q_deg = np.degrees(q)
+    if args.json:
+        print(json.dumps({"joints_deg": [round(float(v), 9) + 0.0 for v in q_deg]}))
+    else:
+        print(f"JNT({_fmt(q_deg)})")
+        if ik is not None and verdict.status == IkStatus.singular:
+            print(f"warning: {verdict.reason}", file=sys.stderr)
+    return 0
+
+
+def cmd_jnt_to_pos(args) -> int:
+    robot, fr = _setup(args)
+    q = np.radians(np.array([float(x) for x in args.joints]))
+    if q.size != robot.dof:
+        raise InputError(f"expected {robot.dof} joint values, got {q.size}")
+    T_uf_tcp = np.linalg.inv(fr.uframe) @ robot.fk(q)  # the model carries $BASE and $TOOL
+    pos = comau.transform_to_pos(T_uf_tcp)
+    try:
+        cnfg = comau.format_cnfg(AnalyticIK(robot).config_of(q)) if robot.dof == 6 else ""
+    except KinematicsError:
+        cnfg = ""
+    if args.json:
+        print(json.dumps({"pos": [round(float(v), 9) + 0.0 for v in pos], "cnfg": cnfg}))
+    else:
+        print(f"POS({_fmt(pos)}, '{cnfg}')")
+    return 0
+
+
+def cmd_info(args) -> int:
+    robot = load_robot(args.robot)
+    if args.json:
+        print(json.dumps({
+            "name": robot.name, "dof": robot.dof, "base_link": robot.base_link, "tip_link": robot.tip_link,
+            "joints": robot.joint_names, "urdf_digest": robot.urdf_digest(),
+            "lower_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.lower_limits],
+            "upper_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.upper_limits],
+            "elm_simd_level": core.simd_level(),
+        }))
+    else:
+        print(robot.summary(), end="")
+        print(f"ELM kernels: {core.simd_level()} (set ELMCAL_SIMD=baseline to force the portable ones)")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .. import bench, thesis
+
+    robot = load_robot(thesis.ROBOT)
+    print("== Robot model ==")
+    print(robot.summary(), end="")
+    print("\n== Thesis Appendix A: joints -> POS in $UFRAME = POS(0,0,0,0,0,30,''), and POS -> joints ('W') ==")
+    print(f"  {'point':>5}  {'printed POS [mm]':<22} {'FK POS [mm, deg]':<42} {'|dp| [mm]':>9} {'IK max|dq| [deg]':>16}")
+    worst_p = worst_q = 0.0
+    for r in thesis.appendix_a_check(robot):
+        p = r["row"]["pos"]
+        worst_p, worst_q = max(worst_p, r["fk_error_mm"]), max(worst_q, r["ik_max_joint_error_deg"])
+        print(f"  {r['point']:>5}  ({p[0]:5.0f},{p[1]:5.0f},{p[2]:5.0f})      "
+              f"({_fmt(r['fk_pos'], 3):<38}) {r['fk_error_mm']:9.4f} {r['ik_max_joint_error_deg']:16.4f}")
+    print(f"  worst: FK {worst_p:.4f} mm (test bound 0.02), IK {worst_q:.4f} deg (test bound 0.005)")
+    print("\n== Kinematics timings through Python (this machine) ==")
+    t = bench.kinematics_timings(robot, n_single=2000, n_batch=10000, n_kdl=200)
+    print(bench.format_table(t, "  per call; *_batch = one vectorised call over N = 10,000, per item"))
+    print(f"\n== ELM kernels: {core.simd_level()} (ELMCAL_SIMD=baseline forces the portable ones) ==")
+    return 0

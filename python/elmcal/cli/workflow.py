@@ -1,0 +1,202 @@
+"""`simulate`, `fit`, `evaluate`, `compensate`, `validate`, `iso9283`, `export-pdl`: the workflow
+commands, thin adapters over elmcal.workflow and elmcal.calibration."""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from .. import InputError, comau
+from ._args import _cell, _print_stats, _report_dropped, _twin
+
+def cmd_simulate(args) -> int:
+    from .. import measurements as M
+    from .. import workflow as W
+
+    cell = _cell(args)
+    twin = _twin(args, cell)
+    d = W.simulate(cell, twin, args.poses, args.box, seed=args.seed, dropout=args.dropout)
+    M.write(args.output, joints_deg=d["joints_deg"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
+            measured_mm=d["measured_mm"],
+            comments=[f"elmcal simulate: robot {args.robot}, twin {args.twin} (seed {args.twin_seed}), "
+                      f"uframe {','.join(f'{v:g}' for v in args.uframe)}, cnfg '{args.cnfg}'",
+                      f"programmed {d['n_programmed']}, unreachable {d['n_unreachable']}, dropped {d['n_dropped']}"])
+    summary = {"n": int(len(d["xyz_mm"])), "n_programmed": d["n_programmed"], "n_unreachable": d["n_unreachable"],
+               "n_dropped": d["n_dropped"], "output": args.output}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"wrote {args.output}: {summary['n']} poses ({d['n_unreachable']} unreachable, "
+              f"{d['n_dropped']} dropped of {d['n_programmed']} programmed)")
+    return 0
+
+
+def cmd_fit(args) -> int:
+    import warnings
+
+    from .. import measurements as M
+    from .. import workflow as W
+
+    data = M.read(args.data)
+    cell = _cell(args)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        est, X, names = W.fit(data, inputs=args.inputs, hidden=args.hidden, solver=args.solver, seed=args.seed,
+                              path=args.data)
+    W.save_fit(args.output, est, X, names, cell)
+    E = W.errors_mm(data, args.data)
+    res = {"n": int(len(X)), "inputs": names, "hidden": int(est.hidden_), "lambda": float(est.alpha_),
+           "train": W.error_stats(E - est.predict(X)), "before": W.error_stats(E),
+           "train_time_s": est.fit_report_.train_time_s, "output": args.output,
+           "warnings": [str(w.message) for w in caught]}
+    if est.selection_ is not None:
+        res["loo_rmse_mm"] = float(est.selection_.loo_rmse)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    for w in res["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"fitted {args.inputs} -> (dx, dy, dz) on {res['n']} poses: {res['hidden']} neurons, lambda {res['lambda']:.1e}"
+          + (f", LOO RMSE {res['loo_rmse_mm']:.4f} mm per axis" if "loo_rmse_mm" in res else ""))
+    _print_stats("before", res["before"])
+    _print_stats("train", res["train"])
+    print(f"wrote {args.output}")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from .. import calibration as C
+    from .. import measurements as M
+
+    res = C.evaluate_any(args.model, M.read(args.data), args.data, args.reregister)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    if "reregistered_on" in res:
+        print(f"{args.data}: re-registered on {res['reregistered_on']} poses spread over the file, evaluated on "
+              f"the other {res['n']}")
+    if "kind" in res:
+        print(f"{args.data}: {res['n']} poses; before: nominal robot (registered), after: calibration "
+              f"'{res['kind']}' ({res['in_domain_fraction'] * 100:.0f} % of the poses inside the domain of its "
+              "learned parts)")
+    else:
+        print(f"{args.data}: {res['n']} poses; error |e| before and |e - e_hat| after the model")
+    _print_stats("before", res["before"])
+    _print_stats("after", res["after"])
+    return 0
+
+
+def _compensated(args):
+    """The calibration with the cell options given, the targets file and its compensation."""
+    from .. import calibration as C
+    from .. import measurements as M
+
+    cal = C.load_for_cell(args.model, args.robot, args.uframe, args.cnfg, args.orientation)
+    data = M.read(args.targets)
+    return data, cal, C.compensate_data(cal, data, args.targets, args.max_correction, args.policy)
+
+
+def cmd_compensate(args) -> int:
+    from .. import measurements as M
+
+    data, cal, out = _compensated(args)
+    keep, counts = out["keep"], out["status_counts"]
+    _report_dropped(data["pose"], keep)
+    if not keep.any():
+        raise InputError(f"{args.targets}: no target could be compensated ({counts}); nothing written")
+    frame = "measurement frame" if cal.cell.targets_in_measurement_frame else "user frame"
+    M.write(args.output, xyz_mm=out["xyz_mm"][keep], joints_deg=out["joints_deg"][keep],
+            pose=[p for p, k in zip(data["pose"], keep) if k], orientation_deg=out["orientation_deg"][keep],
+            comments=[f"elmcal compensate: calibration {args.model} ({cal.kind}); targets {args.targets} in the "
+                      f"{frame}; x_mm.. are the nominal controller's commanded TCP positions in that frame",
+                      "status: " + json.dumps(counts)])
+    xyz = data["xyz_mm"]
+    if args.json:
+        print(json.dumps({"n": int(len(xyz)), "status": counts, "output": args.output,
+                          "max_correction_mm": float(np.linalg.norm(out["xyz_mm"][keep] - xyz[keep], axis=1).max())}))
+    else:
+        print(f"wrote {args.output}: {int(keep.sum())} commands; status {counts}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    import os
+    import tempfile
+
+    from .. import workflow as W
+
+    cell = _cell(args)
+    twin = _twin(args, cell)
+    model = args.model or os.path.join(tempfile.mkdtemp(prefix="elmcal-validate-"), "model.json")
+    res = W.krypton_validate(cell, twin, model, n_programmed=args.poses, n_validation=args.validation,
+                             box_mm=args.box, inputs=args.inputs, dropout=args.dropout,
+                             seed=args.seed)
+    plot = None
+    if args.plots:
+        from .. import plots as P
+
+        plot = P.validation_plot(res, f"{args.plots}/validation_{args.twin if args.twin in ('thesis', 'realistic') else 'twin'}.png",
+                                 f"Krypton protocol on twin '{args.twin}': {res['n_identification']} identification, "
+                                 f"{res['n_validation']} validation poses ({args.inputs} model)")
+    res = {k: v for k, v in res.items() if not k.startswith("_")}
+    if plot:
+        res["plot"] = plot
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(f"Krypton protocol on twin '{args.twin}': {res['n_programmed']} programmed, {res['n_dropped']} dropped, "
+          f"{res['n_unreachable']} unreachable -> identification on {res['n_identification']}, validation on "
+          f"{res['n_validation']} other poses ({args.inputs} model, {res['hidden']} neurons)")
+    _print_stats("pre", res["pre"])
+    _print_stats("post", res["post"])
+    print(f"  mean error {res['pre']['mean_mm'] / res['post']['mean_mm']:.0f}x smaller; compensation status "
+          f"{res['compensation_status']}; model {res['model']}")
+    if plot:
+        print(f"  wrote {plot}")
+    return 0
+
+
+def cmd_iso9283(args) -> int:
+    from .. import workflow as W
+
+    cell = _cell(args)
+    twin = _twin(args, cell)
+    box = args.box
+    before = W.iso9283(cell, twin, None, args.cycles, box)
+    res = {"before": before}
+    if args.model:
+        res["after"] = W.iso9283(cell, twin, W.compensator(args.model, cell), args.cycles, box)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(f"ISO 9283 on twin '{args.twin}': 5 poses, {args.cycles} cycles")
+    for k, r in res.items():
+        print(f"  {k:<7} " + "  ".join(f"{p['pose']}: AP {p['AP_mm']:.4f} RP {p['RP_mm']:.4f}" for p in r["poses"]))
+        print(f"          max AP {r['AP_max_mm']:.4f} mm, max RP {r['RP_max_mm']:.4f} mm")
+    return 0
+
+
+def cmd_export_pdl(args) -> int:
+    from .. import workflow as W
+
+    data, cal, out = _compensated(args)
+    counts = out["status_counts"]
+    bad = [st not in ("ok", "clamped", "outside_domain") for st in out["status"]]
+    if any(bad):
+        raise InputError(f"{args.targets}: {sum(bad)} target(s) could not be compensated ({counts}); nothing written")
+    outside = [p for p, st in zip(data["pose"], out["status"]) if st == "outside_domain"]
+    if outside:
+        print(f"warning: {len(outside)} target(s) outside the calibration's domain, compensated without its learned "
+              "parts (--policy clamp holds them at the edge): pose " + ", ".join(map(str, outside[:20]))
+              + (" ..." if len(outside) > 20 else ""), file=sys.stderr)
+    if args.uframe is not None:  # $UFRAME as the user wrote it
+        uf = args.uframe
+    else:
+        uf = [round(float(v), 6) + 0.0 for v in comau.transform_to_pos(cal.T_base_targets)]
+        if abs(uf[4]) < 1e-9:  # a turn about z alone: written as the last angle, like the thesis's POS(0,0,0,0,0,30,'')
+            uf[3], uf[5] = 0.0, round(uf[3] + uf[5], 6) + 0.0
+    W.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
+                 cal.cell.cnfg, uf)
+    print(f"wrote {args.output}: {len(out['xyz_mm'])} compensated POS and JNTP")
+    return 0
