@@ -212,13 +212,10 @@ Eigen::VectorXd sub(const Eigen::VectorXd& b, const std::vector<Eigen::Index>& i
   return s;
 }
 
-}  // namespace
-
-JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q,
-                               const Eigen::Ref<const MatrixX>& R, const std::vector<int>& fold,
-                               const JointErrorOptions& o, const std::vector<MatrixX>* R_per_fold,
-                               const MatrixX* first_stage) {
-  const auto t0 = std::chrono::steady_clock::now();
+// The inputs checked; the folds' rows and the first-stage columns in d.
+void prepare(Design& d, const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& R,
+             const std::vector<int>& fold, const JointErrorOptions& o, const std::vector<MatrixX>* R_per_fold,
+             const MatrixX* first_stage) {
   const Eigen::Index N = Q.rows();
   const int dof = robot.dof();
   if (Q.cols() != dof)
@@ -235,7 +232,6 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
   for (double l : o.lambda_grid)
     if (!(l > 0) || !std::isfinite(l)) throw InputError("joint errors: lambda must be finite and > 0");
   if (!(o.margin_deg >= 0) || !std::isfinite(o.margin_deg)) throw InputError("joint errors: margin_deg must be >= 0");
-  Design d;
   d.folds = fold.empty() ? 0 : *std::max_element(fold.begin(), fold.end()) + 1;
   if (d.folds < 2 || *std::min_element(fold.begin(), fold.end()) < 0)
     throw InputError("joint errors: need fold labels 0..k-1 with k >= 2");
@@ -252,9 +248,13 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
   if (R_per_fold && static_cast<int>(R_per_fold->size()) != d.folds)
     throw InputError("joint errors: R_per_fold has " + std::to_string(R_per_fold->size()) + " matrices for " +
                      std::to_string(d.folds) + " folds");
+}
 
-  JointErrorFit out;
-  // Translational Jacobians; which revolute joints have a lever worth modelling.
+// Translational Jacobians of every pose (returned) and the joints with a lever worth modelling (in d).
+std::vector<Matrix6X> select_joints(Design& d, const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q,
+                                    const JointErrorOptions& o) {
+  const Eigen::Index N = Q.rows();
+  const int dof = robot.dof();
   std::vector<Matrix6X> J(static_cast<std::size_t>(N));
   VectorX lever = VectorX::Zero(dof);
   for (Eigen::Index i = 0; i < N; ++i) {
@@ -267,27 +267,12 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
         lever[j] >= o.min_lever_ratio * lever.maxCoeff() && lever[j] > 0)
       d.joints.push_back(j);
   d.m = static_cast<int>(d.joints.size());
-  out.joints = d.joints;
-  out.cv_rms_none_m = std::sqrt(R.rowwise().squaredNorm().sum() / static_cast<double>(N));
-  std::vector<int> grid;
-  for (int K : o.harmonics_grid)
-    if (d.m > 0 && static_cast<double>(d.m) * (1 + 2 * K) <= o.max_features_per_equation * 3.0 * static_cast<double>(N))
-      grid.push_back(K);
-  std::sort(grid.begin(), grid.end());
-  std::vector<JointHarmonics> none(static_cast<std::size_t>(dof));
-  if (grid.empty()) {  // nothing to model (no lever, or too few poses for even the offsets)
-    out.model = JointErrorModel(none, o.margin_deg * M_PI / 180.0);
-    out.cv_rms_m = out.cv_rms_none_m;
-    out.out_of_fold_m = MatrixX::Zero(N, 3);
-    out.fold_models.assign(static_cast<std::size_t>(d.folds), out.model);
-    if (d.p) {
-      out.first_stage_correction = VectorX::Zero(d.p);
-      out.fold_first_stage_corrections.assign(static_cast<std::size_t>(d.folds), VectorX::Zero(d.p));
-    }
-    out.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return out;
-  }
-  d.Kmax = grid.back();
+  return J;
+}
+
+// The basis of every modelled joint at K_max and the Jacobian columns of those joints, per pose.
+void fill_basis(Design& d, const Eigen::Ref<const MatrixX>& Q, const std::vector<Matrix6X>& J) {
+  const Eigen::Index N = Q.rows();
   d.nb = 1 + 2 * d.Kmax;
   d.Phi.assign(static_cast<std::size_t>(d.m), MatrixX(N, d.nb));
   d.Jt.resize(static_cast<std::size_t>(N));
@@ -301,8 +286,11 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
       for (int a = 0; a < d.nb; ++a) d.Phi[static_cast<std::size_t>(jj)](i, a) = row[static_cast<std::size_t>(a)];
     }
   }
-  J.clear();
-  // Per-fold Grams: block (j, j') = Phi_j^T diag(J_j . J_j') Phi_j' over the fold's rows.
+}
+
+// Per-fold Grams: block (j, j') = Phi_j^T diag(J_j . J_j') Phi_j' over the fold's rows, and the
+// first-stage blocks X^T D and X^T X.
+void fold_grams(Design& d) {
   const Eigen::Index nf = d.nf(), nt = nf + d.p;
   d.G.assign(static_cast<std::size_t>(d.folds), MatrixX::Zero(nt, nt));
   for (int f = 0; f < d.folds; ++f) {
@@ -336,17 +324,40 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
       for (Eigen::Index i : rows) G.bottomRightCorner(d.p, d.p) += d.X->middleRows(3 * i, 3).transpose() * d.X->middleRows(3 * i, 3);
     }
   }
-  MatrixX Gall = MatrixX::Zero(nt, nt);
-  for (const auto& G : d.G) Gall += G;
-  std::vector<Eigen::VectorXd> bf(static_cast<std::size_t>(d.folds));
-  std::vector<double> rr(static_cast<std::size_t>(d.folds), 0.0);
-  Eigen::VectorXd ball = Eigen::VectorXd::Zero(nt);
+}
+
+// The Grams and right-hand sides summed over all rows, and per fold.
+struct Sums {
+  MatrixX Gall;
+  Eigen::VectorXd ball;
+  std::vector<Eigen::VectorXd> bf;
+  std::vector<double> rr;  // per fold: r'r
+};
+
+Sums sums(const Design& d, const Eigen::Ref<const MatrixX>& R) {
+  const Eigen::Index nt = d.nf() + d.p;
+  Sums S;
+  S.Gall = MatrixX::Zero(nt, nt);
+  for (const auto& G : d.G) S.Gall += G;
+  S.bf.resize(static_cast<std::size_t>(d.folds));
+  S.rr.assign(static_cast<std::size_t>(d.folds), 0.0);
+  S.ball = Eigen::VectorXd::Zero(nt);
   for (int f = 0; f < d.folds; ++f) {
-    bf[static_cast<std::size_t>(f)] = d.rhs(R, f);
-    ball += bf[static_cast<std::size_t>(f)];
-    for (Eigen::Index i : d.rows[static_cast<std::size_t>(f)]) rr[static_cast<std::size_t>(f)] += R.row(i).squaredNorm();
+    S.bf[static_cast<std::size_t>(f)] = d.rhs(R, f);
+    S.ball += S.bf[static_cast<std::size_t>(f)];
+    for (Eigen::Index i : d.rows[static_cast<std::size_t>(f)]) S.rr[static_cast<std::size_t>(f)] += R.row(i).squaredNorm();
   }
-  // CV over (K, lambda): held-out SSE = r'r - 2 w'b_f + w'G_f w, from the Grams alone.
+  return S;
+}
+
+// CV over (K, lambda): held-out SSE = r'r - 2 w'b_f + w'G_f w, from the Grams alone. Fills the
+// table and the choice (ties and near-ties, 0.5 %, go to the smaller K).
+void cross_validate(const Design& d, const Sums& S, const std::vector<int>& grid, const JointErrorOptions& o,
+                    Eigen::Index N, JointErrorFit& out) {
+  const MatrixX& Gall = S.Gall;
+  const Eigen::VectorXd& ball = S.ball;
+  const auto& bf = S.bf;
+  const auto& rr = S.rr;
   double best = std::numeric_limits<double>::infinity();
   for (int K : grid) {
     const auto idx = d.index(K);
@@ -376,48 +387,90 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
     }
   }
   out.cv_rms_m = best;
-  // The chosen model on all rows, and the out-of-fold predictions at (K, lambda).
+}
+
+// The series of the modelled joints from the solution wk at K harmonics (ranges from Q).
+JointErrorModel model_of(const Design& d, const Eigen::VectorXd& wk, int K, const Eigen::Ref<const MatrixX>& Q, int dof,
+                         double margin_rad) {
+  const int n = 1 + 2 * K;
+  std::vector<JointHarmonics> hs(static_cast<std::size_t>(dof));
+  for (int jj = 0; jj < d.m; ++jj) {
+    const int j = d.joints[static_cast<std::size_t>(jj)];
+    JointHarmonics& h = hs[static_cast<std::size_t>(j)];
+    h.harmonics = K;
+    h.offset_rad = wk[static_cast<Eigen::Index>(jj) * n];
+    h.sin_rad.resize(K);
+    h.cos_rad.resize(K);
+    for (int k = 0; k < K; ++k) {
+      h.sin_rad[k] = wk[static_cast<Eigen::Index>(jj) * n + 1 + 2 * k];
+      h.cos_rad[k] = wk[static_cast<Eigen::Index>(jj) * n + 2 + 2 * k];
+    }
+    h.lower_rad = Q.col(j).minCoeff();
+    h.upper_rad = Q.col(j).maxCoeff();
+  }
+  return JointErrorModel(std::move(hs), margin_rad);
+}
+
+}  // namespace
+
+JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q,
+                               const Eigen::Ref<const MatrixX>& R, const std::vector<int>& fold,
+                               const JointErrorOptions& o, const std::vector<MatrixX>* R_per_fold,
+                               const MatrixX* first_stage) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const Eigen::Index N = Q.rows();
+  const int dof = robot.dof();
+  const double margin = o.margin_deg * M_PI / 180.0;
+  Design d;
+  prepare(d, robot, Q, R, fold, o, R_per_fold, first_stage);
+  JointErrorFit out;
+  const std::vector<Matrix6X> J = select_joints(d, robot, Q, o);
+  out.joints = d.joints;
+  out.cv_rms_none_m = std::sqrt(R.rowwise().squaredNorm().sum() / static_cast<double>(N));
+  std::vector<int> grid;  // K with at most max_features_per_equation x 3N features
+  for (int K : o.harmonics_grid)
+    if (d.m > 0 && static_cast<double>(d.m) * (1 + 2 * K) <= o.max_features_per_equation * 3.0 * static_cast<double>(N))
+      grid.push_back(K);
+  std::sort(grid.begin(), grid.end());
+  if (grid.empty()) {  // nothing to model (no lever, or too few poses for even the offsets)
+    out.model = JointErrorModel(std::vector<JointHarmonics>(static_cast<std::size_t>(dof)), margin);
+    out.cv_rms_m = out.cv_rms_none_m;
+    out.out_of_fold_m = MatrixX::Zero(N, 3);
+    out.fold_models.assign(static_cast<std::size_t>(d.folds), out.model);
+    if (d.p) {
+      out.first_stage_correction = VectorX::Zero(d.p);
+      out.fold_first_stage_corrections.assign(static_cast<std::size_t>(d.folds), VectorX::Zero(d.p));
+    }
+    out.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return out;
+  }
+  d.Kmax = grid.back();
+  fill_basis(d, Q, J);
+  fold_grams(d);
+  const Sums S = sums(d, R);
+  cross_validate(d, S, grid, o, N, out);
+  // The chosen model on all rows, and per fold (out-of-fold predictions) at (K, lambda).
   const int K = out.harmonics;
   const auto idx = d.index(K);
-  const MatrixX GK = sub(Gall, idx);
-  const Eigen::VectorXd w = solve_ridge(GK, sub(ball, idx), out.lambda, d.p);
+  const MatrixX GK = sub(S.Gall, idx);
+  const Eigen::VectorXd w = solve_ridge(GK, sub(S.ball, idx), out.lambda, d.p);
   if (d.p) out.first_stage_correction = w.tail(d.p);
-  const int n = 1 + 2 * K;
-  auto model_of = [&](const Eigen::VectorXd& wk) {
-    std::vector<JointHarmonics> hs(static_cast<std::size_t>(dof));
-    for (int jj = 0; jj < d.m; ++jj) {
-      const int j = d.joints[static_cast<std::size_t>(jj)];
-      JointHarmonics& h = hs[static_cast<std::size_t>(j)];
-      h.harmonics = K;
-      h.offset_rad = wk[static_cast<Eigen::Index>(jj) * n];
-      h.sin_rad.resize(K);
-      h.cos_rad.resize(K);
-      for (int k = 0; k < K; ++k) {
-        h.sin_rad[k] = wk[static_cast<Eigen::Index>(jj) * n + 1 + 2 * k];
-        h.cos_rad[k] = wk[static_cast<Eigen::Index>(jj) * n + 2 + 2 * k];
-      }
-      h.lower_rad = Q.col(j).minCoeff();
-      h.upper_rad = Q.col(j).maxCoeff();
-    }
-    return JointErrorModel(std::move(hs), o.margin_deg * M_PI / 180.0);
-  };
-  out.model = model_of(w);
+  out.model = model_of(d, w, K, Q, dof, margin);
   out.out_of_fold_m.resize(N, 3);
   for (int f = 0; f < d.folds; ++f) {
     const auto fs = static_cast<std::size_t>(f);
-    const MatrixX Gtr = GK - sub(d.G[fs], idx);
     Eigen::VectorXd btr;
-    if (R_per_fold) {
+    if (R_per_fold) {  // the fold's own first stage: its residuals on the other folds
       btr = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(idx.size()));
       for (int g = 0; g < d.folds; ++g)
         if (g != f) btr += sub(d.rhs((*R_per_fold)[fs], g), idx);
     } else {
-      btr = sub(ball, idx) - sub(bf[fs], idx);
+      btr = sub(S.ball, idx) - sub(S.bf[fs], idx);
     }
-    const Eigen::VectorXd wf = solve_ridge(Gtr, btr, out.lambda, d.p);
+    const Eigen::VectorXd wf = solve_ridge(GK - sub(d.G[fs], idx), btr, out.lambda, d.p);
     if (d.p) out.fold_first_stage_corrections.push_back(wf.tail(d.p));
     for (Eigen::Index i : d.rows[fs]) out.out_of_fold_m.row(i) = d.predict(i, wf, K).transpose();
-    out.fold_models.push_back(model_of(wf));
+    out.fold_models.push_back(model_of(d, wf, K, Q, dof, margin));
   }
   out.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
