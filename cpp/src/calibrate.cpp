@@ -182,18 +182,16 @@ struct Pipeline {
     p.cell.orientation_zyz_deg = Vector3(0, 0, 0);
     return p;
   }
-  // One candidate on all the rows, from the stage-1 fits (and the harmonic model, when the kind uses it).
-  std::shared_ptr<const Calibration> final_fit(const std::string& k, const Eigen::Ref<const MatrixX>& Q,
-                                               const Eigen::Ref<const MatrixX>& P, const Stage& reg, const Stage& kin,
-                                               const JointErrorModel* harmonics) const {
-    const bool on_nominal = k == "nominal" || k == "learned";
-    Calibration::Parts p = parts(k, on_nominal ? reg : kin);
+  // One candidate fitted on `rows` of (Q, P), from its stage-1 fit (registration for nominal and
+  // learned, else the kinematic one, corrected when harmonics are used) and the harmonic model.
+  std::shared_ptr<const Calibration> fit(const std::string& k, const Eigen::Ref<const MatrixX>& Q,
+                                         const Eigen::Ref<const MatrixX>& P, const std::vector<Eigen::Index>& rows,
+                                         const Stage& stage, const JointErrorModel* harmonics) const {
+    Calibration::Parts p = parts(k, stage);
     if ((k == "joint_harmonics" || k == "joint_harmonics+learned") && harmonics) p.joint_errors = *harmonics;
     auto cal = Calibration::create(p);
     if (k == "learned" || k == "hybrid" || k == "hybrid_xyz" || k == "joint_harmonics+learned") {
-      std::vector<Eigen::Index> all(static_cast<std::size_t>(Q.rows()));
-      std::iota(all.begin(), all.end(), 0);
-      p.residual = learned(*cal, Q, P, all, k == "hybrid_xyz" ? ResidualInputs::Point : ResidualInputs::Joints);
+      p.residual = learned(*cal, Q, P, rows, k == "hybrid_xyz" ? ResidualInputs::Point : ResidualInputs::Joints);
       cal = Calibration::create(std::move(p));
     }
     return cal;
@@ -281,6 +279,52 @@ CandidateScore score(const std::string& kind, const Eigen::Ref<const MatrixX>& E
 }
 
 bool uses(const std::vector<std::string>& ks, const std::string& k) { return std::find(ks.begin(), ks.end(), k) != ks.end(); }
+bool on_nominal(const std::string& k) { return k == "nominal" || k == "learned"; }
+bool with_harmonics(const std::string& k) { return k == "joint_harmonics" || k == "joint_harmonics+learned"; }
+
+std::vector<Eigen::Index> all_rows(Eigen::Index N) {
+  std::vector<Eigen::Index> r(static_cast<std::size_t>(N));
+  std::iota(r.begin(), r.end(), 0);
+  return r;
+}
+
+// Folds: a seeded permutation split in k nearly equal parts; fold[i] of row i.
+std::vector<int> make_folds(Eigen::Index N, int k, std::uint64_t seed) {
+  std::vector<Eigen::Index> perm = all_rows(N);
+  std::mt19937_64 rng(seed);
+  std::shuffle(perm.begin(), perm.end(), rng);
+  std::vector<int> fold(static_cast<std::size_t>(N));
+  for (Eigen::Index r = 0; r < N; ++r) fold[static_cast<std::size_t>(perm[static_cast<std::size_t>(r)])] = static_cast<int>(r * k / N);
+  return fold;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+// The stage-1 fits on all the data and per fold, the stage-2 corrections, and the folds' rows.
+struct Stages {
+  Stage reg_all, kin_all, harm_all;
+  std::vector<Stage> reg_f, kin_f, harm_f;
+  std::vector<std::vector<Eigen::Index>> train, test;
+  const Stage& of(const std::string& k, int f) const {  // f < 0: all the data
+    if (f < 0) return on_nominal(k) ? reg_all : with_harmonics(k) ? harm_all : kin_all;
+    const auto fs = static_cast<std::size_t>(f);
+    return on_nominal(k) ? reg_f[fs] : with_harmonics(k) ? harm_f[fs] : kin_f[fs];
+  }
+};
+
+std::string reason_of(const CalibrateReport& rep, std::size_t best, int folds) {
+  std::ostringstream os;
+  os.precision(4);
+  os << "smallest mean out-of-fold error (" << rep.cv[best].mean_m * 1000 << " mm over " << folds << " folds)";
+  for (const auto& s : rep.cv)
+    if (s.kind != rep.chosen && s.mean_m < rep.cv[best].mean_m * 1.02)
+      os << "; '" << s.kind << "' is within 2 % (" << s.mean_m * 1000 << " mm)";
+  if (rep.joint_errors && with_harmonics(rep.chosen))
+    os << "; joint harmonics K = " << rep.joint_errors->harmonics << ", lambda = " << rep.joint_errors->lambda;
+  return os.str();
+}
 
 }  // namespace
 
@@ -295,89 +339,103 @@ IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<
   return identify(nominal, Q, P, T0, tool_start_m, io);
 }
 
+namespace {
+
+// Stage 1 (registration, identification) on all the data and on each fold's training rows.
+Stages stage1(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+              const std::vector<int>& fold, bool need_kin, CalibrateReport& rep,
+              const std::function<void(const std::string&, double)>& progress, std::vector<double>& t_reg,
+              std::vector<double>& t_kin) {
+  const CalibrateOptions& o = pl.o;
+  Stages st;
+  progress("registration", 0.0);
+  const MatrixX Qm = Q, Pm = P;
+  st.reg_all = pl.registered(Qm, Pm);
+  rep.registration_rms_m = st.reg_all.rms_m;
+  st.kin_all = st.reg_all;
+  if (need_kin) {
+    progress("identification", 0.0);
+    auto r = pl.identified(Qm, Pm, st.reg_all);
+    st.kin_all = r.first;
+    rep.identification = std::move(r.second);
+  }
+  const auto nf = static_cast<std::size_t>(o.folds);
+  st.reg_f.resize(nf);
+  st.kin_f.resize(nf);
+  st.train.resize(nf);
+  st.test.resize(nf);
+  for (int f = 0; f < o.folds; ++f) {
+    const auto fs = static_cast<std::size_t>(f);
+    for (Eigen::Index i = 0; i < Q.rows(); ++i) (fold[static_cast<std::size_t>(i)] == f ? st.test : st.train)[fs].push_back(i);
+    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(o.folds) + ": identification",
+             static_cast<double>(f) / o.folds);
+    const auto sub = evenly(st.train[fs], o.max_identification_poses);
+    const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);
+    auto t = std::chrono::steady_clock::now();
+    st.reg_f[fs] = pl.registered(Qs, Ps);
+    t_reg.push_back(seconds_since(t));
+    t = std::chrono::steady_clock::now();
+    st.kin_f[fs] = need_kin ? pl.identified(Qs, Ps, st.reg_f[fs]).first : st.reg_f[fs];
+    t_kin.push_back(seconds_since(t));
+  }
+  st.harm_all = st.kin_all;
+  st.harm_f = st.kin_f;
+  return st;
+}
+
+// Stage 2: joint harmonics, K and lambda by CV on the same folds, fitted together with a
+// correction of stage 1 (which absorbed part of the joint errors).
+void stage2_harmonics(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                      const std::vector<int>& fold, Stages& st, CalibrateReport& rep) {
+  const RobotModel& nominal = pl.nominal;
+  const MatrixX Qm = Q, Pm = P;
+  auto residuals = [&](const Stage& s) {
+    return MatrixX(to_base(s.T_meas_base, Pm) - points_base(calibrated_chain(nominal, s.params), Qm, s.p_tip));
+  };
+  Transform tool = Transform::Identity();
+  tool.translation() = st.kin_all.p_tip;
+  const RobotModel chain = calibrated_chain(nominal, st.kin_all.params).with_tool(tool);
+  std::vector<MatrixX> R_fold;
+  for (const Stage& s : st.kin_f) R_fold.push_back(residuals(s));
+  const FirstStage fs = first_stage_columns(nominal, Qm, to_base(st.kin_all.T_meas_base, Pm), st.kin_all);
+  rep.joint_errors = fit_joint_errors(chain, Qm, residuals(st.kin_all), fold, pl.o.joint_errors, &R_fold, &fs.X);
+  st.harm_all = corrected(st.kin_all, fs, rep.joint_errors->first_stage_correction);
+  for (std::size_t f = 0; f < st.kin_f.size(); ++f)
+    st.harm_f[f] = corrected(st.kin_f[f], fs, rep.joint_errors->fold_first_stage_corrections[f]);
+}
+
+}  // namespace
+
 CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                           const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
-  auto since = [](std::chrono::steady_clock::time_point t) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-  };
   check(nominal, Q, P, o);
-  auto progress = [&](const std::string& stage, double f) {
+  const std::function<void(const std::string&, double)> progress = [&](const std::string& stage, double f) {
     if (o.progress) o.progress(stage, f);
   };
   const auto& ks = o.candidates;
-  const bool need_kin = uses(ks, "kinematic") || uses(ks, "hybrid") || uses(ks, "hybrid_xyz") ||
-                        uses(ks, "joint_harmonics") || uses(ks, "joint_harmonics+learned");
   const bool need_harm = uses(ks, "joint_harmonics") || uses(ks, "joint_harmonics+learned");
+  const bool need_kin = need_harm || uses(ks, "kinematic") || uses(ks, "hybrid") || uses(ks, "hybrid_xyz");
   const Eigen::Index N = Q.rows();
   const Pipeline pl{nominal, o};
-  // Folds: a seeded permutation split in k nearly equal parts.
-  std::vector<Eigen::Index> perm(static_cast<std::size_t>(N));
-  std::iota(perm.begin(), perm.end(), 0);
-  std::mt19937_64 rng(o.seed);
-  std::shuffle(perm.begin(), perm.end(), rng);
-  std::vector<int> fold(static_cast<std::size_t>(N));
-  for (Eigen::Index r = 0; r < N; ++r)
-    fold[static_cast<std::size_t>(perm[static_cast<std::size_t>(r)])] = static_cast<int>(r * o.folds / N);
+  const std::vector<int> fold = make_folds(N, o.folds, o.seed);
   CalibrateResult out;
   CalibrateReport& rep = out.report;
   rep.n = static_cast<int>(N);
   rep.folds = o.folds;
-  // Stage 1 on all the data.
-  progress("registration", 0.0);
-  const MatrixX Qm = Q, Pm = P;
-  const Stage reg_all = pl.registered(Qm, Pm);
-  rep.registration_rms_m = reg_all.rms_m;
-  Stage kin_all = reg_all;
-  if (need_kin) {
-    progress("identification", 0.0);
-    auto r = pl.identified(Qm, Pm, reg_all);
-    kin_all = r.first;
-    rep.identification = std::move(r.second);
-  }
-  // Stage 1 per fold.
-  std::vector<Stage> reg_f(static_cast<std::size_t>(o.folds)), kin_f(static_cast<std::size_t>(o.folds));
-  std::vector<std::vector<Eigen::Index>> train(static_cast<std::size_t>(o.folds)), test(static_cast<std::size_t>(o.folds));
-  std::vector<double> time_of(ks.size(), 0.0);
-  auto kidx = [&](const std::string& k) { return static_cast<std::size_t>(std::find(ks.begin(), ks.end(), k) - ks.begin()); };
-  for (int f = 0; f < o.folds; ++f) {
-    const auto fs = static_cast<std::size_t>(f);
-    for (Eigen::Index i = 0; i < N; ++i) (fold[static_cast<std::size_t>(i)] == f ? test : train)[fs].push_back(i);
-    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(o.folds) + ": identification",
-             static_cast<double>(f) / o.folds);
-    const auto sub = evenly(train[fs], o.max_identification_poses);
-    const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);
-    auto t = std::chrono::steady_clock::now();
-    reg_f[fs] = pl.registered(Qs, Ps);
-    if (uses(ks, "nominal")) time_of[kidx("nominal")] += since(t);
-    t = std::chrono::steady_clock::now();
-    if (need_kin) kin_f[fs] = pl.identified(Qs, Ps, reg_f[fs]).first;
-    if (uses(ks, "kinematic")) time_of[kidx("kinematic")] += since(t);
-  }
-  // Stage 2: joint harmonics, K and lambda by CV on the same folds, fitted together with a
-  // correction of stage 1 (which absorbed part of the joint errors).
-  Stage harm_all = kin_all;
-  std::vector<Stage> harm_f = kin_f;
+  std::vector<double> t_reg, t_kin, time_of(ks.size(), 0.0);
+  Stages st = stage1(pl, Q, P, fold, need_kin, rep, progress, t_reg, t_kin);
+  auto charge = [&](const std::string& k, double t) {  // fit time of a candidate
+    const auto it = std::find(ks.begin(), ks.end(), k);
+    if (it != ks.end()) time_of[static_cast<std::size_t>(it - ks.begin())] += t;
+  };
+  charge("nominal", std::accumulate(t_reg.begin(), t_reg.end(), 0.0));
+  charge("kinematic", std::accumulate(t_kin.begin(), t_kin.end(), 0.0));
   if (need_harm) {
     progress("joint harmonics", 0.0);
     const auto t = std::chrono::steady_clock::now();
-    RobotModel chain = calibrated_chain(nominal, kin_all.params);
-    Transform tool = Transform::Identity();
-    tool.translation() = kin_all.p_tip;
-    chain = chain.with_tool(tool);
-    const MatrixX R_all = to_base(kin_all.T_meas_base, Pm) - points_base(calibrated_chain(nominal, kin_all.params), Qm, kin_all.p_tip);
-    std::vector<MatrixX> R_fold;
-    for (int f = 0; f < o.folds; ++f) {
-      const Stage& s = kin_f[static_cast<std::size_t>(f)];
-      R_fold.push_back(to_base(s.T_meas_base, Pm) - points_base(calibrated_chain(nominal, s.params), Qm, s.p_tip));
-    }
-    const FirstStage fs = first_stage_columns(nominal, Qm, to_base(kin_all.T_meas_base, Pm), kin_all);
-    rep.joint_errors = fit_joint_errors(chain, Qm, R_all, fold, o.joint_errors, &R_fold, &fs.X);
-    harm_all = corrected(kin_all, fs, rep.joint_errors->first_stage_correction);
-    for (int f = 0; f < o.folds; ++f)
-      harm_f[static_cast<std::size_t>(f)] = corrected(kin_f[static_cast<std::size_t>(f)], fs,
-                                                     rep.joint_errors->fold_first_stage_corrections[static_cast<std::size_t>(f)]);
-    if (uses(ks, "joint_harmonics")) time_of[kidx("joint_harmonics")] += since(t);
+    stage2_harmonics(pl, Q, P, fold, st, rep);
+    charge("joint_harmonics", seconds_since(t));
   }
   // Every candidate, fold by fold: fit on the other folds, score on this one.
   std::vector<MatrixX> E(ks.size(), MatrixX(N, 3));
@@ -385,23 +443,15 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
     const auto fs = static_cast<std::size_t>(f);
     progress("fold " + std::to_string(f + 1) + "/" + std::to_string(o.folds) + ": candidates",
              static_cast<double>(f) / o.folds);
-    const MatrixX Qt = rows_of(Q, test[fs]), Pt = rows_of(P, test[fs]);
+    const MatrixX Qt = rows_of(Q, st.test[fs]), Pt = rows_of(P, st.test[fs]);
     for (std::size_t c = 0; c < ks.size(); ++c) {
       const auto t = std::chrono::steady_clock::now();
-      const std::string& k = ks[c];
-      const bool on_nominal = k == "nominal" || k == "learned";
-      const bool harm = k == "joint_harmonics" || k == "joint_harmonics+learned";
-      Calibration::Parts parts = pl.parts(k, on_nominal ? reg_f[fs] : harm ? harm_f[fs] : kin_f[fs]);
-      if (harm) parts.joint_errors = rep.joint_errors->fold_models[fs];
-      auto cal = Calibration::create(parts);
-      if (k == "learned" || k == "hybrid" || k == "hybrid_xyz" || k == "joint_harmonics+learned") {
-        parts.residual = pl.learned(*cal, Q, P, train[fs], k == "hybrid_xyz" ? ResidualInputs::Point : ResidualInputs::Joints);
-        cal = Calibration::create(std::move(parts));
-      }
+      const auto cal = pl.fit(ks[c], Q, P, st.train[fs], st.of(ks[c], f),
+                              rep.joint_errors ? &rep.joint_errors->fold_models[fs] : nullptr);
       const MatrixX pred = cal->predict(Qt);
-      for (std::size_t r = 0; r < test[fs].size(); ++r)
-        E[c].row(test[fs][r]) = Pt.row(static_cast<Eigen::Index>(r)) - pred.row(static_cast<Eigen::Index>(r));
-      time_of[c] += since(t);
+      for (std::size_t r = 0; r < st.test[fs].size(); ++r)
+        E[c].row(st.test[fs][r]) = Pt.row(static_cast<Eigen::Index>(r)) - pred.row(static_cast<Eigen::Index>(r));
+      time_of[c] += seconds_since(t);
     }
   }
   std::size_t best = 0;
@@ -411,24 +461,11 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
     if (rep.cv[c].mean_m < rep.cv[best].mean_m) best = c;
   }
   rep.chosen = ks[best];
-  {
-    std::ostringstream os;
-    os.precision(4);
-    os << "smallest mean out-of-fold error (" << rep.cv[best].mean_m * 1000 << " mm over " << o.folds << " folds)";
-    for (const auto& s : rep.cv)
-      if (s.kind != rep.chosen && s.mean_m < rep.cv[best].mean_m * 1.02)
-        os << "; '" << s.kind << "' is within 2 % (" << s.mean_m * 1000 << " mm)";
-    if (rep.joint_errors && (rep.chosen == "joint_harmonics" || rep.chosen == "joint_harmonics+learned"))
-      os << "; joint harmonics K = " << rep.joint_errors->harmonics << ", lambda = " << rep.joint_errors->lambda;
-    rep.reason = os.str();
-  }
-  // The chosen candidate on all the data.
-  progress("final fit: " + rep.chosen, 0.0);
-  const bool harm = rep.chosen == "joint_harmonics" || rep.chosen == "joint_harmonics+learned";
-  auto cal = pl.final_fit(rep.chosen, Q, P, reg_all, harm ? harm_all : kin_all,
-                          rep.joint_errors ? &rep.joint_errors->model : nullptr);
-  out.calibration = std::move(cal);
-  rep.time_s = since(t0);
+  rep.reason = reason_of(rep, best, o.folds);
+  progress("final fit: " + rep.chosen, 0.0);  // the chosen candidate on all the data
+  out.calibration = pl.fit(rep.chosen, Q, P, all_rows(N), st.of(rep.chosen, -1),
+                           rep.joint_errors ? &rep.joint_errors->model : nullptr);
+  rep.time_s = seconds_since(t0);
   progress("done", 1.0);
   return out;
 }
@@ -450,13 +487,7 @@ std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, cons
   if (kind != "nominal" && kind != "learned") kin = pl.identified(Qm, Pm, reg).first;
   std::optional<JointErrorFit> h;
   if (kind == "joint_harmonics" || kind == "joint_harmonics+learned") {
-    std::vector<int> fold(static_cast<std::size_t>(Q.rows()));
-    std::vector<Eigen::Index> perm(fold.size());
-    std::iota(perm.begin(), perm.end(), 0);
-    std::mt19937_64 rng(o.seed);
-    std::shuffle(perm.begin(), perm.end(), rng);
-    for (std::size_t r = 0; r < perm.size(); ++r)
-      fold[static_cast<std::size_t>(perm[r])] = static_cast<int>(r * static_cast<std::size_t>(o.folds) / perm.size());
+    const std::vector<int> fold = make_folds(Q.rows(), o.folds, o.seed);
     Transform tool = Transform::Identity();
     tool.translation() = kin.p_tip;
     const RobotModel chain = calibrated_chain(nominal, kin.params);
@@ -465,7 +496,7 @@ std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, cons
     h = fit_joint_errors(chain.with_tool(tool), Qm, R, fold, o.joint_errors, nullptr, &fs.X);
     kin = corrected(kin, fs, h->first_stage_correction);
   }
-  return pl.final_fit(kind, Q, P, reg, kin, h ? &h->model : nullptr);
+  return pl.fit(kind, Q, P, all_rows(Q.rows()), on_nominal(kind) ? reg : kin, h ? &h->model : nullptr);
 }
 
 }  // namespace elmcal
