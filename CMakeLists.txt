@@ -24,8 +24,9 @@ include(cmake/elmcalKDL.cmake)  # elmcal::kdl
 find_package(urdfdom REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 
-# Robot presets: URDF text compiled into the library (same files as the Python package data).
-set(ELMCAL_ROBOT_DIR ${CMAKE_CURRENT_SOURCE_DIR}/python/elmcal/robots)
+# Shared data (data/): robot URDFs, twin presets, the thesis's Appendix A. The C++ core compiles the
+# robots in as presets; the Python package installs all of it as package data (below).
+set(ELMCAL_ROBOT_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data/robots)
 file(GLOB ELMCAL_URDFS CONFIGURE_DEPENDS ${ELMCAL_ROBOT_DIR}/*.urdf)
 set(ELMCAL_PRESET_ENTRIES "")
 foreach(urdf ${ELMCAL_URDFS})
@@ -85,6 +86,7 @@ if(ELMCAL_BUILD_PYTHON)
   cpp/python/bind_calibration.cpp)
   target_link_libraries(_core PRIVATE elmcal::elmcal)
   install(TARGETS _core LIBRARY DESTINATION elmcal COMPONENT python)
+  install(DIRECTORY data/robots data/twins data/thesis DESTINATION elmcal COMPONENT python)
 endif()
 
 # Installed CMake package: find_package(elmcal) + target elmcal::elmcal.

@@ -15,8 +15,9 @@ ROBOT = "ns12-185"
 
 
 def appendix_a() -> list[dict]:
-    """Rows of ``data/thesis_appendix_a.csv``: point, joints [deg], POS [mm, deg], cnfg."""
-    text = (resources.files("elmcal") / "data" / "thesis_appendix_a.csv").read_text()
+    """Rows of the thesis's Appendix A (``data/thesis/appendix_a.csv``, installed as package data):
+    point, joints [deg], POS [mm, deg], cnfg."""
+    text = (resources.files("elmcal") / "thesis" / "appendix_a.csv").read_text()
     lines = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
     rows = []
     for r in csv.DictReader(lines):

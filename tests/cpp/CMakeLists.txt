@@ -12,7 +12,7 @@ add_executable(elmcal_tests
 target_include_directories(elmcal_tests PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)
 target_link_libraries(elmcal_tests PRIVATE elmcal::elmcal GTest::gtest_main elmcal::kdl)
 target_compile_definitions(elmcal_tests PRIVATE
-  ELMCAL_TEST_DATA="${PROJECT_SOURCE_DIR}/python/elmcal/data"
+  ELMCAL_TEST_DATA="${PROJECT_SOURCE_DIR}/data/thesis"
   ELMCAL_ROBOT_DIR="${ELMCAL_ROBOT_DIR}")
 if(ELMCAL_FORBID_MALLOC_CHECKS)
   target_compile_definitions(elmcal_tests PRIVATE EIGEN_RUNTIME_NO_MALLOC)

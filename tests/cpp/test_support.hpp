@@ -23,7 +23,7 @@ struct AppendixPair {
 };
 
 inline std::vector<AppendixPair> appendix_a() {
-  std::ifstream in(std::string(ELMCAL_TEST_DATA) + "/thesis_appendix_a.csv");
+  std::ifstream in(std::string(ELMCAL_TEST_DATA) + "/appendix_a.csv");
   std::vector<AppendixPair> out;
   std::string line;
   bool header = true;

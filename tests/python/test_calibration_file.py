@@ -35,7 +35,7 @@ def twin_data(tmp_path_factory):
     for args in (("--poses", "1500", "--seed", "1", "-o", d / "id.csv"), ("--poses", "200", "--seed", "2", "-o", d / "val.csv")):
         p = run("simulate", "--robot", "ur10", *args)
         assert p.returncode == 0, p.stderr
-    text = (ROOT / "python/elmcal/robots/ur10.urdf").read_text().replace('robot name="ur10"', 'robot name="my_arm"')
+    text = (ROOT / "data/robots/ur10.urdf").read_text().replace('robot name="ur10"', 'robot name="my_arm"')
     assert 'name="my_arm"' in text
     (d / "my_arm.urdf").write_text(text)
     p = run("calibrate", d / "id.csv", "--robot", d / "my_arm.urdf", "-o", d / "cal.json", "--quiet", "--json")
