@@ -122,26 +122,15 @@ MatrixX IdentificationResult::predict(const Eigen::Ref<const MatrixX>& Q) const 
   return out;
 }
 
-IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
-                              const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
-                              const Vector3& p_tip0, const IdentificationOptions& o) {
-  const auto t0 = std::chrono::steady_clock::now();
-  if (Q.cols() != nominal.dof())
-    throw InputError("identify: expected " + std::to_string(nominal.dof()) + " joint columns, got " + std::to_string(Q.cols()));
-  if (P.cols() != 3 || P.rows() != Q.rows())
-    throw InputError("identify: measured points must be N x 3 with N = " + std::to_string(Q.rows()) + ", got " +
-                     std::to_string(P.rows()) + " x " + std::to_string(P.cols()));
-  if (!Q.allFinite() || !P.allFinite()) throw InputError("identify: joints or points have non-finite values");
-  const std::vector<Param> params = make_params(nominal, o);
-  const Eigen::Index N = Q.rows(), n_par = static_cast<Eigen::Index>(params.size());
-  if (3 * N < n_par + 3)
-    throw InputError("identify: " + std::to_string(N) + " poses give " + std::to_string(3 * N) + " equations for " +
-                     std::to_string(n_par) + " parameters; measure more poses");
-  const Model model{nominal, params, T_meas_base0, p_tip0};
-  IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, 0, 0, 0, 0, 0, 0, {}, 0};
-  Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
+namespace {
 
-  // Identifiability at the start: column-scaled Jacobian, QR with column pivoting.
+// Identifiability at the start: column-scaled Jacobian, QR with column pivoting. Returns the
+// identified parameters' indices; fills each parameter's name, flag and reason, the rank, the
+// observability index and the condition number.
+std::vector<int> identifiable(const Model& model, const Eigen::Ref<const MatrixX>& Q, const std::vector<Param>& params,
+                              const IdentificationOptions& o, IdentificationResult& res) {
+  const Eigen::Index N = Q.rows(), n_par = static_cast<Eigen::Index>(params.size());
+  const Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
   std::vector<int> all(static_cast<std::size_t>(n_par));
   for (Eigen::Index k = 0; k < n_par; ++k) all[static_cast<std::size_t>(k)] = static_cast<int>(k);
   MatrixX J;
@@ -200,7 +189,15 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
     res.condition_number = s[0] / s[s.size() - 1];
   }
 
-  // Levenberg-Marquardt on the identified parameters, Huber-weighted per pose.
+  return ident;
+}
+
+// Levenberg-Marquardt on the identified parameters, Huber-weighted per pose. Updates th and
+// returns the final residual norms per pose; fills the RMS before/after and the iterations.
+Eigen::VectorXd levenberg_marquardt(const Model& model, const Eigen::Ref<const MatrixX>& Q,
+                                    const Eigen::Ref<const MatrixX>& P, const std::vector<int>& ident,
+                                    const IdentificationOptions& o, Eigen::VectorXd& th, IdentificationResult& res) {
+  const Eigen::Index N = Q.rows();
   MatrixX pred;
   model.points(th, Q, pred);
   auto residual_norms = [&](const MatrixX& pr) { return (P - pr).rowwise().norm(); };
@@ -258,7 +255,15 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
     if (!improved) break;
   }
   res.rms_final_m = std::sqrt(rn.squaredNorm() / static_cast<double>(N));
-  // Uncertainty of the identified parameters.
+  return rn;
+}
+
+// Standard deviations of the identified parameters and the outlier poses.
+void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX>& Q, const std::vector<int>& ident,
+                              const IdentificationOptions& o, const Eigen::VectorXd& th, const Eigen::VectorXd& rn,
+                              IdentificationResult& res) {
+  const Eigen::Index N = Q.rows(), n_par = th.size();
+  MatrixX Jk;
   jacobian(model, th, Q, ident, Jk);
   const double dof = std::max<double>(1.0, 3.0 * static_cast<double>(N) - static_cast<double>(ident.size()));
   const double s2 = rn.squaredNorm() / dof;
@@ -276,6 +281,32 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
   const double sig = 1.4826 * v[static_cast<std::size_t>(N / 2)];
   for (Eigen::Index i = 0; i < N; ++i)
     if (rn[i] > med + o.outlier_sigmas * std::max(sig, 1e-9)) res.outliers.push_back(static_cast<int>(i));
+}
+
+}  // namespace
+
+IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                              const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
+                              const Vector3& p_tip0, const IdentificationOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (Q.cols() != nominal.dof())
+    throw InputError("identify: expected " + std::to_string(nominal.dof()) + " joint columns, got " + std::to_string(Q.cols()));
+  if (P.cols() != 3 || P.rows() != Q.rows())
+    throw InputError("identify: measured points must be N x 3 with N = " + std::to_string(Q.rows()) + ", got " +
+                     std::to_string(P.rows()) + " x " + std::to_string(P.cols()));
+  if (!Q.allFinite() || !P.allFinite()) throw InputError("identify: joints or points have non-finite values");
+  const std::vector<Param> params = make_params(nominal, o);
+  const Eigen::Index N = Q.rows(), n_par = static_cast<Eigen::Index>(params.size());
+  if (3 * N < n_par + 3)
+    throw InputError("identify: " + std::to_string(N) + " poses give " + std::to_string(3 * N) + " equations for " +
+                     std::to_string(n_par) + " parameters; measure more poses");
+  const Model model{nominal, params, T_meas_base0, p_tip0};
+  IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, 0, 0, 0, 0, 0, 0, {}, 0};
+  Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
+
+  const std::vector<int> ident = identifiable(model, Q, params, o, res);
+  const Eigen::VectorXd rn = levenberg_marquardt(model, Q, P, ident, o, th, res);
+  uncertainty_and_outliers(model, Q, ident, o, th, rn, res);
   model.build(th, res.calibrated, res.T_meas_base, res.p_tip);
   res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
