@@ -45,11 +45,13 @@ add_library(elmcal
   cpp/src/model_file.cpp
   cpp/src/compensator.cpp
   cpp/src/identification.cpp
+  cpp/src/joint_error_model.cpp
   cpp/src/joint_errors.cpp
   cpp/src/calibration.cpp
   cpp/src/calibration_file.cpp
   cpp/src/domain.cpp
   cpp/src/calibrate.cpp
+  cpp/src/calibration_stages.cpp
   cpp/src/atomic_file.cpp
   cpp/src/version.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp)

@@ -1,0 +1,39 @@
+#pragma once
+// Internal to calibrate.cpp: the first stage of a calibration (registration or kinematic
+// identification) as the pipeline passes it around, and its first-order correction by the
+// joint-error fit. Not installed.
+#include <elmcal/calibration.hpp>
+
+#include <vector>
+
+namespace elmcal::detail {
+
+//! The measured point [m] in the base frame for joints Q through `chain` (no base or tool).
+MatrixX points_base(const RobotModel& chain, const Eigen::Ref<const MatrixX>& Q, const Vector3& p_tip);
+//! The rows `idx` of X.
+MatrixX rows_of(const Eigen::Ref<const MatrixX>& X, const std::vector<Eigen::Index>& idx);
+//! At most `at_most` of `idx`, evenly spaced.
+std::vector<Eigen::Index> evenly(const std::vector<Eigen::Index>& idx, int at_most);
+//! Measured points in the base frame of a registration.
+MatrixX to_base(const Transform& T_meas_base, const Eigen::Ref<const MatrixX>& P);
+
+//! One fitted first stage: chain parameters, registration, measured point.
+struct Stage {
+  std::vector<ParamEstimate> params;
+  Transform T_meas_base = Transform::Identity();
+  Vector3 p_tip = Vector3::Zero();
+  double rms_m = 0;
+};
+
+//! Derivatives of the base-frame residual model by the first stage's identified parameters, per
+//! pose (rows 3i..3i+2), one column per parameter the data see.
+struct FirstStage {
+  MatrixX X;
+  std::vector<std::size_t> params;  //!< indices into Stage::params, one per column
+};
+FirstStage first_stage_columns(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                               const Eigen::Ref<const MatrixX>& P_base, const Stage& s);
+//! The first stage corrected by coefficients c of first_stage_columns().
+Stage corrected(const Stage& s, const FirstStage& fs, const VectorX& c);
+
+}  // namespace elmcal::detail

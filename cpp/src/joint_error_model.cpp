@@ -1,0 +1,126 @@
+// JointErrorModel: evaluating the per-joint series and their derivatives (real-time path).
+#include <elmcal/error.hpp>
+#include <elmcal/joint_errors.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+namespace elmcal {
+
+JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad)
+    : joints_(std::move(joints)), margin_rad_(margin_rad) {
+  if (!(margin_rad_ >= 0) || !std::isfinite(margin_rad_))
+    throw InputError("joint errors: the margin must be finite and >= 0, got " + std::to_string(margin_rad_));
+  for (std::size_t j = 0; j < joints_.size(); ++j) {
+    const JointHarmonics& h = joints_[j];
+    const std::string w = "joint errors: joint " + std::to_string(j + 1) + ": ";
+    if (h.harmonics < -1) throw InputError(w + "harmonics must be >= -1, got " + std::to_string(h.harmonics));
+    if (h.harmonics < 0) continue;
+    if (h.sin_rad.size() != h.harmonics || h.cos_rad.size() != h.harmonics)
+      throw InputError(w + std::to_string(h.harmonics) + " harmonics but " + std::to_string(h.sin_rad.size()) +
+                       " sine and " + std::to_string(h.cos_rad.size()) + " cosine coefficients");
+    if (!std::isfinite(h.offset_rad) || !h.sin_rad.allFinite() || !h.cos_rad.allFinite())
+      throw InputError(w + "non-finite coefficient");
+    if (!(h.lower_rad <= h.upper_rad) || !std::isfinite(h.lower_rad) || !std::isfinite(h.upper_rad))
+      throw InputError(w + "fitted range must be finite with lower <= upper");
+  }
+}
+
+bool JointErrorModel::empty() const noexcept {
+  return std::none_of(joints_.begin(), joints_.end(), [](const JointHarmonics& h) { return h.harmonics >= 0; });
+}
+
+namespace {
+
+// sum_k a_k sin(k x) + b_k cos(k x), k = 1..K. Four interleaved angle-sum recurrences
+// (k = m, m+1, m+2, m+3 advanced by 4x each step): independent chains, so the CPU overlaps
+// them (one chain is latency-bound: ~2.5 us for 5 joints x 128 harmonics, four: ~0.6 us).
+// With Derivative, d/dx of it: sum_k k (a_k cos(k x) - b_k sin(k x)), by the same recurrences.
+// The four chains are the four lanes of one AVX2 vector: the clone for x86-64-v3 runs them as
+// such (GCC target_clones, picked at load time; plain C++ with raw pointers inside, so no inline
+// template of another library is compiled for AVX2 -- see the ODR note in DEVELOPERS.md).
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define ELMCAL_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define ELMCAL_CLONES
+#endif
+
+typedef double v4d __attribute__((vector_size(32)));  // four chains, one lane each
+
+template <bool Derivative>
+inline __attribute__((always_inline)) double sum_series_raw(const double* a, const double* b, int K, double x) noexcept {
+  double sk[4], ck[4];
+  sk[0] = std::sin(x);
+  ck[0] = std::cos(x);
+  for (int i = 1; i < 4; ++i) {  // sin/cos of 2x, 3x, 4x
+    sk[i] = sk[i - 1] * ck[0] + ck[i - 1] * sk[0];
+    ck[i] = ck[i - 1] * ck[0] - sk[i - 1] * sk[0];
+  }
+  const double s4 = sk[3], c4 = ck[3];
+  v4d S = {sk[0], sk[1], sk[2], sk[3]}, C = {ck[0], ck[1], ck[2], ck[3]}, acc = {0, 0, 0, 0};
+  v4d kk = {1, 2, 3, 4};
+  const v4d four = {4, 4, 4, 4};
+  int k = 0;
+  for (; k + 4 <= K; k += 4) {  // harmonics k+1..k+4 from lanes 0..3
+    v4d A, B;
+    __builtin_memcpy(&A, a + k, sizeof A);
+    __builtin_memcpy(&B, b + k, sizeof B);
+    if (Derivative) {
+      acc += kk * (A * C - B * S);
+      kk += four;
+    } else {
+      acc += A * S + B * C;
+    }
+    const v4d Sn = S * c4 + C * s4;
+    C = C * c4 - S * s4;
+    S = Sn;
+  }
+  double r = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+  for (int i = 0; k < K; ++k, ++i)
+    r += Derivative ? (k + 1) * (a[k] * C[i] - b[k] * S[i]) : a[k] * S[i] + b[k] * C[i];
+  return r;
+}
+
+ELMCAL_CLONES double series_value(const double* a, const double* b, int K, double x) noexcept {
+  return sum_series_raw<false>(a, b, K, x);
+}
+ELMCAL_CLONES double series_slope(const double* a, const double* b, int K, double x) noexcept {
+  return sum_series_raw<true>(a, b, K, x);
+}
+
+template <bool Derivative>
+double sum_series(const JointHarmonics& h, double x) noexcept {
+  return Derivative ? series_slope(h.sin_rad.data(), h.cos_rad.data(), h.harmonics, x)
+                    : series_value(h.sin_rad.data(), h.cos_rad.data(), h.harmonics, x);
+}
+
+}  // namespace
+
+void JointErrorModel::derivative(const double* q, double* d) const noexcept {
+  for (std::size_t j = 0; j < joints_.size(); ++j) {
+    const JointHarmonics& h = joints_[j];
+    const double x = q[j];
+    d[j] = (h.harmonics > 0 && x >= h.lower_rad - margin_rad_ && x <= h.upper_rad + margin_rad_) ? sum_series<true>(h, x) : 0.0;
+  }
+}
+
+bool JointErrorModel::delta(const double* q, double* dq, DomainPolicy policy) const noexcept {
+  bool inside = true;
+  for (std::size_t j = 0; j < joints_.size(); ++j) {
+    const JointHarmonics& h = joints_[j];
+    dq[j] = 0.0;
+    if (h.harmonics < 0) continue;
+    double x = q[j];
+    const double lo = h.lower_rad - margin_rad_, hi = h.upper_rad + margin_rad_;
+    if (!(x >= lo && x <= hi)) {
+      inside = false;
+      if (policy == DomainPolicy::Skip || !std::isfinite(x)) continue;
+      x = std::min(std::max(x, lo), hi);
+    }
+    dq[j] = h.offset_rad + sum_series<false>(h, x);
+  }
+  return inside;
+}
+
+
+}  // namespace elmcal
