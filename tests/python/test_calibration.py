@@ -8,7 +8,6 @@ import pytest
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import ipa
 from elmcal import measurements as M
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -120,13 +119,8 @@ needs_ipa = pytest.mark.skipif(not IPA.exists(), reason=f"IPA data not found at 
 
 
 @pytest.fixture(scope="module")
-def series(tmp_path_factory):
-    d = tmp_path_factory.mktemp("ipa")
-    out = {}
-    for s, f in (("A", "Series_A/measurements_grid.csv"), ("B", "Series_B/measurements_joint_configurations.csv")):
-        ipa.convert(IPA / f, d / f"{s}.csv")
-        out[s] = d / f"{s}.csv"
-    return out
+def series(ipa_series):
+    return ipa_series[1]
 
 
 @needs_ipa

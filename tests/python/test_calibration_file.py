@@ -3,7 +3,6 @@ calibration issue asks for, any URDF, the file format (version 2, version 1 stil
 loading), and the errors a user meets (another robot, a damaged file)."""
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,7 +12,6 @@ import pytest
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import ipa
 from elmcal import measurements as M
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -122,16 +120,6 @@ def test_damaged_and_old_files(twin_data, tmp_path):
     (tmp_path / "v1j.json").write_text(json.dumps(v1))
     with pytest.raises(elmcal.InputError, match="re-run elmcal calibrate"):
         C.Calibration.load(tmp_path / "v1j.json")
-
-
-@pytest.fixture(scope="module")
-def ipa_series(tmp_path_factory):
-    d = tmp_path_factory.mktemp("ipa2")
-    out = {}
-    for s, f in (("A", "Series_A/measurements_grid.csv"), ("B", "Series_B/measurements_joint_configurations.csv")):
-        ipa.convert(IPA / f, d / f"{s}.csv")
-        out[s] = d / f"{s}.csv"
-    return d, out
 
 
 @needs_ipa
