@@ -268,6 +268,8 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
   } catch (const json::parse_error& e) {
     throw InputError("calibration file " + src + ": not valid JSON (truncated or corrupt) at byte " +
                      std::to_string(e.byte));
+  } catch (const json::exception& e) {  // e.g. a number that overflows a double (1e999)
+    throw InputError("calibration file " + src + ": not valid JSON: " + e.what());
   }
   try {
     if (!j.is_object() || !j.contains("format")) r.fail("", "not an elmcal calibration file (no 'format' field)");

@@ -2,6 +2,7 @@
 #include <elmcal/error.hpp>
 
 #include <cctype>
+#include <cstdlib>
 #include <cmath>
 
 namespace elmcal::comau {
@@ -43,7 +44,9 @@ Config parse_cnfg(const std::string& s) {
       const std::size_t digits = k;
       while (k < s.size() && std::isdigit(static_cast<unsigned char>(s[k]))) ++k;
       if (k == digits) fail("turn token without a number");
-      const int n = std::stoi(s.substr(j, k - j));
+      // at most 6 digits: |n| <= 999999 turns (no overflow of int, and far beyond any joint's range)
+      if (k - digits > 6) fail("turn number '" + s.substr(j, k - j) + "' is out of range (at most 6 digits)");
+      const int n = static_cast<int>(std::strtol(s.substr(j, k - j).c_str(), nullptr, 10));
       if (four) {
         c.has_turn4 = true;
         c.turn4 = n;

@@ -109,13 +109,28 @@ std::string model_to_json(const Elm& elm, const ModelMeta& meta) {
   return j.dump(1);
 }
 
+namespace {
+Elm model_from_json_impl(const std::string& text, ModelMeta* meta, const std::string& source);
+}  // namespace
+
 Elm model_from_json(const std::string& text, ModelMeta* meta, const std::string& source) {
+  try {
+    return model_from_json_impl(text, meta, source);
+  } catch (const json::exception& e) {  // a field of the wrong type, a number beyond double, ...
+    throw Error("model file " + source + ": malformed: " + e.what());
+  }
+}
+
+namespace {
+Elm model_from_json_impl(const std::string& text, ModelMeta* meta, const std::string& source) {
   Reader r{source};
   json j;
   try {
     j = json::parse(text);
   } catch (const json::parse_error& e) {
     r.fail(std::string("not valid JSON (truncated or corrupt) at byte ") + std::to_string(e.byte) + ": " + e.what());
+  } catch (const json::exception& e) {  // e.g. a number that overflows a double (1e999)
+    r.fail(std::string("not valid JSON: ") + e.what());
   }
   if (!j.is_object()) r.fail("not a JSON object");
   if (!j.contains("format") || j["format"] != "elmcal-model") r.fail("not an elmcal model file (no \"format\": \"elmcal-model\")");
@@ -179,6 +194,7 @@ Elm model_from_json(const std::string& text, ModelMeta* meta, const std::string&
   }
   return elm;
 }
+}  // namespace
 
 void save_model(const std::string& path, const Elm& elm, ModelMeta meta) {
   if (meta.created.empty()) meta.created = detail::now_utc();

@@ -4,6 +4,8 @@
 #include <console_bridge/console.h>
 #include <kdl/frames.hpp>
 #include <tinyxml.h>
+
+#include <algorithm>
 #include <urdf_parser/urdf_parser.h>
 
 #include <cmath>
@@ -60,7 +62,37 @@ KDL::Frame to_kdl(const Transform& T) {
 
 // Checks what urdfdom silently accepts or reports without a location: XML
 // well-formedness (with line/column) and an <axis> on every moving joint.
+// The XML parser recurses once per nesting level: a hostile file ten thousand levels deep would
+// overflow the stack. A URDF needs about five; refuse more than kMaxDepth before parsing.
+constexpr int kMaxDepth = 256;
+
+void check_depth(const std::string& xml, const std::string& source) {
+  int depth = 0, line = 1;
+  for (std::size_t i = 0; i < xml.size(); ++i) {
+    const char ch = xml[i];
+    if (ch == '\n') ++line;
+    if (ch != '<') continue;
+    auto skip_to = [&](const char* end) {  // comments, CDATA, declarations: no elements inside
+      const std::size_t k = xml.find(end, i);
+      for (std::size_t t = i; t < std::min(k, xml.size()); ++t) line += xml[t] == '\n';
+      i = k == std::string::npos ? xml.size() : k;
+    };
+    if (xml.compare(i, 4, "<!--") == 0) skip_to("-->");
+    else if (xml.compare(i, 9, "<![CDATA[") == 0) skip_to("]]>");
+    else if (xml.compare(i, 2, "<?") == 0 || xml.compare(i, 2, "<!") == 0) skip_to(">");
+    else if (xml.compare(i, 2, "</") == 0) --depth;
+    else {
+      const std::size_t k = xml.find('>', i);
+      if (k == std::string::npos) return;  // the parser names the truncation
+      if (xml[k - 1] != '/' && ++depth > kMaxDepth)
+        throw UrdfError(source + ": line " + std::to_string(line) + ": elements nested deeper than " +
+                        std::to_string(kMaxDepth) + " levels (a URDF needs a handful): refused");
+    }
+  }
+}
+
 void prevalidate(const std::string& xml, const std::string& source) {
+  check_depth(xml, source);
   TiXmlDocument doc;
   doc.Parse(xml.c_str());
   if (doc.Error()) {
