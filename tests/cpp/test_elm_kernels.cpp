@@ -186,7 +186,7 @@ TEST(ElmKernels, HouseholderQrMatchesEigenAndCarriesY) {
         k->householder_qr(QR.data(), N, L, 2, tau.data(), work.data());
         const MatrixX QtY = QR.rightCols(2);
         const Eigen::HouseholderQR<MatrixX> ref(A);  // same sign convention as LAPACK's dlarfg
-        const MatrixX R = QR.topRows(L).triangularView<Eigen::Upper>();
+        const MatrixX R = QR.topLeftCorner(L, L).triangularView<Eigen::Upper>();  // the first L columns only
         const MatrixX R_ref = ref.matrixQR().topRows(L).triangularView<Eigen::Upper>();
         EXPECT_LE((R - R_ref).norm(), 1e-12 * R_ref.norm()) << k->name << " N=" << N << " L=" << L;
         const MatrixX QtY_ref = ref.householderQ().transpose() * p.Y;
