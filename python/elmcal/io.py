@@ -47,11 +47,7 @@ def parse_number(token: str, where: str) -> float:
 
 def read_elm_text(path):
     """(targets (N,), inputs (N, d)) from a whitespace text file; errors name the line."""
-    try:
-        with open(path) as f:
-            lines = f.readlines()
-    except OSError as e:
-        raise InputError(f"cannot read '{path}': {e.strerror}") from None
+    lines = read_text(path, "ELM text file").split("\n")
     rows, width = [], None
     for no, line in enumerate(lines, 1):
         s = line.split("#", 1)[0].strip()
@@ -69,6 +65,23 @@ def read_elm_text(path):
         raise InputError(f"{path}: no data lines")
     a = np.array(rows)
     return a[:, 0], a[:, 1:]
+
+
+def read_text(path, what="file") -> str:
+    """A text file as UTF-8 (a byte-order mark is dropped). Bytes that are not UTF-8 are a named
+    error (the line and the byte), not a UnicodeDecodeError; \\r\\n and \\r are read as \\n."""
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        raise InputError(f"cannot read {what} '{path}': {e.strerror}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw.count(b"\n", 0, e.start) + 1
+        raise InputError(f"{path}: line {line}: byte 0x{raw[e.start]:02x} at offset {e.start} is not UTF-8 "
+                         f"(save the {what} as UTF-8)") from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
 def is_calibration_file(path) -> bool:

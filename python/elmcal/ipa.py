@@ -10,6 +10,7 @@ import numpy as np
 from . import comau, rpy_to_matrix
 from . import measurements as M
 from .core import InputError
+from .io import read_text
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
           "wrist_3_joint"]
@@ -19,11 +20,7 @@ REQUIRED = ["Timestamp", "Goal x", "Goal y", "Goal z", "Goal roll", "Goal pitch"
 
 def read(path) -> dict:
     """The raw columns of an IPA measurement file as float arrays (decimal commas)."""
-    try:
-        with open(path, encoding="utf-8-sig") as f:
-            lines = [ln for ln in f.read().replace("\r", "").split("\n") if ln.strip()]
-    except OSError as e:
-        raise InputError(f"cannot read IPA file '{path}': {e.strerror}") from None
+    lines = [ln for ln in read_text(path, "IPA file").split("\n") if ln.strip()]
     if not lines:
         raise InputError(f"{path}: empty file")
     head = [h.strip() for h in lines[0].split(";")]
@@ -37,9 +34,14 @@ def read(path) -> dict:
             raise InputError(f"{path}: line {no}: {len(f)} fields, the header has {len(head)}")
         for k, tok in enumerate(f):
             try:
-                data[no - 2, k] = float(tok.strip().replace(",", "."))
+                v = float(tok.strip().replace(",", "."))
             except ValueError:
                 raise InputError(f"{path}: line {no}, column '{head[k]}': '{tok}' is not a number") from None
+            if not np.isfinite(v) and head[k] in REQUIRED:
+                raise InputError(f"{path}: line {no}, column '{head[k]}': '{tok}' is not finite")
+            data[no - 2, k] = v
+    if len(data) == 0:
+        raise InputError(f"{path}: no data lines after the header: nothing to convert")
     return {h: data[:, k] for k, h in enumerate(head)}
 
 

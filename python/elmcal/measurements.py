@@ -14,10 +14,12 @@ need them; the measured XYZ is always required for fitting and evaluation.
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from .core import InputError
-from .io import atomic_path, parse_number
+from .io import atomic_path, parse_number, read_text
 
 XYZ = ["x_mm", "y_mm", "z_mm"]
 MEAS = ["mx_mm", "my_mm", "mz_mm"]
@@ -58,11 +60,7 @@ def read(path) -> dict:
     """Read a measurement CSV; errors name the file, the line and the column.
     Returns a dict with 'pose', and where present 'joints_deg' (N, n), 'xyz_mm',
     'measured_mm', 'orientation_deg' (N, 3)."""
-    try:
-        with open(path) as f:
-            lines = f.read().splitlines()
-    except OSError as e:
-        raise InputError(f"cannot read measurement file '{path}': {e.strerror}") from None
+    lines = read_text(path, "measurement file").split("\n")  # only \n ends a line (not VT or U+2028)
     header, rows, frame = None, [], "same"
     for no, line in enumerate(lines, 1):
         s = line.strip()
@@ -86,7 +84,7 @@ def read(path) -> dict:
         raise InputError(f"{path}: no data lines after the header (line {hline})")
     idx = {c: i for i, c in enumerate(header)}
     known = {"pose", "temperature_C"} | set(XYZ) | set(MEAS) | set(ORI)
-    jcols = sorted((c for c in header if c.startswith("j") and c.endswith("_deg") and c[1:-4].isdigit()),
+    jcols = sorted((c for c in header if re.fullmatch(r"j[0-9]+_deg", c)),
                    key=lambda c: int(c[1:-4]))
     unknown = [c for c in header if c not in known and c not in jcols]
     if unknown:

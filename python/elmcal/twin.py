@@ -12,6 +12,7 @@ from importlib import resources
 import numpy as np
 
 from . import GeometricPerturbation, InputError, JointPerturbation, RobotModel
+from .io import read_text
 
 try:
     import tomllib
@@ -33,8 +34,7 @@ def load_config(name_or_path: str) -> dict:
         text = (resources.files("elmcal") / "twins" / f"{name_or_path}.toml").read_text()
         src = f"twin preset '{name_or_path}'"
     elif os.path.exists(name_or_path):
-        with open(name_or_path) as f:
-            text = f.read()
+        text = read_text(name_or_path, "twin file")
         src = name_or_path
     else:
         raise InputError(f"twin '{name_or_path}' is neither a preset ({', '.join(preset_names())}) nor a file")

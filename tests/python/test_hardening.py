@@ -1,0 +1,72 @@
+"""Regression tests of the inputs issue #11 found giving tracebacks or silent wrong answers:
+each is a named error with exit code 2 now, and nothing is written."""
+import subprocess
+import sys
+
+import pytest
+
+import elmcal
+from elmcal import io, ipa
+from elmcal import measurements as M
+
+
+def run(*a):
+    return subprocess.run([sys.executable, "-m", "elmcal", *map(str, a)], capture_output=True, text=True)
+
+
+GOOD = "pose,j1_deg,j2_deg,j3_deg,j4_deg,j5_deg,j6_deg,x_mm,y_mm,z_mm,mx_mm,my_mm,mz_mm\n" + "".join(
+    f"{i},{i},0,0,0,-45,0,{1000 + i},0,800,{1000.1 + i},0,800\n" for i in range(20))
+
+
+def test_non_utf8_bytes_are_named(tmp_path):
+    for name, reader in (("m.csv", M.read), ("e.txt", io.read_elm_text), ("i.csv", ipa.read)):
+        f = tmp_path / name
+        f.write_bytes(GOOD.encode()[:80] + b"\xff\xfe" + GOOD.encode()[80:])
+        with pytest.raises(elmcal.InputError, match=r"line 2: byte 0xff at offset 80 is not UTF-8"):
+            reader(f)
+    p = run("evaluate", tmp_path / "nope.json", tmp_path / "m.csv")
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+
+
+def test_non_utf8_in_a_cpp_message_reaches_python(tmp_path):
+    # the message quotes the joint's name, whose bytes are not UTF-8 (was: UnicodeDecodeError in pybind11)
+    f = tmp_path / "r.urdf"
+    f.write_bytes(b"<robot name='r'><link name='a'/><link name='b'/><joint name='j\xff' type='revolute'>"
+                  b"<parent link='a'/><child link='b'/><limit lower='-1' upper='1' effort='1' velocity='1'/>"
+                  b"</joint></robot>")
+    with pytest.raises(elmcal.UrdfError, match=r"joint 'j\\xff'"):
+        elmcal.RobotModel.from_urdf_file(str(f))
+
+
+def test_a_superscript_in_a_joint_header_is_an_unknown_column(tmp_path):
+    f = tmp_path / "m.csv"
+    f.write_text(GOOD.replace("j2_deg", "j\u00b2_deg", 1))
+    with pytest.raises(elmcal.InputError, match="unknown column"):
+        M.read(f)
+
+
+def test_line_separators_inside_a_line_do_not_split_it(tmp_path):
+    # splitlines() broke lines at VT and U+2028: only \n (and \r) end a line now
+    f = tmp_path / "m.csv"
+    f.write_text(GOOD.replace(",0,800\n", ",0\u2028,800\n").replace(",-45,", ",-45\x0b,"))
+    d = M.read(f)
+    assert len(d["pose"]) == 20 and d["measured_mm"][3, 2] == 800
+
+
+def test_ipa_header_only_and_non_finite_measurements_are_refused(tmp_path):
+    head = ("Timestamp;Goal x;Goal y;Goal z;Goal roll;Goal pitch;Goal yaw;" + ";".join(ipa.JOINTS)
+            + ";measurement_x;measurement_y;measurement_z")
+    f, out = tmp_path / "h.csv", tmp_path / "out.csv"
+    out.write_text("keep me\n")
+    f.write_text(head + "\n")
+    p = run("convert", "--from", "ipa", f, "-o", out)
+    assert p.returncode == 2 and "no data lines" in p.stderr and out.read_text() == "keep me\n"
+    f.write_text(head + "\n" + ";".join(["1"] * 13) + ";nan;2;3\n")
+    p = run("convert", "--from", "ipa", f, "-o", out)
+    assert p.returncode == 2 and "'measurement_x': 'nan' is not finite" in p.stderr
+    assert out.read_text() == "keep me\n"
+
+
+def test_huge_cnfg_turn_is_an_error_not_a_traceback():
+    p = run("pos-to-jnt", "--cnfg", "T4:99999999999", "1354", "-18", "764", "0", "90", "0")
+    assert p.returncode == 2 and "out of range" in p.stderr and "Traceback" not in p.stderr
