@@ -38,7 +38,7 @@ def test_loop_json_stats_bad_lines_and_twin(model):
     assert set(s["latency_us"]) == {"p50", "p99", "max"}
     assert s["cycles"] == 4
     assert s["status"]["bad_line"] == 2 and s["status"]["ok"] == 3 and s["status"]["unreachable"] == 1
-    assert "line 5 skipped: 'oops' is not a number" in p.stderr
+    assert "line 5 skipped: 'oops' is not a decimal number" in p.stderr
     assert "line 6 skipped: 2 values" in p.stderr
     assert s["error_mm"]["after"]["mean"] * 20 < s["error_mm"]["before"]["mean"]
     rows = out.read_text().splitlines()
@@ -62,3 +62,25 @@ def test_bad_set_up_is_named(model):
     assert p.returncode == 2 and "cannot open URDF file '/nope.urdf'" in p.stderr
     p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--bogus")
     assert p.returncode == 2 and "unknown option '--bogus'" in p.stderr
+
+
+def test_strict_numbers_and_no_output_without_targets(model, tmp_path):
+    # was: 0x4b0 read as 1200, junk after a NUL and trailing commas accepted, a first line with a
+    # letter taken for a header (refusing the run), and a file of bad lines replacing --output
+    t = tmp_path / "t.csv"
+    t.write_bytes(b"abc,1,2\n0x4b0,0,800\n1200,0,800,\n1100,inf,800\n1200,0,800\x00junk\n1000,-100,800\n")
+    out = tmp_path / "c.csv"
+    p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--targets", str(t), "--fast",
+            "--output", str(out), "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["status"] == {"bad_line": 5, "ok": 1}
+    for msg in ("line 1 skipped: 'abc' is not a decimal number", "'0x4b0' is not a decimal number",
+                "line 3 skipped: empty field", "'inf' is not a decimal number", "a NUL byte in the line"):
+        assert msg in p.stderr, msg
+    keep = tmp_path / "keep.csv"
+    keep.write_text("keep me\n")
+    (tmp_path / "bad.csv").write_text("oops\nbad\n")
+    p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--targets", str(tmp_path / "bad.csv"),
+            "--output", str(keep))
+    assert p.returncode == 2 and "no valid target" in p.stderr and keep.read_text() == "keep me\n"

@@ -143,6 +143,9 @@ int main(int argc, char** argv) {
     const TargetFile tf = read(a);
     for (const BadLine& b : tf.bad)
       std::fprintf(stderr, "elmcal-controller: line %d skipped: %s\n", b.line, b.reason.c_str());
+    if (tf.targets.empty())  // nothing to run: no output is written (an existing one is kept)
+      die("no valid target in '" + a.targets + "'" + (tf.bad.empty() ? "" : " (" + std::to_string(tf.bad.size()) +
+                                                       " bad line(s), see above)"));
     const LoopResult r = run_loop(comp, tf.targets, first_seed(comp, tf.targets), a.loop);
     const std::string csv = commands_csv(tf.targets, r);
     if (a.output != "-") detail::write_file_atomic(a.output, csv, "commands file");

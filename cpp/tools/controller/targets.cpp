@@ -22,6 +22,12 @@ struct Columns {
   bool named = false;
 };
 
+// True when the line names x_mm, y_mm and z_mm: a header.
+bool is_header(const std::string& line) {
+  return line.find("x_mm") != std::string::npos && line.find("y_mm") != std::string::npos &&
+         line.find("z_mm") != std::string::npos;
+}
+
 Columns header_columns(const std::string& line, int no) {
   std::vector<std::string> names;
   std::stringstream hs(line);
@@ -52,27 +58,52 @@ Columns header_columns(const std::string& line, int no) {
   return cols;
 }
 
+// A decimal number as a CSV field holds it: sign, digits, point, exponent (no hex, no inf/nan words).
+bool plain_decimal(const std::string& t) {
+  std::size_t i = 0, digits = 0;
+  if (i < t.size() && (t[i] == '+' || t[i] == '-')) ++i;
+  while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i, ++digits;
+  if (i < t.size() && t[i] == '.') ++i;
+  while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i, ++digits;
+  if (digits == 0) return false;
+  if (i < t.size() && (t[i] == 'e' || t[i] == 'E')) {
+    ++i;
+    if (i < t.size() && (t[i] == '+' || t[i] == '-')) ++i;
+    const std::size_t e = i;
+    while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i;
+    if (i == e) return false;
+  }
+  return i == t.size();
+}
+
 // The numbers of one line; false with a reason for a bad field.
 bool fields(const std::string& raw, std::vector<double>& v, std::string& why) {
-  std::stringstream ss(raw);
-  std::string tok;
-  while (std::getline(ss, tok, ',')) {
-    const auto b = tok.find_first_not_of(" \t\r");
+  if (raw.find('\0') != std::string::npos) {
+    why = "a NUL byte in the line";
+    return false;
+  }
+  std::size_t start = 0;
+  while (true) {  // every field, the one after a trailing comma included (it is empty: an error)
+    const std::size_t comma = raw.find(',', start);
+    const std::string tok = raw.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    const auto b = tok.find_first_not_of(" \t\r"), e = tok.find_last_not_of(" \t\r");
     if (b == std::string::npos) {
       why = "empty field";
       return false;
     }
-    char* end = nullptr;
-    const double x = std::strtod(tok.c_str() + b, &end);
-    if (end == tok.c_str() + b || (*end != '\0' && std::strspn(end, " \t\r") != std::strlen(end))) {
-      why = "'" + tok + "' is not a number";
+    const std::string t = tok.substr(b, e - b + 1);
+    if (!plain_decimal(t)) {
+      why = "'" + t + "' is not a decimal number";
       return false;
     }
+    const double x = std::strtod(t.c_str(), nullptr);
     if (!std::isfinite(x)) {
-      why = "'" + tok + "' is not finite";
+      why = "'" + t + "' is not finite";
       return false;
     }
     v.push_back(x);
+    if (comma == std::string::npos) break;
+    start = comma + 1;
   }
   return true;
 }
@@ -118,7 +149,8 @@ TargetFile read_targets(std::istream& in, const double orientation_deg[3]) {
     ++no;
     const auto b = line.find_first_not_of(" \t\r");
     if (b == std::string::npos || line[b] == '#') continue;
-    if (out.targets.empty() && out.bad.empty() && !header_seen && std::isalpha(static_cast<unsigned char>(line[b]))) {
+    if (out.targets.empty() && out.bad.empty() && !header_seen && std::isalpha(static_cast<unsigned char>(line[b])) &&
+        is_header(line)) {
       header_seen = true;  // pick the columns by name, e.g. a measurement CSV
       cols = header_columns(line, no);
       continue;
