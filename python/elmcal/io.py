@@ -17,14 +17,19 @@ def atomic_path(path):
     block succeeds, so a failed write never leaves a half-written file."""
     path = os.fspath(path)
     d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
+    except OSError as e:
+        raise InputError(f"cannot write '{path}': {e.strerror}") from None
     os.close(fd)
     try:
         yield tmp
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(e, OSError):  # a full disk, a size limit, a read-only folder: named, the old file kept
+            raise InputError(f"cannot write '{path}': {e.strerror or e}") from None
         raise
 
 

@@ -70,3 +70,45 @@ def test_ipa_header_only_and_non_finite_measurements_are_refused(tmp_path):
 def test_huge_cnfg_turn_is_an_error_not_a_traceback():
     p = run("pos-to-jnt", "--cnfg", "T4:99999999999", "1354", "-18", "764", "0", "90", "0")
     assert p.returncode == 2 and "out of range" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sim")
+    assert run("simulate", "--twin", "thesis", "--poses", "60", "-o", d / "id.csv").returncode == 0
+    assert run("fit", d / "id.csv", "-o", d / "m.json").returncode == 0
+    return d
+
+
+def test_an_output_that_is_an_input_is_refused(sim):
+    before = (sim / "id.csv").read_bytes()
+    p = run("fit", sim / "id.csv", "-o", sim / "id.csv")
+    assert p.returncode == 2 and "is the input" in p.stderr and (sim / "id.csv").read_bytes() == before
+    p = run("compensate", sim / "m.json", sim / "id.csv", "-o", sim / "id.csv")
+    assert p.returncode == 2 and "is the input" in p.stderr and (sim / "id.csv").read_bytes() == before
+
+
+def test_an_output_folder_that_does_not_exist_is_named_before_any_work(sim, tmp_path):
+    # was: a traceback after the calibration file had been written
+    p = run("calibrate", sim / "id.csv", "--robot", "ns12-185", "-o", tmp_path / "c.json",
+            "--urdf", tmp_path / "nope" / "x.urdf")
+    assert p.returncode == 2 and "folder" in p.stderr and "does not exist" in p.stderr
+    assert not (tmp_path / "c.json").exists() and "Traceback" not in p.stderr
+
+
+def test_integer_options_are_range_checked(sim, tmp_path):
+    p = run("fit", sim / "id.csv", "-o", tmp_path / "m.json", "--hidden", "2147483648")
+    assert p.returncode == 2 and "--hidden: 2147483648 is out of range" in p.stderr
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_json_never_prints_infinity(sim, tmp_path):
+    lines = (sim / "id.csv").read_text().splitlines()
+    head = lines[[i for i, ln in enumerate(lines) if ln.startswith("pose,")][0]].split(",")
+    rows = [ln.split(",") for ln in lines if ln and ln[0].isdigit()]
+    rows[0][head.index("mx_mm")] = "1e308"
+    rows[1][head.index("mx_mm")] = "-1e308"
+    (tmp_path / "v.csv").write_text(",".join(head) + "\n" + "\n".join(",".join(r) for r in rows) + "\n")
+    p = run("evaluate", sim / "m.json", tmp_path / "v.csv", "--json")
+    assert "Infinity" not in p.stdout and "NaN" not in p.stdout
+    assert p.returncode == 2 and "non-finite" in p.stderr

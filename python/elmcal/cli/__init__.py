@@ -7,7 +7,7 @@ import argparse
 import sys
 
 from .. import Error, core
-from ._args import _add_cell_args, _add_compensation_args, _add_robot_args, _triple
+from ._args import _add_cell_args, _add_compensation_args, _add_robot_args, _triple, check_paths, hidden_arg, int_in
 from .calibration import cmd_calibrate, cmd_convert
 from .elm import cmd_elm_predict, cmd_elm_train, cmd_thesis
 from .kinematics import cmd_demo, cmd_info, cmd_jnt_to_pos, cmd_pos_to_jnt
@@ -36,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("thesis", help="the thesis's four simulations and the models it should have used")
-    p.add_argument("--seeds", type=int, default=20, help="datasets/weight draws to average over (default 20)")
+    p.add_argument("--seeds", type=int_in(1, 10000, "--seeds"), default=20, help="datasets/weight draws to average over (default 20)")
     p.add_argument("--plots", metavar="DIR", help="write the figure 20-23 analogs and a before/after plot here")
     p.add_argument("--json", action="store_true", help="print only one JSON object on stdout")
     p.set_defaults(func=cmd_thesis)
@@ -46,12 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = esub.add_parser("train", help="train on FILE (first column target, the rest inputs)")
     p.add_argument("file")
     p.add_argument("--type", choices=["regression", "classification"], default="regression")
-    p.add_argument("--hidden", type=lambda v: v if v == "auto" else int(v), default=20)
+    p.add_argument("--hidden", type=hidden_arg("--hidden"), default=20)
     p.add_argument("--activation", default="sig", choices=["sig", "sin", "hardlim", "tanh", "rbf"])
     p.add_argument("--init", default="huang", choices=["huang", "standardized"])
     p.add_argument("--solver", default="cod", choices=["cod", "ridge"])
     p.add_argument("--alpha", type=float, default=1e-6, help="ridge lambda (--solver ridge)")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1, "--seed"), default=1)
     p.add_argument("-o", "--output", required=True, metavar="MODEL")
     p.set_defaults(func=cmd_elm_train)
     p = esub.add_parser("predict", help="predict FILE with MODEL, print time and accuracy")
@@ -62,9 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="plan poses, measure them on a twin, write a measurement CSV")
     _add_cell_args(p)
-    p.add_argument("--poses", type=int, default=150)
+    p.add_argument("--poses", type=int_in(1, 10**7, "--poses"), default=150)
     p.add_argument("--dropout", type=float, default=0.0, help="fraction of poses the tracker misses")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1, "--seed"), default=0)
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_simulate)
@@ -73,9 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("data")
     p.add_argument("-o", "--output", required=True, metavar="MODEL")
     p.add_argument("--inputs", choices=["xyz", "joints"], default="xyz")
-    p.add_argument("--hidden", type=lambda v: v if v == "auto" else int(v), default="auto")
+    p.add_argument("--hidden", type=hidden_arg("--hidden"), default="auto")
     p.add_argument("--solver", choices=["cod", "ridge"], default="ridge")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1, "--seed"), default=0)
     _add_cell_args(p, twin=False, box=False)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_fit)
@@ -83,7 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="error before (|e|) and after (|e - e_hat|) a model on a measurement CSV")
     p.add_argument("model", help="an error model (elmcal fit) or a calibration file (elmcal calibrate)")
     p.add_argument("data")
-    p.add_argument("--reregister", type=int, default=0, metavar="N",
+    p.add_argument("--reregister", type=int_in(0, 10**7, "--reregister"), default=0, metavar="N",
                    help="calibration files: register the tracker anew on N poses spread over the file, "
                         "evaluate on the others")
     p.add_argument("--json", action="store_true")
@@ -96,11 +96,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("validate", help="the Krypton protocol on a twin: identify, then validate closed loop")
     _add_cell_args(p)
-    p.add_argument("--poses", type=int, default=150, help="programmed identification poses")
-    p.add_argument("--validation", type=int, default=50)
+    p.add_argument("--poses", type=int_in(1, 10**7, "--poses"), default=150, help="programmed identification poses")
+    p.add_argument("--validation", type=int_in(1, 10**6, "--validation"), default=50)
     p.add_argument("--dropout", type=float, default=0.25, help="fraction of poses the camera misses")
     p.add_argument("--inputs", choices=["xyz", "joints"], default="xyz")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1, "--seed"), default=0)
     p.add_argument("--model", help="where to keep the identified model (default: a temporary folder)")
     p.add_argument("--plots", metavar="DIR", help="write the pre/post plot here")
     p.add_argument("--json", action="store_true")
@@ -109,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("iso9283", help="ISO 9283 AP and RP on a twin, before and (with --model) after")
     _add_cell_args(p)
     p.add_argument("--model")
-    p.add_argument("--cycles", type=int, default=30)
+    p.add_argument("--cycles", type=int_in(1, 10**5, "--cycles"), default=30)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_iso9283)
 
@@ -130,15 +130,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", required=True, help="preset name or URDF path")
     p.add_argument("-o", "--output", required=True, metavar="CALIBRATION.json")
     p.add_argument("--urdf", metavar="FILE", help="also write the calibrated URDF here")
-    p.add_argument("--holdout-every", type=int, default=4, help="hold out every Nth pose for the report (0: none)")
+    p.add_argument("--holdout-every", type=int_in(0, 10**6, "--holdout-every"), default=4, help="hold out every Nth pose for the report (0: none)")
     folds = core.CalibrateOptions().folds  # the C++ default
-    p.add_argument("--cv", type=int, default=folds, help=f"folds of the cross-validation (default {folds})")
+    p.add_argument("--cv", type=int_in(2, 1000, "--cv"), default=folds, help=f"folds of the cross-validation (default {folds})")
     p.add_argument("--candidates", help="comma-separated subset of " + ",".join(core.calibration_candidates())
                    + " (default: all)")
     p.add_argument("--tool-start", type=_triple("--tool-start"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="start value of the measured point in the flange frame [mm]")
     p.add_argument("--robust", action="store_true", help="Huber loss (0.3 mm) against outliers")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1, "--seed"), default=0)
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_calibrate)
@@ -151,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        check_paths(args)
         return args.func(args)
     except Error as e:
         print(f"elmcal: error: {e}", file=sys.stderr)

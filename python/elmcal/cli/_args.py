@@ -5,7 +5,59 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .. import InputError, comau, core, load_robot
+import json
+import os
+
+from .. import Error, InputError, comau, core, load_robot
+
+
+def int_in(lo, hi, what):
+    """An argparse type: a whole number in [lo, hi] (the message names the option)."""
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what}: '{text}' is not a whole number") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{what}: {v} is out of range ({lo}..{hi})")
+        return v
+    return parse
+
+
+def hidden_arg(what):
+    """--hidden: 'auto' or a whole number of neurons in 1..100000."""
+    ints = int_in(1, 100000, what)
+    return lambda text: text if text == "auto" else ints(text)
+
+
+def emit(obj) -> None:
+    """Print one JSON object on stdout; a non-finite number is an error (JSON has none)."""
+    try:
+        text = json.dumps(obj, allow_nan=False)
+    except ValueError:
+        raise Error("the result holds a non-finite number (an input far out of range?): no JSON printed") from None
+    print(text)
+
+
+#: The arguments of each command that name files it reads and files it writes.
+_READS = ("data", "targets", "file", "model")
+_WRITES = ("output", "urdf")
+
+
+def check_paths(args) -> None:
+    """Before any work: no output may be one of the inputs, and every output's folder must exist."""
+    writes = [getattr(args, k) for k in _WRITES if getattr(args, k, None) not in (None, "-")]
+    reads = [getattr(args, k) for k in _READS if getattr(args, k, None) not in (None, "-")]
+    if getattr(args, "command", None) == "validate" and getattr(args, "model", None):  # validate writes its model
+        writes.append(args.model)
+        reads.remove(args.model)
+    for w in writes:
+        for r in reads:
+            if os.path.exists(r) and os.path.exists(w) and os.path.samefile(r, w):
+                raise InputError(f"output '{w}' is the input '{r}': refused (it would replace what it reads)")
+        folder = os.path.dirname(os.path.abspath(w))
+        if not os.path.isdir(folder):
+            raise InputError(f"cannot write '{w}': folder '{folder}' does not exist")
 
 def _pos_arg(what):
     def parse(text):
@@ -70,7 +122,8 @@ def _add_cell_args(p, twin=True, box=True):
     if twin:
         p.add_argument("--twin", default=None, help="twin preset (thesis, realistic, ur10) or TOML file "
                                                     "(default: realistic for ns12-185, ur10 for ur10)")
-        p.add_argument("--twin-seed", type=int, default=1, help="seed of the twin's noise (default 1)")
+        p.add_argument("--twin-seed", type=int_in(0, 2**63 - 1, "--twin-seed"), default=1,
+                       help="seed of the twin's noise (default 1)")
     if box:
         p.add_argument("--box", type=_box, default=None, metavar="X0,X1,Y0,Y1,Z0,Z1",
                        help="measurement volume [mm] in the user frame (default: ns12-185 the thesis's "

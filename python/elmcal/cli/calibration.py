@@ -1,10 +1,9 @@
 """`convert`, `calibrate`: real measurements to a calibration file."""
 from __future__ import annotations
 
-import json
 
 from .. import InputError, load_robot
-from ._args import _progress
+from ._args import _progress, emit
 
 def cmd_convert(args) -> int:
     from .. import ipa
@@ -29,7 +28,7 @@ def cmd_calibrate(args) -> int:
     if args.urdf:
         write_text_atomic(args.urdf, C.calibrated_urdf(robot, cal))
     if args.json:
-        print(json.dumps(rep))
+        emit(rep)
         return 0
     print(_calibration_text(robot.name, rep, args))
     print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else ""))

@@ -1,11 +1,11 @@
 """`thesis`, `elm train`, `elm predict`: the thesis's ELM commands."""
 from __future__ import annotations
 
-import json
 
 import numpy as np
 
 from .. import InputError
+from ._args import emit
 
 def cmd_thesis(args) -> int:
     from .. import thesis
@@ -22,7 +22,7 @@ def cmd_thesis(args) -> int:
     if args.json:
         out = {k: v for k, v in res.items() if not k.startswith("_")}
         out["plots"] = plots
-        print(json.dumps(out))
+        emit(out)
         return 0
     print(f"== Thesis study: NS 12-1.85, upper arm +2 mm, forearm +3 mm; {res['n_poses']} poses "
           f"POS(x,y,z,0,90,0,'W') in $UFRAME 30 deg, {res['n_train']} train / rest test; "

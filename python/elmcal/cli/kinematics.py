@@ -1,13 +1,12 @@
 """`pos-to-jnt`, `jnt-to-pos`, `info`, `demo`: the kinematics commands."""
 from __future__ import annotations
 
-import json
 import sys
 
 import numpy as np
 
 from .. import AnalyticIK, InputError, IkStatus, KinematicsError, NumericIK, check_reachability, comau, core, load_robot
-from ._args import _fmt, _setup
+from ._args import _fmt, _setup, emit
 
 def cmd_pos_to_jnt(args) -> int:
     robot, fr = _setup(args)
@@ -36,7 +35,7 @@ def cmd_pos_to_jnt(args) -> int:
         q = res.q
     q_deg = np.degrees(q)
     if args.json:
-        print(json.dumps({"joints_deg": [round(float(v), 9) + 0.0 for v in q_deg]}))
+        emit({"joints_deg": [round(float(v), 9) + 0.0 for v in q_deg]})
     else:
         print(f"JNT({_fmt(q_deg)})")
         if ik is not None and verdict.status == IkStatus.singular:
@@ -56,7 +55,7 @@ def cmd_jnt_to_pos(args) -> int:
     except KinematicsError:
         cnfg = ""
     if args.json:
-        print(json.dumps({"pos": [round(float(v), 9) + 0.0 for v in pos], "cnfg": cnfg}))
+        emit({"pos": [round(float(v), 9) + 0.0 for v in pos], "cnfg": cnfg})
     else:
         print(f"POS({_fmt(pos)}, '{cnfg}')")
     return 0
@@ -65,13 +64,13 @@ def cmd_jnt_to_pos(args) -> int:
 def cmd_info(args) -> int:
     robot = load_robot(args.robot)
     if args.json:
-        print(json.dumps({
+        emit({
             "name": robot.name, "dof": robot.dof, "base_link": robot.base_link, "tip_link": robot.tip_link,
             "joints": robot.joint_names, "urdf_digest": robot.urdf_digest(),
             "lower_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.lower_limits],
             "upper_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.upper_limits],
             "elm_simd_level": core.simd_level(),
-        }))
+        })
     else:
         print(robot.summary(), end="")
         print(f"ELM kernels: {core.simd_level()} (set ELMCAL_SIMD=baseline to force the portable ones)")

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 
 from .. import InputError, comau
-from ._args import _cell, _print_stats, _report_dropped, _twin
+from ._args import _cell, _print_stats, _report_dropped, _twin, emit
 
 def cmd_simulate(args) -> int:
     from .. import measurements as M
@@ -25,7 +25,7 @@ def cmd_simulate(args) -> int:
     summary = {"n": int(len(d["xyz_mm"])), "n_programmed": d["n_programmed"], "n_unreachable": d["n_unreachable"],
                "n_dropped": d["n_dropped"], "output": args.output}
     if args.json:
-        print(json.dumps(summary))
+        emit(summary)
     else:
         print(f"wrote {args.output}: {summary['n']} poses ({d['n_unreachable']} unreachable, "
               f"{d['n_dropped']} dropped of {d['n_programmed']} programmed)")
@@ -53,7 +53,7 @@ def cmd_fit(args) -> int:
     if est.selection_ is not None:
         res["loo_rmse_mm"] = float(est.selection_.loo_rmse)
     if args.json:
-        print(json.dumps(res))
+        emit(res)
         return 0
     for w in res["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
@@ -71,7 +71,7 @@ def cmd_evaluate(args) -> int:
 
     res = C.evaluate_any(args.model, M.read(args.data), args.data, args.reregister)
     if args.json:
-        print(json.dumps(res))
+        emit(res)
         return 0
     if "reregistered_on" in res:
         print(f"{args.data}: re-registered on {res['reregistered_on']} poses spread over the file, evaluated on "
@@ -113,8 +113,8 @@ def cmd_compensate(args) -> int:
                       "status: " + json.dumps(counts)])
     xyz = data["xyz_mm"]
     if args.json:
-        print(json.dumps({"n": int(len(xyz)), "status": counts, "output": args.output,
-                          "max_correction_mm": float(np.linalg.norm(out["xyz_mm"][keep] - xyz[keep], axis=1).max())}))
+        emit({"n": int(len(xyz)), "status": counts, "output": args.output,
+              "max_correction_mm": float(np.linalg.norm(out["xyz_mm"][keep] - xyz[keep], axis=1).max())})
     else:
         print(f"wrote {args.output}: {int(keep.sum())} commands; status {counts}")
     return 0
@@ -143,7 +143,7 @@ def cmd_validate(args) -> int:
     if plot:
         res["plot"] = plot
     if args.json:
-        print(json.dumps(res))
+        emit(res)
         return 0
     print(f"Krypton protocol on twin '{args.twin}': {res['n_programmed']} programmed, {res['n_dropped']} dropped, "
           f"{res['n_unreachable']} unreachable -> identification on {res['n_identification']}, validation on "
@@ -168,7 +168,7 @@ def cmd_iso9283(args) -> int:
     if args.model:
         res["after"] = W.iso9283(cell, twin, W.compensator(args.model, cell), args.cycles, box)
     if args.json:
-        print(json.dumps(res))
+        emit(res)
         return 0
     print(f"ISO 9283 on twin '{args.twin}': 5 poses, {args.cycles} cycles")
     for k, r in res.items():
