@@ -398,6 +398,9 @@ Selection select_by_loo(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<con
       }
     }
   }
+  if (best.hidden < 1)
+    throw InputError("ELM model selection: every hidden size and lambda gave a non-finite leave-one-out error "
+                     "(targets too large to square in double precision?); scale the targets");
   return best;
 }
 

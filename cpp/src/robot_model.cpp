@@ -238,9 +238,12 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
                         type_name(j->type) + "' (supported: revolute, continuous, prismatic, fixed)");
     }
     if (s.type != JointType::Fixed) {
-      const double n = s.axis.norm();
-      if (!(n > 1e-12)) throw UrdfError(source + ": joint '" + j->name + "' has a zero axis");
-      s.axis /= n;
+      // scaled by its largest component first: an axis like 0 1e200 1e200 has a norm beyond double
+      const double big = s.axis.cwiseAbs().maxCoeff();
+      if (!std::isfinite(big)) throw UrdfError(source + ": joint '" + j->name + "' has a non-finite axis");
+      if (!(big > 1e-12)) throw UrdfError(source + ": joint '" + j->name + "' has a zero axis");
+      s.axis /= big;
+      s.axis.normalize();
       s.lower = -kInf;
       s.upper = kInf;
       if (s.type != JointType::Continuous && j->limits) {

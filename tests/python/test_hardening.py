@@ -112,3 +112,31 @@ def test_json_never_prints_infinity(sim, tmp_path):
     p = run("evaluate", sim / "m.json", tmp_path / "v.csv", "--json")
     assert "Infinity" not in p.stdout and "NaN" not in p.stdout
     assert p.returncode == 2 and "non-finite" in p.stderr
+
+
+def test_classification_labels_must_be_whole_numbers(tmp_path):
+    f = tmp_path / "c.txt"
+    f.write_text("".join(f"{lab} {i} {i * i}\n" for i, lab in enumerate([1, 2, 1.9, 1, 2, 1.2] * 4)))
+    p = run("elm", "train", f, "--type", "classification", "-o", tmp_path / "m.json")
+    assert p.returncode == 2 and "sample 3: label 1.9 is not a whole number" in p.stderr
+    assert not (tmp_path / "m.json").exists()
+    f.write_text("".join(f"{lab} {i} {i * i}\n" for i, lab in enumerate([1, 1e300] * 6)))
+    p = run("elm", "train", f, "--type", "classification", "-o", tmp_path / "m.json")
+    assert p.returncode == 2 and "label 1e+300 is not a whole number within" in p.stderr
+
+
+def test_an_axis_whose_norm_overflows_is_normalised(tmp_path):
+    # was: it passed the zero-axis check and failed later as "not a rotation matrix"
+    ur = (elmcal.RobotModel.preset("ur10").urdf)
+    text = ur.replace('<axis xyz="0 0 1"/>', '<axis xyz="0 1e200 1e200"/>', 1)
+    assert text != ur
+    r = elmcal.RobotModel.from_urdf_string(text)
+    assert abs(float(sum(v * v for v in r.joint(0).axis)) - 1.0) < 1e-12
+
+
+def test_auto_hidden_with_huge_targets_names_the_problem():
+    import numpy as np
+
+    X = np.random.default_rng(0).normal(size=(40, 3))
+    with pytest.raises(elmcal.InputError, match="non-finite leave-one-out error"):
+        elmcal.ELMRegressor(n_hidden="auto").fit(X, np.full(40, 1e200) * (1 + X[:, 0]))

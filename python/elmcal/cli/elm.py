@@ -56,6 +56,11 @@ def cmd_elm_train(args) -> int:
     kw = dict(n_hidden=args.hidden, activation=args.activation, init=args.init, solver=args.solver,
               alpha=args.alpha, random_state=args.seed)
     est = (ELMRegressor if args.type == "regression" else ELMClassifier)(**kw)
+    if args.type == "classification":  # labels are whole numbers: 1.9 is not class 1, 1e300 fits no int64
+        bad = np.flatnonzero((t != np.round(t)) | (np.abs(t) > 2.0 ** 53))
+        if bad.size:
+            raise InputError(f"{args.file}: sample {bad[0] + 1}: label {t[bad[0]]:g} is not a whole number within "
+                             "+-2^53 (classification labels are class numbers)")
     est.fit(X, t if args.type == "regression" else t.astype(np.int64))
     rep = est.fit_report_
     acc = rep.train_rmse if args.type == "regression" else rep.train_accuracy
