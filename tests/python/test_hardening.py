@@ -140,3 +140,20 @@ def test_auto_hidden_with_huge_targets_names_the_problem():
     X = np.random.default_rng(0).normal(size=(40, 3))
     with pytest.raises(elmcal.InputError, match="non-finite leave-one-out error"):
         elmcal.ELMRegressor(n_hidden="auto").fit(X, np.full(40, 1e200) * (1 + X[:, 0]))
+
+
+def test_a_write_size_limit_is_a_named_error_and_keeps_the_old_file(tmp_path):
+    # was: an OSError traceback in simulate
+    import resource
+
+    out = tmp_path / "id.csv"
+    out.write_text("keep me\n")
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (2000, 2000))
+
+    p = subprocess.run([sys.executable, "-m", "elmcal", "simulate", "--twin", "thesis", "--poses", "200",
+                        "-o", str(out)], capture_output=True, text=True, preexec_fn=limit)
+    assert p.returncode == 2 and f"cannot write '{out}'" in p.stderr and "Traceback" not in p.stderr
+    assert out.read_text() == "keep me\n"
+    assert [f.name for f in tmp_path.iterdir()] == ["id.csv"]  # no temporary file left
