@@ -64,6 +64,14 @@ target_link_libraries(elmcal
   PRIVATE urdfdom::urdfdom_model nlohmann_json::nlohmann_json)
 target_compile_options(elmcal PRIVATE -Wall -Wextra -Wpedantic)
 target_compile_definitions(elmcal PRIVATE ELMCAL_VERSION="${PROJECT_VERSION}")
+# The KDL boundary: Debian's KDL is built with SSE2 and no sanitizer, so its Eigen objects are
+# 16-byte aligned and freed with free(). Eigen objects cross that boundary (allocated in elmcal's
+# inline code, resized or freed inside KDL), so every side must use the same allocator. Eigen
+# switches to its own offset-pointer allocator under AddressSanitizer (Memory.h drops
+# EIGEN_GLIBC_MALLOC_ALREADY_ALIGNED with __SANITIZE_ADDRESS__) and with -mavx (32-byte
+# alignment): pinning both settings to what KDL uses keeps malloc/free on both sides. In a plain
+# build these are Eigen's own defaults; PUBLIC, so that code linking elmcal agrees too.
+target_compile_definitions(elmcal PUBLIC EIGEN_MAX_ALIGN_BYTES=16 EIGEN_MALLOC_ALREADY_ALIGNED=1)
 # The kernels pass vector types only between always-inline functions: no ABI to keep.
 set_source_files_properties(cpp/src/elm_kernels.cpp PROPERTIES COMPILE_OPTIONS "-Wno-psabi;-ffp-contract=fast")
 set_target_properties(elmcal PROPERTIES EXPORT_NAME elmcal)
