@@ -164,11 +164,6 @@ def calibrate(nominal, Q, P_mm, p_tip0_mm=(0, 0, 0), kinds=CANDIDATES, k=5, robu
     return res.calibration, report_dict(res.report)
 
 
-def nominal_for(cal) -> RobotModel:
-    """The nominal robot a calibration embeds."""
-    return cal.nominal
-
-
 def evaluate_file(path, data: dict, data_path="data", reregister=0) -> dict:
     """before: the nominal robot registered on the data; after: the calibration.
     With reregister = N, both are registered anew on N poses spread evenly over the
@@ -329,18 +324,11 @@ def load_for_cell(path, robot=None, uframe=None, cnfg=None, orientation=None):
     from . import comau, load_robot
     from .io import is_calibration_file
 
-    if is_calibration_file(path):
-        cal = Calibration.load(str(path))
-        if robot is not None:
-            r = load_robot(robot)
-            if r.urdf_digest() != cal.nominal_urdf_digest:
-                raise InputError(f"{path} belongs to robot '{cal.nominal.name}' (URDF digest "
-                                 f"{cal.nominal_urdf_digest}), not to '{r.name}' (digest {r.urdf_digest()})")
-    else:
-        comp = core.Compensator.from_model_file(str(path), core.CompensatorOptions(), load_robot(robot or "ns12-185"),
-                                                comau.pos_to_transform(*(uframe or comau.THESIS_UFRAME)),
-                                                cnfg if cnfg is not None else "W")
-        cal = comp.calibration
+    # the C++ loader does the digest check (calibration files) and the conversion (elmcal-model)
+    r = load_robot(robot) if robot is not None else None if is_calibration_file(path) else load_robot("ns12-185")
+    cal = core.Compensator.from_model_file(str(path), core.CompensatorOptions(), r,
+                                           comau.pos_to_transform(*(uframe or comau.THESIS_UFRAME)),
+                                           cnfg if cnfg is not None else "W").calibration
     cell = cal.cell
     if uframe is not None:
         cell.targets_in_measurement_frame = False
