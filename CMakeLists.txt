@@ -38,9 +38,12 @@ configure_file(cpp/src/presets.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/pres
 
 add_library(elmcal
   cpp/src/robot_model.cpp
+  cpp/src/urdf_loader.cpp
   cpp/src/comau.cpp
   cpp/src/ik.cpp
+  cpp/src/ik_numeric.cpp
   cpp/src/elm.cpp
+  cpp/src/elm_selection.cpp
   cpp/src/elm_kernels.cpp
   cpp/src/model_file.cpp
   cpp/src/compensator.cpp

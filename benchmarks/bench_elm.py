@@ -42,7 +42,7 @@ def main():
     rows = {}
     opts = [_core.ElmOptions(hidden=20, seed=s + 1) for s in range(a.repeats)]
     rows["elmcal fit 800x20"] = bench.time_calls(lambda o: _core.Elm(o).fit(X, T), [(o,) for o in opts], warmup=10)
-    ropts = [_core.ElmOptions(hidden=20, seed=s + 1, solver="ridge", lambda_=1e-8) for s in range(a.repeats)]
+    ropts = [_core.ElmOptions(hidden=20, seed=s + 1, solver="ridge", alpha=1e-8) for s in range(a.repeats)]
     rows["elmcal ridge fit 800x20"] = bench.time_calls(lambda o: _core.Elm(o).fit(X, T), [(o,) for o in ropts],
                                                        warmup=10)
     rows["numpy pinv fit 800x20"] = bench.time_calls(lambda s: numpy_elm_fit(X, T, seed=s),

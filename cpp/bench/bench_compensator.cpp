@@ -57,7 +57,7 @@ int main(int argc, char** argv) {
   o.hidden = hidden;
   o.init = Init::Standardized;
   o.solver = Solver::Ridge;
-  o.lambda = 1e-8;
+  o.alpha = 1e-8;
   Elm elm(o);
   elm.fit(X, E);
   // The ELM as a calibration's learned residual on the point in the user frame, as `elmcal fit` makes it.

@@ -62,7 +62,7 @@ int main(int argc, char** argv) {
   ElmOptions o;  // 20 sigmoid neurons, huang, cod
   ElmOptions ro = o;
   ro.solver = Solver::Ridge;
-  ro.lambda = 1e-8;
+  ro.alpha = 1e-8;
   const Stats f = time_fits(o), rf = time_fits(ro);
   Elm e(o);
   e.fit(X, Y);
@@ -128,7 +128,7 @@ int main(int argc, char** argv) {
     r.hidden = static_cast<int>(c.L);
     r.solver = Solver::Ridge;
     r.init = Init::Standardized;
-    r.lambda = 1e-6;
+    r.alpha = 1e-6;
     Elm big(r);
     const auto t0 = Clock::now();
     const FitReport rep = big.fit(Xb, Yb);

@@ -19,27 +19,35 @@ void bind_elm(py::module_& m) {
   py::enum_<Solver>(m, "Solver").value("cod", Solver::Cod).value("ridge", Solver::Ridge);
   py::enum_<Task>(m, "Task").value("regression", Task::Regression).value("classification", Task::Classification);
   m.def("parse_activation", &parse_activation);
+  // The names the files, the CLI and ELMRegressor use ("sig", "huang", "cod", ...).
+  m.def("name_of", [](Activation a) { return std::string(to_string(a)); });
+  m.def("name_of", [](Init i) { return std::string(to_string(i)); });
+  m.def("name_of", [](Solver s) { return std::string(to_string(s)); });
+  m.def("name_of", [](Task t) { return std::string(to_string(t)); });
 
   py::class_<ElmOptions>(m, "ElmOptions")
       .def(py::init([](int hidden, const std::string& activation, const std::string& init, const std::string& solver,
-                       double lambda_, std::uint64_t seed, std::size_t chunk_rows) {
+                       double alpha, std::uint64_t seed, std::size_t chunk_rows) {
              ElmOptions o;
              o.hidden = hidden;
              o.activation = parse_activation(activation);
              o.init = parse_init(init);
              o.solver = parse_solver(solver);
-             o.lambda = lambda_;
+             o.alpha = alpha;
              o.seed = seed;
              o.chunk_rows = chunk_rows;
              return o;
            }),
-           py::arg("hidden") = 20, py::arg("activation") = "sig", py::arg("init") = "huang",
-           py::arg("solver") = "cod", py::arg("lambda_") = 1e-8, py::arg("seed") = 1, py::arg("chunk_rows") = 4096)
+           // the defaults are the struct's own (one set of defaults, in C++)
+           py::arg("hidden") = ElmOptions{}.hidden, py::arg("activation") = to_string(ElmOptions{}.activation),
+           py::arg("init") = to_string(ElmOptions{}.init), py::arg("solver") = to_string(ElmOptions{}.solver),
+           py::arg("alpha") = ElmOptions{}.alpha, py::arg("seed") = ElmOptions{}.seed,
+           py::arg("chunk_rows") = ElmOptions{}.chunk_rows)
       .def_readwrite("hidden", &ElmOptions::hidden)
       .def_readwrite("activation", &ElmOptions::activation)
       .def_readwrite("init", &ElmOptions::init)
       .def_readwrite("solver", &ElmOptions::solver)
-      .def_readwrite("lambda_", &ElmOptions::lambda)
+      .def_readwrite("alpha", &ElmOptions::alpha)
       .def_readwrite("seed", &ElmOptions::seed)
       .def_readwrite("task", &ElmOptions::task)
       .def_readwrite("chunk_rows", &ElmOptions::chunk_rows);
@@ -110,15 +118,15 @@ void bind_elm(py::module_& m) {
 
   py::class_<SelectionRow>(m, "SelectionRow")
       .def_readonly("hidden", &SelectionRow::hidden)
-      .def_readonly("lambda_", &SelectionRow::lambda)
+      .def_readonly("alpha", &SelectionRow::alpha)
       .def_readonly("loo_rmse", &SelectionRow::loo_rmse);
   py::class_<Selection>(m, "Selection")
       .def_readonly("hidden", &Selection::hidden)
-      .def_readonly("lambda_", &Selection::lambda)
+      .def_readonly("alpha", &Selection::alpha)
       .def_readonly("loo_rmse", &Selection::loo_rmse)
       .def_readonly("table", &Selection::table);
   m.def("select_by_loo", &select_by_loo, py::arg("X"), py::arg("Y"), py::arg("hidden_grid"),
-        py::arg("lambda_grid"), py::arg("options"), py::call_guard<py::gil_scoped_release>());
+        py::arg("alpha_grid"), py::arg("options"), py::call_guard<py::gil_scoped_release>());
   m.def("loo_residuals", &loo_residuals, py::arg("X"), py::arg("Y"), py::arg("options"));
   m.def("kfold_rmse", &kfold_rmse, py::arg("X"), py::arg("Y"), py::arg("k"), py::arg("options"),
         py::arg("shuffle_seed") = 1);

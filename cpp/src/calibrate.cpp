@@ -109,9 +109,9 @@ struct Pipeline {
     eo.solver = Solver::Ridge;
     eo.seed = o.seed + 1;
     eo.hidden = grid.front();
-    const Selection sel = select_by_loo(X, R, grid, o.lambda_grid, eo);
+    const Selection sel = select_by_loo(X, R, grid, o.alpha_grid, eo);
     eo.hidden = sel.hidden;
-    eo.lambda = sel.lambda;
+    eo.alpha = sel.alpha;
     LearnedResidual lr;
     lr.elm = Elm(eo);
     lr.elm.fit(X, R);
@@ -145,7 +145,7 @@ void check(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const 
     }
   if (o.max_identification_poses < 12 || o.max_residual_poses < 12)
     throw InputError("calibrate: max_identification_poses and max_residual_poses must be at least 12");
-  if (o.hidden_grid.empty() || o.lambda_grid.empty()) throw InputError("calibrate: empty hidden or lambda grid");
+  if (o.hidden_grid.empty() || o.alpha_grid.empty()) throw InputError("calibrate: empty hidden or alpha grid");
 }
 
 CandidateScore score(const std::string& kind, const Eigen::Ref<const MatrixX>& E) {
@@ -208,7 +208,7 @@ std::string reason_of(const CalibrateReport& rep, std::size_t best, int folds) {
     if (s.kind != rep.chosen && s.mean_m < rep.cv[best].mean_m * 1.02)
       os << "; '" << s.kind << "' is within 2 % (" << s.mean_m * 1000 << " mm)";
   if (rep.joint_errors && with_harmonics(rep.chosen))
-    os << "; joint harmonics K = " << rep.joint_errors->harmonics << ", lambda = " << rep.joint_errors->lambda;
+    os << "; joint harmonics K = " << rep.joint_errors->harmonics << ", alpha = " << rep.joint_errors->alpha;
   return os.str();
 }
 
@@ -269,7 +269,7 @@ Stages stage1(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eige
   return st;
 }
 
-// Stage 2: joint harmonics, K and lambda by CV on the same folds, fitted together with a
+// Stage 2: joint harmonics, K and alpha by CV on the same folds, fitted together with a
 // correction of stage 1 (which absorbed part of the joint errors).
 void stage2_harmonics(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
                       const std::vector<int>& fold, Stages& st, CalibrateReport& rep) {

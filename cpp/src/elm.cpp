@@ -21,6 +21,16 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// Up to this many neurons the fused one-pass kernel (hidden layer, H^T H and H^T Y per cache-sized
+// row block) builds the normal equations; above it Eigen's blocked rank update, which packs H, is
+// faster (N = 4000, AVX-512: fused 5.1 ms vs Eigen 5.8 ms at L = 128, 17.7 vs 12.2 ms at L = 192).
+constexpr Eigen::Index kFusedMaxHidden = 128;
+
+
+}  // namespace
+
+namespace detail {
+
 void check_finite(const Eigen::Ref<const MatrixX>& M, const char* what) {
   const auto& k = detail::kernels();
   bool finite = true;
@@ -47,14 +57,11 @@ void check_xy(const Eigen::Ref<const MatrixX>& X, Eigen::Index y_rows, int hidde
   check_finite(X, "ELM inputs X");
 }
 
-// Up to this many neurons the fused one-pass kernel (hidden layer, H^T H and H^T Y per cache-sized
-// row block) builds the normal equations; above it Eigen's blocked rank update, which packs H, is
-// faster (N = 4000, AVX-512: fused 5.1 ms vs Eigen 5.8 ms at L = 128, 17.7 vs 12.2 ms at L = 192).
-constexpr Eigen::Index kFusedMaxHidden = 128;
+}  // namespace detail
 
-double rmse_of(const MatrixX& E) { return E.size() ? std::sqrt(E.squaredNorm() / static_cast<double>(E.size())) : 0.0; }
-
-}  // namespace
+using detail::check_finite;
+using detail::check_xy;
+using detail::rmse_of;
 
 const char* to_string(Activation a) noexcept {
   switch (a) {
@@ -96,7 +103,7 @@ Task parse_task(const std::string& s) {
 
 Elm::Elm(const ElmOptions& o) : opt_(o) {
   if (o.hidden < 1) throw InputError("ELM: the number of hidden neurons must be at least 1, got " + std::to_string(o.hidden));
-  if (o.solver == Solver::Ridge && !(o.lambda >= 0.0)) throw InputError("ELM: ridge lambda must be >= 0");
+  if (o.solver == Solver::Ridge && !(o.alpha >= 0.0)) throw InputError("ELM: ridge alpha must be >= 0");
   if (o.chunk_rows < 1) throw InputError("ELM: chunk_rows must be at least 1");
   detail::kernels();  // a bad ELMCAL_SIMD is reported here, not in predict_one
 }
@@ -226,14 +233,14 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
       }
     }
     A.triangularView<Eigen::StrictlyUpper>() = A.transpose();
-    A.diagonal().array() += opt_.lambda;
+    A.diagonal().array() += opt_.alpha;
     Eigen::LLT<MatrixX> llt(A);
     if (llt.info() == Eigen::Success) {
       beta_ = llt.solve(B);
     } else {
       Eigen::CompleteOrthogonalDecomposition<MatrixX> cod(A);
       beta_ = cod.solve(B);
-      rep.warning = "ridge: H^T H + lambda I is not positive definite (lambda too small?); solved by COD";
+      rep.warning = "ridge: H^T H + alpha I is not positive definite (alpha too small?); solved by COD";
     }
     rep.rank = static_cast<int>(L);
     rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
@@ -363,80 +370,6 @@ Elm Elm::from_parameters(const ElmOptions& options, MatrixX W, Eigen::VectorXd b
   e.initialized_ = e.fitted_ = true;
   e.prepare_buffers();
   return e;
-}
-
-Selection select_by_loo(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
-                        const std::vector<int>& hidden_grid, const std::vector<double>& lambda_grid,
-                        ElmOptions base) {
-  if (hidden_grid.empty() || lambda_grid.empty()) throw InputError("select_by_loo: empty grid");
-  check_xy(X, Y.rows(), 1);
-  check_finite(Y, "ELM targets Y");
-  Selection best;
-  best.loo_rmse = std::numeric_limits<double>::infinity();
-  for (int L : hidden_grid) {
-    base.hidden = L;
-    Elm e(base);
-    e.initialize(X);
-    const MatrixX H = e.hidden_output(X);
-    Eigen::SelfAdjointEigenSolver<MatrixX> eig(H.transpose() * H);
-    const MatrixX P = H * eig.eigenvectors();     // N x L
-    const MatrixX Q = P.transpose() * Y;          // L x n_out
-    const Eigen::ArrayXXd P2 = P.array().square();
-    const Eigen::VectorXd s = eig.eigenvalues().cwiseMax(0.0);
-    for (double lam : lambda_grid) {
-      if (!(lam > 0)) throw InputError("select_by_loo: lambda must be > 0, got " + std::to_string(lam));
-      const Eigen::VectorXd d = (s.array() + lam).inverse();
-      const MatrixX Yhat = P * d.asDiagonal() * Q;
-      const Eigen::VectorXd h = (P2.matrix() * d);
-      const MatrixX Eloo = ((Y - Yhat).array().colwise() / (1.0 - h.array())).matrix();
-      const double r = rmse_of(Eloo);
-      best.table.push_back({L, lam, r});
-      if (r < best.loo_rmse) {
-        best.loo_rmse = r;
-        best.hidden = L;
-        best.lambda = lam;
-      }
-    }
-  }
-  if (best.hidden < 1)
-    throw InputError("ELM model selection: every hidden size and lambda gave a non-finite leave-one-out error "
-                     "(targets too large to square in double precision?); scale the targets");
-  return best;
-}
-
-MatrixX loo_residuals(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
-                      const ElmOptions& options) {
-  check_xy(X, Y.rows(), options.hidden);
-  Elm e(options);
-  e.initialize(X);
-  const MatrixX H = e.hidden_output(X);
-  MatrixX A = H.transpose() * H;
-  A.diagonal().array() += options.lambda;
-  Eigen::LDLT<MatrixX> ldlt(A);
-  const MatrixX Z = ldlt.solve(H.transpose());  // L x N = A^-1 H^T
-  const MatrixX Yhat = H * (Z * Y);
-  const Eigen::VectorXd h = (H.array() * Z.transpose().array()).rowwise().sum();
-  return ((Y - Yhat).array().colwise() / (1.0 - h.array())).matrix();
-}
-
-double kfold_rmse(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y, int k,
-                  const ElmOptions& options, std::uint64_t shuffle_seed) {
-  check_xy(X, Y.rows(), options.hidden);
-  const Eigen::Index N = X.rows();
-  if (k < 2 || k > N) throw InputError("kfold: k must be in [2, " + std::to_string(N) + "], got " + std::to_string(k));
-  std::vector<Eigen::Index> idx(static_cast<std::size_t>(N));
-  std::iota(idx.begin(), idx.end(), 0);
-  std::mt19937_64 rng(shuffle_seed);
-  std::shuffle(idx.begin(), idx.end(), rng);
-  double sse = 0;
-  for (int f = 0; f < k; ++f) {
-    std::vector<Eigen::Index> tr, te;
-    for (Eigen::Index i = 0; i < N; ++i) (i % k == f ? te : tr).push_back(idx[static_cast<std::size_t>(i)]);
-    Elm e(options);
-    e.fit(X(tr, Eigen::all), Y(tr, Eigen::all));
-    sse += (Y(te, Eigen::all) - e.predict(X(te, Eigen::all))).squaredNorm();
-  }
-  return std::sqrt(sse / static_cast<double>(N * Y.cols()));
 }
 
 namespace detail {

@@ -6,6 +6,7 @@
 
 #include <elmcal/elm.hpp>
 
+#include <cmath>
 #include <cstddef>
 
 namespace elmcal::detail {
@@ -55,6 +56,13 @@ const Kernels& kernels();
 //! [R | Q^T Y], the top L rows of the QR of [H | Y] (N x (L + K), N >= L), by tall-skinny QR with
 //! k.householder_qr; R's strictly lower part is zero. (In elm.cpp: it allocates.)
 MatrixX tsqr_top(const Kernels& k, const MatrixX& HY, Eigen::Index L);
+
+//! Input checks shared by the ELM translation units (InputError naming the row and column).
+void check_finite(const Eigen::Ref<const MatrixX>& M, const char* what);
+void check_xy(const Eigen::Ref<const MatrixX>& X, Eigen::Index y_rows, int hidden);
+inline double rmse_of(const MatrixX& E) {
+  return E.size() ? std::sqrt(E.squaredNorm() / static_cast<double>(E.size())) : 0.0;
+}
 
 //! A level by name, or nullptr if it is unknown or this CPU cannot run it (for tests and benchmarks).
 const Kernels* kernels_named(const char* name) noexcept;

@@ -1,4 +1,4 @@
-// fit_joint_errors: the per-joint series fitted through the Jacobian, K and lambda by CV.
+// fit_joint_errors: the per-joint series fitted through the Jacobian, K and alpha by CV.
 #include <elmcal/error.hpp>
 #include <elmcal/joint_errors.hpp>
 
@@ -71,14 +71,14 @@ struct Design {
   }
 };
 
-// Ridge on the first n - p entries (lambda relative to their mean Gram diagonal); the last p
+// Ridge on the first n - p entries (alpha relative to their mean Gram diagonal); the last p
 // (first-stage corrections) carry a scaled ridge of 1e-6 of their own diagonal: it keeps them
 // out of directions the data hardly see (where a linear step is no valid correction of a
 // nonlinear chain), and is negligible elsewhere.
-Eigen::VectorXd solve_ridge(const MatrixX& G, const Eigen::VectorXd& b, double lambda_rel, Eigen::Index p = 0) {
+Eigen::VectorXd solve_ridge(const MatrixX& G, const Eigen::VectorXd& b, double alpha_rel, Eigen::Index p = 0) {
   const Eigen::Index n = G.rows(), h = n - p;
   MatrixX A = G;
-  if (h > 0) A.diagonal().head(h).array() += lambda_rel * std::max(G.diagonal().head(h).mean(), 1e-300);
+  if (h > 0) A.diagonal().head(h).array() += alpha_rel * std::max(G.diagonal().head(h).mean(), 1e-300);
   for (Eigen::Index c = h; c < n; ++c) A(c, c) += 1e-6 * std::max(G(c, c), 1e-300);
   Eigen::LLT<MatrixX> llt(A);
   if (llt.info() == Eigen::Success) return llt.solve(b);
@@ -112,11 +112,11 @@ void prepare(Design& d, const RobotModel& robot, const Eigen::Ref<const MatrixX>
   if (static_cast<Eigen::Index>(fold.size()) != N)
     throw InputError("joint errors: " + std::to_string(fold.size()) + " fold labels for " + std::to_string(N) + " rows");
   if (!Q.allFinite() || !R.allFinite()) throw InputError("joint errors: joints or residuals have non-finite values");
-  if (o.harmonics_grid.empty() || o.lambda_grid.empty()) throw InputError("joint errors: empty harmonics or lambda grid");
+  if (o.harmonics_grid.empty() || o.alpha_grid.empty()) throw InputError("joint errors: empty harmonics or alpha grid");
   for (int K : o.harmonics_grid)
     if (K < 0 || K > 4096) throw InputError("joint errors: harmonics must be in 0..4096, got " + std::to_string(K));
-  for (double l : o.lambda_grid)
-    if (!(l > 0) || !std::isfinite(l)) throw InputError("joint errors: lambda must be finite and > 0");
+  for (double l : o.alpha_grid)
+    if (!(l > 0) || !std::isfinite(l)) throw InputError("joint errors: alpha must be finite and > 0");
   if (!(o.margin_deg >= 0) || !std::isfinite(o.margin_deg)) throw InputError("joint errors: margin_deg must be >= 0");
   d.folds = fold.empty() ? 0 : *std::max_element(fold.begin(), fold.end()) + 1;
   if (d.folds < 2 || *std::min_element(fold.begin(), fold.end()) < 0)
@@ -236,7 +236,7 @@ Sums sums(const Design& d, const Eigen::Ref<const MatrixX>& R) {
   return S;
 }
 
-// CV over (K, lambda): held-out SSE = r'r - 2 w'b_f + w'G_f w, from the Grams alone. Fills the
+// CV over (K, alpha): held-out SSE = r'r - 2 w'b_f + w'G_f w, from the Grams alone. Fills the
 // table and the choice (ties and near-ties, 0.5 %, go to the smaller K).
 void cross_validate(const Design& d, const Sums& S, const std::vector<int>& grid, const JointErrorOptions& o,
                     Eigen::Index N, JointErrorFit& out) {
@@ -255,7 +255,7 @@ void cross_validate(const Design& d, const Sums& S, const std::vector<int>& grid
       GfK.push_back(sub(d.G[static_cast<std::size_t>(f)], idx));
       bfK.push_back(sub(bf[static_cast<std::size_t>(f)], idx));
     }
-    for (double lam : o.lambda_grid) {
+    for (double lam : o.alpha_grid) {
       double sse = 0;
       for (int f = 0; f < d.folds; ++f) {
         const auto fs = static_cast<std::size_t>(f);
@@ -268,7 +268,7 @@ void cross_validate(const Design& d, const Sums& S, const std::vector<int>& grid
       if (rms < best * 0.995 || (rms < best && K == out.harmonics)) {
         best = rms;
         out.harmonics = K;
-        out.lambda = lam;
+        out.alpha = lam;
       }
     }
   }
@@ -335,11 +335,11 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
   fold_grams(d);
   const Sums S = sums(d, R);
   cross_validate(d, S, grid, o, N, out);
-  // The chosen model on all rows, and per fold (out-of-fold predictions) at (K, lambda).
+  // The chosen model on all rows, and per fold (out-of-fold predictions) at (K, alpha).
   const int K = out.harmonics;
   const auto idx = d.index(K);
   const MatrixX GK = sub(S.Gall, idx);
-  const Eigen::VectorXd w = solve_ridge(GK, sub(S.ball, idx), out.lambda, d.p);
+  const Eigen::VectorXd w = solve_ridge(GK, sub(S.ball, idx), out.alpha, d.p);
   if (d.p) out.first_stage_correction = w.tail(d.p);
   out.model = model_of(d, w, K, Q, dof, margin);
   out.out_of_fold_m.resize(N, 3);
@@ -353,7 +353,7 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
     } else {
       btr = sub(S.ball, idx) - sub(S.bf[fs], idx);
     }
-    const Eigen::VectorXd wf = solve_ridge(GK - sub(d.G[fs], idx), btr, out.lambda, d.p);
+    const Eigen::VectorXd wf = solve_ridge(GK - sub(d.G[fs], idx), btr, out.alpha, d.p);
     if (d.p) out.fold_first_stage_corrections.push_back(wf.tail(d.p));
     for (Eigen::Index i : d.rows[fs]) out.out_of_fold_m.row(i) = d.predict(i, wf, K).transpose();
     out.fold_models.push_back(model_of(d, wf, K, Q, dof, margin));

@@ -84,7 +84,7 @@ std::string model_to_json(const Elm& elm, const ModelMeta& meta) {
   j["activation"] = to_string(o.activation);
   j["init"] = to_string(o.init);
   j["solver"] = to_string(o.solver);
-  j["lambda"] = o.lambda;
+  j["alpha"] = o.alpha;
   j["seed"] = o.seed;
   j["hidden"] = o.hidden;
   j["inputs"] = meta.inputs;
@@ -149,7 +149,9 @@ Elm model_from_json_impl(const std::string& text, ModelMeta* meta, const std::st
   } catch (const InputError& e) {
     r.fail(e.what());
   }
-  o.lambda = r.number(r.field(j, "lambda"), "lambda");
+  // "alpha" since 0.2; files written before name it "lambda".
+  const char* alpha_key = j.contains("alpha") || !j.contains("lambda") ? "alpha" : "lambda";
+  o.alpha = r.number(r.field(j, alpha_key), alpha_key);
   const json& hidden = r.field(j, "hidden");
   if (!hidden.is_number_integer() || hidden.get<long>() < 1) r.fail("'hidden' must be a positive integer");
   o.hidden = hidden.get<int>();

@@ -1,133 +1,23 @@
 #include <elmcal/error.hpp>
 #include <elmcal/robot_model.hpp>
 
-#include <console_bridge/console.h>
 #include <kdl/frames.hpp>
-#include <tinyxml.h>
-
-#include <algorithm>
-#include <urdf_parser/urdf_parser.h>
 
 #include <cmath>
 #include <cstdint>
-#include <fstream>
 #include <iomanip>
 #include <limits>
 #include <sstream>
 
 namespace elmcal {
 
-// Defined in the generated presets.cpp (URDF text compiled into the library).
-const std::map<std::string, std::string>& builtin_urdfs();
-
 namespace {
-
-constexpr double kInf = std::numeric_limits<double>::infinity();
-
-// Collects urdfdom's console_bridge messages instead of printing them, so the
-// library prints nothing and the messages end up in the exception text.
-class CapturingHandler : public console_bridge::OutputHandler {
- public:
-  void log(const std::string& text, console_bridge::LogLevel level, const char*, int) override {
-    if (level >= console_bridge::CONSOLE_BRIDGE_LOG_WARN) {
-      if (!messages.empty()) messages += "; ";
-      messages += text;
-    }
-  }
-  std::string messages;
-};
-
-class ScopedCapture {
- public:
-  ScopedCapture() { console_bridge::useOutputHandler(&handler); }
-  ~ScopedCapture() { console_bridge::restorePreviousOutputHandler(); }
-  CapturingHandler handler;
-};
-
-Transform to_transform(const urdf::Pose& p) {
-  Transform T = Transform::Identity();
-  double qx, qy, qz, qw;
-  p.rotation.getQuaternion(qx, qy, qz, qw);
-  T.linear() = Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
-  T.translation() = Vector3(p.position.x, p.position.y, p.position.z);
-  return T;
-}
 
 KDL::Frame to_kdl(const Transform& T) {
   const Matrix3& R = T.linear();
   return KDL::Frame(KDL::Rotation(R(0, 0), R(0, 1), R(0, 2), R(1, 0), R(1, 1), R(1, 2), R(2, 0),
                                   R(2, 1), R(2, 2)),
                     KDL::Vector(T.translation().x(), T.translation().y(), T.translation().z()));
-}
-
-// Checks what urdfdom silently accepts or reports without a location: XML
-// well-formedness (with line/column) and an <axis> on every moving joint.
-// The XML parser recurses once per nesting level: a hostile file ten thousand levels deep would
-// overflow the stack. A URDF needs about five; refuse more than kMaxDepth before parsing.
-constexpr int kMaxDepth = 256;
-
-void check_depth(const std::string& xml, const std::string& source) {
-  int depth = 0, line = 1;
-  for (std::size_t i = 0; i < xml.size(); ++i) {
-    const char ch = xml[i];
-    if (ch == '\n') ++line;
-    if (ch != '<') continue;
-    auto skip_to = [&](const char* end) {  // comments, CDATA, declarations: no elements inside
-      const std::size_t k = xml.find(end, i);
-      for (std::size_t t = i; t < std::min(k, xml.size()); ++t) line += xml[t] == '\n';
-      i = k == std::string::npos ? xml.size() : k;
-    };
-    if (xml.compare(i, 4, "<!--") == 0) skip_to("-->");
-    else if (xml.compare(i, 9, "<![CDATA[") == 0) skip_to("]]>");
-    else if (xml.compare(i, 2, "<?") == 0 || xml.compare(i, 2, "<!") == 0) skip_to(">");
-    else if (xml.compare(i, 2, "</") == 0) --depth;
-    else {
-      const std::size_t k = xml.find('>', i);
-      if (k == std::string::npos) return;  // the parser names the truncation
-      if (xml[k - 1] != '/' && ++depth > kMaxDepth)
-        throw UrdfError(source + ": line " + std::to_string(line) + ": elements nested deeper than " +
-                        std::to_string(kMaxDepth) + " levels (a URDF needs a handful): refused");
-    }
-  }
-}
-
-void prevalidate(const std::string& xml, const std::string& source) {
-  check_depth(xml, source);
-  TiXmlDocument doc;
-  doc.Parse(xml.c_str());
-  if (doc.Error()) {
-    std::ostringstream os;
-    os << source << ": malformed XML at line " << doc.ErrorRow() << ", column " << doc.ErrorCol()
-       << ": " << doc.ErrorDesc();
-    throw UrdfError(os.str());
-  }
-  const TiXmlElement* robot = doc.FirstChildElement("robot");
-  if (robot == nullptr) throw UrdfError(source + ": no <robot> element (is this a URDF?)");
-  for (const TiXmlElement* j = robot->FirstChildElement("joint"); j != nullptr;
-       j = j->NextSiblingElement("joint")) {
-    const char* type = j->Attribute("type");
-    const char* name = j->Attribute("name");
-    const std::string t = type ? type : "";
-    if ((t == "revolute" || t == "continuous" || t == "prismatic") &&
-        j->FirstChildElement("axis") == nullptr) {
-      std::ostringstream os;
-      os << source << ": line " << j->Row() << ": joint '" << (name ? name : "?") << "' of type "
-         << t << " has no <axis> (URDF would silently default it to x; give it explicitly)";
-      throw UrdfError(os.str());
-    }
-  }
-}
-
-std::string type_name(int t) {
-  switch (t) {
-    case urdf::Joint::REVOLUTE: return "revolute";
-    case urdf::Joint::CONTINUOUS: return "continuous";
-    case urdf::Joint::PRISMATIC: return "prismatic";
-    case urdf::Joint::FIXED: return "fixed";
-    case urdf::Joint::FLOATING: return "floating";
-    case urdf::Joint::PLANAR: return "planar";
-    default: return "unknown";
-  }
 }
 
 }  // namespace
@@ -143,134 +33,6 @@ Matrix3 rpy_to_matrix(double roll, double pitch, double yaw) noexcept {
   return (Eigen::AngleAxisd(yaw, Vector3::UnitZ()) * Eigen::AngleAxisd(pitch, Vector3::UnitY()) *
           Eigen::AngleAxisd(roll, Vector3::UnitX()))
       .toRotationMatrix();
-}
-
-RobotModel RobotModel::from_urdf_file(const std::string& path, const std::string& base_link,
-                                      const std::string& tip_link) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw UrdfError("cannot open URDF file '" + path + "'");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return from_urdf_string(ss.str(), base_link, tip_link, path);
-}
-
-RobotModel RobotModel::preset(const std::string& name) {
-  const auto& m = builtin_urdfs();
-  auto it = m.find(name);
-  if (it == m.end()) {
-    std::string known;
-    for (const auto& kv : m) known += (known.empty() ? "" : ", ") + kv.first;
-    throw InputError("unknown robot preset '" + name + "' (known: " + known + ")");
-  }
-  return from_urdf_string(it->second, "", "", "preset '" + name + "'");
-}
-
-std::vector<std::string> RobotModel::preset_names() {
-  std::vector<std::string> names;
-  for (const auto& kv : builtin_urdfs()) names.push_back(kv.first);
-  return names;
-}
-
-RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::string& base_link,
-                                        const std::string& tip_link, const std::string& source) {
-  prevalidate(xml, source);
-  urdf::ModelInterfaceSharedPtr urdf_model;
-  std::string messages;
-  {
-    ScopedCapture capture;
-    urdf_model = urdf::parseURDF(xml);
-    messages = capture.handler.messages;
-  }
-  if (!urdf_model) throw UrdfError(source + ": invalid URDF: " + (messages.empty() ? "urdfdom rejected it" : messages));
-
-  RobotModel m;
-  m.name_ = urdf_model->getName();
-  m.urdf_ = xml;
-  const auto root = urdf_model->getRoot();
-  m.base_link_ = base_link.empty() ? root->name : base_link;
-  if (!urdf_model->getLink(m.base_link_))
-    throw UrdfError(source + ": base link '" + m.base_link_ + "' does not exist");
-
-  std::string tip = tip_link;
-  if (tip.empty()) {
-    // The single leaf below the base link.
-    auto link = urdf_model->getLink(m.base_link_);
-    while (!link->child_links.empty()) {
-      if (link->child_links.size() > 1)
-        throw UrdfError(source + ": the tree branches at link '" + link->name +
-                        "'; name the tip link explicitly");
-      link = link->child_links.front();
-    }
-    tip = link->name;
-  }
-  m.tip_link_ = tip;
-  auto link = urdf_model->getLink(tip);
-  if (!link) throw UrdfError(source + ": tip link '" + tip + "' does not exist");
-
-  // Walk up from the tip to the base.
-  std::vector<Segment> reversed;
-  while (link->name != m.base_link_) {
-    auto j = link->parent_joint;
-    if (!j)
-      throw UrdfError(source + ": no chain from base link '" + m.base_link_ + "' to tip link '" +
-                      tip + "' (reached the root '" + link->name + "')");
-    Segment s;
-    s.joint_name = j->name;
-    s.parent_link = j->parent_link_name;
-    s.child_link = j->child_link_name;
-    s.T_parent_joint = to_transform(j->parent_to_joint_origin_transform);
-    s.axis = Vector3(j->axis.x, j->axis.y, j->axis.z);
-    switch (j->type) {
-      case urdf::Joint::REVOLUTE:
-        s.type = JointType::Revolute;
-        break;
-      case urdf::Joint::CONTINUOUS:
-        s.type = JointType::Continuous;
-        break;
-      case urdf::Joint::PRISMATIC:
-        s.type = JointType::Prismatic;
-        break;
-      case urdf::Joint::FIXED:
-        s.type = JointType::Fixed;
-        break;
-      default:
-        throw UrdfError(source + ": joint '" + j->name + "' is of unsupported type '" +
-                        type_name(j->type) + "' (supported: revolute, continuous, prismatic, fixed)");
-    }
-    if (s.type != JointType::Fixed) {
-      // scaled by its largest component first: an axis like 0 1e200 1e200 has a norm beyond double
-      const double big = s.axis.cwiseAbs().maxCoeff();
-      if (!std::isfinite(big)) throw UrdfError(source + ": joint '" + j->name + "' has a non-finite axis");
-      if (!(big > 1e-12)) throw UrdfError(source + ": joint '" + j->name + "' has a zero axis");
-      s.axis /= big;
-      s.axis.normalize();
-      s.lower = -kInf;
-      s.upper = kInf;
-      if (s.type != JointType::Continuous && j->limits) {
-        s.lower = j->limits->lower;
-        s.upper = j->limits->upper;
-        if (s.lower == 0.0 && s.upper == 0.0) {
-          s.lower = -kInf;  // URDF convention: no range given
-          s.upper = kInf;
-        }
-        if (s.lower > s.upper)
-          throw UrdfError(source + ": joint '" + j->name + "' has lower limit " +
-                          std::to_string(s.lower) + " above upper limit " + std::to_string(s.upper));
-      }
-    }
-    reversed.push_back(s);
-    link = urdf_model->getLink(j->parent_link_name);
-  }
-  m.segments_.assign(reversed.rbegin(), reversed.rend());
-  for (std::size_t i = 0; i < m.segments_.size(); ++i) {
-    if (m.segments_[i].type != JointType::Fixed) {
-      m.segments_[i].q_index = static_cast<int>(m.active_.size());
-      m.active_.push_back(static_cast<int>(i));
-    }
-  }
-  if (m.active_.empty())
-    throw UrdfError(source + ": the chain '" + m.base_link_ + "' -> '" + tip + "' has no moving joint");
-  return m;
 }
 
 const Segment& RobotModel::joint(int i) const {

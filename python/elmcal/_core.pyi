@@ -8,7 +8,7 @@ import numpy
 import numpy.typing
 import typing
 from . import comau
-__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamEstimate', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'parse_activation', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
+__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamEstimate', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'name_of', 'parse_activation', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
 class Error(RuntimeError):
     pass
 class UrdfError(Error):
@@ -575,7 +575,13 @@ class ElmOptions:
     init: Init
     solver: Solver
     task: Task
-    def __init__(self, hidden: typing.SupportsInt | typing.SupportsIndex = 20, activation: str = 'sig', init: str = 'huang', solver: str = 'cod', lambda_: typing.SupportsFloat | typing.SupportsIndex = 1e-08, seed: typing.SupportsInt | typing.SupportsIndex = 1, chunk_rows: typing.SupportsInt | typing.SupportsIndex = 4096) -> None:
+    def __init__(self, hidden: typing.SupportsInt | typing.SupportsIndex = 20, activation: str = 'sig', init: str = 'huang', solver: str = 'cod', alpha: typing.SupportsFloat | typing.SupportsIndex = 1e-08, seed: typing.SupportsInt | typing.SupportsIndex = 1, chunk_rows: typing.SupportsInt | typing.SupportsIndex = 4096) -> None:
+        ...
+    @property
+    def alpha(self) -> float:
+        ...
+    @alpha.setter
+    def alpha(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def chunk_rows(self) -> int:
@@ -588,12 +594,6 @@ class ElmOptions:
         ...
     @hidden.setter
     def hidden(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
-    @property
-    def lambda_(self) -> float:
-        ...
-    @lambda_.setter
-    def lambda_(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def seed(self) -> int:
@@ -709,20 +709,20 @@ class ModelMeta:
         ...
 class SelectionRow:
     @property
-    def hidden(self) -> int:
+    def alpha(self) -> float:
         ...
     @property
-    def lambda_(self) -> float:
+    def hidden(self) -> int:
         ...
     @property
     def loo_rmse(self) -> float:
         ...
 class Selection:
     @property
-    def hidden(self) -> int:
+    def alpha(self) -> float:
         ...
     @property
-    def lambda_(self) -> float:
+    def hidden(self) -> int:
         ...
     @property
     def loo_rmse(self) -> float:
@@ -902,16 +902,16 @@ class JointErrorOptions:
     def __init__(self) -> None:
         ...
     @property
+    def alpha_grid(self) -> list[float]:
+        ...
+    @alpha_grid.setter
+    def alpha_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
     def harmonics_grid(self) -> list[int]:
         ...
     @harmonics_grid.setter
     def harmonics_grid(self, arg0: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex]) -> None:
-        ...
-    @property
-    def lambda_grid(self) -> list[float]:
-        ...
-    @lambda_grid.setter
-    def lambda_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
         ...
     @property
     def margin_deg(self) -> float:
@@ -933,15 +933,18 @@ class JointErrorOptions:
         ...
 class JointErrorCvRow:
     @property
+    def alpha(self) -> float:
+        ...
+    @property
     def cv_rms_m(self) -> float:
         ...
     @property
     def harmonics(self) -> int:
         ...
-    @property
-    def lambda_(self) -> float:
-        ...
 class JointErrorFit:
+    @property
+    def alpha(self) -> float:
+        ...
     @property
     def cv_rms_m(self) -> float:
         ...
@@ -953,9 +956,6 @@ class JointErrorFit:
         ...
     @property
     def joints(self) -> list[int]:
-        ...
-    @property
-    def lambda_(self) -> float:
         ...
     @property
     def model(self) -> JointErrorModel:
@@ -1106,6 +1106,12 @@ class CalibrateOptions:
     def __init__(self) -> None:
         ...
     @property
+    def alpha_grid(self) -> list[float]:
+        ...
+    @alpha_grid.setter
+    def alpha_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
     def candidates(self) -> list[str]:
         ...
     @candidates.setter
@@ -1140,12 +1146,6 @@ class CalibrateOptions:
         ...
     @huber_m.setter
     def huber_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        ...
-    @property
-    def lambda_grid(self) -> list[float]:
-        ...
-    @lambda_grid.setter
-    def lambda_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
         ...
     @property
     def max_identification_poses(self) -> int:
@@ -1379,6 +1379,18 @@ def loo_residuals(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 
     ...
 def model_to_json(elm: Elm, meta: ModelMeta) -> str:
     ...
+@typing.overload
+def name_of(arg0: Activation) -> str:
+    ...
+@typing.overload
+def name_of(arg0: Init) -> str:
+    ...
+@typing.overload
+def name_of(arg0: Solver) -> str:
+    ...
+@typing.overload
+def name_of(arg0: Task) -> str:
+    ...
 def parse_activation(arg0: str) -> Activation:
     ...
 def register_frame(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], tool_start_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> IdentificationResult:
@@ -1387,7 +1399,7 @@ def rpy_to_matrix(roll: typing.SupportsFloat | typing.SupportsIndex, pitch: typi
     ...
 def save_model(path: str, elm: Elm, meta: ModelMeta) -> None:
     ...
-def select_by_loo(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], Y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], hidden_grid: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], lambda_grid: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], options: ElmOptions) -> Selection:
+def select_by_loo(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], Y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], hidden_grid: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], alpha_grid: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], options: ElmOptions) -> Selection:
     ...
 def simd_level() -> str:
     """

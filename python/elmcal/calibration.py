@@ -148,10 +148,10 @@ def report_dict(rep) -> dict:
                         "reason": p.reason} for p in ident.params]}
     je = rep.joint_errors
     if je is not None:
-        out["joint_harmonics"] = {"harmonics": je.harmonics, "lambda": je.lambda_, "joints": [j + 1 for j in je.joints],
+        out["joint_harmonics"] = {"harmonics": je.harmonics, "alpha": je.alpha, "joints": [j + 1 for j in je.joints],
                                   "cv_rms_mm": je.cv_rms_m * 1e3, "cv_rms_none_mm": je.cv_rms_none_m * 1e3,
                                   "time_s": je.time_s,
-                                  "table": [{"harmonics": r.harmonics, "lambda": r.lambda_, "cv_rms_mm": r.cv_rms_m * 1e3}
+                                  "table": [{"harmonics": r.harmonics, "alpha": r.alpha, "cv_rms_mm": r.cv_rms_m * 1e3}
                                             for r in je.table]}
     return out
 

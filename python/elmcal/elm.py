@@ -63,12 +63,16 @@ def _as_2d(X, what="X"):
 
 def _options(hidden, activation, init, solver, alpha, seed):
     return core.ElmOptions(hidden=int(hidden), activation=activation, init=init, solver=solver,
-                            lambda_=float(alpha), seed=int(seed))
+                            alpha=float(alpha), seed=int(seed))
+
+
+_DEFAULT = core.ElmOptions()  # the defaults are the C++ option struct's (one set, in C++)
 
 
 class _ELMBase(BaseEstimator):
-    def __init__(self, n_hidden=20, activation="sig", init="standardized", solver="ridge", alpha=1e-6,
-                 random_state=0):
+    def __init__(self, n_hidden=_DEFAULT.hidden, activation=core.name_of(_DEFAULT.activation),
+                 init=core.name_of(_DEFAULT.init), solver=core.name_of(_DEFAULT.solver), alpha=_DEFAULT.alpha,
+                 random_state=_DEFAULT.seed):
         self.n_hidden = n_hidden
         self.activation = activation
         self.init = init
@@ -93,11 +97,11 @@ class _ELMBase(BaseEstimator):
 
 class ELMRegressor(RegressorMixin, _ELMBase):
     """ELM regression. ``n_hidden`` may be ``"auto"``: hidden size and ``alpha``
-    (the ridge lambda) chosen by the closed-form leave-one-out error (PRESS).
+    (the ridge regularisation) chosen by the closed-form leave-one-out error (PRESS).
 
     Parameters: n_hidden (int or "auto"), activation ("sig", "sin", "hardlim",
     "tanh", "rbf"), init ("huang" as the thesis, or "standardized"), solver
-    ("cod" Moore-Penrose, or "ridge"), alpha (ridge lambda), random_state."""
+    ("cod" Moore-Penrose, or "ridge"), alpha (ridge regularisation), random_state."""
 
     def fit(self, X, y):
         X = _as_2d(X)
@@ -114,7 +118,7 @@ class ELMRegressor(RegressorMixin, _ELMBase):
             grid = [h for h in HIDDEN_GRID if h <= max(10, X.shape[0] // 2)]
             sel = core.select_by_loo(X, Y, grid, list(LAMBDA_GRID),
                                       _options(grid[0], self.activation, self.init, "ridge", 1.0, self.random_state))
-            hidden, alpha, solver = sel.hidden, sel.lambda_, "ridge"
+            hidden, alpha, solver = sel.hidden, sel.alpha, "ridge"
             self.selection_ = sel
         self.hidden_, self.alpha_ = int(hidden), float(alpha)
         self.elm_ = core.Elm(_options(hidden, self.activation, self.init, solver, alpha, self.random_state))
@@ -134,10 +138,6 @@ class ELMRegressor(RegressorMixin, _ELMBase):
 class ELMClassifier(ClassifierMixin, _ELMBase):
     """ELM classification as the thesis's elm_train with Elm_Type = 1: one output
     neuron per class, one-hot +-1 targets, label = argmax."""
-
-    def __init__(self, n_hidden=20, activation="sig", init="standardized", solver="ridge", alpha=1e-6,
-                 random_state=0):
-        super().__init__(n_hidden, activation, init, solver, alpha, random_state)
 
     def fit(self, X, y):
         X = _as_2d(X)

@@ -138,7 +138,7 @@ def run_simulation(ds: dict, key: str, seed: int) -> dict:
     return {"train_rmse_mm": _vec_rmse(res_train), "test_rmse_mm": _vec_rmse(res_test),
             "test_mean_abs_mm": float(rn.mean()), "test_max_abs_mm": float(rn.max()),
             "target_rms_mm": _vec_rmse(Y[n:]), "train_time_s": est.fit_report_.train_time_s,
-            "test_time_s": test_time, "hidden": est.hidden_, "lambda": est.alpha_,
+            "test_time_s": test_time, "hidden": est.hidden_, "alpha": est.alpha_,
             "abs_test_residual_mm": rn, "abs_test_before_mm": before}
 
 

@@ -108,7 +108,7 @@ TEST(JointErrors, RecoversKnownHarmonicsToTheNoise) {
     if (c.kind == "joint_harmonics") EXPECT_LT(c.mean_m, 1.05 * noise_mean);
   // Against the noiseless truth, the model is within a fraction of the noise.
   EXPECT_LT(mean_error(*r.calibration, Qt, Pt_clean), 0.25 * noise_mean)
-      << "K " << r.report.joint_errors->harmonics << " lambda " << r.report.joint_errors->lambda << " kin " << kin
+      << "K " << r.report.joint_errors->harmonics << " alpha " << r.report.joint_errors->alpha << " kin " << kin
       << " harm " << harm;
 }
 

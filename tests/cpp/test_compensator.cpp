@@ -39,7 +39,7 @@ struct Fixture {
     o.hidden = 60;
     o.init = Init::Standardized;
     o.solver = Solver::Ridge;
-    o.lambda = 1e-8;
+    o.alpha = 1e-8;
     elm = Elm(o);
     elm.fit(X_mm, E_mm);
   }

@@ -27,7 +27,7 @@ std::string message_of(F&& f) {
 
 TEST(Hardening, NumberBeyondDoubleInAModelFileIsNamed) {
   // was: terminate called after throwing nlohmann::json out_of_range (exit 134) in elmcal-controller
-  const std::string text = R"({"format": "elmcal-model", "version": 1, "lambda": 1e999})";
+  const std::string text = R"({"format": "elmcal-model", "version": 1, "alpha": 1e999})";
   const std::string m = message_of<Error>([&] { model_from_json(text, nullptr, "'m.json'"); });
   EXPECT_NE(m.find("'m.json'"), std::string::npos) << m;
   EXPECT_NE(m.find("not valid JSON"), std::string::npos) << m;

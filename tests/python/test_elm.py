@@ -41,7 +41,7 @@ def test_ridge_tiny_lambda_agrees_with_cod_on_well_conditioned_H():
     kw = dict(hidden=15, init="standardized", seed=2)
     a = _core.Elm(opts(solver="cod", **kw))
     a.fit(X, Y)
-    b = _core.Elm(opts(solver="ridge", lambda_=1e-12, chunk_rows=97, **kw))
+    b = _core.Elm(opts(solver="ridge", alpha=1e-12, chunk_rows=97, **kw))
     b.fit(X, Y)
     assert np.linalg.cond(a.hidden_output(X)) < 1e4
     np.testing.assert_allclose(a.predict(X), b.predict(X), atol=1e-7)
@@ -49,7 +49,7 @@ def test_ridge_tiny_lambda_agrees_with_cod_on_well_conditioned_H():
 
 def test_press_equals_brute_force_loo():
     X, Y = toy(60)
-    o = opts(hidden=12, solver="ridge", lambda_=1e-3, init="huang", seed=4)
+    o = opts(hidden=12, solver="ridge", alpha=1e-3, init="huang", seed=4)
     press = _core.loo_residuals(X, Y, o)
     e = _core.Elm(o)
     e.initialize(X)
@@ -60,7 +60,7 @@ def test_press_equals_brute_force_loo():
         beta = np.linalg.solve(H[m].T @ H[m] + 1e-3 * np.eye(12), H[m].T @ Y[m])
         brute[i] = Y[i] - H[i] @ beta
     np.testing.assert_allclose(press, brute, rtol=1e-7, atol=1e-10)
-    # select_by_loo reports the same RMSE for that (hidden, lambda)
+    # select_by_loo reports the same RMSE for that (hidden, alpha)
     sel = _core.select_by_loo(X, Y, [12], [1e-3], o)
     assert sel.loo_rmse == pytest.approx(np.sqrt(np.mean(brute ** 2)), rel=1e-7)
 
@@ -69,14 +69,14 @@ def test_select_by_loo_picks_the_minimum_of_its_table():
     X, Y = toy(400)
     sel = _core.select_by_loo(X, Y, [5, 20, 80], [1e-8, 1e-4, 1.0], opts(solver="ridge", init="standardized"))
     best = min(sel.table, key=lambda r: r.loo_rmse)
-    assert (sel.hidden, sel.lambda_) == (best.hidden, best.lambda_)
+    assert (sel.hidden, sel.alpha) == (best.hidden, best.alpha)
     assert len(sel.table) == 9
 
 
 def test_kfold_agrees_with_loo_and_ranks_models():
     X, Y = toy(300)
-    good = opts(hidden=30, solver="ridge", lambda_=1e-6, init="huang")
-    poor = opts(hidden=3, solver="ridge", lambda_=1e-6, init="huang")
+    good = opts(hidden=30, solver="ridge", alpha=1e-6, init="huang")
+    poor = opts(hidden=3, solver="ridge", alpha=1e-6, init="huang")
     k_good, k_poor = _core.kfold_rmse(X, Y, 10, good), _core.kfold_rmse(X, Y, 10, poor)
     loo_good = np.sqrt(np.mean(_core.loo_residuals(X, Y, good) ** 2))
     assert 0.7 < k_good / loo_good < 1.4
@@ -208,7 +208,7 @@ rng = np.random.default_rng(4)
 X = rng.uniform(-1, 1, (803, 3)); Y = np.column_stack([np.sin(3 * X[:, 0]), X[:, 1] * X[:, 2]])
 out = {"level": _core.simd_level()}
 for solver in ("cod", "ridge"):
-    e = _core.Elm(_core.ElmOptions(hidden=37, solver=solver, lambda_=1e-8, seed=5, init="standardized"))
+    e = _core.Elm(_core.ElmOptions(hidden=37, solver=solver, alpha=1e-8, seed=5, init="standardized"))
     e.fit(X, Y)
     out[solver] = e.predict(X[:50]).tolist()
     out[solver + "_one"] = e.predict_one(X[7]).tolist()

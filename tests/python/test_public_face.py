@@ -38,7 +38,7 @@ def test_python_defaults_are_the_option_structs():
     from elmcal import calibration as C
 
     o, c = C.options(), core.CalibrateOptions()
-    for k in ("folds", "max_identification_poses", "max_residual_poses", "hidden_grid", "lambda_grid",
+    for k in ("folds", "max_identification_poses", "max_residual_poses", "hidden_grid", "alpha_grid",
               "domain_margin", "domain_distance_factor"):
         assert getattr(o, k) == getattr(c, k), k
     assert list(C.CANDIDATES) == list(c.candidates)
@@ -52,3 +52,21 @@ def test_python_defaults_are_the_option_structs():
     assert a.cv == core.CalibrateOptions().folds
     j = core.JointErrorOptions()
     assert j.harmonics_grid == [0, 4, 8, 16, 32, 64, 128] and j.margin_deg == o.joint_errors.margin_deg
+
+
+def test_elm_defaults_are_the_cpp_option_struct():
+    """ELMRegressor, ELMClassifier, `elm train` and core.ElmOptions share one set of defaults (C++'s)."""
+    from elmcal.cli import build_parser
+
+    d = core.ElmOptions()
+    for cls in (elmcal.ELMRegressor, elmcal.ELMClassifier):
+        p = cls().get_params()
+        assert (p["n_hidden"], p["alpha"], p["random_state"]) == (d.hidden, d.alpha, d.seed), cls
+        assert (p["activation"], p["init"], p["solver"]) == (core.name_of(d.activation), core.name_of(d.init),
+                                                              core.name_of(d.solver)), cls
+    a = build_parser().parse_args(["elm", "train", "f.txt", "-o", "m.json"])
+    assert (a.hidden, a.alpha, a.seed, a.activation, a.init, a.solver) == (
+        d.hidden, d.alpha, d.seed, core.name_of(d.activation), core.name_of(d.init), core.name_of(d.solver))
+    # the binding's keyword defaults are the struct's too
+    o = core.ElmOptions(hidden=d.hidden)
+    assert (o.alpha, o.seed, o.chunk_rows, o.init, o.solver) == (d.alpha, d.seed, d.chunk_rows, d.init, d.solver)

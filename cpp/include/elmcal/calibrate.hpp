@@ -3,7 +3,7 @@
 //! From measurements to a Calibration, one pipeline: registration of the
 //! measurement frame (Kabsch, then least squares through the nominal chain) ->
 //! kinematic identification -> joint harmonics (ridge through the Jacobian, K and
-//! lambda by CV) -> a learned residual only where CV says it helps. Every candidate
+//! alpha by CV) -> a learned residual only where CV says it helps. Every candidate
 //! is scored by the same k-fold CV (each fold refits every stage on the other
 //! folds); the one with the smallest mean out-of-fold error is fitted on all the
 //! data. Units: SI in, SI out.
@@ -31,7 +31,7 @@ struct CalibrateOptions {
   Vector3 tool_start_m = Vector3::Zero(); //!< start of the measured point on the tip link [m]
   JointErrorOptions joint_errors;
   std::vector<int> hidden_grid = {10, 20, 40, 80, 160, 320};  //!< learned residual: hidden sizes (capped at N/2)
-  std::vector<double> lambda_grid = {1e-8, 1e-6, 1e-4, 1e-2, 1.0};  //!< learned residual: ridge lambdas
+  std::vector<double> alpha_grid = {1e-8, 1e-6, 1e-4, 1e-2, 1.0};  //!< learned residual: ridge alphas
   double domain_margin = 0.05;            //!< learned residual's domain: range margin (fraction)
   double domain_distance_factor = 2.0;    //!< ... and nearest-sample distance factor
   //! Called with a stage name and a fraction done in [0, 1] (may be empty).
@@ -68,7 +68,7 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
                           const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& options = {});
 
 //! One candidate fitted on all the data, without the candidates' CV (the joint
-//! harmonics still choose K and lambda by their own CV).
+//! harmonics still choose K and alpha by their own CV).
 std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                                                  const Eigen::Ref<const MatrixX>& P, const std::string& kind,
                                                  const CalibrateOptions& options = {});

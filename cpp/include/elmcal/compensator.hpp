@@ -91,6 +91,11 @@ class Compensator {
  private:
   bool solve_ik(const Transform& T_world_tcp, const Vector6& seed, Vector6& q) const noexcept;
   bool newton_ik(const Transform& T_world_tcp, const Vector6& seed, Vector6& q) const noexcept;
+  struct Iterate;
+  CompStatus fixed_point(Iterate& s, CompensatorOutput& out) const noexcept;
+  CompStatus joint_newton(Iterate& s, const Vector6& q_seed, CompensatorOutput& out) const noexcept;
+  void newton_attempt(Iterate& s, CompensatorOutput& out) const noexcept;
+  CompStatus command_of(Iterate& s, CompensatorOutput& out) const noexcept;
 
   std::shared_ptr<const Calibration> cal_;
   CompensatorOptions opt_;

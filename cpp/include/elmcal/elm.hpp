@@ -33,7 +33,7 @@ enum class Init {
 //! How output weights are solved.
 enum class Solver {
   Cod,   //!< complete orthogonal decomposition of H: Moore-Penrose solution, MATLAB pinv tolerance
-  Ridge, //!< (H^T H + lambda I) beta = H^T T by Cholesky (fallback: COD of the normal matrix); H^T H built in chunks
+  Ridge, //!< (H^T H + alpha I) beta = H^T T by Cholesky (fallback: COD of the normal matrix); H^T H built in chunks
 };
 
 enum class Task { Regression, Classification };
@@ -62,7 +62,7 @@ struct ElmOptions {
   Activation activation = Activation::Sigmoid;
   Init init = Init::Huang;
   Solver solver = Solver::Cod;
-  double lambda = 1e-8;                     //!< ridge parameter (Solver::Ridge)
+  double alpha = 1e-8;                     //!< ridge parameter (Solver::Ridge)
   std::uint64_t seed = 1;                   //!< weights generator (std::mt19937_64)
   Task task = Task::Regression;
   std::size_t chunk_rows = 4096;            //!< rows of H formed at once (Ridge)
@@ -142,21 +142,21 @@ class Elm {
 //! One row of a model-selection table.
 struct SelectionRow {
   int hidden = 0;
-  double lambda = 0;
+  double alpha = 0;
   double loo_rmse = 0;  //!< leave-one-out RMSE by the PRESS statistic (or k-fold RMSE)
 };
 
-//! Hidden size and lambda chosen by the closed-form leave-one-out error (PRESS)
-//! of ridge ELMs: e_loo_i = e_i / (1 - h_ii), h_ii = H_i (H^T H + lambda I)^-1 H_i^T.
-//! One eigendecomposition of H^T H per hidden size serves every lambda.
+//! Hidden size and alpha chosen by the closed-form leave-one-out error (PRESS)
+//! of ridge ELMs: e_loo_i = e_i / (1 - h_ii), h_ii = H_i (H^T H + alpha I)^-1 H_i^T.
+//! One eigendecomposition of H^T H per hidden size serves every alpha.
 struct Selection {
   int hidden = 0;
-  double lambda = 0;
+  double alpha = 0;
   double loo_rmse = 0;
   std::vector<SelectionRow> table;
 };
 Selection select_by_loo(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
-                        const std::vector<int>& hidden_grid, const std::vector<double>& lambda_grid,
+                        const std::vector<int>& hidden_grid, const std::vector<double>& alpha_grid,
                         ElmOptions base);
 
 //! Leave-one-out residuals (N x n_out) of a ridge ELM with the given options, by PRESS.

@@ -6,7 +6,7 @@
 //! errors once per output turn and at its harmonics). The measured point moves
 //! by dp = sum_j J_j(q) dq_j(q_j) (J_j: translational Jacobian column of joint j),
 //! so the series are fitted by ridge regression through the arm's Jacobian, with
-//! the number of harmonics K and the ridge lambda chosen by k-fold CV.
+//! the number of harmonics K and the ridge alpha chosen by k-fold CV.
 //! Each series is valid on the joint range it was fitted on (plus a margin):
 //! outside it the model is skipped or clamped, never extrapolated silently.
 
@@ -52,7 +52,7 @@ class JointErrorModel {
 
 struct JointErrorOptions {
   std::vector<int> harmonics_grid = {0, 4, 8, 16, 32, 64, 128};  //!< K tried by CV (one K for all modelled joints)
-  std::vector<double> lambda_grid = {1e-6, 1e-4, 1e-2};  //!< ridge lambda relative to the mean Gram diagonal
+  std::vector<double> alpha_grid = {1e-6, 1e-4, 1e-2};  //!< ridge alpha relative to the mean Gram diagonal
   double min_lever_ratio = 0.05;  //!< joints whose RMS lever arm is below this x the largest get no series
   double max_features_per_equation = 0.25;  //!< K is capped so that features <= this x 3N
   double margin_deg = 2.0;        //!< validity beyond the fitted joint range [deg]
@@ -61,20 +61,20 @@ struct JointErrorOptions {
 //! One cell of the CV grid.
 struct JointErrorCvRow {
   int harmonics = 0;
-  double lambda = 0;     //!< relative lambda
+  double alpha = 0;     //!< relative alpha
   double cv_rms_m = 0;   //!< RMS of the out-of-fold point residual norms [m]
 };
 
 struct JointErrorFit {
   JointErrorModel model;
   int harmonics = -1;           //!< chosen K (-1: no joint modelled)
-  double lambda = 0;            //!< chosen relative lambda
+  double alpha = 0;            //!< chosen relative alpha
   double cv_rms_m = 0;          //!< its CV RMS [m]
   double cv_rms_none_m = 0;     //!< RMS of the residuals without the model [m]
   std::vector<int> joints;      //!< joints given a series (0-based)
   std::vector<JointErrorCvRow> table;
-  MatrixX out_of_fold_m;        //!< N x 3 out-of-fold predictions of the residual at the chosen K, lambda [m]
-  std::vector<JointErrorModel> fold_models;  //!< the chosen (K, lambda) fitted without fold f, per fold
+  MatrixX out_of_fold_m;        //!< N x 3 out-of-fold predictions of the residual at the chosen K, alpha [m]
+  std::vector<JointErrorModel> fold_models;  //!< the chosen (K, alpha) fitted without fold f, per fold
   VectorX first_stage_correction;            //!< with first-stage columns: their coefficients (all rows)
   std::vector<VectorX> fold_first_stage_corrections;  //!< ... per fold
   double time_s = 0;
@@ -84,7 +84,7 @@ struct JointErrorFit {
 //! robot's base frame) [m] at joints Q (N x dof) [rad]. `robot` is the (calibrated)
 //! chain with the measured point as its tool. `fold` gives each row's CV fold
 //! (0..k-1). With `R_per_fold` (one N x 3 matrix per fold: the residuals of that
-//! fold's own first-stage model), out_of_fold_m refits the chosen (K, lambda) per
+//! fold's own first-stage model), out_of_fold_m refits the chosen (K, alpha) per
 //! fold on those residuals, so that a two-stage CV refits both stages.
 //! With `first_stage` (3N x p, rows 3i..3i+2 for pose i: the derivatives of the predicted
 //! point [m] by the first stage's parameters), those columns are fitted together with the

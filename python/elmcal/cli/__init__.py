@@ -45,13 +45,24 @@ def build_parser() -> argparse.ArgumentParser:
     esub = pe.add_subparsers(dest="elm_command", required=True)
     p = esub.add_parser("train", help="train on FILE (first column target, the rest inputs)")
     p.add_argument("file")
-    p.add_argument("--type", choices=["regression", "classification"], default="regression")
-    p.add_argument("--hidden", type=hidden_arg("--hidden"), default=20)
-    p.add_argument("--activation", default="sig", choices=["sig", "sin", "hardlim", "tanh", "rbf"])
-    p.add_argument("--init", default="huang", choices=["huang", "standardized"])
-    p.add_argument("--solver", default="cod", choices=["cod", "ridge"])
-    p.add_argument("--alpha", type=float, default=1e-6, help="ridge lambda (--solver ridge)")
-    p.add_argument("--seed", type=int_in(0, 2**63 - 1, "--seed"), default=1)
+    p.add_argument("--type", choices=["regression", "classification"], default="regression",
+                   help="regression (targets are numbers) or classification (targets are whole-number labels); "
+                        "default regression")
+    d = core.ElmOptions()  # the C++ defaults
+    p.add_argument("--hidden", type=hidden_arg("--hidden"), default=d.hidden,
+                   help=f"hidden neurons, or 'auto' (size and --alpha chosen by leave-one-out); default {d.hidden}")
+    p.add_argument("--activation", default=core.name_of(d.activation), choices=["sig", "sin", "hardlim", "tanh", "rbf"],
+                   help=f"hidden activation; default {core.name_of(d.activation)}")
+    p.add_argument("--init", default=core.name_of(d.init), choices=["huang", "standardized"],
+                   help="random input weights: huang (uniform [-1, 1], as the thesis) or standardized "
+                        f"(inputs scaled to unit range first); default {core.name_of(d.init)}")
+    p.add_argument("--solver", default=core.name_of(d.solver), choices=["cod", "ridge"],
+                   help="output weights: cod (Moore-Penrose, as the thesis's pinv) or ridge; "
+                        f"default {core.name_of(d.solver)}")
+    p.add_argument("--alpha", type=float, default=d.alpha,
+                   help=f"ridge regularisation (with --solver ridge), dimensionless; default {d.alpha:g}")
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1, "--seed"), default=d.seed,
+                   help=f"random-weight seed; default {d.seed}")
     p.add_argument("-o", "--output", required=True, metavar="MODEL")
     p.set_defaults(func=cmd_elm_train)
     p = esub.add_parser("predict", help="predict FILE with MODEL, print time and accuracy")

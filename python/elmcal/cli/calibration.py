@@ -53,7 +53,7 @@ def _calibration_text(robot_name, rep, args) -> str:
                      f"{ident['rms_final_mm']:.4f} mm; {ident['outliers']} outlier(s); {ident['time_s']:.2f} s")
     jh = rep.get("joint_harmonics")
     if jh:
-        lines.append(f"  joint harmonics: K = {jh['harmonics']} on joints {jh['joints']}, lambda {jh['lambda']:g}; "
+        lines.append(f"  joint harmonics: K = {jh['harmonics']} on joints {jh['joints']}, alpha {jh['alpha']:g}; "
                      f"CV RMS {jh['cv_rms_none_mm']:.4f} -> {jh['cv_rms_mm']:.4f} mm; {jh['time_s']:.2f} s")
     if rep["holdout"]:
         lines.append("  held-out poses [mm]:")

@@ -46,7 +46,7 @@ def cmd_fit(args) -> int:
                               path=args.data)
     W.save_fit(args.output, est, X, names, cell)
     E = W.errors_mm(data, args.data)
-    res = {"n": int(len(X)), "inputs": names, "hidden": int(est.hidden_), "lambda": float(est.alpha_),
+    res = {"n": int(len(X)), "inputs": names, "hidden": int(est.hidden_), "alpha": float(est.alpha_),
            "train": W.error_stats(E - est.predict(X)), "before": W.error_stats(E),
            "train_time_s": est.fit_report_.train_time_s, "output": args.output,
            "warnings": [str(w.message) for w in caught]}
@@ -57,7 +57,7 @@ def cmd_fit(args) -> int:
         return 0
     for w in res["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
-    print(f"fitted {args.inputs} -> (dx, dy, dz) on {res['n']} poses: {res['hidden']} neurons, lambda {res['lambda']:.1e}"
+    print(f"fitted {args.inputs} -> (dx, dy, dz) on {res['n']} poses: {res['hidden']} neurons, alpha {res['alpha']:.1e}"
           + (f", LOO RMSE {res['loo_rmse_mm']:.4f} mm per axis" if "loo_rmse_mm" in res else ""))
     _print_stats("before", res["before"])
     _print_stats("train", res["train"])
