@@ -27,7 +27,10 @@ std::string path_of(const py::object& p) { return py::module_::import("os").attr
 
 }  // namespace
 
-void bind_calibration(py::module_& m) {
+namespace {
+
+// identify(): the kinematic parameters and their standard errors
+void bind_identification(py::module_& m) {
   py::class_<ParamEstimate>(m, "ParamEstimate")
       .def_readonly("name", &ParamEstimate::name)
       .def_readonly("value", &ParamEstimate::value)
@@ -73,6 +76,10 @@ void bind_calibration(py::module_& m) {
         }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("p_tip0"),
         py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"));
 
+}
+
+// the validity domain and the per-joint error series
+void bind_joint_errors(py::module_& m) {
   py::enum_<DomainPolicy>(m, "DomainPolicy").value("skip", DomainPolicy::Skip).value("clamp", DomainPolicy::Clamp);
   py::class_<Domain>(m, "Domain")
       .def(py::init<>())
@@ -137,6 +144,10 @@ void bind_calibration(py::module_& m) {
         py::arg_v("options", JointErrorOptions(), "JointErrorOptions()"));
 
   // --- calibration ----------------------------------------------------------------------
+}
+
+// the Calibration and the pipeline that makes it
+void bind_calibration_model(py::module_& m) {
   py::enum_<ResidualInputs>(m, "ResidualInputs")
       .value("joints", ResidualInputs::Joints).value("point", ResidualInputs::Point);
   py::class_<CalibrationCell>(m, "CalibrationCell")
@@ -187,6 +198,10 @@ void bind_calibration(py::module_& m) {
       .def_property_readonly("report_json", &Calibration::report_json)
       .def("__repr__", [](const Calibration& c) { return "<Calibration '" + c.kind() + "' of " + c.nominal().name() + ">"; });
 
+}
+
+// calibrate(): options, candidates, report
+void bind_calibrate(py::module_& m) {
   py::class_<CalibrateOptions>(m, "CalibrateOptions")
       .def(py::init<>())
       .def_readwrite("candidates", &CalibrateOptions::candidates)
@@ -254,6 +269,10 @@ void bind_calibration(py::module_& m) {
         }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("tool_start_m") = Vector3::Zero(), py::arg("huber_m") = 0.0);
 
   // --- compensation ---------------------------------------------------------------------
+}
+
+// the compensation engine
+void bind_compensator(py::module_& m) {
   py::enum_<CompStatus>(m, "CompStatus")
       .value("ok", CompStatus::Ok).value("clamped", CompStatus::Clamped)
       .value("outside_domain", CompStatus::OutsideDomain).value("not_converged", CompStatus::NotConverged)
@@ -327,6 +346,16 @@ void bind_calibration(py::module_& m) {
            "Compensate N targets in order (each IK seeded by the previous command): "
            "(commands (N,4,4), joints (N,6), status codes (N,), iterations (N,), predicted errors [m] (N,3)).");
   m.def("comp_status_name", [](CompStatus s) { return std::string(to_string(s)); });
+}
+
+}  // namespace
+
+void bind_calibration(py::module_& m) {
+  bind_identification(m);
+  bind_joint_errors(m);
+  bind_calibration_model(m);
+  bind_calibrate(m);
+  bind_compensator(m);
 }
 
 }  // namespace elmcal::py_bind

@@ -9,7 +9,10 @@
 
 namespace elmcal::py_bind {
 
-void bind_elm(py::module_& m) {
+namespace {
+
+// the ELM itself: options, fit report, Elm
+void bind_elm_core(py::module_& m) {
   // --- ELM --------------------------------------------------------------------------
   py::enum_<Activation>(m, "Activation")
       .value("sigmoid", Activation::Sigmoid).value("sine", Activation::Sine)
@@ -94,6 +97,10 @@ void bind_elm(py::module_& m) {
       .def_property_readonly("input_scale", &Elm::input_scale)
       .def_property_readonly("labels", &Elm::labels);
 
+}
+
+// model files and model selection
+void bind_elm_files(py::module_& m) {
   py::class_<ModelMeta>(m, "ModelMeta")
       .def(py::init<>())
       .def_readwrite("inputs", &ModelMeta::inputs)
@@ -131,6 +138,13 @@ void bind_elm(py::module_& m) {
   m.def("kfold_rmse", &kfold_rmse, py::arg("X"), py::arg("Y"), py::arg("k"), py::arg("options"),
         py::arg("shuffle_seed") = 1);
 
+}
+
+}  // namespace
+
+void bind_elm(py::module_& m) {
+  bind_elm_core(m);
+  bind_elm_files(m);
 }
 
 }  // namespace elmcal::py_bind

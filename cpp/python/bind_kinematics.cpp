@@ -10,7 +10,10 @@
 
 namespace elmcal::py_bind {
 
-void bind_kinematics(py::module_& m) {
+namespace {
+
+// the URDF chain and its perturbed twin
+void bind_robot_model(py::module_& m) {
   py::enum_<JointType>(m, "JointType")
       .value("revolute", JointType::Revolute)
       .value("continuous", JointType::Continuous)
@@ -57,6 +60,10 @@ void bind_kinematics(py::module_& m) {
       .def_readwrite("joints", &GeometricPerturbation::joints)
       .def_static("thesis", &GeometricPerturbation::thesis);
 
+}
+
+// RobotModel itself
+void bind_robot_model_class(py::module_& m) {
   py::class_<RobotModel>(m, "RobotModel")
       .def_static("from_urdf_file", &RobotModel::from_urdf_file, py::arg("path"),
                   py::arg("base_link") = "", py::arg("tip_link") = "")
@@ -124,8 +131,10 @@ void bind_kinematics(py::module_& m) {
            });
 
   m.def("rpy_to_matrix", &rpy_to_matrix, py::arg("roll"), py::arg("pitch"), py::arg("yaw"));
+}
 
-  // --- Comau conventions -----------------------------------------------------
+// Comau conventions (POS, configuration strings, frames)
+void bind_comau(py::module_& m) {
   py::module_ c = m.def_submodule("comau", "COMAU PDL2 conventions");
   py::class_<comau::Config>(c, "Config")
       .def(py::init<>())
@@ -170,6 +179,10 @@ void bind_kinematics(py::module_& m) {
            }, py::arg("T_base_flange"));
 
   // --- IK -------------------------------------------------------------------------
+}
+
+// closed-form and numeric IK
+void bind_ik(py::module_& m) {
   py::enum_<IkStatus>(m, "IkStatus")
       .value("ok", IkStatus::Ok)
       .value("out_of_reach", IkStatus::OutOfReach)
@@ -228,6 +241,10 @@ void bind_kinematics(py::module_& m) {
            }, py::arg("T_world_tcp"), py::arg("seed"))
       .def("config_of", [](const AnalyticIK& ik, const Array& q) { return ik.config_of(vec6(q, "q")); }, py::arg("q"));
 
+}
+
+// NumericIK and the reachability check
+void bind_numeric_ik(py::module_& m) {
   py::class_<NumericIkResult>(m, "NumericIkResult")
       .def_readonly("q", &NumericIkResult::q)
       .def_readonly("status", &NumericIkResult::status)
@@ -261,6 +278,16 @@ void bind_kinematics(py::module_& m) {
           return check_reachability(ik, to_transform(T), to_config(cnfg));
         }, py::arg("ik"), py::arg("T_world_tcp"), py::arg("cnfg") = "");
 
+}
+
+}  // namespace
+
+void bind_kinematics(py::module_& m) {
+  bind_robot_model(m);
+  bind_robot_model_class(m);
+  bind_comau(m);
+  bind_ik(m);
+  bind_numeric_ik(m);
 }
 
 }  // namespace elmcal::py_bind
