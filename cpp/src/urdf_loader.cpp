@@ -11,6 +11,7 @@
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <sstream>
 
 namespace elmcal {
@@ -84,6 +85,33 @@ void check_depth(const std::string& xml, const std::string& source) {
   }
 }
 
+// The links must form a tree: urdfdom links a joint's parent and child before it looks for the
+// root, so a joint from a link to itself, a link with two parents, or a loop of joints makes a
+// cycle of shared pointers that is never freed (and a vague "no root link" error). Refused here,
+// with the joint named.
+void check_tree_edge(const TiXmlElement& j, const std::string& name, const std::string& source,
+                     std::map<std::string, std::string>& parent_of) {
+  const TiXmlElement* pe = j.FirstChildElement("parent");
+  const TiXmlElement* ce = j.FirstChildElement("child");
+  const char* parent = pe ? pe->Attribute("link") : nullptr;
+  const char* child = ce ? ce->Attribute("link") : nullptr;
+  if (!parent || !child) return;  // urdfdom names the missing element
+  auto fail = [&](const std::string& why) {
+    throw UrdfError(source + ": line " + std::to_string(j.Row()) + ": joint '" + name + "': " + why);
+  };
+  if (std::string(parent) == child) fail("its parent and child are the same link '" + std::string(child) + "'");
+  const auto [it, fresh] = parent_of.emplace(child, parent);
+  if (!fresh)
+    fail("link '" + std::string(child) + "' already has parent '" + it->second + "' (a URDF is a tree: one parent per link)");
+  std::string up = parent;  // walking up from the new parent must not reach the child: no loop
+  for (std::size_t steps = 0; steps <= parent_of.size(); ++steps) {
+    const auto p = parent_of.find(up);
+    if (p == parent_of.end()) return;
+    if (p->second == child) fail("it closes a loop of joints through link '" + std::string(child) + "'");
+    up = p->second;
+  }
+}
+
 void prevalidate(const std::string& xml, const std::string& source) {
   check_depth(xml, source);
   TiXmlDocument doc;
@@ -96,10 +124,12 @@ void prevalidate(const std::string& xml, const std::string& source) {
   }
   const TiXmlElement* robot = doc.FirstChildElement("robot");
   if (robot == nullptr) throw UrdfError(source + ": no <robot> element (is this a URDF?)");
+  std::map<std::string, std::string> parent_of;  // child link -> parent link, from the joints
   for (const TiXmlElement* j = robot->FirstChildElement("joint"); j != nullptr;
        j = j->NextSiblingElement("joint")) {
     const char* type = j->Attribute("type");
     const char* name = j->Attribute("name");
+    check_tree_edge(*j, name ? name : "?", source, parent_of);
     const std::string t = type ? type : "";
     if ((t == "revolute" || t == "continuous" || t == "prismatic") &&
         j->FirstChildElement("axis") == nullptr) {

@@ -65,3 +65,28 @@ TEST(Hardening, DeeplyNestedUrdfIsRefusedQuickly) {
   const std::string with_comment = "<?xml version=\"1.0\"?>\n<!-- <a><b><c> -->\n" + r.urdf();
   EXPECT_EQ(RobotModel::from_urdf_string(with_comment).dof(), 6);
 }
+
+TEST(Hardening, UrdfLinksMustFormATree) {
+  // found by `make fuzz` (LeakSanitizer): urdfdom links a joint's parent and child before it looks
+  // for the root, so these made a cycle of shared pointers that was never freed, and a vague error
+  auto urdf = [](const std::string& joints) {
+    return "<robot name=\"t\"><link name=\"a\"/><link name=\"b\"/><link name=\"c\"/>" + joints + "</robot>";
+  };
+  auto joint = [](const char* name, const char* parent, const char* child) {
+    return std::string("<joint name=\"") + name + "\" type=\"revolute\"><parent link=\"" + parent +
+           "\"/><child link=\"" + child + "\"/><axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" "
+           "velocity=\"1\"/></joint>";
+  };
+  auto msg = [&](const std::string& xml) {
+    return message_of<UrdfError>([&] { RobotModel::from_urdf_string(xml, "", "", "t.urdf"); });
+  };
+  EXPECT_NE(msg(urdf(joint("j1", "a", "a"))).find("joint 'j1': its parent and child are the same link 'a'"),
+            std::string::npos);
+  EXPECT_NE(msg(urdf(joint("j1", "a", "b") + joint("j2", "c", "b")))
+                .find("joint 'j2': link 'b' already has parent 'a' (a URDF is a tree"),
+            std::string::npos);
+  EXPECT_NE(msg(urdf(joint("j1", "a", "b") + joint("j2", "b", "c") + joint("j3", "c", "a")))
+                .find("joint 'j3': it closes a loop of joints through link 'a'"),
+            std::string::npos);
+  EXPECT_EQ(RobotModel::from_urdf_string(urdf(joint("j1", "a", "b") + joint("j2", "b", "c"))).dof(), 2);
+}

@@ -84,3 +84,19 @@ def test_strict_numbers_and_no_output_without_targets(model, tmp_path):
     p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--targets", str(tmp_path / "bad.csv"),
             "--output", str(keep))
     assert p.returncode == 2 and "no valid target" in p.stderr and keep.read_text() == "keep me\n"
+
+
+def test_values_beyond_their_physical_range_are_bad_lines(model, tmp_path):
+    # found by the fuzz driver (tests/fuzz): a joint seed of -1.8e308 deg overflowed to -inf rad
+    # on its way to SI and reached the loop as a "target"
+    t = tmp_path / "t.csv"
+    t.write_text("id,x_mm,y_mm,z_mm,j1_deg,j2_deg,j3_deg,j4_deg,j5_deg,j6_deg\n"
+                 "1,1200,0,800,0,0,-90,-1.7976931348623157e308,-90,0\n"
+                 "2,2e6,0,800,0,0,-90,0,-90,0\n"
+                 "3,1200,0,800,0,0,-90,0,-90,0\n")
+    p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--targets", str(t), "--fast",
+            "--output", str(tmp_path / "c.csv"), "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["status"]["bad_line"] == 2
+    assert "line 2 skipped: angle [deg] -1.79769e+308 is outside +-100000" in p.stderr
+    assert "line 3 skipped: position [mm] 2e+06 is outside +-1e+06" in p.stderr

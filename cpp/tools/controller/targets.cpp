@@ -108,16 +108,38 @@ bool fields(const std::string& raw, std::vector<double>& v, std::string& why) {
   return true;
 }
 
+// Physical ranges of the fields: a position beyond a kilometre or an angle beyond 10^5 degrees is
+// a corrupt line, not a target (and would overflow in the conversion to SI).
+constexpr double kMaxAbsMm = 1e6;
+constexpr double kMaxAbsDeg = 1e5;
+
+bool in_range(double x, double limit, const char* what, std::string& why) {
+  if (std::abs(x) <= limit) return true;
+  std::ostringstream os;
+  os << what << " " << x << " is outside +-" << limit;
+  why = os.str();
+  return false;
+}
+
 bool parse_line(const std::string& raw, const double* ori, const Columns& cols, Target& t, std::string& why) {
   std::vector<double> v;
   if (!fields(raw, v, why)) return false;
   auto at = [&](int c) { return v[static_cast<std::size_t>(c)]; };
+  auto ranges_ok = [&](const int* mm, int n_mm, const int* deg, int n_deg) {
+    for (int k = 0; k < n_mm; ++k)
+      if (mm[k] >= 0 && !in_range(at(mm[k]), kMaxAbsMm, "position [mm]", why)) return false;
+    for (int k = 0; k < n_deg; ++k)
+      if (deg[k] >= 0 && !in_range(at(deg[k]), kMaxAbsDeg, "angle [deg]", why)) return false;
+    return true;
+  };
   if (!cols.named) {
     if (v.size() != 3 && v.size() != 6) {
       why = std::to_string(v.size()) + " values, expected 3 (x,y,z) or 6 (x,y,z,e1,e2,e3)";
       return false;
     }
     const bool e = v.size() == 6;
+    const int mm[3] = {0, 1, 2}, deg[3] = {e ? 3 : -1, e ? 4 : -1, e ? 5 : -1};
+    if (!ranges_ok(mm, 3, deg, 3)) return false;
     t.T = comau::pos_to_transform({v[0], v[1], v[2], e ? v[3] : ori[0], e ? v[4] : ori[1], e ? v[5] : ori[2], ""});
     return true;
   }
@@ -127,6 +149,7 @@ bool parse_line(const std::string& raw, const double* ori, const Columns& cols, 
     why = std::to_string(v.size()) + " values, the header names at least " + std::to_string(need + 1);
     return false;
   }
+  if (!ranges_ok(cols.xyz, 3, cols.e, 3) || !ranges_ok(cols.xyz, 0, cols.j, 6)) return false;
   if (cols.j[0] >= 0) {
     for (int k = 0; k < 6; ++k) t.q_seed[k] = at(cols.j[k]) * M_PI / 180.0;
     t.has_seed = true;
