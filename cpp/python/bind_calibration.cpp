@@ -33,6 +33,7 @@ namespace {
 void bind_identification(py::module_& m) {
   py::class_<ParamEstimate>(m, "ParamEstimate")
       .def_readonly("name", &ParamEstimate::name)
+      .def_readonly("unit", &ParamEstimate::unit)
       .def_readonly("value", &ParamEstimate::value)
       .def_readonly("std", &ParamEstimate::std)
       .def_readonly("identified", &ParamEstimate::identified)
@@ -60,6 +61,8 @@ void bind_identification(py::module_& m) {
       .def_property_readonly("T_meas_base", [](const IdentificationResult& r) -> Eigen::Matrix4d { return r.T_meas_base.matrix(); })
       .def_readonly("p_tip", &IdentificationResult::p_tip)
       .def_readonly("params", &IdentificationResult::params)
+      .def_readonly("identified", &IdentificationResult::identified)
+      .def_readonly("correlation", &IdentificationResult::correlation)
       .def_readonly("rank", &IdentificationResult::rank)
       .def_readonly("observability_index", &IdentificationResult::observability_index)
       .def_readonly("condition_number", &IdentificationResult::condition_number)
@@ -158,7 +161,8 @@ void bind_calibration_model(py::module_& m) {
       .def_readwrite("cnfg", &CalibrationCell::cnfg)
       .def_readwrite("orientation_zyz_deg", &CalibrationCell::orientation_zyz_deg);
   py::class_<Calibration, CalPtr>(m, "Calibration")
-      .def_static("load", [](const py::object& p) { return hold(Calibration::load(path_of(p))); }, py::arg("path"))
+      .def_static("load", [](const py::object& p) { return hold(Calibration::load(path_of(p))); }, py::arg("path"),
+                  "Read a calibration file (elmcal-calibration v1 or v2) -> Calibration. Raises InputError naming the field.")
       .def_static("from_json", [](const std::string& t, const std::string& s) { return hold(Calibration::from_json(t, s)); },
                   py::arg("text"), py::arg("source") = "<string>")
       .def_static("from_model_file", [](const std::string& p, const RobotModel& r, const CalibrationCell& c,

@@ -117,12 +117,9 @@ std::shared_ptr<const RobotModel> preset_by_digest(const std::string& digest) {
 
 std::string Calibration::to_json() const {
   json params = json::array();
-  for (const auto& p : p_.parameters) {
-    const bool angle = p.name.find(".origin_r") != std::string::npos || p.name.find(".zero") != std::string::npos ||
-                       p.name.rfind("base.r", 0) == 0;
-    params.push_back({{"name", p.name}, {"unit", angle ? "rad" : "m"}, {"value", p.value}, {"std", p.std},
+  for (const auto& p : p_.parameters)  // the unit in the keys: value_m / std_m or value_rad / std_rad
+    params.push_back({{"name", p.name}, {"value_" + p.unit, p.value}, {"std_" + p.unit, p.std},
                       {"identified", p.identified}, {"reason", p.reason}});
-  }
   json joints = json::array();
   const auto names = nominal_->joint_names();
   for (std::size_t j = 0; j < p_.joint_errors.joints().size(); ++j) {
@@ -239,8 +236,8 @@ std::shared_ptr<const Calibration> from_v1(const Reader& r, const json& j) {
                       std::atan2(dR(1, 0), dR(0, 0)));
     const char* ax[3] = {"x", "y", "z"};
     for (int k = 0; k < 3; ++k) {
-      p.parameters.push_back({a.joint_name + ".origin_" + ax[k], dx[k], 0, true, ""});
-      p.parameters.push_back({a.joint_name + ".origin_r" + ax[k], rpy[k], 0, true, ""});
+      p.parameters.push_back({a.joint_name + ".origin_" + ax[k], "m", dx[k], 0, true, ""});
+      p.parameters.push_back({a.joint_name + ".origin_r" + ax[k], "rad", rpy[k], 0, true, ""});
     }
   }
   const json& reg = r.at(j, "registration", "");
@@ -295,9 +292,19 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
     for (std::size_t i = 0; i < params.size(); ++i) {
       const std::string w = "kinematics.parameters[" + std::to_string(i) + "]";
       const json& q = params[i];
-      p.parameters.push_back({r.str(r.at(q, "name", w), w + ".name"), r.num(r.at(q, "value", w), w + ".value"),
-                              r.num(r.at(q, "std", w), w + ".std"), r.boolean(r.at(q, "identified", w), w + ".identified"),
-                              r.str(r.at(q, "reason", w), w + ".reason")});
+      ParamEstimate e;
+      e.name = r.str(r.at(q, "name", w), w + ".name");
+      // value_m / value_rad; files of elmcal 0.2.0 and before: "value" with a "unit" field (or none: m)
+      e.unit = q.contains("value_rad") ? "rad" : q.contains("value_m") ? "m"
+               : q.contains("unit") ? r.str(q["unit"], w + ".unit") : "m";
+      if (e.unit != "m" && e.unit != "rad") r.fail(w + ".unit", "'" + e.unit + "' is not m or rad");
+      const bool keyed = q.contains("value_" + e.unit);
+      const std::string vk = keyed ? "value_" + e.unit : "value", sk = keyed ? "std_" + e.unit : "std";
+      e.value = r.num(r.at(q, vk.c_str(), w), w + "." + vk);
+      e.std = r.num(r.at(q, sk.c_str(), w), w + "." + sk);
+      e.identified = r.boolean(r.at(q, "identified", w), w + ".identified");
+      e.reason = r.str(r.at(q, "reason", w), w + ".reason");
+      p.parameters.push_back(std::move(e));
     }
     const json& reg = r.at(j, "registration", "");
     p.T_meas_base = r.transform(r.at(reg, "T_meas_base_m", "registration"), "registration.T_meas_base_m");

@@ -19,6 +19,7 @@ struct Param {
   std::string name;
   Kind kind;
   std::string joint;
+  const char* unit = "m";  // of value and std: "m" or "rad"
 };
 
 struct Model {
@@ -73,17 +74,17 @@ std::vector<Param> make_params(const RobotModel& m, const IdentificationOptions&
   for (int i = 0; i < m.dof(); ++i) {
     const std::string j = m.joint(i).joint_name;
     if (o.joint_origins) {
-      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_" + ax[a], static_cast<Kind>(OX + a), j});
-      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_r" + ax[a], static_cast<Kind>(ORX + a), j});
+      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_" + ax[a], static_cast<Kind>(OX + a), j, "m"});
+      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_r" + ax[a], static_cast<Kind>(ORX + a), j, "rad"});
     }
-    if (o.zero_offsets) ps.push_back({j + ".zero", ZERO, j});
+    if (o.zero_offsets) ps.push_back({j + ".zero", ZERO, j, m.joint(i).type == JointType::Prismatic ? "m" : "rad"});
   }
   if (o.base) {
-    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.") + ax[a], static_cast<Kind>(BX + a), ""});
-    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.r") + ax[a], static_cast<Kind>(BRX + a), ""});
+    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.") + ax[a], static_cast<Kind>(BX + a), "", "m"});
+    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.r") + ax[a], static_cast<Kind>(BRX + a), "", "rad"});
   }
   if (o.tool_point)
-    for (int a = 0; a < 3; ++a) ps.push_back({std::string("tool.") + ax[a], static_cast<Kind>(TX + a), ""});
+    for (int a = 0; a < 3; ++a) ps.push_back({std::string("tool.") + ax[a], static_cast<Kind>(TX + a), "", "m"});
   return ps;
 }
 
@@ -137,7 +138,10 @@ std::vector<int> identifiable(const Model& model, const Eigen::Ref<const MatrixX
   jacobian(model, th, Q, all, J);
   Eigen::VectorXd scale = J.colwise().norm().transpose();
   res.params.resize(static_cast<std::size_t>(n_par));
-  for (Eigen::Index k = 0; k < n_par; ++k) res.params[static_cast<std::size_t>(k)].name = params[static_cast<std::size_t>(k)].name;
+  for (Eigen::Index k = 0; k < n_par; ++k) {
+    res.params[static_cast<std::size_t>(k)].name = params[static_cast<std::size_t>(k)].name;
+    res.params[static_cast<std::size_t>(k)].unit = params[static_cast<std::size_t>(k)].unit;
+  }
   const double jmax = scale.maxCoeff();
   std::vector<int> live;
   for (Eigen::Index k = 0; k < n_par; ++k) {
@@ -271,6 +275,9 @@ void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX
                                                                            static_cast<Eigen::Index>(ident.size()))) * s2;
   for (std::size_t c = 0; c < ident.size(); ++c)
     res.params[static_cast<std::size_t>(ident[c])].std = std::sqrt(std::max(0.0, cov(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(c))));
+  res.identified = ident;
+  const Eigen::VectorXd sd = cov.diagonal().cwiseMax(1e-300).cwiseSqrt();
+  res.correlation = sd.cwiseInverse().asDiagonal() * cov * sd.cwiseInverse().asDiagonal();
   for (Eigen::Index k = 0; k < n_par; ++k) res.params[static_cast<std::size_t>(k)].value = th[k];
   // Outliers: beyond outlier_sigmas robust sigmas (1.4826 * median of the norms about their median).
   std::vector<double> v(rn.data(), rn.data() + N);
@@ -301,7 +308,7 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
     throw InputError("identify: " + std::to_string(N) + " poses give " + std::to_string(3 * N) + " equations for " +
                      std::to_string(n_par) + " parameters; measure more poses");
   const Model model{nominal, params, T_meas_base0, p_tip0};
-  IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, 0, 0, 0, 0, 0, 0, {}, 0};
+  IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, {}, {}, 0, 0, 0, 0, 0, 0, {}, 0};
   Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
 
   const std::vector<int> ident = identifiable(model, Q, params, o, res);

@@ -746,6 +746,9 @@ class ParamEstimate:
     def std(self) -> float:
         ...
     @property
+    def unit(self) -> str:
+        ...
+    @property
     def value(self) -> float:
         ...
 class IdentificationOptions:
@@ -762,6 +765,12 @@ class IdentificationResult:
         ...
     @property
     def condition_number(self) -> float:
+        ...
+    @property
+    def correlation(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def identified(self) -> list[int]:
         ...
     @property
     def iterations(self) -> int:
@@ -1043,7 +1052,9 @@ class Calibration:
         ...
     @staticmethod
     def load(path: typing.Any) -> Calibration:
-        ...
+        """
+        Read a calibration file (elmcal-calibration v1 or v2) -> Calibration. Raises InputError naming the field.
+        """
     def __repr__(self) -> str:
         ...
     def in_domain(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> list[bool]:

@@ -17,7 +17,7 @@ import numpy as np
 
 from . import InputError, RobotModel, core
 from .io import write_text_atomic
-from .workflow import error_stats  # one definition: mean / rms / p95 / max of the norms
+from .workflow import check_plausible, error_stats  # one definition: mean / rms / p95 / max of the norms
 
 CANDIDATES = tuple(core.calibration_candidates())
 Calibration = core.Calibration
@@ -130,6 +130,26 @@ def predict_mm(cal, Q):
     return cal.predict(np.asarray(Q, float)) * 1000.0
 
 
+def parameter_dict(p) -> dict:
+    """An identified parameter for reports: value and standard error in mm or degrees (the key says)."""
+    mm = p.unit == "m"
+    f, u = (1000.0, "mm") if mm else (180.0 / np.pi, "deg")
+    return {"name": p.name, f"value_{u}": p.value * f, f"std_{u}": p.std * f, "identified": p.identified,
+            "reason": p.reason}
+
+
+def strongest_correlations(ident, threshold=0.5, at_most=12) -> list:
+    """The pairs of identified parameters correlated beyond |r| >= threshold, strongest first: the
+    ones the data cannot tell apart well (a calibration engineer's first question)."""
+    C = np.asarray(ident.correlation)
+    idx = list(ident.identified)
+    pairs = [(abs(C[a, b]), a, b) for a in range(len(idx)) for b in range(a + 1, len(idx))
+             if np.isfinite(C[a, b]) and abs(C[a, b]) >= threshold]
+    pairs.sort(reverse=True)
+    return [{"a": ident.params[idx[a]].name, "b": ident.params[idx[b]].name, "r": float(C[a, b])}
+            for _, a, b in pairs[:at_most]]
+
+
 def report_dict(rep) -> dict:
     """The C++ CalibrateReport as a JSON-ready dict in mm."""
     out = {"cv": {s.kind: {"mean_mm": s.mean_m * 1e3, "rms_mm": s.rms_m * 1e3, "p95_mm": s.p95_m * 1e3,
@@ -142,10 +162,8 @@ def report_dict(rep) -> dict:
             "rank": ident.rank, "observability_index": ident.observability_index,
             "condition_number": ident.condition_number, "rms_start_mm": ident.rms_start_m * 1000,
             "rms_final_mm": ident.rms_final_m * 1000, "outliers": len(ident.outliers), "time_s": ident.time_s,
-            "params": [{"name": p.name, "value": p.value, "std": p.std, "identified": p.identified,
-                        "unit": "rad" if (".origin_r" in p.name or p.name.endswith(".zero") or
-                                          p.name.startswith("base.r")) else "m",
-                        "reason": p.reason} for p in ident.params]}
+            "params": [parameter_dict(p) for p in ident.params],
+            "correlations": strongest_correlations(ident)}
     je = rep.joint_errors
     if je is not None:
         out["joint_harmonics"] = {"harmonics": je.harmonics, "alpha": je.alpha, "joints": [j + 1 for j in je.joints],
@@ -193,6 +211,10 @@ def evaluate_file(path, data: dict, data_path="data", reregister=0) -> dict:
     dom = np.asarray(cal.in_domain(Q[ev]), bool)
     out = {"n": int(ev.sum()), "before": error_stats(before), "after": error_stats(after), "kind": cal.kind,
            "in_domain_fraction": float(dom.mean()), "robot": cal.nominal.name}
+    check_plausible(out["before"], out["after"], data_path,
+                    "The file was probably measured in another tracker set-up: register anew with --reregister N "
+                    "(N >= 3 poses spread over the file, e.g. 31)" if not reregister else
+                    "Was it made for another robot or tool?")
     if reregister:
         out["reregistered_on"] = int(len(Q) - ev.sum())
     return out

@@ -10,6 +10,7 @@ import numpy as np
 
 from . import AnalyticIK, IkStatus, load_robot
 from . import comau
+from .progress import report
 
 ROBOT = "ns12-185"
 
@@ -142,16 +143,18 @@ def run_simulation(ds: dict, key: str, seed: int) -> dict:
             "abs_test_residual_mm": rn, "abs_test_before_mm": before}
 
 
-def study(n_seeds: int = 20, first_seed: int = 1) -> dict:
+def study(n_seeds: int = 20, first_seed: int = 1, progress=None) -> dict:
     """All six simulations over n_seeds seeds (each seed draws a new dataset and new
     ELM weights). Returns per simulation the mean and spread over seeds, and the
-    per-instance residuals of the first seed (for the plots)."""
+    per-instance residuals of the first seed (for the plots). ``progress(stage, fraction)``
+    is called once per seed (see elmcal.progress)."""
     t0 = time.perf_counter()
     specs = _simulation_specs()
     runs = {k: [] for k, *_ in specs}
     unreachable = []
     first = {}
     for s in range(first_seed, first_seed + n_seeds):
+        report(progress, f"seed {s - first_seed + 1}/{n_seeds}", (s - first_seed) / n_seeds)
         ds = make_dataset(s)
         unreachable.append(ds["n_unreachable"])
         for key, *_ in specs:

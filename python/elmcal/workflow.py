@@ -11,6 +11,7 @@ from . import AnalyticIK, IkStatus, InputError, core
 from . import comau
 from . import measurements as M
 from .elm import ELMRegressor
+from .progress import report
 
 #: Default measurement volume [mm] in the user frame: the thesis's box.
 THESIS_BOX = (800.0, 1400.0, -600.0, 399.0, 312.0, 1311.0)
@@ -82,14 +83,17 @@ class Cell:
         self.home = np.radians(home_deg) if home_deg is not None else np.zeros(robot.dof)
         self.revolute = np.array([robot.joint(i).type != core.JointType.prismatic for i in range(robot.dof)])
 
-    def joints_for(self, xyz_mm):
-        """Nominal IK of positions [mm] in the user frame -> (Q [rad], reachable mask)."""
+    def joints_for(self, xyz_mm, progress=None):
+        """Nominal IK of positions [mm] in the user frame -> (Q [rad], reachable mask).
+        The numeric IK (robots without a closed form) reports progress every 500 poses."""
         T = self.uframe @ pose_matrices(xyz_mm, self.orientation)
         if self.ik is not None:
             Q, st = self.ik.solve(T, self.cnfg)
             return Q, st == int(IkStatus.ok)
         Q, ok, seed = np.zeros((len(T), self.robot.dof)), np.zeros(len(T), bool), self.home
         for i, Ti in enumerate(T):
+            if i % 500 == 0:
+                report(progress, f"IK of {len(T)} poses", 0.9 * i / len(T))
             r = self.nik.solve(Ti, seed)
             if r.status != IkStatus.ok and not np.array_equal(seed, self.home):
                 r = self.nik.solve(Ti, self.home)
@@ -111,13 +115,16 @@ class Cell:
         return (p @ Tinv[:3, :3].T + Tinv[:3, 3]) * 1000.0
 
 
-def simulate(cell: Cell, twin, n: int, box_mm=THESIS_BOX, seed: int = 0, dropout: float = 0.0) -> dict:
+def simulate(cell: Cell, twin, n: int, box_mm=THESIS_BOX, seed: int = 0, dropout: float = 0.0,
+             progress=None) -> dict:
     """Plan n targets, command them to the twin in order, measure. Unreachable
-    poses and measurement drop-outs (probability `dropout`) are dropped and counted."""
+    poses and measurement drop-outs (probability `dropout`) are dropped and counted.
+    ``progress(stage, fraction)`` is called per block of poses (see elmcal.progress)."""
     rng = np.random.default_rng(seed)
     xyz = sample_targets(n, box_mm, rng)
-    Q, ok = cell.joints_for(xyz)
+    Q, ok = cell.joints_for(xyz, progress)
     xyz, Q = xyz[ok], Q[ok]
+    report(progress, "measuring on the twin", 0.95)
     measured = cell.to_uframe_mm(twin.measure(Q))
     seen = rng.random(len(xyz)) >= dropout
     return {"xyz_mm": xyz[seen], "joints_deg": np.degrees(Q[seen]), "measured_mm": measured[seen],
@@ -135,8 +142,30 @@ def model_inputs(data: dict, inputs: str, path="data") -> tuple[np.ndarray, list
 
 
 def errors_mm(data: dict, path="data") -> np.ndarray:
-    """e = measured - commanded [mm]."""
+    """e = measured - commanded [mm], both in the user frame: a file whose measured points are in the
+    tracker's frame (unregistered) is refused, since its "errors" would be the frame offset."""
+    if data.get("measured_frame", "same") != "same":
+        raise InputError(f"{path}: the measured points are in the {data['measured_frame']}'s frame "
+                         f"('# measured_frame: {data['measured_frame']}', as elmcal convert writes them), not in "
+                         "the robot's user frame: an error model of elmcal fit would learn the frame offset. Use "
+                         f"'elmcal calibrate {path} --robot ROBOT' (it registers the tracker), and evaluate other "
+                         "set-ups with 'elmcal evaluate CALIBRATION.json FILE --reregister N'")
     return M.require(data, "measured_mm", path, "an error model") - M.require(data, "xyz_mm", path, "an error model")
+
+
+#: "after" above this many times "before" (and above PLAUSIBLE_AFTER_MM) is not a figure but a
+#: calibration that does not belong to the data (another set-up, frame, robot or tool).
+IMPLAUSIBLE_RATIO = 10.0
+PLAUSIBLE_AFTER_MM = 1.0
+
+
+def check_plausible(before: dict, after: dict, path, hint: str) -> None:
+    """Refuse an evaluation whose after-error is orders of magnitude above the before-error."""
+    b, a = before["mean_mm"], after["mean_mm"]
+    if a > PLAUSIBLE_AFTER_MM and a > IMPLAUSIBLE_RATIO * b:
+        raise InputError(f"{path}: the mean error after the calibration ({a:.4g} mm) is {a / max(b, 1e-12):.0f} "
+                         f"times the error before it ({b:.4g} mm): the calibration does not belong to this "
+                         f"data. {hint}")
 
 
 def fit(data: dict, inputs="xyz", hidden="auto", solver="ridge", seed=0, path="data"):
@@ -185,7 +214,9 @@ def evaluate(model_path, data: dict, path="data") -> dict:
         X, names = model_inputs(data, inputs, path)
         if names != list(meta.inputs):
             raise InputError(f"{path}: the model takes {list(meta.inputs)}, the file has {names}")
-        return {"n": int(len(E)), "before": error_stats(E), "after": error_stats(E - elm.predict(X))}
+        out = {"n": int(len(E)), "before": error_stats(E), "after": error_stats(E - elm.predict(X))}
+        check_plausible(out["before"], out["after"], path, "Was it made for another robot, tool or user frame?")
+        return out
     cal = core.Calibration.load(str(model_path))
     if "joints_deg" in data and data["joints_deg"] is not None:
         Q = np.radians(data["joints_deg"])
@@ -199,7 +230,9 @@ def evaluate(model_path, data: dict, path="data") -> dict:
         if not ok.all():
             raise InputError(f"{path}: {int((~ok).sum())} commanded pose(s) unreachable for the nominal robot")
     P = M.require(data, "measured_mm", path, "evaluation")
-    return {"n": int(len(E)), "before": error_stats(E), "after": error_stats(P - cal.predict(Q) * 1000.0)}
+    out = {"n": int(len(E)), "before": error_stats(E), "after": error_stats(P - cal.predict(Q) * 1000.0)}
+    check_plausible(out["before"], out["after"], path, "Was it made for another robot, tool or user frame?")
+    return out
 
 
 def compensator(model_path, cell: Cell | None, max_correction_mm=10.0, policy="skip"):
@@ -231,17 +264,20 @@ def status_counts(st) -> dict:
 
 
 def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validation=50, box_mm=THESIS_BOX,
-                     inputs="xyz", dropout=0.25, seed=0, hidden="auto") -> dict:
+                     inputs="xyz", dropout=0.25, seed=0, hidden="auto", progress=None) -> dict:
     """The Krypton protocol on a twin: program n_programmed poses, measure (drop-outs
     dropped and counted), identify on the survivors, then on n_validation other poses
     measure before (nominal commands) and after (compensated commands): closed loop."""
+    report(progress, "measuring the identification poses", 0.0)
     ident = simulate(cell, twin, n_programmed, box_mm, seed=seed, dropout=dropout)
+    report(progress, "fitting the error model", 0.3)
     est, X, names = fit(ident, inputs=inputs, hidden=hidden, seed=seed)
     save_fit(model_path, est, X, names, cell)
     rng = np.random.default_rng(seed + 10_000)
     targets = sample_targets(4 * n_validation, box_mm, rng)
     Q, ok = cell.joints_for(targets)
     targets, Q = targets[ok][:n_validation], Q[ok][:n_validation]
+    report(progress, "validation: nominal, then compensated commands", 0.6)
     pre = cell.to_uframe_mm(twin.measure(Q)) - targets
     comp = compensator(model_path, cell)
     out = compensate(comp, cell, targets, cell.orientation)

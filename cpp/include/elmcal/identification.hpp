@@ -28,8 +28,9 @@ struct IdentificationOptions {
 //! One parameter of the identification.
 struct ParamEstimate {
   std::string name;      //!< e.g. "joint3.origin_z", "joint2.zero", "base.rx", "tool.y"
-  double value = 0;      //!< estimated delta from the start [m or rad]
-  double std = 0;        //!< standard deviation from the fit [m or rad] (identified ones)
+  std::string unit = "m";  //!< the SI unit of value and std: "m" or "rad"
+  double value = 0;      //!< estimated delta from the start [unit]
+  double std = 0;        //!< standard deviation from the fit [unit] (identified ones)
   bool identified = false;
   std::string reason;    //!< why not identified
 };
@@ -39,6 +40,8 @@ struct IdentificationResult {
   Transform T_meas_base = Transform::Identity();  //!< measurement frame -> base link
   Vector3 p_tip = Vector3::Zero();  //!< measured point in the tip-link frame [m]
   std::vector<ParamEstimate> params;
+  std::vector<int> identified;    //!< indices into params of the identified ones
+  MatrixX correlation;            //!< their correlation matrix (identified x identified, same order)
   int rank = 0;                   //!< identified parameters
   double observability_index = 0; //!< O1 = (s1...sr)^(1/r) / sqrt(N) of the scaled Jacobian
   double condition_number = 0;    //!< s1 / sr of the scaled Jacobian

@@ -69,14 +69,56 @@ def _pos_arg(what):
 
 
 def _add_robot_args(p):
-    p.add_argument("--robot", default="ns12-185", help="preset name or URDF path (default: ns12-185)")
+    p.add_argument("--robot", default="ns12-185", help="preset name (ns12-185, ur10) or URDF path (default: ns12-185)")
     p.add_argument("--base", type=_pos_arg("--base"), metavar="X,Y,Z,E1,E2,E3",
-                   help="$BASE: world -> robot base [mm, ZYZ deg]")
+                   help="$BASE: world -> robot base [mm, ZYZ deg] (default: identity)")
     p.add_argument("--uframe", type=_pos_arg("--uframe"), metavar="X,Y,Z,E1,E2,E3",
-                   help="$UFRAME: world -> user frame [mm, ZYZ deg]")
+                   help="$UFRAME: world -> user frame [mm, ZYZ deg] (default: identity; the thesis uses "
+                        "0,0,0,0,0,30)")
     p.add_argument("--tool", type=_pos_arg("--tool"), metavar="X,Y,Z,E1,E2,E3",
-                   help="$TOOL: flange -> TCP [mm, ZYZ deg]")
-    p.add_argument("--json", action="store_true", help="print only one JSON object on stdout")
+                   help="$TOOL: flange -> TCP [mm, ZYZ deg] (default: identity, the TCP is the flange)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def add_output_flags(p, json=True, quiet=False) -> None:
+    """--json (one JSON object on stdout) and --quiet (no progress on stderr)."""
+    if json:
+        p.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress and "
+                       "warnings stay on stderr)")
+    if quiet:
+        p.add_argument("--quiet", action="store_true", help="no progress on stderr (a bar on a terminal, one line "
+                       "per stage otherwise)")
+
+
+def add_seed(p, what="random draws", default=0) -> None:
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1, "--seed"), default=default,
+                   help=f"seed of the {what}; the same seed gives the same result (default {default})")
+
+
+def fraction(what):
+    """An argparse type: a number in [0, 1)."""
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what}: '{text}' is not a number") from None
+        if not 0.0 <= v < 1.0:
+            raise argparse.ArgumentTypeError(f"{what}: {v:g} is not a fraction in [0, 1)")
+        return v
+    return parse
+
+
+def positive(what):
+    """An argparse type: a finite number > 0."""
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what}: '{text}' is not a number") from None
+        if not (v > 0 and v < float("inf")):
+            raise argparse.ArgumentTypeError(f"{what}: {v:g} must be finite and > 0")
+        return v
+    return parse
 
 
 def _setup(args):
@@ -112,16 +154,19 @@ def _triple(what):
 
 
 def _add_cell_args(p, twin=True, box=True):
-    p.add_argument("--robot", default="ns12-185", help="preset name or URDF path (default: ns12-185)")
+    p.add_argument("--robot", default="ns12-185", help="preset name (ns12-185, ur10) or URDF path "
+                   "(default: ns12-185)")
     p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
-                   help="user frame of targets and measurements [mm, ZYZ deg] (default: ns12-185 the thesis's "
-                        "0,0,0,0,0,30; other robots 0,0,0,0,0,0)")
-    p.add_argument("--cnfg", default=None, help="arm configuration for IK (default: ns12-185 W, others none)")
+                   help="user frame of targets and measurements in the base frame [mm, ZYZ deg] (default: "
+                        "ns12-185 the thesis's 0,0,0,0,0,30; other robots 0,0,0,0,0,0)")
+    p.add_argument("--cnfg", default=None, help="arm configuration string for the IK, e.g. 'W' (default: "
+                   "ns12-185 'W', others '')")
     p.add_argument("--orientation", type=_triple("--orientation"), default=None, metavar="E1,E2,E3",
                    help="TCP orientation of the poses, ZYZ deg (default: ns12-185 0,90,0; others 0,180,0)")
     if twin:
-        p.add_argument("--twin", default=None, help="twin preset (thesis, realistic, ur10) or TOML file "
-                                                    "(default: realistic for ns12-185, ur10 for ur10)")
+        p.add_argument("--twin", default=None, help="the simulated real robot: preset (thesis: upper arm +2 mm, "
+                       "forearm +3 mm; realistic: geometry, compliance, noise; ur10: with gear harmonics) or a "
+                       "TOML file (default: realistic for ns12-185, ur10 for ur10)")
         p.add_argument("--twin-seed", type=int_in(0, 2**63 - 1, "--twin-seed"), default=1,
                        help="seed of the twin's noise (default 1)")
     if box:
@@ -132,9 +177,9 @@ def _add_cell_args(p, twin=True, box=True):
 
 def _add_compensation_args(p: argparse.ArgumentParser) -> None:
     """A calibration, a CSV of targets and where to write the commands (compensate, export-pdl)."""
-    p.add_argument("model", help="calibration file (elmcal calibrate / fit), or an elmcal-model file")
-    p.add_argument("targets", help="CSV with x_mm,y_mm,z_mm (and optionally e1_deg,e2_deg,e3_deg) per target")
-    p.add_argument("-o", "--output", required=True)
+    p.add_argument("model", help="calibration file (elmcal calibrate or fit), or an elmcal-model file")
+    p.add_argument("targets", help="CSV with x_mm,y_mm,z_mm per target (optionally e1_deg,e2_deg,e3_deg: ZYZ "
+                   "orientation; j1_deg..: an IK seed), in the calibration's target frame")
     p.add_argument("--robot", default=None, help="check the calibration's robot (preset or URDF); for "
                                                    "elmcal-model files the robot (default ns12-185)")
     p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
@@ -143,10 +188,12 @@ def _add_compensation_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--orientation", type=_triple("--orientation"), default=None, metavar="E1,E2,E3",
                    help="TCP orientation of targets that give none, ZYZ deg (default: the file's cell)")
     max_corr_mm = core.CompensatorOptions().max_correction_m * 1000.0  # the C++ default
-    p.add_argument("--max-correction", type=float, default=max_corr_mm,
+    p.add_argument("--max-correction", type=positive("--max-correction"), default=max_corr_mm,
                    help=f"bound on each correction [mm] (default {max_corr_mm:g})")
-    p.add_argument("--policy", choices=["skip", "clamp"], default="skip",
-                   help="outside a learned part's domain: leave it out, or hold it at the edge (default skip)")
+    policy = str(core.CompensatorOptions().policy).split(".")[-1]  # the C++ default
+    p.add_argument("--policy", choices=["skip", "clamp"], default=policy,
+                   help="targets outside a learned part's domain: leave that part out (skip), or hold it at the "
+                        f"domain's edge (clamp); default {policy}")
 
 
 def _cell(args):
@@ -178,17 +225,11 @@ def _print_stats(label, st):
           f"max {st['max_mm']:.4f} mm")
 
 
-def _progress(args):
-    """A progress line per stage on stderr (silent with --json or --quiet)."""
-    if getattr(args, "json", False) or getattr(args, "quiet", False):
-        return None
-    last = [None]
+def progress(args, job):
+    """The progress display of a command (elmcal.progress.Progress); silent with --quiet."""
+    from ..progress import Progress
 
-    def show(stage, _fraction):
-        if stage != last[0]:
-            last[0] = stage
-            print(f"  ... {stage}", file=sys.stderr, flush=True)
-    return show
+    return Progress(job, quiet=getattr(args, "quiet", False))
 
 
 def _report_dropped(poses, keep):

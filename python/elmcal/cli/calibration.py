@@ -2,8 +2,50 @@
 from __future__ import annotations
 
 
-from .. import InputError, load_robot
-from ._args import _progress, emit
+from .. import InputError, core, load_robot
+from ._args import _triple, add_output_flags, add_seed, emit, int_in, progress
+
+
+def register(sub) -> None:
+    """The parsers of convert and calibrate."""
+    p = sub.add_parser("convert", help="convert a foreign measurement file to the elmcal measurement CSV",
+                       description="Read a measurement file of another tool and write it as an elmcal measurement "
+                                   "CSV (joints [deg], commanded point [mm], measured point [mm] in the tracker "
+                                   "frame, marked '# measured_frame: tracker').")
+    p.add_argument("--from", dest="source", required=True, choices=["ipa"],
+                   help="source format: ipa (the IPA UR10 data set of Landgraf et al., 2021: ';'-separated, "
+                        "decimal commas, metres and radians)")
+    p.add_argument("file", help="the file to convert")
+    p.add_argument("-o", "--output", required=True, metavar="CSV", help="the measurement CSV to write")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_convert)
+
+    p = sub.add_parser("calibrate", help="registration, kinematic identification, joint harmonics and learned "
+                                         "residuals; the model chosen by cross-validation",
+                       description="Calibrate a robot from real measurements (joints and tracker points): every "
+                                   "candidate model is scored by the same k-fold CV, the best is fitted on all the "
+                                   "training poses and written as a calibration file; every --holdout-every-th "
+                                   "pose is kept out for an honest report [mm].")
+    p.add_argument("data", help="measurement CSV with j*_deg and mx_mm,my_mm,mz_mm (the tracker frame is fine)")
+    p.add_argument("--robot", required=True, help="preset name (ns12-185, ur10) or URDF path of the nominal robot")
+    p.add_argument("-o", "--output", required=True, metavar="CALIBRATION.json", help="the calibration file to write")
+    p.add_argument("--urdf", metavar="FILE", help="also write the calibrated URDF (identified geometry) here")
+    p.add_argument("--holdout-every", type=int_in(0, 10**6, "--holdout-every"), default=4, metavar="N",
+                   help="hold out every Nth pose for the report, fitted on none (default 4; 0: none)")
+    folds = core.CalibrateOptions().folds  # the C++ default
+    p.add_argument("--cv", type=int_in(2, 1000, "--cv"), default=folds, metavar="K",
+                   help=f"folds of the cross-validation that chooses the model (default {folds})")
+    p.add_argument("--candidates", help="comma-separated subset of " + ",".join(core.calibration_candidates())
+                   + " (default: all)")
+    p.add_argument("--tool-start", type=_triple("--tool-start"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+                   help="start value of the measured point (reflector) in the flange frame [mm] (default 0,0,0)")
+    p.add_argument("--robust", action="store_true", help="Huber loss (0.3 mm) against outliers (default: least "
+                   "squares)")
+    add_seed(p, "CV folds and learned residuals")
+    p.add_argument("--report", metavar="DIR", help="also write the calibration report (HTML and PNGs) into this "
+                   "folder (default: none; see elmcal report)")
+    add_output_flags(p, quiet=True)
+    p.set_defaults(func=cmd_calibrate)
 
 def cmd_convert(args) -> int:
     from .. import ipa
@@ -11,6 +53,9 @@ def cmd_convert(args) -> int:
     if args.source != "ipa":
         raise InputError(f"--from: unknown source format '{args.source}' (known: ipa)")
     n = ipa.convert(args.file, args.output)
+    if args.json:
+        emit({"n": int(n), "output": args.output, "measured_frame": "tracker"})
+        return 0
     print(f"wrote {args.output}: {n} poses (measured points in the tracker frame: register with elmcal calibrate)")
     return 0
 
@@ -22,8 +67,9 @@ def cmd_calibrate(args) -> int:
 
     robot = load_robot(args.robot)
     kinds = tuple(args.candidates.split(",")) if args.candidates else C.CANDIDATES
-    cal, rep = C.calibrate_with_holdout(robot, M.read(args.data), args.data, args.holdout_every, args.tool_start,
-                                        kinds, args.cv, args.robust, args.seed, progress=_progress(args))
+    with progress(args, "calibrate") as show:
+        cal, rep = C.calibrate_with_holdout(robot, M.read(args.data), args.data, args.holdout_every, args.tool_start,
+                                            kinds, args.cv, args.robust, args.seed, progress=show)
     C.save_with_report(args.output, cal, rep, args.data)
     if args.urdf:
         write_text_atomic(args.urdf, C.calibrated_urdf(robot, cal))

@@ -4,15 +4,67 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import InputError
-from ._args import emit
+from .. import InputError, core
+from ._args import add_output_flags, emit, hidden_arg, int_in, progress
+
+
+def register(sub) -> None:
+    """The parsers of thesis, elm train and elm predict."""
+    p = sub.add_parser("thesis", help="the thesis's simulations (NS 12-1.85 twin) and the models it should have used",
+                       description="The thesis's four ELM simulations and two multi-output models, each averaged "
+                                   "over --seeds datasets and weight draws, next to the thesis's figures [mm].")
+    p.add_argument("--seeds", type=int_in(1, 10000, "--seeds"), default=20,
+                   help="datasets and weight draws to average over (default 20)")
+    p.add_argument("--plots", metavar="DIR", help="write the analogues of figures 20-23 and a before/after plot "
+                   "(PNG) into this existing folder (default: no plots)")
+    add_output_flags(p, quiet=True)
+    p.set_defaults(func=cmd_thesis)
+
+    pe = sub.add_parser("elm", help="the thesis's elm_train / elm_predict on its text format",
+                        description="ELM training and prediction on the thesis's text format: whitespace-separated "
+                                    "numbers, one sample per line, the target first, then the inputs.")
+    esub = pe.add_subparsers(dest="elm_command", required=True, metavar="{train,predict}")
+    p = esub.add_parser("train", help="train on FILE, print the training time and accuracy",
+                        description="Train an ELM on FILE (first column the target, the rest the inputs) and write "
+                                    "it as an elmcal-model JSON file.")
+    p.add_argument("file", help="training samples: target then inputs per line, whitespace separated")
+    p.add_argument("--type", choices=["regression", "classification"], default="regression",
+                   help="regression (targets are numbers) or classification (targets are whole-number labels); "
+                        "default regression")
+    d = core.ElmOptions()  # the C++ defaults
+    p.add_argument("--hidden", type=hidden_arg("--hidden"), default=d.hidden,
+                   help=f"hidden neurons, or 'auto' (size and --alpha chosen by leave-one-out); default {d.hidden}")
+    p.add_argument("--activation", default=core.name_of(d.activation), choices=["sig", "sin", "hardlim", "tanh", "rbf"],
+                   help=f"hidden activation; default {core.name_of(d.activation)}")
+    p.add_argument("--init", default=core.name_of(d.init), choices=["huang", "standardized"],
+                   help="random input weights: huang (uniform [-1, 1], as the thesis) or standardized "
+                        f"(inputs scaled to unit range first); default {core.name_of(d.init)}")
+    p.add_argument("--solver", default=core.name_of(d.solver), choices=["cod", "ridge"],
+                   help="output weights: cod (Moore-Penrose, as the thesis's pinv) or ridge; "
+                        f"default {core.name_of(d.solver)}")
+    p.add_argument("--alpha", type=float, default=d.alpha,
+                   help=f"ridge regularisation (with --solver ridge), dimensionless; default {d.alpha:g}")
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1, "--seed"), default=d.seed,
+                   help=f"seed of the random hidden weights; default {d.seed}")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL", help="the model file to write (JSON)")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_elm_train)
+    p = esub.add_parser("predict", help="predict FILE with MODEL, print the time and accuracy",
+                        description="Predict the samples of FILE (same format as for train) with MODEL and "
+                                    "print the testing time and accuracy (RMSE, or correct rate).")
+    p.add_argument("model", help="a model file of elm train")
+    p.add_argument("file", help="samples: target then inputs per line, whitespace separated")
+    p.add_argument("-o", "--output", metavar="OUT", help="also write one prediction per line here (default: none)")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_elm_predict)
 
 def cmd_thesis(args) -> int:
     from .. import thesis
 
     if args.seeds < 1:
         raise InputError(f"--seeds must be at least 1, got {args.seeds}")
-    res = thesis.study(args.seeds)
+    with progress(args, "thesis study") as show:
+        res = thesis.study(args.seeds, progress=show)
     plots = []
     if args.plots:
         from .. import plots as P
@@ -66,6 +118,11 @@ def cmd_elm_train(args) -> int:
     acc = rep.train_rmse if args.type == "regression" else rep.train_accuracy
     save(args.output, est, inputs=[f"x{i}" for i in range(X.shape[1])],
          outputs=["target"] if args.type == "regression" else [f"class_{c}" for c in est.classes_])
+    if args.json:
+        emit({"training_time_s": rep.train_time_s, "training_accuracy": float(acc),
+              "accuracy_kind": "rmse" if args.type == "regression" else "correct_rate", "hidden": int(est.hidden_),
+              "n": int(len(t)), "output": args.output})
+        return 0
     print(f"TrainingTime = {rep.train_time_s:.6f} s")
     print(f"TrainingAccuracy = {acc:.6g}" + (" (RMSE)" if args.type == "regression" else " (correct rate)"))
     print(f"wrote {args.output}")
@@ -94,6 +151,10 @@ def cmd_elm_predict(args) -> int:
         acc, kind = float(np.sqrt(np.mean((t - pred) ** 2))), "RMSE"
     if args.output:
         io.write_text_atomic(args.output, "".join(f"{v:.10g}\n" for v in pred))
+    if args.json:
+        emit({"testing_time_s": dt, "testing_accuracy": acc, "accuracy_kind": kind.replace(" ", "_").replace("RMSE", "rmse"),
+              "n": int(len(t)), "output": args.output})
+        return 0
     print(f"TestingTime = {dt:.6f} s")
     print(f"TestingAccuracy = {acc:.6g} ({kind})")
     return 0

@@ -6,7 +6,43 @@ import sys
 import numpy as np
 
 from .. import AnalyticIK, InputError, IkStatus, KinematicsError, NumericIK, check_reachability, comau, core, load_robot
-from ._args import _fmt, _setup, emit
+from ._args import _add_robot_args, _fmt, _setup, emit
+
+
+def register(sub) -> None:
+    """The parsers of pos-to-jnt, jnt-to-pos, info and demo."""
+    p = sub.add_parser("pos-to-jnt", help="PDL2 POS_TO_JNTP: a POS (mm, ZYZ deg) -> joints [deg]",
+                       description="Inverse kinematics as the controller's POS_TO_JNTP: the TCP pose X Y Z [mm] "
+                                   "E1 E2 E3 [ZYZ deg] in $UFRAME -> joints [deg]. Exit 3 when it is not reachable "
+                                   "(the reason named: reach, joint limit, configuration).")
+    _add_robot_args(p)
+    p.add_argument("--cnfg", default="", help="configuration string, e.g. 'W' or 'S E W T4:1' (default: '', the "
+                   "configuration nearest the zero position)")
+    p.add_argument("values", nargs=6, metavar="X Y Z E1 E2 E3", type=float,
+                   help="the POS: position [mm] and ZYZ Euler angles [deg] of the TCP in $UFRAME")
+    p.set_defaults(func=cmd_pos_to_jnt)
+
+    p = sub.add_parser("jnt-to-pos", help="PDL2 JNTP_TO_POS: joints [deg] -> POS and cnfg",
+                       description="Forward kinematics as the controller's JNTP_TO_POS: joints [deg] -> the TCP "
+                                   "POS in $UFRAME [mm, ZYZ deg] and its configuration string. Joints outside "
+                                   "their limits: exit 3 with the joint named (--no-limits to compute anyway).")
+    _add_robot_args(p)
+    p.add_argument("--no-limits", action="store_true", help="compute the POS even for joints outside their limits")
+    p.add_argument("joints", nargs="+", metavar="J", type=float, help="one angle per joint [deg] (A1 A2 ... A6)")
+    p.set_defaults(func=cmd_jnt_to_pos)
+
+    p = sub.add_parser("info", help="summary of a robot model: chain, joint limits, URDF digest",
+                       description="The robot's chain (segments, axes, origins [mm]), joint limits [deg], "
+                                   "URDF digest and the ELM SIMD level of this machine.")
+    p.add_argument("--robot", default="ns12-185", help="preset name (ns12-185, ur10) or URDF path "
+                   "(default: ns12-185)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("demo", help="the main job on the built-in NS 12-1.85 (what `make demo` runs first)",
+                       description="Robot model, the thesis's Appendix A pairs (FK and IK), and a kinematics "
+                                   "benchmark; takes no options.")
+    p.set_defaults(func=cmd_demo)
 
 def cmd_pos_to_jnt(args) -> int:
     robot, fr = _setup(args)
@@ -48,6 +84,13 @@ def cmd_jnt_to_pos(args) -> int:
     q = np.radians(np.array([float(x) for x in args.joints]))
     if q.size != robot.dof:
         raise InputError(f"expected {robot.dof} joint values, got {q.size}")
+    if not args.no_limits and not robot.within_limits(q):
+        lo, hi = np.degrees(robot.lower_limits), np.degrees(robot.upper_limits)
+        qd = np.degrees(q)
+        j = int(np.flatnonzero((qd < lo - 1e-7) | (qd > hi + 1e-7))[0])
+        print(f"elmcal: error: joint {j + 1} ('{robot.joint_names[j]}') = {qd[j]:g} deg is outside its limits "
+              f"[{lo[j]:g}, {hi[j]:g}] deg (--no-limits to compute the POS anyway)", file=sys.stderr)
+        return 3
     T_uf_tcp = np.linalg.inv(fr.uframe) @ robot.fk(q)  # the model carries $BASE and $TOOL
     pos = comau.transform_to_pos(T_uf_tcp)
     try:

@@ -8,7 +8,104 @@ import sys
 import numpy as np
 
 from .. import InputError, comau
-from ._args import _cell, _print_stats, _report_dropped, _twin, emit
+from ._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats, _report_dropped, _twin,
+                    add_output_flags, add_seed, emit, fraction, hidden_arg, int_in, progress)
+
+
+def register(sub) -> None:
+    """The parsers of simulate, fit, evaluate, compensate, validate, iso9283 and export-pdl."""
+    p = sub.add_parser("simulate", help="plan poses, measure them on a twin, write a measurement CSV",
+                       description="Random target positions in the measurement volume (--box), nominal IK in the "
+                                   "cell's frame and configuration, measured on a twin (the simulated real robot "
+                                   "and tracker): a measurement CSV as a calibration would record it.")
+    _add_cell_args(p)
+    p.add_argument("--poses", type=int_in(1, 10**7, "--poses"), default=150,
+                   help="programmed poses; unreachable ones and drop-outs are left out (default 150)")
+    p.add_argument("--dropout", type=fraction("--dropout"), default=0.0,
+                   help="fraction of the poses the tracker misses, 0..1 (default 0)")
+    add_seed(p, "target positions and drop-outs")
+    p.add_argument("-o", "--output", required=True, metavar="CSV", help="the measurement CSV to write")
+    add_output_flags(p, quiet=True)
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("fit", help="fit an error model (ELM) from a measurement CSV in the user frame",
+                       description="Learn the position error e = measured - commanded [mm] as a function of the "
+                                   "commanded position (or joints) with an ELM; no URDF needed. The measured "
+                                   "points must be in the user frame: for tracker-frame files use calibrate.")
+    p.add_argument("data", help="measurement CSV with x_mm,y_mm,z_mm (or j*_deg) and mx_mm,my_mm,mz_mm")
+    p.add_argument("-o", "--output", required=True, metavar="CALIBRATION.json", help="the calibration file to write")
+    p.add_argument("--inputs", choices=["xyz", "joints"], default="xyz",
+                   help="model inputs: the commanded position [mm] or the joints [deg] (default xyz)")
+    p.add_argument("--hidden", type=hidden_arg("--hidden"), default="auto",
+                   help="hidden neurons, or 'auto': size and ridge alpha chosen by leave-one-out (default auto)")
+    p.add_argument("--solver", choices=["cod", "ridge"], default="ridge",
+                   help="output weights: ridge or cod (Moore-Penrose, the thesis's pinv); default ridge")
+    add_seed(p, "random hidden weights")
+    _add_cell_args(p, twin=False, box=False)
+    add_output_flags(p)
+    p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser("evaluate", help="error before and after a calibration on a measurement CSV",
+                       description="Position error [mm] of a measurement CSV before (the nominal robot) and after "
+                                   "(the calibration's prediction). A file measured in another tracker set-up needs "
+                                   "--reregister N.")
+    p.add_argument("model", help="a calibration file (elmcal calibrate or fit), or an elmcal-model file")
+    p.add_argument("data", help="measurement CSV with j*_deg (or x_mm,y_mm,z_mm) and mx_mm,my_mm,mz_mm")
+    p.add_argument("--reregister", type=int_in(0, 10**7, "--reregister"), default=0, metavar="N",
+                   help="calibrations of calibrate: register the tracker anew on N poses spread over the file "
+                        "(another tracker set-up) and evaluate on the others (default 0: the calibration's own "
+                        "registration)")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("compensate", help="compensated commands for the targets of a CSV",
+                       description="For each target, the command that lands the real robot on it: command = "
+                                   "target - e_hat(command), solved by fixed point (the C++ Compensator).")
+    _add_compensation_args(p)
+    p.add_argument("-o", "--output", required=True, metavar="CSV", help="the CSV of commands to write "
+                   "(x_mm,y_mm,z_mm, joints j*_deg)")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_compensate)
+
+    p = sub.add_parser("validate", help="the Krypton protocol on a twin: identify, then validate in closed loop",
+                       description="Program --poses poses on a twin, identify an error model on the measured ones, "
+                                   "then measure --validation other poses with nominal and with compensated "
+                                   "commands (pre/post) [mm].")
+    _add_cell_args(p)
+    p.add_argument("--poses", type=int_in(1, 10**7, "--poses"), default=150,
+                   help="programmed identification poses (default 150)")
+    p.add_argument("--validation", type=int_in(1, 10**6, "--validation"), default=50,
+                   help="validation poses, other than the identification ones (default 50)")
+    p.add_argument("--dropout", type=fraction("--dropout"), default=0.25,
+                   help="fraction of the identification poses the camera misses, 0..1 (default 0.25)")
+    p.add_argument("--inputs", choices=["xyz", "joints"], default="xyz",
+                   help="model inputs: commanded position [mm] or joints [deg] (default xyz)")
+    add_seed(p, "poses and drop-outs")
+    p.add_argument("--model", metavar="CALIBRATION.json",
+                   help="keep the identified model here (default: not kept)")
+    p.add_argument("--plots", metavar="DIR", help="write the pre/post plot (PNG) into this folder (default: none)")
+    add_output_flags(p, quiet=True)
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("iso9283", help="ISO 9283 pose accuracy AP and repeatability RP on a twin",
+                       description="The ISO 9283 cube (5 poses P1..P5) in the measurement volume, --cycles cycles "
+                                   "on a twin: AP and RP [mm] before and, with --model, after compensation.")
+    _add_cell_args(p)
+    p.add_argument("--model", metavar="CALIBRATION.json", help="also measure with the commands compensated by this "
+                   "calibration (default: before only)")
+    p.add_argument("--cycles", type=int_in(2, 10**5, "--cycles"), default=30,
+                   help="cycles through P1..P5 (ISO 9283: 30); default 30")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_iso9283)
+
+    p = sub.add_parser("export-pdl", help="a PDL2 program with the compensated POS/JNTP arrays (Comau C5G)",
+                       description="Compensate the targets (as compensate) and write a PDL2 program holding them "
+                                   "as POSITION and JOINTPOS arrays, with $UFRAME, for the controller.")
+    _add_compensation_args(p)
+    p.add_argument("-o", "--output", required=True, metavar="PROGRAM.pdl", help="the PDL2 program to write")
+    p.add_argument("--name", default="elmcal_compensated", help="the PDL2 program name (default elmcal_compensated)")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_export_pdl)
 
 def cmd_simulate(args) -> int:
     from .. import measurements as M
@@ -16,7 +113,8 @@ def cmd_simulate(args) -> int:
 
     cell = _cell(args)
     twin = _twin(args, cell)
-    d = W.simulate(cell, twin, args.poses, args.box, seed=args.seed, dropout=args.dropout)
+    with progress(args, "simulate") as show:
+        d = W.simulate(cell, twin, args.poses, args.box, seed=args.seed, dropout=args.dropout, progress=show)
     M.write(args.output, joints_deg=d["joints_deg"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
             measured_mm=d["measured_mm"],
             comments=[f"elmcal simulate: robot {args.robot}, twin {args.twin} (seed {args.twin_seed}), "
@@ -128,10 +226,13 @@ def cmd_validate(args) -> int:
 
     cell = _cell(args)
     twin = _twin(args, cell)
-    model = args.model or os.path.join(tempfile.mkdtemp(prefix="elmcal-validate-"), "model.json")
-    res = W.krypton_validate(cell, twin, model, n_programmed=args.poses, n_validation=args.validation,
-                             box_mm=args.box, inputs=args.inputs, dropout=args.dropout,
-                             seed=args.seed)
+    with tempfile.TemporaryDirectory(prefix="elmcal-validate-") as tmp, progress(args, "validate") as show:
+        model = args.model or os.path.join(tmp, "model.json")
+        res = W.krypton_validate(cell, twin, model, n_programmed=args.poses, n_validation=args.validation,
+                                 box_mm=args.box, inputs=args.inputs, dropout=args.dropout,
+                                 seed=args.seed, progress=show)
+    if not args.model:
+        res["model"] = None  # not kept
     plot = None
     if args.plots:
         from .. import plots as P
@@ -151,7 +252,7 @@ def cmd_validate(args) -> int:
     _print_stats("pre", res["pre"])
     _print_stats("post", res["post"])
     print(f"  mean error {res['pre']['mean_mm'] / res['post']['mean_mm']:.0f}x smaller; compensation status "
-          f"{res['compensation_status']}; model {res['model']}")
+          f"{res['compensation_status']}; model " + (res["model"] or "not kept (--model FILE keeps it)"))
     if plot:
         print(f"  wrote {plot}")
     return 0
@@ -198,5 +299,8 @@ def cmd_export_pdl(args) -> int:
             uf[3], uf[5] = 0.0, round(uf[3] + uf[5], 6) + 0.0
     W.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
                  cal.cell.cnfg, uf)
+    if args.json:
+        emit({"n": int(len(out["xyz_mm"])), "status": counts, "output": args.output, "program": args.name})
+        return 0
     print(f"wrote {args.output}: {len(out['xyz_mm'])} compensated POS and JNTP")
     return 0

@@ -1,0 +1,75 @@
+"""Progress of long jobs, for people watching a terminal.
+
+One protocol everywhere, the C++ one (``CalibrateOptions.progress``): a callable
+``progress(stage: str, fraction: float)`` that the services call as they go (``fraction`` of the
+whole job done, 0..1). The services never print; the CLI passes a :class:`Progress`:
+
+- on a terminal, a tqdm bar on stderr (the stage as its description);
+- otherwise (a log, a pipe, CI), one plain line per stage on stderr;
+- nothing with ``quiet``. Never anything on stdout (``--json`` output stays clean).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from typing import Callable, Optional, TextIO
+
+#: The type of a progress callback: (stage, fraction of the whole job done in 0..1).
+ProgressFn = Callable[[str, float], None]
+
+
+def report(progress: Optional[ProgressFn], stage: str, fraction: float) -> None:
+    """Call progress if there is one (what the services use)."""
+    if progress is not None:
+        progress(stage, min(1.0, max(0.0, float(fraction))))
+
+
+class Progress:
+    """A progress callback for the CLI: a bar on a terminal, plain lines otherwise, or nothing.
+
+    Use as a context manager (the bar is closed at the end) and pass the object itself as the
+    ``progress`` argument of a service."""
+
+    def __init__(self, job: str, quiet: bool = False, stream: Optional[TextIO] = None, bar: Optional[bool] = None):
+        self.job = job
+        self.quiet = quiet
+        self.stream = stream if stream is not None else sys.stderr
+        self.bar = (hasattr(self.stream, "isatty") and self.stream.isatty()) if bar is None else bar
+        self._tqdm = None
+        self._stage = None
+        self._t0 = time.perf_counter()
+
+    def __enter__(self) -> "Progress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __call__(self, stage: str, fraction: float) -> None:
+        if self.quiet:
+            return
+        if self.bar:
+            self._bar(stage, fraction)
+        elif stage != self._stage:
+            print(f"  ... {self.job}: {stage}", file=self.stream, flush=True)
+        self._stage = stage
+
+    def _bar(self, stage: str, fraction: float) -> None:
+        if self._tqdm is None:
+            from tqdm import tqdm
+
+            self._tqdm = tqdm(total=1000, file=self.stream, leave=False, dynamic_ncols=True,
+                              bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
+        if stage != self._stage:
+            self._tqdm.set_description_str(f"{self.job}: {stage}", refresh=False)
+        self._tqdm.n = int(round(1000 * min(1.0, max(0.0, fraction))))
+        self._tqdm.refresh()
+
+    def close(self) -> None:
+        if self._tqdm is not None:
+            self._tqdm.close()
+            self._tqdm = None
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self._t0
