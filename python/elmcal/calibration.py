@@ -138,6 +138,11 @@ def parameter_dict(p) -> dict:
             "reason": p.reason}
 
 
+def report_parameters(cal) -> list:
+    """The kinematic parameters of a calibration as reports show them (mm or deg, with standard errors)."""
+    return [parameter_dict(p) for p in cal.parameters]
+
+
 def strongest_correlations(ident, threshold=0.5, at_most=12) -> list:
     """The pairs of identified parameters correlated beyond |r| >= threshold, strongest first: the
     ones the data cannot tell apart well (a calibration engineer's first question)."""
@@ -333,7 +338,9 @@ def calibrate_with_holdout(robot, data: dict, data_path="data", holdout_every=4,
 def save_with_report(path, cal, report: dict, data_path=None):
     """The calibration file with the report of what made it under "report" (atomic write)."""
     d = json.loads(cal.to_json())
-    d["report"] = {k: v for k, v in report.items() if k != "identification"}
+    d["report"] = dict(report)
+    if "identification" in report:  # the parameters are in "kinematics" (SI); the summary stays here
+        d["report"]["identification"] = {k: v for k, v in report["identification"].items() if k != "params"}
     if data_path is not None:
         d["report"]["data"] = str(data_path)
     write_text_atomic(path, json.dumps(d, indent=1))

@@ -10,6 +10,7 @@ whole job done, 0..1). The services never print; the CLI passes a :class:`Progre
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from typing import Callable, Optional, TextIO
@@ -58,7 +59,12 @@ class Progress:
         if self._tqdm is None:
             from tqdm import tqdm
 
-            self._tqdm = tqdm(total=1000, file=self.stream, leave=False, dynamic_ncols=True,
+            try:  # a terminal that reports no size (a bare pty) gets 80 x 24 (tqdm hides bars below row 0)
+                size = os.get_terminal_size(self.stream.fileno())
+            except (OSError, ValueError, AttributeError):
+                size = os.terminal_size((0, 0))
+            self._tqdm = tqdm(total=1000, file=self.stream, leave=False, dynamic_ncols=size.columns > 0,
+                              ncols=None if size.columns > 0 else 80, nrows=None if size.lines > 0 else 24,
                               bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
         if stage != self._stage:
             self._tqdm.set_description_str(f"{self.job}: {stage}", refresh=False)
