@@ -43,20 +43,23 @@ demo: python cpp
 	$(EL) simulate --robot ur10 --poses 200 --seed 2 -o $(DEMO_OUT)/ur10_twin_validation.csv
 	$(EL) calibrate $(DEMO_OUT)/ur10_twin_identification.csv --robot ur10 --quiet -o $(DEMO_OUT)/ur10_twin_calibration.json
 	$(EL) evaluate $(DEMO_OUT)/ur10_twin_calibration.json $(DEMO_OUT)/ur10_twin_validation.csv
+	$(EL) report $(DEMO_OUT)/ur10_twin_calibration.json $(DEMO_OUT)/ur10_twin_validation.csv -o $(DEMO_OUT)/report-ur10-twin
 	$(CTL) --model $(DEMO_OUT)/ur10_twin_calibration.json --targets $(DEMO_OUT)/ur10_twin_validation.csv \
 	  --cycle-ms 2 --output $(DEMO_OUT)/ur10-controller-commands.csv
 	@if [ -d $(IPA) ]; then \
 	  $(EL) convert --from ipa $(IPA)/Series_B/measurements_joint_configurations.csv -o $(DEMO_OUT)/ipa_B.csv && \
 	  $(EL) calibrate $(DEMO_OUT)/ipa_B.csv --robot ur10 --tool-start 0,0,109 -o $(DEMO_OUT)/ur10_calibration_B.json \
-	    --urdf $(DEMO_OUT)/ur10_calibrated_B.urdf --quiet && \
+	    --urdf $(DEMO_OUT)/ur10_calibrated_B.urdf --report $(DEMO_OUT)/report-ipa-B --quiet && \
 	  $(EL) convert --from ipa $(IPA)/Series_A/measurements_grid.csv -o $(DEMO_OUT)/ipa_A.csv && \
-	  $(EL) evaluate $(DEMO_OUT)/ur10_calibration_B.json $(DEMO_OUT)/ipa_A.csv --reregister 31; \
+	  $(EL) evaluate $(DEMO_OUT)/ur10_calibration_B.json $(DEMO_OUT)/ipa_A.csv --reregister 31 && \
+	  $(EL) report $(DEMO_OUT)/ur10_calibration_B.json $(DEMO_OUT)/ipa_A.csv --reregister 31 -o $(DEMO_OUT)/report-ipa-B-on-A; \
 	else echo "(IPA UR10 data not found at $(IPA): real-data calibration skipped)"; fi
-	@echo "demo outputs (plots, model, measurements, PDL2 program, controller commands, UR10 twin and IPA calibrations): $(DEMO_OUT)/"
+	@echo "demo outputs (plots, model, measurements, PDL2 program, controller commands, UR10 twin and IPA calibrations,"
+	@echo "  calibration reports $(DEMO_OUT)/report-*/report.html): $(DEMO_OUT)/"
 
-test: python cpp
+test: python cpp $(STAMPS)/deb-test
 	cd $(CPP_BUILD) && ctest --output-on-failure -j$(JOBS)
-	$(VPY) -m pytest -q
+	ELMCAL_TEST_ARTEFACTS=$(abspath build/test-artefacts) $(VPY) -m pytest -q
 
 bench: python cpp
 	$(CPP_BUILD)/cpp/bench/elmcal-bench-kinematics
@@ -75,6 +78,7 @@ bench: python cpp
 	  --twin thesis --output build/bench-commands.csv
 	$(VPY) benchmarks/bench_identification.py --data $(IPA)
 	$(VPY) benchmarks/ipa_report.py --data $(IPA)
+	$(VPY) benchmarks/bench_report.py --data $(IPA)
 
 deps: $(STAMPS)/deb
 
@@ -97,6 +101,10 @@ $(STAMPS)/deb:
 
 $(STAMPS)/deb-clang: $(STAMPS)/deb
 	$(call install_debs,clang)
+
+# The report test opens the HTML in a real headless browser.
+$(STAMPS)/deb-test: $(STAMPS)/deb
+	$(call install_debs,chromium)
 
 $(STAMPS)/venv: $(STAMPS)/deb
 	@mkdir -p $(STAMPS)

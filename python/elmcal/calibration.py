@@ -187,11 +187,13 @@ def calibrate(nominal, Q, P_mm, p_tip0_mm=(0, 0, 0), kinds=CANDIDATES, k=5, robu
     return res.calibration, report_dict(res.report)
 
 
-def evaluate_file(path, data: dict, data_path="data", reregister=0) -> dict:
-    """before: the nominal robot registered on the data; after: the calibration.
-    With reregister = N, both are registered anew on N poses spread evenly over the
-    file (a new tracker set-up) and evaluated on the others; otherwise the
-    calibration keeps its own registration and the nominal is registered on all."""
+def errors_tracker_frame(path, data: dict, data_path="data", reregister=0) -> dict:
+    """Per-pose error vectors [mm] of a calibration of `calibrate` on a measurement file (tracker
+    frame). before: the nominal robot registered on the data; after: the calibration. With
+    reregister = N, both are registered anew on N poses spread evenly over the file (a new tracker
+    set-up) and evaluated on the others; otherwise the calibration keeps its own registration and
+    the nominal is registered on all. Returns before_mm, after_mm (n x 3, the evaluated poses),
+    evaluated (mask over the file), in_domain (per evaluated pose), calibration (as used)."""
     from . import measurements as M
 
     cal = Calibration.load(str(path))
@@ -212,16 +214,24 @@ def evaluate_file(path, data: dict, data_path="data", reregister=0) -> dict:
         before = P[ev] - registered_nominal_mm(nominal, Q[fit], P[fit], Q[ev], p0)
     else:
         before = P - registered_nominal_mm(nominal, Q, P, Q, p0)
-    after = P[ev] - predict_mm(cal, Q[ev])
-    dom = np.asarray(cal.in_domain(Q[ev]), bool)
-    out = {"n": int(ev.sum()), "before": error_stats(before), "after": error_stats(after), "kind": cal.kind,
-           "in_domain_fraction": float(dom.mean()), "robot": cal.nominal.name}
+    return {"before_mm": before, "after_mm": P[ev] - predict_mm(cal, Q[ev]), "evaluated": ev,
+            "in_domain": np.asarray(cal.in_domain(Q[ev]), bool), "calibration": cal,
+            "reregistered_on": int(len(Q) - ev.sum())}
+
+
+def evaluate_file(path, data: dict, data_path="data", reregister=0) -> dict:
+    """The statistics of errors_tracker_frame; an after-error orders of magnitude above the
+    before-error is refused (the calibration does not belong to the data)."""
+    r = errors_tracker_frame(path, data, data_path, reregister)
+    cal = r["calibration"]
+    out = {"n": int(r["evaluated"].sum()), "before": error_stats(r["before_mm"]), "after": error_stats(r["after_mm"]),
+           "kind": cal.kind, "in_domain_fraction": float(r["in_domain"].mean()), "robot": cal.nominal.name}
     check_plausible(out["before"], out["after"], data_path,
                     "The file was probably measured in another tracker set-up: register anew with --reregister N "
                     "(N >= 3 poses spread over the file, e.g. 31)" if not reregister else
                     "Was it made for another robot or tool?")
     if reregister:
-        out["reregistered_on"] = int(len(Q) - ev.sum())
+        out["reregistered_on"] = r["reregistered_on"]
     return out
 
 
@@ -307,6 +317,11 @@ def _first_seed(comp, T_frame_target):
 
 # --- services a script (and the CLI) calls ----------------------------------------------
 
+def holdout_mask(n: int, every: int) -> np.ndarray:
+    """The poses calibrate holds out: every `every`-th (the last of each group of `every`); 0: none."""
+    return (np.arange(n) % every == every - 1) if every > 1 else np.zeros(n, bool)
+
+
 def calibrate_with_holdout(robot, data: dict, data_path="data", holdout_every=4, p_tip0_mm=(0, 0, 0),
                            kinds=CANDIDATES, k=None, robust=False, seed=0, progress=None):
     """`elmcal calibrate`: hold out every Nth pose (0: none), calibrate on the rest (CV choice),
@@ -320,8 +335,7 @@ def calibrate_with_holdout(robot, data: dict, data_path="data", holdout_every=4,
         raise InputError(f"{data_path}: {Q.shape[1]} joint columns, robot '{robot.name}' has {robot.dof} joints")
     if holdout_every < 0 or holdout_every == 1:
         raise InputError(f"--holdout-every must be 0 (none) or at least 2, got {holdout_every}")
-    n = len(Q)
-    test = (np.arange(n) % holdout_every == holdout_every - 1) if holdout_every > 1 else np.zeros(n, bool)
+    test = holdout_mask(len(Q), holdout_every)
     tr = ~test
     k = core.CalibrateOptions().folds if k is None else k
     cal, rep = calibrate(robot, Q[tr], P[tr], p_tip0_mm, kinds, k, robust, seed, progress)
@@ -389,6 +403,21 @@ def compensate_data(cal, data: dict, data_path="targets", max_correction_mm=None
     out["keep"] = np.array([st not in ("unreachable", "invalid_input") for st in out["status"]])
     out["status_counts"] = {s: out["status"].count(s) for s in sorted(set(out["status"]))}
     return out
+
+
+def errors_of(model_path, data: dict, data_path="data", reregister=0) -> dict:
+    """Per-pose error vectors before and after any calibration or error model (what reports plot):
+    before_mm, after_mm (n x 3), evaluated (mask over the file), in_domain, frame ("tracker" or
+    "user"). See errors_tracker_frame and workflow.errors_user_frame."""
+    from . import workflow as W
+    from .io import is_calibration_file
+
+    if is_calibration_file(model_path) and Calibration.load(str(model_path)).cell.targets_in_measurement_frame:
+        return dict(errors_tracker_frame(model_path, data, data_path, reregister), frame="tracker")
+    if reregister:
+        raise InputError("--reregister applies to calibrations made by elmcal calibrate (tracker frame); "
+                         f"{model_path} is an error model of elmcal fit (user frame)")
+    return dict(W.errors_user_frame(model_path, data, data_path), frame="user")
 
 
 def evaluate_any(model_path, data: dict, data_path="data", reregister=0) -> dict:

@@ -7,6 +7,7 @@ whole job done, 0..1). The services never print; the CLI passes a :class:`Progre
 - on a terminal, a tqdm bar on stderr (the stage as its description);
 - otherwise (a log, a pipe, CI), one plain line per stage on stderr;
 - nothing with ``quiet``. Never anything on stdout (``--json`` output stays clean).
+Jobs done within ``delay_s`` (0.3 s) show nothing: only long jobs talk.
 """
 from __future__ import annotations
 
@@ -31,8 +32,11 @@ class Progress:
     Use as a context manager (the bar is closed at the end) and pass the object itself as the
     ``progress`` argument of a service."""
 
-    def __init__(self, job: str, quiet: bool = False, stream: Optional[TextIO] = None, bar: Optional[bool] = None):
+    def __init__(self, job: str, quiet: bool = False, stream: Optional[TextIO] = None, bar: Optional[bool] = None,
+                 delay_s: float = 0.3):
         self.job = job
+        self.delay_s = delay_s
+        self._shown = None  # the last stage printed (plain lines)
         self.quiet = quiet
         self.stream = stream if stream is not None else sys.stderr
         self.bar = (hasattr(self.stream, "isatty") and self.stream.isatty()) if bar is None else bar
@@ -49,10 +53,14 @@ class Progress:
     def __call__(self, stage: str, fraction: float) -> None:
         if self.quiet:
             return
+        if self.elapsed_s < self.delay_s:  # a quick job says nothing
+            self._stage = stage
+            return
         if self.bar:
             self._bar(stage, fraction)
-        elif stage != self._stage:
+        elif stage != self._shown:
             print(f"  ... {self.job}: {stage}", file=self.stream, flush=True)
+            self._shown = stage
         self._stage = stage
 
     def _bar(self, stage: str, fraction: float) -> None:

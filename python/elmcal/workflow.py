@@ -202,21 +202,21 @@ def save_fit(path, est, X, names, cell: Cell, margin=0.05, distance_factor=2.0):
     return cal
 
 
-def evaluate(model_path, data: dict, path="data") -> dict:
-    """before = |e| = |measured - commanded|, after = |measured - predicted| on a
-    measurement set in the model's user frame (an error model of `elmcal fit`)."""
+def errors_user_frame(model_path, data: dict, path="data") -> dict:
+    """Per-pose error vectors [mm] of an error model of `elmcal fit` on a measurement set in its
+    user frame: before_mm = e = measured - commanded, after_mm = measured - predicted (n x 3);
+    evaluated (all poses), in_domain (per pose)."""
     from .io import is_calibration_file
 
     E = errors_mm(data, path)
+    everything = np.ones(len(E), bool)
     if not is_calibration_file(model_path):  # an elmcal-model file of elmcal 0.1
         elm, meta = core.load_model(str(model_path))
         inputs = "joints" if meta.inputs[0].startswith("j") else "xyz"
         X, names = model_inputs(data, inputs, path)
         if names != list(meta.inputs):
             raise InputError(f"{path}: the model takes {list(meta.inputs)}, the file has {names}")
-        out = {"n": int(len(E)), "before": error_stats(E), "after": error_stats(E - elm.predict(X))}
-        check_plausible(out["before"], out["after"], path, "Was it made for another robot, tool or user frame?")
-        return out
+        return {"before_mm": E, "after_mm": E - elm.predict(X), "evaluated": everything, "in_domain": everything}
     cal = core.Calibration.load(str(model_path))
     if "joints_deg" in data and data["joints_deg"] is not None:
         Q = np.radians(data["joints_deg"])
@@ -230,7 +230,16 @@ def evaluate(model_path, data: dict, path="data") -> dict:
         if not ok.all():
             raise InputError(f"{path}: {int((~ok).sum())} commanded pose(s) unreachable for the nominal robot")
     P = M.require(data, "measured_mm", path, "evaluation")
-    out = {"n": int(len(E)), "before": error_stats(E), "after": error_stats(P - cal.predict(Q) * 1000.0)}
+    return {"before_mm": E, "after_mm": P - cal.predict(Q) * 1000.0, "evaluated": everything,
+            "in_domain": np.asarray(cal.in_domain(Q), bool), "calibration": cal}
+
+
+def evaluate(model_path, data: dict, path="data") -> dict:
+    """before = |e| = |measured - commanded|, after = |measured - predicted| on a measurement set
+    in the model's user frame (an error model of `elmcal fit`); an after-error orders of magnitude
+    above the before-error is refused."""
+    r = errors_user_frame(model_path, data, path)
+    out = {"n": int(len(r["before_mm"])), "before": error_stats(r["before_mm"]), "after": error_stats(r["after_mm"])}
     check_plausible(out["before"], out["after"], path, "Was it made for another robot, tool or user frame?")
     return out
 

@@ -114,12 +114,11 @@ def test_json_on_every_command_that_prints_a_result(tmp_path, ipa_series):
 def test_progress_plain_lines_off_a_terminal_bar_on_one_and_quiet(tmp_path):
     sim = run("simulate", "--robot", "ur10", "--poses", "300", "--seed", "1", "-o", tmp_path / "u.csv")
     assert sim.returncode == 0, sim.stderr
-    p = run("calibrate", tmp_path / "u.csv", "--robot", "ur10", "--candidates", "nominal,kinematic",
-            "-o", tmp_path / "c.json", "--json")
+    p = run("calibrate", tmp_path / "u.csv", "--robot", "ur10", "-o", tmp_path / "c.json", "--json")
     assert p.returncode == 0, p.stderr
     json.loads(p.stdout)  # progress never on stdout
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("  ... calibrate: ")]
-    assert any("fold 1/5" in ln for ln in lines) and any("identification" in ln for ln in lines), p.stderr
+    assert any("fold 2/5" in ln for ln in lines) and any("final fit" in ln for ln in lines), p.stderr
     q = run("calibrate", tmp_path / "u.csv", "--robot", "ur10", "--candidates", "nominal,kinematic",
             "-o", tmp_path / "c2.json", "--quiet")
     assert q.returncode == 0 and "..." not in q.stderr
@@ -138,7 +137,7 @@ def test_progress_plain_lines_off_a_terminal_bar_on_one_and_quiet(tmp_path):
             chunks.append(c)
     reader = threading.Thread(target=drain)
     reader.start()
-    t = subprocess.run([sys.executable, "-m", "elmcal", "thesis", "--seeds", "3"], stdout=subprocess.PIPE,
+    t = subprocess.run([sys.executable, "-m", "elmcal", "thesis", "--seeds", "6"], stdout=subprocess.PIPE,
                        stderr=slave, text=True)
     os.close(slave)
     reader.join(timeout=10)

@@ -47,6 +47,24 @@ def register(sub) -> None:
     add_output_flags(p, quiet=True)
     p.set_defaults(func=cmd_calibrate)
 
+    p = sub.add_parser("report", help="the calibration report (one self-contained HTML page and PNGs) on a "
+                                      "validation set",
+                       description="Write the report a calibration engineer hands over: errors before and after "
+                                   "on a validation set (histograms, per pose, per axis, over the workspace), the CV "
+                                   "table, the identified parameters with standard errors and correlations, the "
+                                   "joint-error curves, domain coverage, ISO 9283 AP/RP on repeated poses, and the "
+                                   "data, robot, tool and software it came from.")
+    p.add_argument("model", help="a calibration file (elmcal calibrate or fit)")
+    p.add_argument("data", help="the validation measurement CSV (the same set-up, or give --reregister)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="the folder to write report.html and the "
+                   "PNGs into (created if missing)")
+    p.add_argument("--reregister", type=int_in(0, 10**7, "--reregister"), default=0, metavar="N",
+                   help="register the tracker anew on N poses of the set (another set-up) and report on the others "
+                        "(default 0: the calibration's own registration)")
+    p.add_argument("--title", help="the page title (default: 'Calibration report: ROBOT (MODEL)')")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_report)
+
 def cmd_convert(args) -> int:
     from .. import ipa
 
@@ -68,16 +86,54 @@ def cmd_calibrate(args) -> int:
     robot = load_robot(args.robot)
     kinds = tuple(args.candidates.split(",")) if args.candidates else C.CANDIDATES
     with progress(args, "calibrate") as show:
-        cal, rep = C.calibrate_with_holdout(robot, M.read(args.data), args.data, args.holdout_every, args.tool_start,
+        data = M.read(args.data)
+    cal, rep = C.calibrate_with_holdout(robot, data, args.data, args.holdout_every, args.tool_start,
                                             kinds, args.cv, args.robust, args.seed, progress=show)
     C.save_with_report(args.output, cal, rep, args.data)
     if args.urdf:
         write_text_atomic(args.urdf, C.calibrated_urdf(robot, cal))
+    if args.report:
+        rep["report"] = _write_report(args, data)
     if args.json:
         emit(rep)
         return 0
     print(_calibration_text(robot.name, rep, args))
-    print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else ""))
+    print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else "")
+          + (f"; report {rep['report']}" if args.report else ""))
+    return 0
+
+
+def _write_report(args, data) -> str:
+    """calibrate --report: the report of the new calibration on its held-out poses."""
+    import os
+
+    import numpy as np
+
+    from .. import calibration as C
+    from .. import report
+
+    os.makedirs(args.report, exist_ok=True)
+    n = len(data["measured_mm"])
+    mask = C.holdout_mask(n, args.holdout_every)
+    held = bool(mask.any())
+    title = (f"Calibration report: {args.data}, {int(mask.sum())} held-out poses" if held else
+             f"Calibration report: {args.data} (no held-out poses: on the training poses)")
+    return report.write(args.output, args.data, args.report, mask=mask if held else np.ones(n, bool), title=title,
+                        data=data).html
+
+
+def cmd_report(args) -> int:
+    import os
+
+    from .. import report
+
+    os.makedirs(args.output, exist_ok=True)
+    r = report.write(args.model, args.data, args.output, reregister=args.reregister, title=args.title)
+    if args.json:
+        emit({"html": r.html, "figures": r.figures, **r.summary})
+        return 0
+    print(f"wrote {r.html} and {len(r.figures)} figures: {r.summary['n']} validation poses, mean error "
+          f"{r.summary['before']['mean_mm']:.4f} mm before, {r.summary['after']['mean_mm']:.4f} mm after")
     return 0
 
 

@@ -1,0 +1,192 @@
+"""The calibration report: one self-contained HTML page (figures embedded, opens offline) and its
+PNGs, for a calibration file and a validation set -- what a calibration engineer hands over.
+
+Contents: the key figures (error before and after, mean / RMS / p95 / max [mm]), error
+histograms, the error per pose and per axis, the error over the workspace (XY and XZ maps), the
+cross-validation table that chose the model, the identified parameters with their standard errors
+and strongest correlations, the ones that could not be identified and why, the joint-error curves
+dq_j(q_j), the validation poses against the calibration's domain, ISO 9283 AP/RP where the set
+repeats poses, and where it all came from (data, robot, tool, software version).
+
+    elmcal.report.write(calibration_path, data_path, out_dir)  ->  ReportFiles
+"""
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, core
+from . import calibration as C
+from . import measurements as M
+from .io import read_text, write_text_atomic
+from .workflow import error_stats
+
+#: The page and figure files of a report.
+HTML_NAME = "report.html"
+
+
+@dataclass
+class ReportFiles:
+    """What write() wrote: the HTML page, the PNGs, and the key numbers it shows."""
+    html: str
+    figures: list = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+
+
+def select_rows(data: dict, mask) -> dict:
+    """The measurement dict restricted to the poses in mask (per-pose arrays and lists)."""
+    mask = np.asarray(mask, bool)
+    n = len(mask)
+    out = {}
+    for k, v in data.items():
+        if isinstance(v, np.ndarray) and v.shape[:1] == (n,):
+            out[k] = v[mask]
+        elif isinstance(v, list) and len(v) == n:
+            out[k] = [x for x, m in zip(v, mask) if m]
+        else:
+            out[k] = v
+    return out
+
+
+def iso9283_repeats(joints_deg, before_mm, after_mm, min_repeats=3) -> list:
+    """ISO 9283 AP and RP [mm] for every pose the set repeats (the same joints, to 1e-3 deg):
+    AP = |mean error|, RP = mean(l) + 3 s(l), l the distances of the measured points from their
+    barycentre (RP does not depend on the calibration)."""
+    if joints_deg is None or len(joints_deg) == 0:
+        return []
+    keys = [tuple(np.round(q, 3)) for q in np.asarray(joints_deg, float)]
+    groups = {}
+    for i, k in enumerate(keys):
+        groups.setdefault(k, []).append(i)
+    rows = []
+    for k, idx in groups.items():
+        if len(idx) < min_repeats:
+            continue
+        b, a = before_mm[idx], after_mm[idx]
+        l = np.linalg.norm(b - b.mean(axis=0), axis=1)  # measured minus a fixed command: same spread
+        rows.append({"pose": f"J({', '.join(f'{v:.1f}' for v in k)})", "n": len(idx),
+                     "AP_before_mm": float(np.linalg.norm(b.mean(axis=0))),
+                     "AP_after_mm": float(np.linalg.norm(a.mean(axis=0))),
+                     "RP_mm": float(l.mean() + 3 * l.std(ddof=1))})
+    return rows
+
+
+def _stats_rows(report: dict, key: str, chosen: str) -> list:
+    return [{"model": k, "chosen": k == chosen, **v} for k, v in (report.get(key) or {}).items()]
+
+
+def _domain_columns(file_json: dict, data: dict):
+    """(names, lower, upper, values (n x k)) of the learned residual's domain, or None."""
+    res = file_json.get("residual") or {}
+    dom = res.get("domain")
+    if not dom:
+        return None
+    names = list(res.get("model", {}).get("inputs", []))
+    cols = {f"j{i + 1}_deg": ("joints_deg", i) for i in range(64)}
+    cols.update({n: ("xyz_mm", i) for i, n in enumerate(M.XYZ)})
+    vals = []
+    for n in names:
+        key, i = cols.get(n, (None, None))
+        if key is None or data.get(key) is None:
+            return None
+        vals.append(np.asarray(data[key])[:, i])
+    return names, np.asarray(dom["lower"], float), np.asarray(dom["upper"], float), np.column_stack(vals)
+
+
+def _joint_curves(cal):
+    """Per harmonic joint: (name, q_deg grid, dq_mdeg, fitted range deg, margin deg)."""
+    je = cal.joint_errors
+    if je.empty:
+        return []
+    names = cal.nominal.joint_names
+    out = []
+    for j, h in enumerate(je.joints):
+        if h.harmonics < 0:
+            continue
+        lo, hi = np.degrees(h.lower_rad), np.degrees(h.upper_rad)
+        m = np.degrees(je.margin_rad)
+        q = np.linspace(lo - m, hi + m, 600)
+        Q = np.zeros((len(q), cal.dof))
+        Q[:, j] = np.radians(q)
+        D, _ = je.delta(Q, core.DomainPolicy.clamp)
+        out.append((names[j], q, np.degrees(np.asarray(D)[:, j]) * 1000.0, (lo, hi), m))
+    return out
+
+
+def gather(calibration_path, data: dict, data_path="data", reregister=0, mask=None) -> dict:
+    """Everything the report shows, as numbers (no figures yet)."""
+    cal = C.Calibration.load(str(calibration_path))
+    fj = json.loads(read_text(calibration_path, "calibration file"))
+    rep = fj.get("report", {})
+    sub = data if mask is None else select_rows(data, mask)
+    ev = C.errors_of(calibration_path, sub, data_path, reregister)
+    evd = select_rows(sub, ev["evaluated"])
+    before, after = np.asarray(ev["before_mm"]), np.asarray(ev["after_mm"])
+    if len(before) != len(after):  # not re-registered: the nominal is evaluated on all poses too
+        before = before[ev["evaluated"]]
+    params = C.report_parameters(cal)
+    ident = rep.get("identification") or {}
+    return {
+        "cal": cal, "file": fj, "report": rep, "data": evd, "frame": ev["frame"],
+        "before_mm": before, "after_mm": after, "in_domain": np.asarray(ev["in_domain"], bool),
+        "before": error_stats(before), "after": error_stats(after),
+        "reregistered_on": ev.get("reregistered_on", 0),
+        "cv": _stats_rows(rep, "cv", rep.get("chosen")), "holdout": _stats_rows(rep, "holdout", rep.get("chosen")),
+        "identified": [p for p in params if p["identified"]],
+        "unidentified": [p for p in params if not p["identified"]],
+        "identification": ident, "correlations": ident.get("correlations", []),
+        "joint_curves": _joint_curves(cal), "domain": _domain_columns(fj, evd),
+        "iso": iso9283_repeats(evd.get("joints_deg"), before, after),
+        "source": {"calibration": str(calibration_path), "data": str(data_path), "robot": cal.nominal.name,
+                   "urdf_digest": cal.nominal_urdf_digest, "kind": cal.kind,
+                   "tool_mm": [float(v) for v in cal.T_tip_tool[:3, 3] * 1000.0],
+                   "calibration_data": rep.get("data"), "created": fj.get("created"),
+                   "software": f"elmcal {__version__}",
+                   "report_created": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")},
+    }
+
+
+def _embed(path: str) -> str:
+    return "data:image/png;base64," + base64.b64encode(Path(path).read_bytes()).decode("ascii")
+
+
+def write(calibration_path, data_path, out_dir, reregister=0, mask=None, title=None, data=None) -> ReportFiles:
+    """Write the report of a calibration on a validation set into out_dir (an existing folder):
+    report.html (self-contained) and one PNG per figure. `mask` restricts the set to some poses
+    (calibrate --report: the held-out ones); `data` is the measurement dict if already read."""
+    from . import report_figures as F
+    from .core import InputError
+
+    if not os.path.isdir(out_dir):
+        raise InputError(f"report folder '{out_dir}' does not exist")
+    data = M.read(data_path) if data is None else data
+    g = gather(calibration_path, data, data_path, reregister, mask)
+    figs = F.all_figures(g, out_dir)
+    html = render(g, figs, title or f"Calibration report: {g['source']['robot']} ({g['source']['kind']})")
+    page = os.path.join(out_dir, HTML_NAME)
+    write_text_atomic(page, html)
+    summary = {"n": int(len(g["after_mm"])), "before": g["before"], "after": g["after"],
+               "in_domain_fraction": float(g["in_domain"].mean()) if len(g["in_domain"]) else 0.0,
+               "chosen": g["report"].get("chosen", g["source"]["kind"])}
+    return ReportFiles(html=page, figures=[f["path"] for f in figs], summary=summary)
+
+
+def render(g: dict, figs: list, title: str) -> str:
+    """The HTML page (Jinja2 template report.html.j2, autoescaped), figures embedded."""
+    import jinja2
+
+    env = jinja2.Environment(loader=jinja2.PackageLoader("elmcal", "templates"),
+                             autoescape=jinja2.select_autoescape(["html", "j2"]), undefined=jinja2.StrictUndefined,
+                             trim_blocks=True, lstrip_blocks=True)
+    env.filters["mm"] = lambda v, nd=4: "–" if v is None else f"{v:.{nd}f}"
+    env.filters["g"] = lambda v: f"{v:.4g}"
+    figures = [dict(f, src=_embed(f["path"])) for f in figs]
+    return env.get_template("report.html.j2").render(
+        title=title, g=g, figures=figures, src=g["source"], ident=g["identification"],
+        n_eval=len(g["after_mm"]), in_domain=float(g["in_domain"].mean()) if len(g["in_domain"]) else 0.0)
