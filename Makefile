@@ -13,7 +13,7 @@ DEB_PKGS := g++ make python3-venv python3-dev libeigen3-dev liborocos-kdl-dev li
 PY_TOOLS := pip scikit-build-core pybind11 cmake ninja
 SOURCES  := VERSION $(shell find cpp python data tests/cpp examples cmake -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.pyi' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' -o -name '*.cmake' -o -name '*.toml' \) 2>/dev/null) CMakeLists.txt pyproject.toml
 
-.PHONY: demo test bench deps python cpp clean stubs fuzz sanitize
+.PHONY: demo test bench deps python cpp clean stubs fuzz sanitize sanitize-ci
 .DEFAULT_GOAL := demo
 
 DEMO_OUT ?= demo-out
@@ -161,6 +161,12 @@ sanitize: python
 	  PYTHONPATH=$(abspath $(SAN_BUILD)/py) LD_PRELOAD="$$(gcc -print-file-name=libasan.so) $$(gcc -print-file-name=libubsan.so)" \
 	    $(SAN_ENV) $(VPY) -m pytest -q -p no:cacheprovider; \
 	fi
+
+# The reduced set .ci/run runs (the whole of `make sanitize` takes ~50 min here): the library and
+# the parsers' fuzz drivers under ASan + UBSan, each over its corpus and 3000 mutants.
+sanitize-ci:
+	$(MAKE) sanitize SANITIZE_PYTEST=0 SAN_TARGETS="--target fuzz_calibration_json --target fuzz_urdf --target fuzz_targets" \
+	  SAN_CTEST="-R ^fuzz_"
 
 # Coverage-guided fuzzing of the C++ parsers (model/calibration JSON, URDF, controller targets):
 # libFuzzer (clang) under AddressSanitizer + UBSan, FUZZ_RUNS executions per parser, starting from

@@ -255,6 +255,30 @@ std::shared_ptr<const Calibration> from_v1(const Reader& r, const json& j) {
   return Calibration::create(std::move(p));
 }
 
+// kinematics.parameters[]: value_m / std_m or value_rad / std_rad; files of elmcal 0.2.0 and
+// before: "value" and "std" with a "unit" field (or none: m).
+std::vector<ParamEstimate> read_parameters(const Reader& r, const json& params) {
+  if (!params.is_array()) r.fail("kinematics.parameters", "expected an array");
+  std::vector<ParamEstimate> out;
+  for (std::size_t i = 0; i < params.size(); ++i) {
+    const std::string w = "kinematics.parameters[" + std::to_string(i) + "]";
+    const json& q = params[i];
+    ParamEstimate e;
+    e.name = r.str(r.at(q, "name", w), w + ".name");
+    e.unit = q.contains("value_rad") ? "rad" : q.contains("value_m") ? "m"
+             : q.contains("unit") ? r.str(q["unit"], w + ".unit") : "m";
+    if (e.unit != "m" && e.unit != "rad") r.fail(w + ".unit", "'" + e.unit + "' is not m or rad");
+    const bool keyed = q.contains("value_" + e.unit);
+    const std::string vk = keyed ? "value_" + e.unit : "value", sk = keyed ? "std_" + e.unit : "std";
+    e.value = r.num(r.at(q, vk, w), w + "." + vk);
+    e.std = r.num(r.at(q, sk, w), w + "." + sk);
+    e.identified = r.boolean(r.at(q, "identified", w), w + ".identified");
+    e.reason = r.str(r.at(q, "reason", w), w + ".reason");
+    out.push_back(std::move(e));
+  }
+  return out;
+}
+
 }  // namespace
 
 std::shared_ptr<const Calibration> Calibration::from_json(const std::string& text, const std::string& src) {
@@ -287,25 +311,7 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
     p.base_link = r.str(r.at(robot, "base_link", "robot"), "robot.base_link");
     p.tip_link = r.str(r.at(robot, "tip_link", "robot"), "robot.tip_link");
     const std::string digest = r.str(r.at(robot, "nominal_urdf_digest", "robot"), "robot.nominal_urdf_digest");
-    const json& params = r.at(r.at(j, "kinematics", ""), "parameters", "kinematics");
-    if (!params.is_array()) r.fail("kinematics.parameters", "expected an array");
-    for (std::size_t i = 0; i < params.size(); ++i) {
-      const std::string w = "kinematics.parameters[" + std::to_string(i) + "]";
-      const json& q = params[i];
-      ParamEstimate e;
-      e.name = r.str(r.at(q, "name", w), w + ".name");
-      // value_m / value_rad; files of elmcal 0.2.0 and before: "value" with a "unit" field (or none: m)
-      e.unit = q.contains("value_rad") ? "rad" : q.contains("value_m") ? "m"
-               : q.contains("unit") ? r.str(q["unit"], w + ".unit") : "m";
-      if (e.unit != "m" && e.unit != "rad") r.fail(w + ".unit", "'" + e.unit + "' is not m or rad");
-      const bool keyed = q.contains("value_" + e.unit);
-      const std::string vk = keyed ? "value_" + e.unit : "value", sk = keyed ? "std_" + e.unit : "std";
-      e.value = r.num(r.at(q, vk.c_str(), w), w + "." + vk);
-      e.std = r.num(r.at(q, sk.c_str(), w), w + "." + sk);
-      e.identified = r.boolean(r.at(q, "identified", w), w + ".identified");
-      e.reason = r.str(r.at(q, "reason", w), w + ".reason");
-      p.parameters.push_back(std::move(e));
-    }
+    p.parameters = read_parameters(r, r.at(r.at(j, "kinematics", ""), "parameters", "kinematics"));
     const json& reg = r.at(j, "registration", "");
     p.T_meas_base = r.transform(r.at(reg, "T_meas_base_m", "registration"), "registration.T_meas_base_m");
     p.T_tip_tool = r.transform(r.at(reg, "T_tip_tool_m", "registration"), "registration.T_tip_tool_m");

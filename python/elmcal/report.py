@@ -23,6 +23,7 @@ import numpy as np
 
 from . import __version__, core
 from . import calibration as C
+from . import evaluation as E
 from . import measurements as M
 from .io import read_text, write_text_atomic
 from .workflow import error_stats
@@ -125,7 +126,7 @@ def gather(calibration_path, data: dict, data_path="data", reregister=0, mask=No
     fj = json.loads(read_text(calibration_path, "calibration file"))
     rep = fj.get("report", {})
     sub = data if mask is None else select_rows(data, mask)
-    ev = C.errors_of(calibration_path, sub, data_path, reregister)
+    ev = E.errors_of(calibration_path, sub, data_path, reregister)
     evd = select_rows(sub, ev["evaluated"])
     before, after = np.asarray(ev["before_mm"]), np.asarray(ev["after_mm"])
     if len(before) != len(after):  # not re-registered: the nominal is evaluated on all poses too

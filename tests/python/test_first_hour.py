@@ -21,16 +21,15 @@ def ipa_cal(ipa_series, tmp_path_factory):
     """A (kinematic) calibration of Series B; Series A was measured in another tracker set-up."""
     _, files = ipa_series
     out = tmp_path_factory.mktemp("cal") / "calB.json"
-    p = run("calibrate", files["B"], "--robot", "ur10", "--tool-start", "0,0,109", "--candidates",
-            "nominal,kinematic", "--quiet", "-o", out)
+    p = run("calibrate", files["B"], "--robot", "ur10", "--tool-start", "0,0,109", "--json", "-o", out)
     assert p.returncode == 0, p.stderr
-    return out, files
+    return out, files, p
 
 
 # --- guards -------------------------------------------------------------------------------------
 
 def test_evaluate_on_another_tracker_set_up_is_refused(ipa_cal):
-    cal, files = ipa_cal
+    cal, files, _ = ipa_cal
     p = run("evaluate", cal, files["A"])  # was: "after mean 3346.77 mm" next to "before 1.02", exit 0
     assert p.returncode == 2
     assert "does not belong to this data" in p.stderr and "--reregister N" in p.stderr
@@ -111,17 +110,29 @@ def test_json_on_every_command_that_prints_a_result(tmp_path, ipa_series):
 
 # --- progress -----------------------------------------------------------------------------------
 
-def test_progress_plain_lines_off_a_terminal_bar_on_one_and_quiet(tmp_path):
-    sim = run("simulate", "--robot", "ur10", "--poses", "300", "--seed", "1", "-o", tmp_path / "u.csv")
-    assert sim.returncode == 0, sim.stderr
-    p = run("calibrate", tmp_path / "u.csv", "--robot", "ur10", "-o", tmp_path / "c.json", "--json")
-    assert p.returncode == 0, p.stderr
+def test_progress_plain_lines_off_a_terminal_bar_on_one_and_quiet(ipa_cal, tmp_path):
+    cal, files, p = ipa_cal  # calibrate Series B (2-3 s), stderr not a terminal, --json
     json.loads(p.stdout)  # progress never on stdout
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("  ... calibrate: ")]
     assert any("fold 2/5" in ln for ln in lines) and any("final fit" in ln for ln in lines), p.stderr
-    q = run("calibrate", tmp_path / "u.csv", "--robot", "ur10", "--candidates", "nominal,kinematic",
-            "-o", tmp_path / "c2.json", "--quiet")
+    q = run("calibrate", files["B"], "--robot", "ur10", "--tool-start", "0,0,109", "--quiet", "-o", tmp_path / "q.json")
     assert q.returncode == 0 and "..." not in q.stderr
+    # the display itself: a line per stage, a bar on a terminal, nothing when quiet or quick
+    import io
+
+    from elmcal.progress import Progress
+
+    for quiet, bar, delay, want in ((False, False, 0, "  ... job: a\n  ... job: b\n"), (True, False, 0, ""),
+                                    (False, False, 60, "")):
+        s = io.StringIO()
+        with Progress("job", quiet=quiet, stream=s, bar=bar, delay_s=delay) as show:
+            for st in ("a", "a", "b"):
+                show(st, 0.5)
+        assert s.getvalue() == want, (quiet, bar, delay)
+    s = io.StringIO()
+    with Progress("job", stream=s, bar=True, delay_s=0) as show:
+        show("a", 0.5)
+    assert "job: a:  50%|" in s.getvalue()
     # on a terminal: a tqdm bar (percentage and bar) on stderr
     master, slave = pty.openpty()
     chunks = []
@@ -178,7 +189,7 @@ def test_a_closed_pipe_ends_quietly():
 
 
 def test_units_in_every_stored_parameter_key(ipa_cal):
-    cal, _ = ipa_cal
+    cal, _, _ = ipa_cal
     d = json.loads(cal.read_text())
     for prm in d["kinematics"]["parameters"]:
         keys = {k for k in prm if k.startswith(("value", "std"))}

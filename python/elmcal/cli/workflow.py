@@ -14,6 +14,12 @@ from ._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats,
 
 def register(sub) -> None:
     """The parsers of simulate, fit, evaluate, compensate, validate, iso9283 and export-pdl."""
+    _register_twin(sub)
+    _register_models(sub)
+
+
+def _register_twin(sub) -> None:
+    """simulate, validate, iso9283: the commands that run a twin."""
     p = sub.add_parser("simulate", help="plan poses, measure them on a twin, write a measurement CSV",
                        description="Random target positions in the measurement volume (--box), nominal IK in the "
                                    "cell's frame and configuration, measured on a twin (the simulated real robot "
@@ -28,6 +34,40 @@ def register(sub) -> None:
     add_output_flags(p, quiet=True)
     p.set_defaults(func=cmd_simulate)
 
+    p = sub.add_parser("validate", help="the Krypton protocol on a twin: identify, then validate in closed loop",
+                       description="Program --poses poses on a twin, identify an error model on the measured ones, "
+                                   "then measure --validation other poses with nominal and with compensated "
+                                   "commands (pre/post) [mm].")
+    _add_cell_args(p)
+    p.add_argument("--poses", type=int_in(1, 10**7, "--poses"), default=150,
+                   help="programmed identification poses (default 150)")
+    p.add_argument("--validation", type=int_in(1, 10**6, "--validation"), default=50,
+                   help="validation poses, other than the identification ones (default 50)")
+    p.add_argument("--dropout", type=fraction("--dropout"), default=0.25,
+                   help="fraction of the identification poses the camera misses, 0..1 (default 0.25)")
+    p.add_argument("--inputs", choices=["xyz", "joints"], default="xyz",
+                   help="model inputs: commanded position [mm] or joints [deg] (default xyz)")
+    add_seed(p, "poses and drop-outs")
+    p.add_argument("--model", metavar="CALIBRATION.json",
+                   help="keep the identified model here (default: not kept)")
+    p.add_argument("--plots", metavar="DIR", help="write the pre/post plot (PNG) into this folder (default: none)")
+    add_output_flags(p, quiet=True)
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("iso9283", help="ISO 9283 pose accuracy AP and repeatability RP on a twin",
+                       description="The ISO 9283 cube (5 poses P1..P5) in the measurement volume, --cycles cycles "
+                                   "on a twin: AP and RP [mm] before and, with --model, after compensation.")
+    _add_cell_args(p)
+    p.add_argument("--model", metavar="CALIBRATION.json", help="also measure with the commands compensated by this "
+                   "calibration (default: before only)")
+    p.add_argument("--cycles", type=int_in(2, 10**5, "--cycles"), default=30,
+                   help="cycles through P1..P5 (ISO 9283: 30); default 30")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_iso9283)
+
+
+def _register_models(sub) -> None:
+    """fit, evaluate, compensate, export-pdl: the commands that make or use a calibration."""
     p = sub.add_parser("fit", help="fit an error model (ELM) from a measurement CSV in the user frame",
                        description="Learn the position error e = measured - commanded [mm] as a function of the "
                                    "commanded position (or joints) with an ELM; no URDF needed. The measured "
@@ -67,37 +107,6 @@ def register(sub) -> None:
     add_output_flags(p)
     p.set_defaults(func=cmd_compensate)
 
-    p = sub.add_parser("validate", help="the Krypton protocol on a twin: identify, then validate in closed loop",
-                       description="Program --poses poses on a twin, identify an error model on the measured ones, "
-                                   "then measure --validation other poses with nominal and with compensated "
-                                   "commands (pre/post) [mm].")
-    _add_cell_args(p)
-    p.add_argument("--poses", type=int_in(1, 10**7, "--poses"), default=150,
-                   help="programmed identification poses (default 150)")
-    p.add_argument("--validation", type=int_in(1, 10**6, "--validation"), default=50,
-                   help="validation poses, other than the identification ones (default 50)")
-    p.add_argument("--dropout", type=fraction("--dropout"), default=0.25,
-                   help="fraction of the identification poses the camera misses, 0..1 (default 0.25)")
-    p.add_argument("--inputs", choices=["xyz", "joints"], default="xyz",
-                   help="model inputs: commanded position [mm] or joints [deg] (default xyz)")
-    add_seed(p, "poses and drop-outs")
-    p.add_argument("--model", metavar="CALIBRATION.json",
-                   help="keep the identified model here (default: not kept)")
-    p.add_argument("--plots", metavar="DIR", help="write the pre/post plot (PNG) into this folder (default: none)")
-    add_output_flags(p, quiet=True)
-    p.set_defaults(func=cmd_validate)
-
-    p = sub.add_parser("iso9283", help="ISO 9283 pose accuracy AP and repeatability RP on a twin",
-                       description="The ISO 9283 cube (5 poses P1..P5) in the measurement volume, --cycles cycles "
-                                   "on a twin: AP and RP [mm] before and, with --model, after compensation.")
-    _add_cell_args(p)
-    p.add_argument("--model", metavar="CALIBRATION.json", help="also measure with the commands compensated by this "
-                   "calibration (default: before only)")
-    p.add_argument("--cycles", type=int_in(2, 10**5, "--cycles"), default=30,
-                   help="cycles through P1..P5 (ISO 9283: 30); default 30")
-    add_output_flags(p)
-    p.set_defaults(func=cmd_iso9283)
-
     p = sub.add_parser("export-pdl", help="a PDL2 program with the compensated POS/JNTP arrays (Comau C5G)",
                        description="Compensate the targets (as compensate) and write a PDL2 program holding them "
                                    "as POSITION and JOINTPOS arrays, with $UFRAME, for the controller.")
@@ -106,6 +115,7 @@ def register(sub) -> None:
     p.add_argument("--name", default="elmcal_compensated", help="the PDL2 program name (default elmcal_compensated)")
     add_output_flags(p)
     p.set_defaults(func=cmd_export_pdl)
+
 
 def cmd_simulate(args) -> int:
     from .. import measurements as M
@@ -164,10 +174,10 @@ def cmd_fit(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from .. import calibration as C
+    from .. import evaluation as E
     from .. import measurements as M
 
-    res = C.evaluate_any(args.model, M.read(args.data), args.data, args.reregister)
+    res = E.evaluate_any(args.model, M.read(args.data), args.data, args.reregister)
     if args.json:
         emit(res)
         return 0
