@@ -177,6 +177,81 @@ MatrixX Elm::hidden_output(const Eigen::Ref<const MatrixX>& X) const {
   return H;
 }
 
+// Moore-Penrose output weights (MATLAB pinv's tolerance); Yhat = H beta.
+void Elm::fit_cod(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
+                  std::chrono::steady_clock::time_point t0, FitReport& rep, MatrixX& Yhat) {
+  const Eigen::Index N = X.rows(), L = opt_.hidden;
+  // [H | Y]: H is built in place in the left columns, the QR below reads the whole block.
+  MatrixX HY(N, L + Y.cols());
+  hidden_into(X, HY.leftCols(L));
+  HY.rightCols(Y.cols()) = Y;
+  const auto H = HY.leftCols(L);
+  Eigen::CompleteOrthogonalDecomposition<MatrixX> cod;
+  // MATLAB pinv: singular values below max(N, L) * eps * sigma_max count as zero.
+  cod.setThreshold(static_cast<double>(std::max(N, L)) * std::numeric_limits<double>::epsilon());
+  if (N >= L) {
+    // H = Q R first (tall-skinny QR by our Householder kernel), then the COD of the small R:
+    // pinv(H) = pinv(R) Q^T as Q has orthonormal columns, and R's column-pivoted QR has H's
+    // pivots and rank (both are invariant under Q^T). Faster than Eigen's COD of H at every size
+    // measured (0.87 vs 3.1 s at 100,000 x 200; 0.80 vs 2.28 s at 20,000 x 500; 0.87 vs 1.56 s at
+    // 5,000 x 1,000).
+    const MatrixX top = detail::tsqr_top(detail::kernels(), HY, L);
+    cod.compute(top.leftCols(L));
+    beta_ = cod.solve(top.rightCols(Y.cols()));
+  } else {
+    cod.compute(H);
+    beta_ = cod.solve(Y);
+  }
+  rep.rank = static_cast<int>(cod.rank());
+  rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  output_into(H, Yhat);
+}
+
+// Ridge output weights from the normal equations, accumulated over row chunks (memory L^2 +
+// chunk * L); Yhat = H beta.
+void Elm::fit_ridge(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
+                    std::chrono::steady_clock::time_point t0, FitReport& rep, MatrixX& Yhat) {
+  const Eigen::Index N = X.rows(), L = opt_.hidden;
+  MatrixX A = MatrixX::Zero(L, L), B = MatrixX::Zero(L, Y.cols());
+  const Eigen::Index chunk = static_cast<Eigen::Index>(opt_.chunk_rows);
+  const bool fused = L <= kFusedMaxHidden;
+  MatrixX Hc;
+  for (Eigen::Index r = 0; r < N; r += chunk) {
+    const Eigen::Index m = std::min(chunk, N - r);
+    Hc.resize(m, L);
+    if (fused) {
+      const MatrixX Xs = standardized(X.middleRows(r, m));
+      detail::kernels().normal_equations(layer(), Xs.data(), static_cast<std::size_t>(m), static_cast<std::size_t>(m),
+                                         Y.data() + r, static_cast<std::size_t>(Y.outerStride()),
+                                         static_cast<std::size_t>(Y.cols()), Hc.data(), A.data(), B.data());
+    } else {
+      hidden_into(X.middleRows(r, m), Hc);
+      A.selfadjointView<Eigen::Lower>().rankUpdate(Hc.transpose());
+      B.noalias() += Hc.transpose() * Y.middleRows(r, m);
+    }
+  }
+  A.triangularView<Eigen::StrictlyUpper>() = A.transpose();
+  A.diagonal().array() += opt_.alpha;
+  Eigen::LLT<MatrixX> llt(A);
+  if (llt.info() == Eigen::Success) {
+    beta_ = llt.solve(B);
+  } else {
+    Eigen::CompleteOrthogonalDecomposition<MatrixX> cod(A);
+    beta_ = cod.solve(B);
+    rep.warning = "ridge: H^T H + alpha I is not positive definite (alpha too small?); solved by COD";
+  }
+  rep.rank = static_cast<int>(L);
+  rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (N <= chunk) {  // one chunk: H is still in Hc, no second pass
+    output_into(Hc, Yhat);
+  } else for (Eigen::Index r = 0; r < N; r += chunk) {
+    const Eigen::Index m = std::min(chunk, N - r);
+    Hc.resize(m, L);
+    hidden_into(X.middleRows(r, m), Hc);
+    output_into(Hc, Yhat.middleRows(r, m));
+  }
+}
+
 FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y) {
   check_xy(X, Y.rows(), opt_.hidden);
   if (Y.cols() < 1) throw InputError("ELM: targets need at least one column");
@@ -187,72 +262,8 @@ FitReport Elm::fit(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const Ma
   draw(X);  // X was checked above
   const Eigen::Index N = X.rows(), L = opt_.hidden;
   MatrixX Yhat(N, Y.cols());
-  if (opt_.solver == Solver::Cod) {
-    // [H | Y]: H is built in place in the left columns, the QR below reads the whole block.
-    MatrixX HY(N, L + Y.cols());
-    hidden_into(X, HY.leftCols(L));
-    HY.rightCols(Y.cols()) = Y;
-    const auto H = HY.leftCols(L);
-    Eigen::CompleteOrthogonalDecomposition<MatrixX> cod;
-    // MATLAB pinv: singular values below max(N, L) * eps * sigma_max count as zero.
-    cod.setThreshold(static_cast<double>(std::max(N, L)) * std::numeric_limits<double>::epsilon());
-    if (N >= L) {
-      // H = Q R first (tall-skinny QR by our Householder kernel), then the COD of the small R:
-      // pinv(H) = pinv(R) Q^T as Q has orthonormal columns, and R's column-pivoted QR has H's
-      // pivots and rank (both are invariant under Q^T). Faster than Eigen's COD of H at every size
-      // measured (0.87 vs 3.1 s at 100,000 x 200; 0.80 vs 2.28 s at 20,000 x 500; 0.87 vs 1.56 s at
-      // 5,000 x 1,000).
-      const MatrixX top = detail::tsqr_top(detail::kernels(), HY, L);
-      cod.compute(top.leftCols(L));
-      beta_ = cod.solve(top.rightCols(Y.cols()));
-    } else {
-      cod.compute(H);
-      beta_ = cod.solve(Y);
-    }
-    rep.rank = static_cast<int>(cod.rank());
-    rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
-    output_into(H, Yhat);
-  } else {
-    // Normal equations accumulated over row chunks: memory L^2 + chunk * L.
-    MatrixX A = MatrixX::Zero(L, L), B = MatrixX::Zero(L, Y.cols());
-    const Eigen::Index chunk = static_cast<Eigen::Index>(opt_.chunk_rows);
-    const bool fused = L <= kFusedMaxHidden;
-    MatrixX Hc;
-    for (Eigen::Index r = 0; r < N; r += chunk) {
-      const Eigen::Index m = std::min(chunk, N - r);
-      Hc.resize(m, L);
-      if (fused) {
-        const MatrixX Xs = standardized(X.middleRows(r, m));
-        detail::kernels().normal_equations(layer(), Xs.data(), static_cast<std::size_t>(m), static_cast<std::size_t>(m),
-                                           Y.data() + r, static_cast<std::size_t>(Y.outerStride()),
-                                           static_cast<std::size_t>(Y.cols()), Hc.data(), A.data(), B.data());
-      } else {
-        hidden_into(X.middleRows(r, m), Hc);
-        A.selfadjointView<Eigen::Lower>().rankUpdate(Hc.transpose());
-        B.noalias() += Hc.transpose() * Y.middleRows(r, m);
-      }
-    }
-    A.triangularView<Eigen::StrictlyUpper>() = A.transpose();
-    A.diagonal().array() += opt_.alpha;
-    Eigen::LLT<MatrixX> llt(A);
-    if (llt.info() == Eigen::Success) {
-      beta_ = llt.solve(B);
-    } else {
-      Eigen::CompleteOrthogonalDecomposition<MatrixX> cod(A);
-      beta_ = cod.solve(B);
-      rep.warning = "ridge: H^T H + alpha I is not positive definite (alpha too small?); solved by COD";
-    }
-    rep.rank = static_cast<int>(L);
-    rep.train_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
-    if (N <= chunk) {  // one chunk: H is still in Hc, no second pass
-      output_into(Hc, Yhat);
-    } else for (Eigen::Index r = 0; r < N; r += chunk) {
-      const Eigen::Index m = std::min(chunk, N - r);
-      Hc.resize(m, L);
-      hidden_into(X.middleRows(r, m), Hc);
-      output_into(Hc, Yhat.middleRows(r, m));
-    }
-  }
+  if (opt_.solver == Solver::Cod) fit_cod(X, Y, t0, rep, Yhat);
+  else fit_ridge(X, Y, t0, rep, Yhat);
   if (N < L) {
     rep.underdetermined = true;
     std::string w = "fewer samples (" + std::to_string(N) + ") than hidden neurons (" + std::to_string(L) +

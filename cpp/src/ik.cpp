@@ -39,6 +39,19 @@ std::string deg(double rad) {
   return os.str();
 }
 
+// Joint axes w and points p at q = 0 in the base-link frame (product of exponentials).
+void axes_at_zero(const RobotModel& model, std::array<Vector3, 6>& w, std::array<Vector3, 6>& p) {
+  Transform T = Transform::Identity();
+  for (const Segment& s : model.segments()) {
+    T = T * s.T_parent_joint;
+    if (s.q_index >= 0) {
+      w[static_cast<std::size_t>(s.q_index)] = (T.linear() * s.axis).normalized();
+      p[static_cast<std::size_t>(s.q_index)] = T.translation();
+      T.linear() = T.linear() * Eigen::AngleAxisd(s.zero_offset, s.axis).toRotationMatrix();
+    }
+  }
+}
+
 }  // namespace
 
 const char* to_string(IkStatus s) noexcept {
@@ -65,17 +78,8 @@ AnalyticIK::AnalyticIK(const RobotModel& model, double tol) : model_(model) {
       throw KinematicsError(who + "joint " + std::to_string(i + 1) + " ('" +
                             model.joint(i).joint_name + "') is prismatic; all six must be revolute");
 
-  // Joint axes and points at q = 0 in the base-link frame (product of exponentials).
   std::array<Vector3, 6> w, p;
-  Transform T = Transform::Identity();
-  for (const Segment& s : model.segments()) {
-    T = T * s.T_parent_joint;
-    if (s.q_index >= 0) {
-      w[static_cast<std::size_t>(s.q_index)] = (T.linear() * s.axis).normalized();
-      p[static_cast<std::size_t>(s.q_index)] = T.translation();
-      T.linear() = T.linear() * Eigen::AngleAxisd(s.zero_offset, s.axis).toRotationMatrix();
-    }
-  }
+  axes_at_zero(model, w, p);
   const Transform M = model.fk_chain(Vector6::Zero());
   const Vector3 ez = Vector3::UnitZ();
   const double tl = std::max(tol, 1e-12);

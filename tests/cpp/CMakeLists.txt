@@ -21,6 +21,27 @@ endif()
 include(GoogleTest)
 gtest_discover_tests(elmcal_tests DISCOVERY_TIMEOUT 60)
 
+# A tiny downstream project: install elmcal into a scratch prefix, then
+# find_package(elmcal) and link elmcal::elmcal from a separate CMake project.
+set(_prefix ${CMAKE_CURRENT_BINARY_DIR}/consumer-prefix)
+add_test(NAME consumer_install
+  COMMAND ${CMAKE_COMMAND} --install ${PROJECT_BINARY_DIR} --prefix ${_prefix} --component dev)
+add_test(NAME consumer_configure
+  COMMAND ${CMAKE_COMMAND} -S ${CMAKE_CURRENT_SOURCE_DIR}/../consumer
+          -B ${CMAKE_CURRENT_BINARY_DIR}/consumer-build -DCMAKE_PREFIX_PATH=${_prefix})
+add_test(NAME consumer_build
+  COMMAND ${CMAKE_COMMAND} --build ${CMAKE_CURRENT_BINARY_DIR}/consumer-build)
+add_test(NAME consumer_run COMMAND ${CMAKE_CURRENT_BINARY_DIR}/consumer-build/elmcal_consumer)
+set_tests_properties(consumer_install PROPERTIES FIXTURES_SETUP consumer_installed)
+set_tests_properties(consumer_configure PROPERTIES FIXTURES_REQUIRED consumer_installed FIXTURES_SETUP consumer_configured)
+set_tests_properties(consumer_build PROPERTIES FIXTURES_REQUIRED consumer_configured FIXTURES_SETUP consumer_built)
+set_tests_properties(consumer_run PROPERTIES FIXTURES_REQUIRED consumer_built PASS_REGULAR_EXPRESSION "POS\\(1354\\.00, -18\\.00, 764\\.00")
+
+if(ELMCAL_BUILD_EXAMPLES)
+  add_test(NAME example_compensator_ik COMMAND example_compensator)
+  set_tests_properties(example_compensator_ik PROPERTIES PASS_REGULAR_EXPRESSION "JNT\\(-29\\.15[0-9], 19\\.12[0-9]")
+endif()
+
 # The KDL boundary with AVX on (issue #11): the NumericIK and Compensator tests compiled with
 # -mavx2 -mfma, so that the Eigen objects they hand to elmcal and KDL are made under AVX settings
 # (Eigen would align them to 32 bytes unless pinned to KDL's 16, see the top CMakeLists.txt).

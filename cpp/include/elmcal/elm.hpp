@@ -7,6 +7,7 @@
 
 #include <elmcal/types.hpp>
 
+#include <chrono>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -121,6 +122,10 @@ class Elm {
 
  private:
   void draw(const Eigen::Ref<const MatrixX>& X);  // initialize() without the input checks
+  void fit_cod(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
+               std::chrono::steady_clock::time_point t0, FitReport& rep, MatrixX& Yhat);
+  void fit_ridge(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
+                 std::chrono::steady_clock::time_point t0, FitReport& rep, MatrixX& Yhat);
   void hidden_into(const Eigen::Ref<const MatrixX>& X, Eigen::Ref<MatrixX> H) const;
   void output_into(const Eigen::Ref<const MatrixX>& H, Eigen::Ref<MatrixX> Y) const;
   MatrixX standardized(const Eigen::Ref<const MatrixX>& X) const;
