@@ -185,6 +185,6 @@ def save(path, estimator, inputs=None, outputs=None, robot=None, extra=None):
     core.save_model(str(path), elm, meta)
 
 
-def load(path):
+def load(path) -> "tuple[core.Elm, core.ModelMeta]":
     """(Elm, ModelMeta) from an elmcal model file."""
     return core.load_model(str(path))
