@@ -157,3 +157,19 @@ def test_a_write_size_limit_is_a_named_error_and_keeps_the_old_file(tmp_path):
     assert p.returncode == 2 and f"cannot write '{out}'" in p.stderr and "Traceback" not in p.stderr
     assert out.read_text() == "keep me\n"
     assert [f.name for f in tmp_path.iterdir()] == ["id.csv"]  # no temporary file left
+
+
+def test_sigterm_during_a_write_leaves_no_temporary_file(tmp_path):
+    """The CLI turns SIGTERM into SystemExit, so an atomic write in progress removes its temporary
+    file (was: a hidden partial .NAME.*.tmp after a kill); the old file is kept."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out.csv"
+    out.write_text("old\n")
+    code = ("import os, signal\nfrom elmcal import cli, io\nsignal.signal(signal.SIGTERM, cli._terminate)\n"
+            f"with io.atomic_path({str(out)!r}) as tmp:\n    open(tmp, 'w').write('partial')\n"
+            "    os.kill(os.getpid(), signal.SIGTERM)\n    import time; time.sleep(5)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert p.returncode == 128 + 15, p.stderr
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["out.csv"] and out.read_text() == "old\n"
