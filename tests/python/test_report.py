@@ -135,3 +135,21 @@ def test_report_opens_in_a_headless_browser(twin_report):
     p = subprocess.run(["chromium", *flags, f"--screenshot={shot}", "--window-size=1100,1600", url],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 20_000
+
+
+def test_report_of_an_error_model_of_fit(tmp_path):
+    """A calibration file of `fit` (user frame, XYZ inputs): no kinematics, no joint curves; the
+    domain figure shows the validation points against the model's x, y, z ranges."""
+    for args in (["simulate", "--twin", "realistic", "--poses", "150", "--seed", "1", "-o", tmp_path / "id.csv"],
+                 ["fit", tmp_path / "id.csv", "--robot", "ns12-185", "-o", tmp_path / "m.json"],
+                 ["simulate", "--twin", "realistic", "--poses", "40", "--seed", "2", "-o", tmp_path / "v.csv"]):
+        assert run(*args).returncode == 0
+    p = run("report", tmp_path / "m.json", tmp_path / "v.csv", "-o", tmp_path / "r", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    names = sorted(Path(f).name for f in s["figures"])
+    assert names == ["domain_coverage.png", "errors_histogram.png", "errors_per_axis.png", "errors_per_pose.png",
+                     "errors_workspace.png"]
+    html = _check_page(Path(s["html"]), s, 5)
+    assert 'id="fig-domain"' in html and 'id="fig-joint_errors"' not in html
+    assert s["after"]["mean_mm"] < 0.2 * s["before"]["mean_mm"]
