@@ -115,6 +115,11 @@ def test_report_refuses_bad_input_by_name(twin_report, tmp_path):
     assert p.returncode == 2 and "nope.csv" in p.stderr
     p = run("report", d / "cal.json", d / "cal.json", "-o", tmp_path / "r")
     assert p.returncode == 2 and "Traceback" not in p.stderr
+    (tmp_path / "afile").write_text("x")
+    p = run("report", d / "cal.json", d / "val.csv", "-o", tmp_path / "afile")
+    assert p.returncode == 2 and "report folder" in p.stderr and "is a file" in p.stderr
+    p = run("calibrate", d / "id.csv", "--robot", "ur10", "-o", tmp_path / "c.json", "--report", tmp_path / "afile")
+    assert p.returncode == 2 and "is a file" in p.stderr and not (tmp_path / "c.json").exists()
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium not installed (make test installs it)")

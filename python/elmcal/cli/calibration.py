@@ -84,6 +84,8 @@ def cmd_calibrate(args) -> int:
     from ..io import write_text_atomic
 
     robot = load_robot(args.robot)
+    if args.report:
+        _report_dir(args.report)  # before the work: a bad folder is refused first
     kinds = tuple(args.candidates.split(",")) if args.candidates else C.CANDIDATES
     with progress(args, "calibrate") as show:
         data = M.read(args.data)
@@ -103,16 +105,25 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
-def _write_report(args, data) -> str:
-    """calibrate --report: the report of the new calibration on its held-out poses."""
+def _report_dir(path) -> None:
+    """Create the report folder (and its parents); a file in the way is a named error."""
     import os
 
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise InputError(f"report folder '{path}' is a file")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create the report folder '{path}': {e.strerror}") from None
+
+
+def _write_report(args, data) -> str:
+    """calibrate --report: the report of the new calibration on its held-out poses."""
     import numpy as np
 
     from .. import calibration as C
     from .. import report
 
-    os.makedirs(args.report, exist_ok=True)
     n = len(data["measured_mm"])
     mask = C.holdout_mask(n, args.holdout_every)
     held = bool(mask.any())
@@ -123,11 +134,9 @@ def _write_report(args, data) -> str:
 
 
 def cmd_report(args) -> int:
-    import os
-
     from .. import report
 
-    os.makedirs(args.output, exist_ok=True)
+    _report_dir(args.output)
     r = report.write(args.model, args.data, args.output, reregister=args.reregister, title=args.title)
     if args.json:
         emit({"html": r.html, "figures": r.figures, **r.summary})
