@@ -132,13 +132,15 @@ def test_report_opens_in_a_headless_browser(twin_report):
     url = Path(r.html).resolve().as_uri()
     flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
              "--proxy-server=127.0.0.1:9", "--virtual-time-budget=5000", "--user-data-dir=" + str(d / "chromium")]
-    dom = subprocess.run(["chromium", *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120)
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "ASAN_OPTIONS", "UBSAN_OPTIONS")}
+    # (make sanitize preloads the ASan runtime into Python; the browser is not ours to sanitize)
+    dom = subprocess.run(["chromium", *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120, env=env)
     assert dom.returncode == 0, dom.stderr[-2000:]
     n = len(r.figures)
     assert f'data-figures-loaded="{n}/{n}"' in dom.stdout
     assert f"{r.summary['after']['mean_mm']:.3f} mm" in dom.stdout
     p = subprocess.run(["chromium", *flags, f"--screenshot={shot}", "--window-size=1100,1600", url],
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True, timeout=120, env=env)
     assert p.returncode == 0 and shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 20_000
 
 
