@@ -162,7 +162,8 @@ sanitize: python
 	    $(SAN_ENV) $(VPY) -m pytest -q -p no:cacheprovider; \
 	fi
 
-# The reduced set .ci/run runs (the whole of `make sanitize` takes ~50 min here): the library and
+# The reduced set .ci/run runs (the whole of `make sanitize` takes 26 min here with the sanitized build
+# partly current, more from scratch): the library and
 # the parsers' fuzz drivers under ASan + UBSan, each over its corpus and 3000 mutants.
 sanitize-ci:
 	$(MAKE) sanitize SANITIZE_PYTEST=0 SAN_TARGETS="--target fuzz_calibration_json --target fuzz_urdf --target fuzz_targets" \
