@@ -53,9 +53,21 @@ void bind_identification(py::module_& m) {
              o.outlier_sigmas = outl;
              return o;
            }),
-           py::arg("joint_origins") = true, py::arg("zero_offsets") = true, py::arg("base") = true,
-           py::arg("tool_point") = true, py::arg("rank_tol") = 1e-7, py::arg("max_iterations") = 30,
-           py::arg("huber_m") = 0.0, py::arg("outlier_sigmas") = 6.0);
+           // the defaults are the struct's own (one set of defaults, in C++)
+           py::arg("joint_origins") = IdentificationOptions{}.joint_origins,
+           py::arg("zero_offsets") = IdentificationOptions{}.zero_offsets, py::arg("base") = IdentificationOptions{}.base,
+           py::arg("tool_point") = IdentificationOptions{}.tool_point, py::arg("rank_tol") = IdentificationOptions{}.rank_tol,
+           py::arg("max_iterations") = IdentificationOptions{}.max_iterations,
+           py::arg("huber_m") = IdentificationOptions{}.huber_m,
+           py::arg("outlier_sigmas") = IdentificationOptions{}.outlier_sigmas)
+      .def_readwrite("joint_origins", &IdentificationOptions::joint_origins)
+      .def_readwrite("zero_offsets", &IdentificationOptions::zero_offsets)
+      .def_readwrite("base", &IdentificationOptions::base)
+      .def_readwrite("tool_point", &IdentificationOptions::tool_point)
+      .def_readwrite("rank_tol", &IdentificationOptions::rank_tol)
+      .def_readwrite("max_iterations", &IdentificationOptions::max_iterations)
+      .def_readwrite("huber_m", &IdentificationOptions::huber_m)
+      .def_readwrite("outlier_sigmas", &IdentificationOptions::outlier_sigmas);
   py::class_<IdentificationResult>(m, "IdentificationResult")
       .def_readonly("calibrated", &IdentificationResult::calibrated)
       .def_property_readonly("T_meas_base", [](const IdentificationResult& r) -> Eigen::Matrix4d { return r.T_meas_base.matrix(); })
@@ -216,6 +228,7 @@ void bind_calibrate(py::module_& m) {
       .def_readwrite("seed", &CalibrateOptions::seed)
       .def_readwrite("tool_start_m", &CalibrateOptions::tool_start_m)
       .def_readwrite("joint_errors", &CalibrateOptions::joint_errors)
+      .def_readwrite("identification", &CalibrateOptions::identification)
       .def_readwrite("hidden_grid", &CalibrateOptions::hidden_grid)
       .def_readwrite("alpha_grid", &CalibrateOptions::alpha_grid)
       .def_readwrite("domain_margin", &CalibrateOptions::domain_margin)

@@ -48,7 +48,7 @@ struct Pipeline {
     return {{}, r.T_meas_base, r.p_tip, r.rms_final_m};
   }
   std::pair<Stage, IdentificationResult> identified(const MatrixX& Q, const MatrixX& P, const Stage& reg) const {
-    IdentificationOptions io;
+    IdentificationOptions io = o.identification;
     io.huber_m = o.huber_m;
     IdentificationResult r = identify(nominal, Q, P, reg.T_meas_base, reg.p_tip, io);
     Stage s{r.params, r.T_meas_base, r.p_tip, r.rms_final_m};

@@ -752,7 +752,35 @@ class ParamEstimate:
     def value(self) -> float:
         ...
 class IdentificationOptions:
-    def __init__(self, joint_origins: bool = True, zero_offsets: bool = True, base: bool = True, tool_point: bool = True, rank_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-07, max_iterations: typing.SupportsInt | typing.SupportsIndex = 30, huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, outlier_sigmas: typing.SupportsFloat | typing.SupportsIndex = 6.0) -> None:
+    base: bool
+    joint_origins: bool
+    tool_point: bool
+    zero_offsets: bool
+    def __init__(self, joint_origins: bool = True, zero_offsets: bool = True, base: bool = True, tool_point: bool = True, rank_tol: typing.SupportsFloat | typing.SupportsIndex = 0.001, max_iterations: typing.SupportsInt | typing.SupportsIndex = 30, huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, outlier_sigmas: typing.SupportsFloat | typing.SupportsIndex = 6.0) -> None:
+        ...
+    @property
+    def huber_m(self) -> float:
+        ...
+    @huber_m.setter
+    def huber_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_iterations(self) -> int:
+        ...
+    @max_iterations.setter
+    def max_iterations(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def outlier_sigmas(self) -> float:
+        ...
+    @outlier_sigmas.setter
+    def outlier_sigmas(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def rank_tol(self) -> float:
+        ...
+    @rank_tol.setter
+    def rank_tol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
 class IdentificationResult:
     def predict(self, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
@@ -1113,6 +1141,7 @@ class Calibration:
     def report_json(self) -> str:
         ...
 class CalibrateOptions:
+    identification: IdentificationOptions
     joint_errors: JointErrorOptions
     def __init__(self) -> None:
         ...

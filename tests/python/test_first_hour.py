@@ -200,3 +200,21 @@ def test_units_in_every_stored_parameter_key(ipa_cal):
     for prm in C.report_parameters(C.Calibration.load(cal)):  # what reports show: mm and deg
         keys = {k for k in prm if k.startswith(("value", "std"))}
         assert keys in ({"value_mm", "std_mm"}, {"value_deg", "std_deg"}), prm
+
+
+def test_identified_parameters_are_determined(ipa_cal):
+    """The rank decision (IdentificationOptions.rank_tol = 1e-3) leaves out directions the data cannot
+    tell apart: on Series B the identified parameters all have standard errors below a millimetre
+    and a degree (with 1e-7, wrist_3/tool combinations came out at 9 +- 3.5e6 deg and +- 25 m)."""
+    cal, _, _ = ipa_cal
+    d = json.loads(cal.read_text())
+    ident = d["report"]["identification"]
+    assert ident["condition_number"] < 1000
+    for prm in d["kinematics"]["parameters"]:
+        if prm["identified"]:
+            assert prm.get("std_m", 0) < 1e-3 and prm.get("std_rad", 0) < 0.0175, prm
+    from elmcal import core
+
+    o, c = core.IdentificationOptions(), core.CalibrateOptions().identification  # one set of defaults
+    assert (o.rank_tol, o.max_iterations, o.outlier_sigmas) == (c.rank_tol, c.max_iterations, c.outlier_sigmas)
+    assert o.rank_tol == 1e-3

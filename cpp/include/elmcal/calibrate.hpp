@@ -29,6 +29,7 @@ struct CalibrateOptions {
   double huber_m = 0.0;                   //!< robust loss threshold [m] (0: least squares)
   std::uint64_t seed = 0;                 //!< folds and ELM weights
   Vector3 tool_start_m = Vector3::Zero(); //!< start of the measured point on the tip link [m]
+  IdentificationOptions identification;  //!< the kinematic stage (its huber_m is huber_m above)
   JointErrorOptions joint_errors;
   std::vector<int> hidden_grid = {10, 20, 40, 80, 160, 320};  //!< learned residual: hidden sizes (capped at N/2)
   std::vector<double> alpha_grid = {1e-8, 1e-6, 1e-4, 1e-2, 1.0};  //!< learned residual: ridge alphas

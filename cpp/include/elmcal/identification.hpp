@@ -19,7 +19,12 @@ struct IdentificationOptions {
   bool zero_offsets = true;    //!< a zero offset per actuated joint
   bool base = true;            //!< measurement frame -> base (6)
   bool tool_point = true;      //!< measured point in the tip frame (3)
-  double rank_tol = 1e-7;      //!< relative threshold on the scaled QR diagonal
+  //! Relative threshold on the diagonal of the column-pivoted QR of the column-scaled Jacobian:
+  //! a parameter whose direction lies within this sine of the others is not identified (its
+  //! estimate would amplify the noise 1/rank_tol times). 1e-3: on the IPA UR10 data it drops the
+  //! wrist-3 / tool combinations with standard errors of metres (condition 1e7-2e7 -> 30-130) and leaves
+  //! every held-out and cross-set error unchanged to 0.1 um.
+  double rank_tol = 1e-3;
   int max_iterations = 30;
   double huber_m = 0.0;        //!< Huber threshold [m] on a pose's residual; 0: plain least squares
   double outlier_sigmas = 6.0; //!< poses beyond this many robust sigmas are reported as outliers
