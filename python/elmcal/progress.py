@@ -20,7 +20,7 @@ from typing import Callable, Optional, TextIO
 ProgressFn = Callable[[str, float], None]
 
 
-def report(progress: Optional[ProgressFn], stage: str, fraction: float) -> None:
+def notify(progress: Optional[ProgressFn], stage: str, fraction: float) -> None:
     """Call progress if there is one (what the services use)."""
     if progress is not None:
         progress(stage, min(1.0, max(0.0, float(fraction))))

@@ -128,9 +128,7 @@ def gather(calibration_path, data: dict, data_path="data", reregister=0, mask=No
     sub = data if mask is None else select_rows(data, mask)
     ev = E.errors_of(calibration_path, sub, data_path, reregister)
     evd = select_rows(sub, ev["evaluated"])
-    before, after = np.asarray(ev["before_mm"]), np.asarray(ev["after_mm"])
-    if len(before) != len(after):  # not re-registered: the nominal is evaluated on all poses too
-        before = before[ev["evaluated"]]
+    before, after = np.asarray(ev["before_mm"]), np.asarray(ev["after_mm"])  # both on the evaluated poses
     params = C.report_parameters(cal)
     ident = rep.get("identification") or {}
     return {

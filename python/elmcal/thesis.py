@@ -10,7 +10,7 @@ import numpy as np
 
 from . import AnalyticIK, IkStatus, load_robot
 from . import comau
-from .progress import report
+from .progress import notify
 
 ROBOT = "ns12-185"
 
@@ -154,7 +154,7 @@ def study(n_seeds: int = 20, first_seed: int = 1, progress=None) -> dict:
     unreachable = []
     first = {}
     for s in range(first_seed, first_seed + n_seeds):
-        report(progress, f"seed {s - first_seed + 1}/{n_seeds}", (s - first_seed) / n_seeds)
+        notify(progress, f"seed {s - first_seed + 1}/{n_seeds}", (s - first_seed) / n_seeds)
         ds = make_dataset(s)
         unreachable.append(ds["n_unreachable"])
         for key, *_ in specs:

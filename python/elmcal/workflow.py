@@ -11,7 +11,7 @@ from . import AnalyticIK, IkStatus, InputError, core
 from . import comau
 from . import measurements as M
 from .elm import ELMRegressor
-from .progress import report
+from .progress import notify
 
 #: Default measurement volume [mm] in the user frame: the thesis's box.
 THESIS_BOX = (800.0, 1400.0, -600.0, 399.0, 312.0, 1311.0)
@@ -93,7 +93,7 @@ class Cell:
         Q, ok, seed = np.zeros((len(T), self.robot.dof)), np.zeros(len(T), bool), self.home
         for i, Ti in enumerate(T):
             if i % 500 == 0:
-                report(progress, f"IK of {len(T)} poses", 0.9 * i / len(T))
+                notify(progress, f"IK of {len(T)} poses", 0.9 * i / len(T))
             r = self.nik.solve(Ti, seed)
             if r.status != IkStatus.ok and not np.array_equal(seed, self.home):
                 r = self.nik.solve(Ti, self.home)
@@ -124,7 +124,7 @@ def simulate(cell: Cell, twin, n: int, box_mm=THESIS_BOX, seed: int = 0, dropout
     xyz = sample_targets(n, box_mm, rng)
     Q, ok = cell.joints_for(xyz, progress)
     xyz, Q = xyz[ok], Q[ok]
-    report(progress, "measuring on the twin", 0.95)
+    notify(progress, "measuring on the twin", 0.95)
     measured = cell.to_uframe_mm(twin.measure(Q))
     seen = rng.random(len(xyz)) >= dropout
     return {"xyz_mm": xyz[seen], "joints_deg": np.degrees(Q[seen]), "measured_mm": measured[seen],
@@ -277,16 +277,16 @@ def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validatio
     """The Krypton protocol on a twin: program n_programmed poses, measure (drop-outs
     dropped and counted), identify on the survivors, then on n_validation other poses
     measure before (nominal commands) and after (compensated commands): closed loop."""
-    report(progress, "measuring the identification poses", 0.0)
+    notify(progress, "measuring the identification poses", 0.0)
     ident = simulate(cell, twin, n_programmed, box_mm, seed=seed, dropout=dropout)
-    report(progress, "fitting the error model", 0.3)
+    notify(progress, "fitting the error model", 0.3)
     est, X, names = fit(ident, inputs=inputs, hidden=hidden, seed=seed)
     save_fit(model_path, est, X, names, cell)
     rng = np.random.default_rng(seed + 10_000)
     targets = sample_targets(4 * n_validation, box_mm, rng)
     Q, ok = cell.joints_for(targets)
     targets, Q = targets[ok][:n_validation], Q[ok][:n_validation]
-    report(progress, "validation: nominal, then compensated commands", 0.6)
+    notify(progress, "validation: nominal, then compensated commands", 0.6)
     pre = cell.to_uframe_mm(twin.measure(Q)) - targets
     comp = compensator(model_path, cell)
     out = compensate(comp, cell, targets, cell.orientation)

@@ -1,4 +1,5 @@
 """Issue #12: what a new user hit in the first hour, each as the exact command given there."""
+import argparse
 import json
 import os
 import pty
@@ -68,7 +69,7 @@ def test_negative_numbers_in_comma_lists_as_the_readme_writes_them():
 
 def _options(parser, path=()):
     for a in parser._actions:
-        if isinstance(a, type(parser._subparsers._group_actions[0])) if parser._subparsers else False:
+        if isinstance(a, argparse._SubParsersAction):
             for name, sp in a.choices.items():
                 yield from _options(sp, path + (name,))
         elif a.dest != "help":

@@ -125,11 +125,10 @@ bool parse_line(const std::string& raw, const double* ori, const Columns& cols, 
   std::vector<double> v;
   if (!fields(raw, v, why)) return false;
   auto at = [&](int c) { return v[static_cast<std::size_t>(c)]; };
-  auto ranges_ok = [&](const int* mm, int n_mm, const int* deg, int n_deg) {
-    for (int k = 0; k < n_mm; ++k)
-      if (mm[k] >= 0 && !in_range(at(mm[k]), kMaxAbsMm, "position [mm]", why)) return false;
-    for (int k = 0; k < n_deg; ++k)
-      if (deg[k] >= 0 && !in_range(at(deg[k]), kMaxAbsDeg, "angle [deg]", why)) return false;
+  // The columns c[0..n) that are present (>= 0) within +-limit.
+  auto within = [&](const int* c, int n, double limit, const char* what) {
+    for (int k = 0; k < n; ++k)
+      if (c[k] >= 0 && !in_range(at(c[k]), limit, what, why)) return false;
     return true;
   };
   if (!cols.named) {
@@ -139,7 +138,7 @@ bool parse_line(const std::string& raw, const double* ori, const Columns& cols, 
     }
     const bool e = v.size() == 6;
     const int mm[3] = {0, 1, 2}, deg[3] = {e ? 3 : -1, e ? 4 : -1, e ? 5 : -1};
-    if (!ranges_ok(mm, 3, deg, 3)) return false;
+    if (!within(mm, 3, kMaxAbsMm, "position [mm]") || !within(deg, 3, kMaxAbsDeg, "angle [deg]")) return false;
     t.T = comau::pos_to_transform({v[0], v[1], v[2], e ? v[3] : ori[0], e ? v[4] : ori[1], e ? v[5] : ori[2], ""});
     return true;
   }
@@ -149,7 +148,9 @@ bool parse_line(const std::string& raw, const double* ori, const Columns& cols, 
     why = std::to_string(v.size()) + " values, the header names at least " + std::to_string(need + 1);
     return false;
   }
-  if (!ranges_ok(cols.xyz, 3, cols.e, 3) || !ranges_ok(cols.xyz, 0, cols.j, 6)) return false;
+  if (!within(cols.xyz, 3, kMaxAbsMm, "position [mm]") || !within(cols.e, 3, kMaxAbsDeg, "angle [deg]") ||
+      !within(cols.j, 6, kMaxAbsDeg, "angle [deg]"))
+    return false;
   if (cols.j[0] >= 0) {
     for (int k = 0; k < 6; ++k) t.q_seed[k] = at(cols.j[k]) * M_PI / 180.0;
     t.has_seed = true;

@@ -95,6 +95,13 @@ def add_seed(p, what="random draws", default=0) -> None:
                    help=f"seed of the {what}; the same seed gives the same result (default {default})")
 
 
+def add_reregister(p, what: str) -> None:
+    """--reregister N: a calibration of calibrate seen from another tracker set-up."""
+    p.add_argument("--reregister", type=int_in(0, 10**7, "--reregister"), default=0, metavar="N",
+                   help=f"register the tracker anew on N poses spread over the file (another set-up) and {what} "
+                        "the others (default 0: the calibration's own registration)")
+
+
 def fraction(what):
     """An argparse type: a number in [0, 1)."""
     def parse(text):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 
 from .. import InputError, core, load_robot
-from ._args import _triple, add_output_flags, add_seed, emit, int_in, progress
+from ._args import _triple, add_output_flags, add_reregister, add_seed, emit, int_in, progress
 
 
 def register(sub) -> None:
@@ -58,9 +58,7 @@ def register(sub) -> None:
     p.add_argument("data", help="the validation measurement CSV (the same set-up, or give --reregister)")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="the folder to write report.html and the "
                    "PNGs into (created if missing)")
-    p.add_argument("--reregister", type=int_in(0, 10**7, "--reregister"), default=0, metavar="N",
-                   help="register the tracker anew on N poses of the set (another set-up) and report on the others "
-                        "(default 0: the calibration's own registration)")
+    add_reregister(p, "report on")
     p.add_argument("--title", help="the page title (default: 'Calibration report: ROBOT (MODEL)')")
     add_output_flags(p)
     p.set_defaults(func=cmd_report)
@@ -119,8 +117,6 @@ def _report_dir(path) -> None:
 
 def _write_report(args, data) -> str:
     """calibrate --report: the report of the new calibration on its held-out poses."""
-    import numpy as np
-
     from .. import calibration as C
     from .. import report
 
@@ -129,7 +125,7 @@ def _write_report(args, data) -> str:
     held = bool(mask.any())
     title = (f"Calibration report: {args.data}, {int(mask.sum())} held-out poses" if held else
              f"Calibration report: {args.data} (no held-out poses: on the training poses)")
-    return report.write(args.output, args.data, args.report, mask=mask if held else np.ones(n, bool), title=title,
+    return report.write(args.output, args.data, args.report, mask=mask if held else None, title=title,
                         data=data).html
 
 

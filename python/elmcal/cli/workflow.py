@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import InputError, comau
 from ._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats, _report_dropped, _twin,
-                    add_output_flags, add_seed, emit, fraction, hidden_arg, int_in, progress)
+                    add_output_flags, add_reregister, add_seed, emit, fraction, hidden_arg, int_in, progress)
 
 
 def register(sub) -> None:
@@ -91,10 +91,7 @@ def _register_models(sub) -> None:
                                    "--reregister N.")
     p.add_argument("model", help="a calibration file (elmcal calibrate or fit), or an elmcal-model file")
     p.add_argument("data", help="measurement CSV with j*_deg (or x_mm,y_mm,z_mm) and mx_mm,my_mm,mz_mm")
-    p.add_argument("--reregister", type=int_in(0, 10**7, "--reregister"), default=0, metavar="N",
-                   help="calibrations of calibrate: register the tracker anew on N poses spread over the file "
-                        "(another tracker set-up) and evaluate on the others (default 0: the calibration's own "
-                        "registration)")
+    add_reregister(p, "evaluate on")
     add_output_flags(p)
     p.set_defaults(func=cmd_evaluate)
 
