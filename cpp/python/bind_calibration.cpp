@@ -67,7 +67,10 @@ void bind_identification(py::module_& m) {
       .def_readwrite("rank_tol", &IdentificationOptions::rank_tol)
       .def_readwrite("max_iterations", &IdentificationOptions::max_iterations)
       .def_readwrite("huber_m", &IdentificationOptions::huber_m)
-      .def_readwrite("outlier_sigmas", &IdentificationOptions::outlier_sigmas);
+      .def_readwrite("outlier_sigmas", &IdentificationOptions::outlier_sigmas)
+      .def_readwrite("max_std_m", &IdentificationOptions::max_std_m)
+      .def_readwrite("max_std_rad", &IdentificationOptions::max_std_rad)
+      .def_readwrite("max_abs_correlation", &IdentificationOptions::max_abs_correlation);
   py::class_<IdentificationResult>(m, "IdentificationResult")
       .def_readonly("calibrated", &IdentificationResult::calibrated)
       .def_property_readonly("T_meas_base", [](const IdentificationResult& r) -> Eigen::Matrix4d { return r.T_meas_base.matrix(); })
@@ -106,17 +109,43 @@ void bind_joint_errors(py::module_& m) {
       .def_readwrite("max_distance", &Domain::max_distance);
 
   // --- joint errors -------------------------------------------------------------------
+  py::class_<ParamDelta>(m, "ParamDelta")
+      .def_readonly("name", &ParamDelta::name)
+      .def_readonly("value", &ParamDelta::value)
+      .def("__repr__", [](const ParamDelta& d) { return "<ParamDelta " + d.name + " " + std::to_string(d.value) + ">"; });
   py::class_<JointHarmonics>(m, "JointHarmonics")
       .def_readonly("harmonics", &JointHarmonics::harmonics)
       .def_readonly("offset_rad", &JointHarmonics::offset_rad)
       .def_readonly("sin_rad", &JointHarmonics::sin_rad)
       .def_readonly("cos_rad", &JointHarmonics::cos_rad)
       .def_readonly("lower_rad", &JointHarmonics::lower_rad)
-      .def_readonly("upper_rad", &JointHarmonics::upper_rad);
+      .def_readonly("upper_rad", &JointHarmonics::upper_rad)
+      .def_readonly("coverage_rad", &JointHarmonics::coverage_rad)
+      .def_readonly("correction", &JointHarmonics::correction);
+  py::class_<ComplianceTerm>(m, "ComplianceTerm")
+      .def_readonly("joint", &ComplianceTerm::joint)
+      .def_readonly("body", &ComplianceTerm::body)
+      .def_readonly("mass_rad_per_m", &ComplianceTerm::mass_rad_per_m)
+      .def_readonly("moment_rad", &ComplianceTerm::moment_rad);
+  py::class_<GravityCompliance>(m, "GravityCompliance")
+      .def_readonly("gravity_base", &GravityCompliance::gravity_base)
+      .def_readonly("terms", &GravityCompliance::terms)
+      .def_property_readonly("empty", &GravityCompliance::empty);
   py::class_<JointErrorModel>(m, "JointErrorModel")
       .def_property_readonly("joints", &JointErrorModel::joints)
       .def_property_readonly("margin_rad", &JointErrorModel::margin_rad)
+      .def_property_readonly("compliance", &JointErrorModel::compliance)
       .def_property_readonly("empty", &JointErrorModel::empty)
+      .def_property_readonly("has_series", &JointErrorModel::has_series)
+      .def("covers", [](const JointErrorModel& jm, int j, const Array& x) {
+             if (j < 0 || j >= jm.dof()) throw InputError("covers: joint index " + std::to_string(j) + " out of range");
+             const auto v = x.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>();
+             py::array_t<bool> out(v.size());
+             auto o = out.mutable_unchecked<1>();
+             const double* d = v.data();
+             for (py::ssize_t i = 0; i < v.size(); ++i) o(i) = jm.covers(j, d[i]);
+             return out;
+           }, py::arg("joint"), py::arg("angles_rad"), "Per angle [rad]: does joint `joint`'s series apply there?")
       .def("delta", [](const JointErrorModel& jm, const Array& q, DomainPolicy pol) {
              const MatrixX Q = joints_matrix(q, jm.dof(), "q");
              RowMat D(Q.rows(), Q.cols());
@@ -129,33 +158,59 @@ void bind_joint_errors(py::module_& m) {
              }
              return py::make_tuple(D, inside);
            }, py::arg("q"), py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"),
-           "(dq (N, dof) [rad], inside per row)");
+           "(harmonic dq (N, dof) [rad], every series covered per row); compliance not included");
   py::class_<JointErrorOptions>(m, "JointErrorOptions")
       .def(py::init<>())
       .def_readwrite("harmonics_grid", &JointErrorOptions::harmonics_grid)
       .def_readwrite("alpha_grid", &JointErrorOptions::alpha_grid)
+      .def_readwrite("order_penalty", &JointErrorOptions::order_penalty)
+      .def_readwrite("compliance_alpha_grid", &JointErrorOptions::compliance_alpha_grid)
+      .def_readwrite("gravity_base", &JointErrorOptions::gravity_base)
       .def_readwrite("min_lever_ratio", &JointErrorOptions::min_lever_ratio)
       .def_readwrite("max_features_per_equation", &JointErrorOptions::max_features_per_equation)
-      .def_readwrite("margin_deg", &JointErrorOptions::margin_deg);
+      .def_readwrite("margin_deg", &JointErrorOptions::margin_deg)
+      .def_readwrite("coverage_periods", &JointErrorOptions::coverage_periods);
+  py::enum_<JointErrorParts>(m, "JointErrorParts")
+      .value("none", JointErrorParts::None).value("harmonics", JointErrorParts::Harmonics)
+      .value("compliance", JointErrorParts::Compliance).value("both", JointErrorParts::Both);
+  py::class_<CvFold>(m, "CvFold")
+      .def(py::init<>())
+      .def_readwrite("train", &CvFold::train)
+      .def_readwrite("test", &CvFold::test)
+      .def_readwrite("partition", &CvFold::partition)
+      .def_readwrite("blocked", &CvFold::blocked)
+      .def_readwrite("name", &CvFold::name);
+  m.def("random_folds", &random_folds, py::arg("N"), py::arg("k"), py::arg("seed") = 0);
+  m.def("blocked_folds", &blocked_folds, py::arg("Q"), py::arg("P"), py::arg("min_range_rad") = 20.0 * M_PI / 180.0,
+        py::arg("clusters") = 4, py::arg("max_rows") = 3000, py::arg("first_partition") = 1);
   py::class_<JointErrorCvRow>(m, "JointErrorCvRow")
+      .def_property_readonly("parts", [](const JointErrorCvRow& r) { return std::string(to_string(r.parts)); })
       .def_readonly("harmonics", &JointErrorCvRow::harmonics)
       .def_readonly("alpha", &JointErrorCvRow::alpha)
-      .def_readonly("cv_rms_m", &JointErrorCvRow::cv_rms_m);
+      .def_readonly("compliance_alpha", &JointErrorCvRow::compliance_alpha)
+      .def_readonly("cv_rms_m", &JointErrorCvRow::cv_rms_m)
+      .def_readonly("blocked_rms_m", &JointErrorCvRow::blocked_rms_m)
+      .def_readonly("eligible", &JointErrorCvRow::eligible);
   py::class_<JointErrorFit>(m, "JointErrorFit")
       .def_readonly("model", &JointErrorFit::model)
+      .def_property_readonly("parts", [](const JointErrorFit& f) { return std::string(to_string(f.parts)); })
       .def_readonly("harmonics", &JointErrorFit::harmonics)
       .def_readonly("alpha", &JointErrorFit::alpha)
+      .def_readonly("compliance_alpha", &JointErrorFit::compliance_alpha)
       .def_readonly("cv_rms_m", &JointErrorFit::cv_rms_m)
+      .def_readonly("blocked_rms_m", &JointErrorFit::blocked_rms_m)
       .def_readonly("cv_rms_none_m", &JointErrorFit::cv_rms_none_m)
+      .def_readonly("blocked_rms_none_m", &JointErrorFit::blocked_rms_none_m)
+      .def_readonly("reason", &JointErrorFit::reason)
       .def_readonly("joints", &JointErrorFit::joints)
       .def_readonly("table", &JointErrorFit::table)
-      .def_readonly("out_of_fold_m", &JointErrorFit::out_of_fold_m)
       .def_readonly("time_s", &JointErrorFit::time_s);
   m.def("fit_joint_errors", [](const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& R,
-                               const std::vector<int>& fold, const JointErrorOptions& o) {
+                               const std::vector<CvFold>& folds, JointErrorParts parts, const JointErrorOptions& o) {
           py::gil_scoped_release rel;
-          return fit_joint_errors(robot, Q, R, fold, o);
-        }, py::arg("robot"), py::arg("Q"), py::arg("R"), py::arg("fold"),
+          return fit_joint_errors(robot, Q, R, folds, parts, o);
+        }, py::arg("robot"), py::arg("Q"), py::arg("R"), py::arg("folds"),
+        py::arg_v("parts", JointErrorParts::Harmonics, "JointErrorParts.harmonics"),
         py::arg_v("options", JointErrorOptions(), "JointErrorOptions()"));
 
   // --- calibration ----------------------------------------------------------------------
@@ -185,6 +240,21 @@ void bind_calibration_model(py::module_& m) {
              return hold(Calibration::from_error_model(elm, in, dom, r, c, to_transform(T)));
            }, py::arg("elm"), py::arg("inputs"), py::arg("domain"), py::arg("nominal"), py::arg("cell"),
            py::arg("T_flange_tcp") = Eigen::Matrix4d::Identity())
+      .def_static("robot_free_error_model", [](const Elm& elm, ResidualInputs in, const Domain& dom) {
+             return hold(Calibration::robot_free_error_model(elm, in, dom));
+           }, py::arg("elm"), py::arg("inputs"), py::arg("domain"),
+           "An error model e(x) [mm] with no robot, relative to a file's nominal points (elmcal fit without --robot).")
+      .def_property_readonly("robot_free", &Calibration::robot_free)
+      .def("predict_error", [](const Calibration& c, const Eigen::Ref<const MatrixX>& X, DomainPolicy pol) {
+             std::vector<bool> inside;
+             RowMat E = c.predict_error(X, &inside, pol);
+             return py::make_tuple(E, inside);
+           }, py::arg("X"), py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"),
+           "A robot-free error model's (error (N, 3) [m], inside its domain per row) at inputs X in its units (mm or deg).")
+      .def_property_readonly("residual_inputs", [](const Calibration& c) -> py::object {
+             if (!c.residual()) return py::none();
+             return py::cast(c.residual()->inputs);
+           })
       .def("to_json", &Calibration::to_json)
       .def("save", [](const Calibration& c, const py::object& p) { c.save(path_of(p)); }, py::arg("path"))
       .def("with_registration", [](const Calibration& c, const Eigen::Matrix4d& T) { return hold(c.with_registration(to_transform(T))); },
@@ -212,7 +282,9 @@ void bind_calibration_model(py::module_& m) {
       .def_property_readonly("has_residual", [](const Calibration& c) { return c.residual().has_value(); })
       .def_property_readonly("cell", &Calibration::cell)
       .def_property_readonly("report_json", &Calibration::report_json)
-      .def("__repr__", [](const Calibration& c) { return "<Calibration '" + c.kind() + "' of " + c.nominal().name() + ">"; });
+      .def("__repr__", [](const Calibration& c) {
+        return "<Calibration '" + c.kind() + "' of " + (c.robot_free() ? std::string("no robot") : c.nominal().name()) + ">";
+      });
 
 }
 
@@ -222,6 +294,11 @@ void bind_calibrate(py::module_& m) {
       .def(py::init<>())
       .def_readwrite("candidates", &CalibrateOptions::candidates)
       .def_readwrite("folds", &CalibrateOptions::folds)
+      .def_readwrite("blocked_cv", &CalibrateOptions::blocked_cv)
+      .def_readwrite("blocked_min_range_deg", &CalibrateOptions::blocked_min_range_deg)
+      .def_readwrite("workspace_clusters", &CalibrateOptions::workspace_clusters)
+      .def_readwrite("max_blocked_rows", &CalibrateOptions::max_blocked_rows)
+      .def_readwrite("max_blocked_identification_poses", &CalibrateOptions::max_blocked_identification_poses)
       .def_readwrite("max_identification_poses", &CalibrateOptions::max_identification_poses)
       .def_readwrite("max_residual_poses", &CalibrateOptions::max_residual_poses)
       .def_readwrite("huber_m", &CalibrateOptions::huber_m)
@@ -240,6 +317,11 @@ void bind_calibrate(py::module_& m) {
       .def_readonly("rms_m", &CandidateScore::rms_m)
       .def_readonly("p95_m", &CandidateScore::p95_m)
       .def_readonly("max_m", &CandidateScore::max_m)
+      .def_readonly("blocked_mean_m", &CandidateScore::blocked_mean_m)
+      .def_readonly("fold_mean_m", &CandidateScore::fold_mean_m)
+      .def_readonly("base", &CandidateScore::base)
+      .def_readonly("eligible", &CandidateScore::eligible)
+      .def_readonly("note", &CandidateScore::note)
       .def_readonly("time_s", &CandidateScore::time_s);
   py::class_<CalibrateReport>(m, "CalibrateReport")
       .def_readonly("cv", &CalibrateReport::cv)
@@ -247,6 +329,9 @@ void bind_calibrate(py::module_& m) {
       .def_readonly("reason", &CalibrateReport::reason)
       .def_readonly("n", &CalibrateReport::n)
       .def_readonly("folds", &CalibrateReport::folds)
+      .def_readonly("fold_names", &CalibrateReport::fold_names)
+      .def_readonly("fold_blocked", &CalibrateReport::fold_blocked)
+      .def_readonly("joint_error_fits", &CalibrateReport::joint_error_fits)
       .def_readonly("registration_rms_m", &CalibrateReport::registration_rms_m)
       .def_readonly("identification", &CalibrateReport::identification)
       .def_readonly("joint_errors", &CalibrateReport::joint_errors)

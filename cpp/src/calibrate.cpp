@@ -8,15 +8,15 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <numeric>
-#include <random>
 #include <sstream>
 
 namespace elmcal {
 
 const std::vector<std::string>& calibration_candidates() {
-  static const std::vector<std::string> k = {"nominal",    "kinematic",       "learned",
-                                             "hybrid",     "hybrid_xyz",      "joint_harmonics",
+  static const std::vector<std::string> k = {"nominal",         "kinematic",  "compliance", "joint_harmonics",
+                                             "joint_harmonics+compliance", "learned", "hybrid", "hybrid_xyz",
                                              "joint_harmonics+learned"};
   return k;
 }
@@ -38,6 +38,27 @@ Transform kabsch(const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const Matr
 namespace {
 
 using namespace detail;  // calibration_stages.hpp: Stage, FirstStage, points_base, ...
+
+// What each candidate is made of.
+struct Recipe {
+  bool kinematic = false;                         // stage 1: identification (else registration only)
+  JointErrorParts joint_errors = JointErrorParts::None;
+  bool learned = false;
+  ResidualInputs inputs = ResidualInputs::Joints;
+  std::string base;                               // the stage it builds on
+};
+
+Recipe recipe(const std::string& k) {
+  if (k == "nominal") return {false, JointErrorParts::None, false, ResidualInputs::Joints, ""};
+  if (k == "kinematic") return {true, JointErrorParts::None, false, ResidualInputs::Joints, "nominal"};
+  if (k == "compliance") return {true, JointErrorParts::Compliance, false, ResidualInputs::Joints, "kinematic"};
+  if (k == "joint_harmonics") return {true, JointErrorParts::Harmonics, false, ResidualInputs::Joints, "kinematic"};
+  if (k == "joint_harmonics+compliance") return {true, JointErrorParts::Both, false, ResidualInputs::Joints, "kinematic"};
+  if (k == "learned") return {false, JointErrorParts::None, true, ResidualInputs::Joints, "nominal"};
+  if (k == "hybrid") return {true, JointErrorParts::None, true, ResidualInputs::Joints, "kinematic"};
+  if (k == "hybrid_xyz") return {true, JointErrorParts::None, true, ResidualInputs::Point, "kinematic"};
+  return {true, JointErrorParts::Harmonics, true, ResidualInputs::Joints, "joint_harmonics"};  // joint_harmonics+learned
+}
 
 struct Pipeline {
   const RobotModel& nominal;
@@ -68,16 +89,17 @@ struct Pipeline {
     p.cell.orientation_zyz_deg = Vector3(0, 0, 0);
     return p;
   }
-  // One candidate fitted on `rows` of (Q, P), from its stage-1 fit (registration for nominal and
-  // learned, else the kinematic one, corrected when harmonics are used) and the harmonic model.
+  // One candidate fitted on `rows` of (Q, P), from its stage-1 fit (corrected when joint errors
+  // are used) and its joint-error model.
   std::shared_ptr<const Calibration> fit(const std::string& k, const Eigen::Ref<const MatrixX>& Q,
                                          const Eigen::Ref<const MatrixX>& P, const std::vector<Eigen::Index>& rows,
-                                         const Stage& stage, const JointErrorModel* harmonics) const {
+                                         const Stage& stage, const JointErrorModel* joint_errors) const {
+    const Recipe r = recipe(k);
     Calibration::Parts p = parts(k, stage);
-    if ((k == "joint_harmonics" || k == "joint_harmonics+learned") && harmonics) p.joint_errors = *harmonics;
+    if (r.joint_errors != JointErrorParts::None && joint_errors) p.joint_errors = *joint_errors;
     auto cal = Calibration::create(p);
-    if (k == "learned" || k == "hybrid" || k == "hybrid_xyz" || k == "joint_harmonics+learned") {
-      p.residual = learned(*cal, Q, P, rows, k == "hybrid_xyz" ? ResidualInputs::Point : ResidualInputs::Joints);
+    if (r.learned) {
+      p.residual = learned(*cal, Q, P, rows, r.inputs);
       cal = Calibration::create(std::move(p));
     }
     return cal;
@@ -134,6 +156,8 @@ void check(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const 
   if (Q.rows() < 12)
     throw InputError("calibrate: " + std::to_string(Q.rows()) + " poses are too few (need at least 12)");
   if (!Q.allFinite() || !P.allFinite()) throw InputError("calibrate: non-finite joints or measured points");
+  if (!o.tool_start_m.allFinite() || o.tool_start_m.norm() > 10.0)
+    throw InputError("calibrate: the measured point's start must be finite and within 10 m of the flange");
   if (o.folds < 2 || o.folds > Q.rows() / 3)
     throw InputError("calibrate: folds must be in 2.." + std::to_string(Q.rows() / 3) + ", got " + std::to_string(o.folds));
   if (o.candidates.empty()) throw InputError("calibrate: no candidate");
@@ -143,30 +167,31 @@ void check(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const 
       for (const auto& c : calibration_candidates()) known += (known.empty() ? "" : ", ") + c;
       throw InputError("calibrate: unknown candidate '" + k + "' (known: " + known + ")");
     }
-  if (o.max_identification_poses < 12 || o.max_residual_poses < 12)
-    throw InputError("calibrate: max_identification_poses and max_residual_poses must be at least 12");
+  if (o.max_identification_poses < 12 || o.max_residual_poses < 12 || o.max_blocked_identification_poses < 12)
+    throw InputError("calibrate: max_identification_poses, max_blocked_identification_poses and max_residual_poses "
+                     "must be at least 12");
   if (o.hidden_grid.empty() || o.alpha_grid.empty()) throw InputError("calibrate: empty hidden or alpha grid");
 }
 
-CandidateScore score(const std::string& kind, const Eigen::Ref<const MatrixX>& E) {
-  std::vector<double> d(static_cast<std::size_t>(E.rows()));
-  for (Eigen::Index i = 0; i < E.rows(); ++i) d[static_cast<std::size_t>(i)] = E.row(i).norm();
-  CandidateScore s;
-  s.kind = kind;
+struct Errors {
+  double mean = 0, rms = 0, p95 = 0, max = 0;
+};
+
+Errors stats(const std::vector<double>& d) {
+  Errors s;
+  if (d.empty()) return s;
   const double n = static_cast<double>(d.size());
-  s.mean_m = std::accumulate(d.begin(), d.end(), 0.0) / n;
-  s.rms_m = std::sqrt(std::inner_product(d.begin(), d.end(), d.begin(), 0.0) / n);
-  s.max_m = *std::max_element(d.begin(), d.end());
+  s.mean = std::accumulate(d.begin(), d.end(), 0.0) / n;
+  s.rms = std::sqrt(std::inner_product(d.begin(), d.end(), d.begin(), 0.0) / n);
+  s.max = *std::max_element(d.begin(), d.end());
   std::vector<double> v = d;
   const auto k = static_cast<std::size_t>(0.95 * (n - 1));
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  s.p95_m = v[k];
+  s.p95 = v[k];
   return s;
 }
 
 bool uses(const std::vector<std::string>& ks, const std::string& k) { return std::find(ks.begin(), ks.end(), k) != ks.end(); }
-bool on_nominal(const std::string& k) { return k == "nominal" || k == "learned"; }
-bool with_harmonics(const std::string& k) { return k == "joint_harmonics" || k == "joint_harmonics+learned"; }
 
 std::vector<Eigen::Index> all_rows(Eigen::Index N) {
   std::vector<Eigen::Index> r(static_cast<std::size_t>(N));
@@ -174,64 +199,50 @@ std::vector<Eigen::Index> all_rows(Eigen::Index N) {
   return r;
 }
 
-// Folds: a seeded permutation split in k nearly equal parts; fold[i] of row i.
-std::vector<int> make_folds(Eigen::Index N, int k, std::uint64_t seed) {
-  std::vector<Eigen::Index> perm = all_rows(N);
-  std::mt19937_64 rng(seed);
-  std::shuffle(perm.begin(), perm.end(), rng);
-  std::vector<int> fold(static_cast<std::size_t>(N));
-  for (Eigen::Index r = 0; r < N; ++r) fold[static_cast<std::size_t>(perm[static_cast<std::size_t>(r)])] = static_cast<int>(r * k / N);
-  return fold;
-}
-
 double seconds_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
 
-// The stage-1 fits on all the data and per fold, the stage-2 corrections, and the folds' rows.
+// The candidates a list needs (each one's base, recursively), in calibration_candidates() order.
+std::vector<std::string> with_bases(const std::vector<std::string>& ks) {
+  std::vector<std::string> need = ks;
+  for (std::size_t i = 0; i < need.size(); ++i) {
+    const std::string b = recipe(need[i]).base;
+    if (!b.empty() && !uses(need, b)) need.push_back(b);
+  }
+  std::vector<std::string> out;
+  for (const auto& k : calibration_candidates())
+    if (uses(need, k)) out.push_back(k);
+  return out;
+}
+
+// The stage-1 fits on all the data and per fold, and the joint-error fits per variant.
 struct Stages {
-  Stage reg_all, kin_all, harm_all;
-  std::vector<Stage> reg_f, kin_f, harm_f;
-  std::vector<std::vector<Eigen::Index>> train, test;
+  Stage reg_all, kin_all;
+  std::vector<Stage> reg_f, kin_f;
+  std::map<JointErrorParts, JointErrorFit> je;               // per variant, on all the data
+  std::map<JointErrorParts, Stage> je_all;                   // corrected stage 1, all the data
+  std::map<JointErrorParts, std::vector<Stage>> je_f;        // ... per fold
   const Stage& of(const std::string& k, int f) const {  // f < 0: all the data
-    if (f < 0) return on_nominal(k) ? reg_all : with_harmonics(k) ? harm_all : kin_all;
-    const auto fs = static_cast<std::size_t>(f);
-    return on_nominal(k) ? reg_f[fs] : with_harmonics(k) ? harm_f[fs] : kin_f[fs];
+    const Recipe r = recipe(k);
+    if (r.joint_errors != JointErrorParts::None) {
+      return f < 0 ? je_all.at(r.joint_errors) : je_f.at(r.joint_errors)[static_cast<std::size_t>(f)];
+    }
+    if (f < 0) return r.kinematic ? kin_all : reg_all;
+    return r.kinematic ? kin_f[static_cast<std::size_t>(f)] : reg_f[static_cast<std::size_t>(f)];
+  }
+  const JointErrorModel* model_of(const std::string& k, int f) const {
+    const Recipe r = recipe(k);
+    if (r.joint_errors == JointErrorParts::None) return nullptr;
+    const JointErrorFit& fit = je.at(r.joint_errors);
+    return f < 0 ? &fit.model : &fit.fold_models[static_cast<std::size_t>(f)];
   }
 };
 
-std::string reason_of(const CalibrateReport& rep, std::size_t best, int folds) {
-  std::ostringstream os;
-  os.precision(4);
-  os << "smallest mean out-of-fold error (" << rep.cv[best].mean_m * 1000 << " mm over " << folds << " folds)";
-  for (const auto& s : rep.cv)
-    if (s.kind != rep.chosen && s.mean_m < rep.cv[best].mean_m * 1.02)
-      os << "; '" << s.kind << "' is within 2 % (" << s.mean_m * 1000 << " mm)";
-  if (rep.joint_errors && with_harmonics(rep.chosen))
-    os << "; joint harmonics K = " << rep.joint_errors->harmonics << ", alpha = " << rep.joint_errors->alpha;
-  return os.str();
-}
-
-}  // namespace
-
-IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
-                                    const Eigen::Ref<const MatrixX>& P, const Vector3& tool_start_m, double huber_m) {
-  if (Q.rows() < 12) throw InputError("registration: " + std::to_string(Q.rows()) + " poses are too few (need at least 12)");
-  const Transform T0 = kabsch(points_base(nominal, Q, tool_start_m), P);
-  IdentificationOptions io;
-  io.joint_origins = io.zero_offsets = false;
-  io.base = io.tool_point = true;
-  io.huber_m = huber_m;
-  return identify(nominal, Q, P, T0, tool_start_m, io);
-}
-
-namespace {
-
 // Stage 1 (registration, identification) on all the data and on each fold's training rows.
 Stages stage1(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
-              const std::vector<int>& fold, bool need_kin, CalibrateReport& rep,
-              const std::function<void(const std::string&, double)>& progress, std::vector<double>& t_reg,
-              std::vector<double>& t_kin) {
+              const std::vector<CvFold>& folds, bool need_kin, CalibrateReport& rep,
+              const std::function<void(const std::string&, double)>& progress, double& t_reg, double& t_kin) {
   const CalibrateOptions& o = pl.o;
   Stages st;
   progress("registration", 0.0);
@@ -245,34 +256,25 @@ Stages stage1(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eige
     st.kin_all = r.first;
     rep.identification = std::move(r.second);
   }
-  const auto nf = static_cast<std::size_t>(o.folds);
-  st.reg_f.resize(nf);
-  st.kin_f.resize(nf);
-  st.train.resize(nf);
-  st.test.resize(nf);
-  for (int f = 0; f < o.folds; ++f) {
-    const auto fs = static_cast<std::size_t>(f);
-    for (Eigen::Index i = 0; i < Q.rows(); ++i) (fold[static_cast<std::size_t>(i)] == f ? st.test : st.train)[fs].push_back(i);
-    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(o.folds) + ": identification",
-             static_cast<double>(f) / o.folds);
-    const auto sub = evenly(st.train[fs], o.max_identification_poses);
+  for (std::size_t f = 0; f < folds.size(); ++f) {
+    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(folds.size()) + " (" + folds[f].name +
+                 "): identification", static_cast<double>(f) / static_cast<double>(folds.size()));
+    const auto sub = evenly(folds[f].train, folds[f].blocked ? o.max_blocked_identification_poses : o.max_identification_poses);
     const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);
     auto t = std::chrono::steady_clock::now();
-    st.reg_f[fs] = pl.registered(Qs, Ps);
-    t_reg.push_back(seconds_since(t));
+    st.reg_f.push_back(pl.registered(Qs, Ps));
+    t_reg += seconds_since(t);
     t = std::chrono::steady_clock::now();
-    st.kin_f[fs] = need_kin ? pl.identified(Qs, Ps, st.reg_f[fs]).first : st.reg_f[fs];
-    t_kin.push_back(seconds_since(t));
+    st.kin_f.push_back(need_kin ? pl.identified(Qs, Ps, st.reg_f.back()).first : st.reg_f.back());
+    t_kin += seconds_since(t);
   }
-  st.harm_all = st.kin_all;
-  st.harm_f = st.kin_f;
   return st;
 }
 
-// Stage 2: joint harmonics, K and alpha by CV on the same folds, fitted together with a
-// correction of stage 1 (which absorbed part of the joint errors).
-void stage2_harmonics(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
-                      const std::vector<int>& fold, Stages& st, CalibrateReport& rep) {
+// Stage 2: joint errors (every variant the candidates use), K and alphas by CV on the same folds,
+// fitted together with a correction of stage 1 (which absorbed part of the joint errors).
+void stage2(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+            const std::vector<CvFold>& folds, const std::vector<JointErrorParts>& variants, Stages& st) {
   const RobotModel& nominal = pl.nominal;
   const MatrixX Qm = Q, Pm = P;
   auto residuals = [&](const Stage& s) {
@@ -284,10 +286,106 @@ void stage2_harmonics(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, co
   std::vector<MatrixX> R_fold;
   for (const Stage& s : st.kin_f) R_fold.push_back(residuals(s));
   const FirstStage fs = first_stage_columns(nominal, Qm, to_base(st.kin_all.T_meas_base, Pm), st.kin_all);
-  rep.joint_errors = fit_joint_errors(chain, Qm, residuals(st.kin_all), fold, pl.o.joint_errors, &R_fold, &fs.X);
-  st.harm_all = corrected(st.kin_all, fs, rep.joint_errors->first_stage_correction);
-  for (std::size_t f = 0; f < st.kin_f.size(); ++f)
-    st.harm_f[f] = corrected(st.kin_f[f], fs, rep.joint_errors->fold_first_stage_corrections[f]);
+  std::vector<std::string> names;
+  for (std::size_t k : fs.params) names.push_back(st.kin_all.params[k].name);
+  auto fits = fit_joint_errors_variants(chain, Qm, residuals(st.kin_all), folds, variants, pl.o.joint_errors, &R_fold,
+                                        &fs.X, &names);
+  for (std::size_t v = 0; v < variants.size(); ++v) {
+    JointErrorFit& fit = fits[v];
+    st.je_all[variants[v]] = corrected(st.kin_all, fs, fit.first_stage_correction);
+    auto& per = st.je_f[variants[v]];
+    for (std::size_t f = 0; f < st.kin_f.size(); ++f) per.push_back(corrected(st.kin_f[f], fs, fit.fold_first_stage_corrections[f]));
+    st.je[variants[v]] = std::move(fit);
+  }
+}
+
+// Eligibility (no worse than the base on random and blocked folds, base eligible) and the choice:
+// the smallest mean of the random- and blocked-fold means; near-ties (0.5 %) to the simpler.
+std::size_t choose(CalibrateReport& rep, const std::vector<std::string>& ks, const std::vector<std::string>& asked,
+                   bool blocked) {
+  std::map<std::string, std::size_t> at;
+  for (std::size_t c = 0; c < ks.size(); ++c) at[ks[c]] = c;
+  for (std::size_t c = 0; c < ks.size(); ++c) {  // in order: a base comes before what builds on it
+    CandidateScore& s = rep.cv[c];
+    s.base = recipe(ks[c]).base;
+    if (s.base.empty()) continue;
+    const CandidateScore& b = rep.cv[at.at(s.base)];
+    std::ostringstream why;
+    why.precision(4);
+    if (!b.eligible) why << "builds on '" << s.base << "', which is not eligible";
+    else if (s.mean_m > b.mean_m) why << "worse than '" << s.base << "' on the random folds (" << s.mean_m * 1e3 << " > " << b.mean_m * 1e3 << " mm)";
+    else if (blocked && s.blocked_mean_m > b.blocked_mean_m)
+      why << "worse than '" << s.base << "' on the blocked folds (" << s.blocked_mean_m * 1e3 << " > " << b.blocked_mean_m * 1e3 << " mm)";
+    s.note = why.str();
+    s.eligible = s.note.empty();
+  }
+  auto score = [&](const CandidateScore& s) { return blocked ? 0.5 * (s.mean_m + s.blocked_mean_m) : s.mean_m; };
+  std::size_t best = at.at("nominal");
+  for (std::size_t c = 0; c < ks.size(); ++c)
+    if (rep.cv[c].eligible && uses(asked, ks[c]) && (!uses(asked, ks[best]) || score(rep.cv[c]) < score(rep.cv[best]) * 0.995))
+      best = c;
+  if (!uses(asked, ks[best]))  // nominal was not asked for and nothing asked is eligible: the simplest asked
+    for (std::size_t c = 0; c < ks.size(); ++c)
+      if (uses(asked, ks[c])) {
+        best = c;
+        break;
+      }
+  return best;
+}
+
+std::string reason_of(const CalibrateReport& rep, std::size_t best, bool blocked) {
+  std::ostringstream os;
+  os.precision(4);
+  const CandidateScore& b = rep.cv[best];
+  if (blocked)
+    os << "smallest mean of the random-fold (" << b.mean_m * 1e3 << " mm) and blocked-fold (" << b.blocked_mean_m * 1e3
+       << " mm) mean errors among the candidates no worse than the stage they build on";
+  else
+    os << "smallest mean out-of-fold error (" << b.mean_m * 1e3 << " mm) among the candidates no worse than the stage "
+          "they build on";
+  for (const auto& s : rep.cv)
+    if (!s.eligible) os << "; '" << s.kind << "' not eligible: " << s.note;
+  if (rep.joint_errors && recipe(b.kind).joint_errors != JointErrorParts::None) {
+    os << "; joint errors: " << to_string(rep.joint_errors->parts);
+    if (rep.joint_errors->harmonics >= 0) os << ", K = " << rep.joint_errors->harmonics << ", alpha = " << rep.joint_errors->alpha;
+    if (has_compliance(rep.joint_errors->parts)) os << ", compliance alpha = " << rep.joint_errors->compliance_alpha;
+  }
+  return os.str();
+}
+
+}  // namespace
+
+IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                    const Eigen::Ref<const MatrixX>& P, const Vector3& tool_start_m, double huber_m) {
+  if (Q.rows() < 12) throw InputError("registration: " + std::to_string(Q.rows()) + " poses are too few (need at least 12)");
+  if (!tool_start_m.allFinite()) throw InputError("registration: the measured point's start is not finite");
+  const Transform T0 = kabsch(points_base(nominal, Q, tool_start_m), P);
+  IdentificationOptions io;
+  io.joint_origins = io.zero_offsets = false;
+  io.base = io.tool_point = true;
+  io.huber_m = huber_m;
+  return identify(nominal, Q, P, T0, tool_start_m, io);
+}
+
+namespace {
+
+std::vector<CvFold> make_folds(const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                               const CalibrateOptions& o) {
+  std::vector<CvFold> folds = random_folds(Q.rows(), o.folds, o.seed);
+  if (o.blocked_cv) {
+    const auto b = blocked_folds(Q, P, o.blocked_min_range_deg * M_PI / 180.0, o.workspace_clusters, o.max_blocked_rows, 1);
+    folds.insert(folds.end(), b.begin(), b.end());
+  }
+  return folds;
+}
+
+std::vector<JointErrorParts> variants_of(const std::vector<std::string>& ks) {
+  std::vector<JointErrorParts> v;
+  for (const auto& k : ks) {
+    const JointErrorParts p = recipe(k).joint_errors;
+    if (p != JointErrorParts::None && std::find(v.begin(), v.end(), p) == v.end()) v.push_back(p);
+  }
+  return v;
 }
 
 }  // namespace
@@ -299,66 +397,90 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   const std::function<void(const std::string&, double)> progress = [&](const std::string& stage, double f) {
     if (o.progress) o.progress(stage, f);
   };
-  const auto& ks = o.candidates;
-  const bool need_harm = uses(ks, "joint_harmonics") || uses(ks, "joint_harmonics+learned");
-  const bool need_kin = need_harm || uses(ks, "kinematic") || uses(ks, "hybrid") || uses(ks, "hybrid_xyz");
+  const std::vector<std::string> ks = with_bases(o.candidates);  // what was asked for and what it builds on
+  const std::vector<JointErrorParts> variants = variants_of(ks);
+  bool need_kin = false;
+  for (const auto& k : ks) need_kin = need_kin || recipe(k).kinematic;
   const Eigen::Index N = Q.rows();
   const Pipeline pl{nominal, o};
-  const std::vector<int> fold = make_folds(N, o.folds, o.seed);
+  const std::vector<CvFold> folds = make_folds(Q, P, o);
+  bool blocked = false;
   CalibrateResult out;
   CalibrateReport& rep = out.report;
   rep.n = static_cast<int>(N);
   rep.folds = o.folds;
-  std::vector<double> t_reg, t_kin, time_of(ks.size(), 0.0);
-  Stages st = stage1(pl, Q, P, fold, need_kin, rep, progress, t_reg, t_kin);
-  auto charge = [&](const std::string& k, double t) {  // fit time of a candidate
+  for (const auto& f : folds) {
+    rep.fold_names.push_back(f.name);
+    rep.fold_blocked.push_back(f.blocked);
+    blocked = blocked || f.blocked;
+  }
+  double t_reg = 0, t_kin = 0;
+  std::vector<double> time_of(ks.size(), 0.0);
+  Stages st = stage1(pl, Q, P, folds, need_kin, rep, progress, t_reg, t_kin);
+  auto charge = [&](const std::string& k, double t) {
     const auto it = std::find(ks.begin(), ks.end(), k);
     if (it != ks.end()) time_of[static_cast<std::size_t>(it - ks.begin())] += t;
   };
-  charge("nominal", std::accumulate(t_reg.begin(), t_reg.end(), 0.0));
-  charge("kinematic", std::accumulate(t_kin.begin(), t_kin.end(), 0.0));
-  if (need_harm) {
-    progress("joint harmonics", 0.0);
+  charge("nominal", t_reg);
+  charge("kinematic", t_kin);
+  if (!variants.empty()) {
+    progress("joint errors", 0.0);
     const auto t = std::chrono::steady_clock::now();
-    stage2_harmonics(pl, Q, P, fold, st, rep);
-    charge("joint_harmonics", seconds_since(t));
+    stage2(pl, Q, P, folds, variants, st);
+    const double dt = seconds_since(t) / static_cast<double>(variants.size());
+    for (const auto& k : ks)
+      if (recipe(k).joint_errors != JointErrorParts::None && !recipe(k).learned) charge(k, dt);
   }
-  // Every candidate, fold by fold: fit on the other folds, score on this one.
-  std::vector<MatrixX> E(ks.size(), MatrixX(N, 3));
-  for (int f = 0; f < o.folds; ++f) {
-    const auto fs = static_cast<std::size_t>(f);
-    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(o.folds) + ": candidates",
-             static_cast<double>(f) / o.folds);
-    const MatrixX Qt = rows_of(Q, st.test[fs]), Pt = rows_of(P, st.test[fs]);
+  // Every candidate, fold by fold: fit on the fold's training rows, score on its test rows.
+  std::vector<std::vector<double>> d_random(ks.size()), d_blocked(ks.size());
+  std::vector<std::vector<double>> fold_means(ks.size(), std::vector<double>(folds.size(), 0.0));
+  for (std::size_t f = 0; f < folds.size(); ++f) {
+    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(folds.size()) + " (" + folds[f].name + "): candidates",
+             static_cast<double>(f) / static_cast<double>(folds.size()));
+    const MatrixX Qt = rows_of(Q, folds[f].test), Pt = rows_of(P, folds[f].test);
     for (std::size_t c = 0; c < ks.size(); ++c) {
       const auto t = std::chrono::steady_clock::now();
-      const auto cal = pl.fit(ks[c], Q, P, st.train[fs], st.of(ks[c], f),
-                              rep.joint_errors ? &rep.joint_errors->fold_models[fs] : nullptr);
+      const int fi = static_cast<int>(f);
+      const auto cal = pl.fit(ks[c], Q, P, folds[f].train, st.of(ks[c], fi), st.model_of(ks[c], fi));
       const MatrixX pred = cal->predict(Qt);
-      for (std::size_t r = 0; r < st.test[fs].size(); ++r)
-        E[c].row(st.test[fs][r]) = Pt.row(static_cast<Eigen::Index>(r)) - pred.row(static_cast<Eigen::Index>(r));
+      double sum = 0;
+      for (Eigen::Index r = 0; r < Qt.rows(); ++r) {
+        const double e = (Pt.row(r) - pred.row(r)).norm();
+        (folds[f].blocked ? d_blocked : d_random)[c].push_back(e);
+        sum += e;
+      }
+      fold_means[c][f] = sum / static_cast<double>(Qt.rows());
       time_of[c] += seconds_since(t);
     }
   }
-  std::size_t best = 0;
   for (std::size_t c = 0; c < ks.size(); ++c) {
-    rep.cv.push_back(score(ks[c], E[c]));
-    rep.cv.back().time_s = time_of[c];
-    if (rep.cv[c].mean_m < rep.cv[best].mean_m) best = c;
+    const Errors e = stats(d_random[c]);
+    CandidateScore s;
+    s.kind = ks[c];
+    s.mean_m = e.mean;
+    s.rms_m = e.rms;
+    s.p95_m = e.p95;
+    s.max_m = e.max;
+    s.blocked_mean_m = stats(d_blocked[c]).mean;
+    s.fold_mean_m = fold_means[c];
+    s.time_s = time_of[c];
+    rep.cv.push_back(std::move(s));
   }
+  for (const auto& [parts, fit] : st.je)
+    for (const auto& k : ks)
+      if (recipe(k).joint_errors == parts && !recipe(k).learned) rep.joint_error_fits.push_back({k, fit});
+  const std::size_t best = choose(rep, ks, o.candidates, blocked);
   rep.chosen = ks[best];
-  rep.reason = reason_of(rep, best, o.folds);
+  const JointErrorParts chosen_parts = recipe(rep.chosen).joint_errors;
+  if (chosen_parts != JointErrorParts::None) rep.joint_errors = st.je.at(chosen_parts);
+  else if (st.je.count(JointErrorParts::Harmonics)) rep.joint_errors = st.je.at(JointErrorParts::Harmonics);
+  rep.reason = reason_of(rep, best, blocked);
   progress("final fit: " + rep.chosen, 0.0);  // the chosen candidate on all the data
-  out.calibration = pl.fit(rep.chosen, Q, P, all_rows(N), st.of(rep.chosen, -1),
-                           rep.joint_errors ? &rep.joint_errors->model : nullptr);
+  out.calibration = pl.fit(rep.chosen, Q, P, all_rows(N), st.of(rep.chosen, -1), st.model_of(rep.chosen, -1));
   rep.time_s = seconds_since(t0);
   progress("done", 1.0);
   return out;
 }
-
-}  // namespace elmcal
-
-namespace elmcal {
 
 std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                                                  const Eigen::Ref<const MatrixX>& P, const std::string& kind,
@@ -368,21 +490,21 @@ std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, cons
   check(nominal, Q, P, one);
   const Pipeline pl{nominal, o};
   const MatrixX Qm = Q, Pm = P;
-  const Stage reg = pl.registered(Qm, Pm);
-  Stage kin = reg;
-  if (kind != "nominal" && kind != "learned") kin = pl.identified(Qm, Pm, reg).first;
-  std::optional<JointErrorFit> h;
-  if (kind == "joint_harmonics" || kind == "joint_harmonics+learned") {
-    const std::vector<int> fold = make_folds(Q.rows(), o.folds, o.seed);
-    Transform tool = Transform::Identity();
-    tool.translation() = kin.p_tip;
-    const RobotModel chain = calibrated_chain(nominal, kin.params);
-    const MatrixX R = to_base(kin.T_meas_base, Pm) - points_base(chain, Qm, kin.p_tip);
-    const FirstStage fs = first_stage_columns(nominal, Qm, to_base(kin.T_meas_base, Pm), kin);
-    h = fit_joint_errors(chain.with_tool(tool), Qm, R, fold, o.joint_errors, nullptr, &fs.X);
-    kin = corrected(kin, fs, h->first_stage_correction);
+  const Recipe r = recipe(kind);
+  Stages st;
+  st.reg_all = pl.registered(Qm, Pm);
+  st.kin_all = r.kinematic ? pl.identified(Qm, Pm, st.reg_all).first : st.reg_all;
+  if (r.joint_errors != JointErrorParts::None) {
+    const std::vector<CvFold> folds = make_folds(Q, P, o);
+    for (const auto& f : folds) {  // stage 1 per fold: the joint errors' CV refits both stages
+      const auto sub = evenly(f.train, f.blocked ? o.max_blocked_identification_poses : o.max_identification_poses);
+      const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);
+      st.reg_f.push_back(pl.registered(Qs, Ps));
+      st.kin_f.push_back(pl.identified(Qs, Ps, st.reg_f.back()).first);
+    }
+    stage2(pl, Q, P, folds, {r.joint_errors}, st);
   }
-  return pl.fit(kind, Q, P, all_rows(Q.rows()), on_nominal(kind) ? reg : kin, h ? &h->model : nullptr);
+  return pl.fit(kind, Q, P, all_rows(Q.rows()), st.of(kind, -1), st.model_of(kind, -1));
 }
 
 }  // namespace elmcal

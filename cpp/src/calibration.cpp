@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 
 namespace elmcal {
@@ -37,7 +38,48 @@ RobotModel calibrated_chain(const RobotModel& nominal, const std::vector<ParamEs
 
 Calibration::Calibration(Parts p) : p_(std::move(p)) {}
 
+namespace {
+
+// The parameters with `delta` taken off (joint parameters) and the measured point's change (tool.*).
+std::vector<ParamEstimate> without(std::vector<ParamEstimate> params, const std::vector<ParamDelta>& delta, Vector3& p_tip) {
+  for (const ParamDelta& d : delta) {
+    if (d.name.rfind("tool.", 0) == 0) {
+      p_tip[d.name.back() - 'x'] -= d.value;
+      continue;
+    }
+    for (auto& p : params)
+      if (p.name == d.name) p.value -= d.value;
+  }
+  return params;
+}
+
+}  // namespace
+
 std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
+  if (parts.nominal_urdf.empty()) {  // a robot-free error model: a learned residual and nothing else
+    if (!parts.residual) throw InputError("calibration: a file without a robot must hold an error model (residual)");
+    if (!parts.parameters.empty() || !parts.joint_errors.empty())
+      throw InputError("calibration: an error model without a robot has no kinematic parameters or joint errors");
+    const LearnedResidual& r = *parts.residual;
+    if (!r.elm.is_fitted() || r.elm.n_outputs() != 3 || (r.inputs == ResidualInputs::Point && r.elm.n_inputs() != 3))
+      throw InputError("calibration: an error model must be a fitted ELM with 3 outputs (and 3 inputs on points)");
+    if (r.domain_inputs != r.inputs || !r.input_joints.empty())
+      throw InputError("calibration: a robot-free error model's domain must be over its own inputs");
+    if (!r.domain.empty() && (r.domain.lower.size() != r.elm.n_inputs() ||
+                              (r.domain.samples.rows() && r.domain.samples.cols() != r.elm.n_inputs())))
+      throw InputError("calibration: the error model's domain must have " + std::to_string(r.elm.n_inputs()) + " inputs");
+    if (r.inputs == ResidualInputs::Joints && r.elm.n_inputs() > kMaxJoints)
+      throw InputError("calibration: at most " + std::to_string(kMaxJoints) + " joint inputs");
+    parts.residual->domain.sort_samples();
+    parts.T_meas_base = parts.T_tip_tool = Transform::Identity();
+    parts.residual->T_base_frame = Transform::Identity();
+    parts.cell.targets_in_measurement_frame = false;
+    parts.cell.T_base_uframe = Transform::Identity();
+    Calibration c(std::move(parts));
+    c.dof_ = c.p_.residual->inputs == ResidualInputs::Joints ? c.p_.residual->elm.n_inputs() : 0;
+    c.point_only_ = c.p_.residual->inputs == ResidualInputs::Point;
+    return std::shared_ptr<const Calibration>(new Calibration(std::move(c)));
+  }
   auto nominal = std::make_shared<const RobotModel>(
       RobotModel::from_urdf_string(parts.nominal_urdf, parts.base_link, parts.tip_link, "calibration: nominal URDF"));
   if (nominal->dof() > kMaxJoints)
@@ -46,6 +88,25 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   if (!parts.joint_errors.joints().empty() && parts.joint_errors.dof() != nominal->dof())
     throw InputError("calibration: joint errors for " + std::to_string(parts.joint_errors.dof()) + " joints, robot has " +
                      std::to_string(nominal->dof()));
+  if (!parts.joint_errors.compliance().empty() && parts.joint_errors.dof() != nominal->dof())
+    throw InputError("calibration: gravity compliance needs the joint errors of all " + std::to_string(nominal->dof()) + " joints");
+  // corrections owned by series: joint parameters the file has (identified) or the measured point
+  std::vector<int> switching;
+  for (int j = 0; j < parts.joint_errors.dof(); ++j) {
+    const JointHarmonics& h = parts.joint_errors.joints()[static_cast<std::size_t>(j)];
+    if (h.harmonics < 0 || h.correction.empty()) continue;
+    for (const ParamDelta& d : h.correction) {
+      const bool tool = d.name == "tool.x" || d.name == "tool.y" || d.name == "tool.z";
+      const bool known = std::any_of(parts.parameters.begin(), parts.parameters.end(),
+                                     [&](const ParamEstimate& p) { return p.name == d.name && p.identified; });
+      if (!tool && (!known || d.name.rfind("base.", 0) == 0))
+        throw InputError("calibration: the correction of joint " + std::to_string(j + 1) + "'s series names '" + d.name +
+                         "', which is no identified joint parameter or tool.x|y|z");
+    }
+    switching.push_back(j);
+  }
+  if (switching.size() > 10)
+    throw InputError("calibration: " + std::to_string(switching.size()) + " series own corrections, at most 10");
   if (parts.residual) {
     const LearnedResidual& r = *parts.residual;
     for (int j : r.input_joints)
@@ -68,8 +129,24 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   if (parts.residual) parts.residual->domain.sort_samples();  // contains() searches them in this order
   Calibration c(std::move(parts));
   c.nominal_ = std::move(nominal);
+  c.dof_ = c.nominal_->dof();
   c.chain_ = std::move(chain);
   c.digest_ = c.nominal_->urdf_digest();
+  c.switching_ = std::move(switching);
+  const std::size_t nv = std::size_t{1} << c.switching_.size();
+  c.variants_.resize(nv);
+  for (std::size_t v = 0; v < nv; ++v) {  // bit k set: switching_[k]'s series applies
+    Vector3 tip = c.p_.T_tip_tool.translation();
+    if (v + 1 == nv) {
+      c.variants_[v] = {c.chain_, tip};
+      continue;
+    }
+    std::vector<ParamEstimate> params = c.p_.parameters;
+    for (std::size_t k = 0; k < c.switching_.size(); ++k)
+      if (!(v & (std::size_t{1} << k)))
+        params = without(std::move(params), c.p_.joint_errors.joints()[static_cast<std::size_t>(c.switching_[k])].correction, tip);
+    c.variants_[v] = {std::make_shared<const RobotModel>(calibrated_chain(*c.nominal_, params)), tip};
+  }
   bool chain_nominal = true;
   for (const auto& pe : c.p_.parameters)
     if (pe.identified && pe.value != 0.0 && pe.name.rfind("base.", 0) != 0 && pe.name.rfind("tool.", 0) != 0)
@@ -79,7 +156,74 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   return std::shared_ptr<const Calibration>(new Calibration(std::move(c)));
 }
 
+std::shared_ptr<const Calibration> Calibration::robot_free_error_model(Elm elm, ResidualInputs inputs, Domain domain) {
+  Parts p;
+  p.kind = "error_model";
+  LearnedResidual lr;
+  lr.elm = std::move(elm);
+  lr.inputs = lr.domain_inputs = inputs;
+  lr.domain = std::move(domain);
+  p.residual = std::move(lr);
+  return create(std::move(p));
+}
+
+void Calibration::require_robot(const char* what) const {
+  if (!nominal_)
+    throw InputError(std::string(what) + ": this is an error model fitted without a robot (elmcal fit without --robot): "
+                     "it predicts errors at a file's nominal points, not the robot's motion. Give the robot "
+                     "('elmcal fit DATA --robot ROBOT') for a calibration that can do this");
+}
+
+const RobotModel& Calibration::nominal() const {
+  require_robot("the nominal robot");
+  return *nominal_;
+}
+
+const RobotModel& Calibration::chain() const {
+  require_robot("the calibrated chain");
+  return *chain_;
+}
+
+MatrixX Calibration::predict_error(const Eigen::Ref<const MatrixX>& X, std::vector<bool>* inside, DomainPolicy policy) const {
+  if (!p_.residual) throw InputError("predict_error: the calibration has no learned error model");
+  const LearnedResidual& r = *p_.residual;
+  if (!robot_free()) throw InputError("predict_error: only an error model without a robot predicts errors from its inputs");
+  if (X.cols() != r.elm.n_inputs())
+    throw InputError("predict_error: expected " + std::to_string(r.elm.n_inputs()) + " input columns, got " + std::to_string(X.cols()));
+  MatrixX out(X.rows(), 3);
+  if (inside) inside->assign(static_cast<std::size_t>(X.rows()), true);
+  double x[kMaxJoints], y[3];
+  for (Eigen::Index i = 0; i < X.rows(); ++i) {
+    for (Eigen::Index k = 0; k < X.cols(); ++k) x[k] = X(i, k);
+    const bool in = r.domain.empty() || r.domain.contains(x);
+    if (inside) (*inside)[static_cast<std::size_t>(i)] = in;
+    if (!in && policy == DomainPolicy::Skip) {
+      out.row(i).setZero();
+      continue;
+    }
+    if (!in)
+      for (Eigen::Index k = 0; k < X.cols(); ++k) x[k] = std::min(std::max(x[k], r.domain.lower[k]), r.domain.upper[k]);
+    r.elm.predict_one(x, y);
+    out.row(i) = Eigen::RowVector3d(y[0], y[1], y[2]) * 1e-3;
+  }
+  return out;
+}
+
+std::size_t Calibration::variant_of(std::uint32_t uncovered) const noexcept {
+  std::size_t v = variants_.size() - 1;
+  for (std::size_t k = 0; k < switching_.size(); ++k)
+    if (uncovered & (1u << switching_[k])) v &= ~(std::size_t{1} << k);
+  return v;
+}
+
+const RobotModel& Calibration::chain_without(std::uint32_t uncovered, Vector3* p_tip) const noexcept {
+  const Variant& v = variants_[variant_of(uncovered)];
+  if (p_tip) *p_tip = v.p_tip;
+  return *v.chain;
+}
+
 std::shared_ptr<const Calibration> Calibration::with_registration(const Transform& T) const {
+  require_robot("a registration");
   Parts p = p_;
   p.T_meas_base = T;
   return create(std::move(p));
@@ -105,18 +249,28 @@ Vector3 Calibration::predict_base_known(const double* q, DomainPolicy policy, co
 
 Vector3 Calibration::predict_impl(const double* q, DomainPolicy policy, PredictionFlags* flags,
                                   const PredictionFlags* known) const noexcept {
+  if (!nominal_) {
+    if (flags) *flags = PredictionFlags{};
+    return Vector3::Constant(std::numeric_limits<double>::quiet_NaN());
+  }
   const int n = dof();
   JointVector qe(n);
   PredictionFlags fl;
-  if (!p_.joint_errors.empty()) {
-    double dq[kMaxJoints];
-    // With a known decision, a joint inside its range stays evaluated there (the range check is cheap).
-    fl.joints_in_range = p_.joint_errors.delta(q, dq, policy);
-    for (int j = 0; j < n; ++j) qe[j] = q[j] + dq[j];
-  } else {
-    for (int j = 0; j < n; ++j) qe[j] = q[j];
+  for (int j = 0; j < n; ++j) qe[j] = q[j];
+  const JointErrorModel& je = p_.joint_errors;
+  if (!je.empty()) {
+    double dq[kMaxJoints] = {0};
+    fl.joints_in_range = je.delta(q, dq, policy, &fl.uncovered);
+    if (!je.compliance().empty()) {
+      Transform F[kMaxJoints];
+      Vector3 ax[kMaxJoints];
+      chain_->body_frames(q, F, ax);
+      je.add_compliance(F, ax, dq);
+    }
+    for (int j = 0; j < n; ++j) qe[j] += dq[j];
   }
-  Vector3 p = chain_->fk_chain(qe) * p_.T_tip_tool.translation();
+  const Variant& var = variants_[variant_of(fl.uncovered)];
+  Vector3 p = var.chain->fk_chain(qe) * var.p_tip;
   if (p_.residual) {
     double qd[kMaxJoints];
     for (int j = 0; j < n; ++j) qd[j] = q[j] * (180.0 / M_PI);
@@ -167,6 +321,7 @@ Vector3 Calibration::predict(const double* q, DomainPolicy policy, PredictionFla
 }
 
 MatrixX Calibration::predict_base(const Eigen::Ref<const MatrixX>& Q, DomainPolicy policy) const {
+  require_robot("predict");
   if (Q.cols() != dof())
     throw InputError("calibration predict: expected " + std::to_string(dof()) + " joint columns, got " + std::to_string(Q.cols()));
   MatrixX out(Q.rows(), 3);
@@ -185,6 +340,7 @@ MatrixX Calibration::predict(const Eigen::Ref<const MatrixX>& Q, DomainPolicy po
 }
 
 std::vector<bool> Calibration::in_domain(const Eigen::Ref<const MatrixX>& Q) const {
+  require_robot("in_domain from joints (use predict_error's domain test)");
   if (Q.cols() != dof())
     throw InputError("calibration in_domain: expected " + std::to_string(dof()) + " joint columns, got " + std::to_string(Q.cols()));
   std::vector<bool> ok(static_cast<std::size_t>(Q.rows()));

@@ -8,6 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 
 namespace elmcal {
@@ -121,7 +122,7 @@ std::string Calibration::to_json() const {
     params.push_back({{"name", p.name}, {"value_" + p.unit, p.value}, {"std_" + p.unit, p.std},
                       {"identified", p.identified}, {"reason", p.reason}});
   json joints = json::array();
-  const auto names = nominal_->joint_names();
+  const auto names = nominal_ ? nominal_->joint_names() : std::vector<std::string>{};
   for (std::size_t j = 0; j < p_.joint_errors.joints().size(); ++j) {
     const JointHarmonics& h = p_.joint_errors.joints()[j];
     json e = {{"joint", names[j]}, {"harmonics", h.harmonics}};
@@ -130,8 +131,23 @@ std::string Calibration::to_json() const {
       e["sin_rad"] = vec_json(h.sin_rad);
       e["cos_rad"] = vec_json(h.cos_rad);
       e["range_rad"] = {h.lower_rad, h.upper_rad};
+      json cov = json::array();
+      for (const auto& c : h.coverage_rad) cov.push_back({c[0], c[1]});
+      e["coverage_rad"] = cov;
+      json corr = json::object();
+      for (const auto& d : h.correction) corr[d.name] = d.value;
+      e["correction"] = corr;
     }
     joints.push_back(e);
+  }
+  const GravityCompliance& gc = p_.joint_errors.compliance();
+  json compliance = nullptr;
+  if (!gc.empty()) {
+    json terms = json::array();
+    for (const auto& t : gc.terms)
+      terms.push_back({{"joint", names[static_cast<std::size_t>(t.joint)]}, {"body", names[static_cast<std::size_t>(t.body)]},
+                       {"mass_rad_per_m", t.mass_rad_per_m}, {"moment_rad", vec_json(t.moment_rad)}});
+    compliance = {{"gravity_base", vec_json(gc.gravity_base)}, {"terms", terms}};
   }
   json residual = nullptr;
   if (p_.residual) {
@@ -156,13 +172,14 @@ std::string Calibration::to_json() const {
             {"version", kCalibrationFormatVersion},
             {"kind", p_.kind},
             {"created", detail::now_utc()},
-            {"robot", {{"name", nominal_->name()}, {"base_link", nominal_->base_link()}, {"tip_link", nominal_->tip_link()},
-                       {"dof", dof()}, {"joint_names", names}, {"nominal_urdf_digest", digest_},
-                       {"nominal_urdf", p_.nominal_urdf}}},
+            {"robot", nominal_ ? json{{"name", nominal_->name()}, {"base_link", nominal_->base_link()},
+                                      {"tip_link", nominal_->tip_link()}, {"dof", dof()}, {"joint_names", names},
+                                      {"nominal_urdf_digest", digest_}, {"nominal_urdf", p_.nominal_urdf}}
+                               : json(nullptr)},
             {"kinematics", {{"parameters", params}}},
             {"registration", {{"T_meas_base_m", transform_json(p_.T_meas_base)},
                               {"T_tip_tool_m", transform_json(p_.T_tip_tool)}}},
-            {"joint_errors", {{"margin_rad", p_.joint_errors.margin_rad()}, {"joints", joints}}},
+            {"joint_errors", {{"margin_rad", p_.joint_errors.margin_rad()}, {"joints", joints}, {"compliance", compliance}}},
             {"residual", residual},
             {"cell", {{"targets_frame", c.targets_in_measurement_frame ? "measurement" : "user"},
                       {"T_base_uframe_m", transform_json(c.T_base_uframe)},
@@ -194,13 +211,14 @@ LearnedResidual read_residual(const Reader& r, const json& j, int dof, const std
   if (j.contains("input_joints")) {
     const VectorX ij = r.vec(j["input_joints"], path + ".input_joints");
     for (Eigen::Index k = 0; k < ij.size(); ++k) {
-      if (ij[k] != std::floor(ij[k]) || ij[k] < 0 || ij[k] >= dof)
+      if (ij[k] != std::floor(ij[k]) || ij[k] < 0 || ij[k] >= std::max(dof, 0))
         r.fail(path + ".input_joints", "expected joint indices 0.." + std::to_string(dof - 1));
       res.input_joints.push_back(static_cast<int>(ij[k]));
     }
   }
   const json& d = r.at(j, "domain", path);
-  if (!d.is_null()) res.domain = r.domain(d, path + ".domain", res.domain_inputs == ResidualInputs::Joints ? dof : 3);
+  const Eigen::Index n_dom = dof < 0 ? res.elm.n_inputs() : res.domain_inputs == ResidualInputs::Joints ? dof : 3;
+  if (!d.is_null()) res.domain = r.domain(d, path + ".domain", n_dom);
   return res;
 }
 
@@ -307,6 +325,13 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
     Parts p;
     p.kind = r.str(r.at(j, "kind", ""), "kind");
     const json& robot = r.at(j, "robot", "");
+    if (robot.is_null()) {  // an error model without a robot: its residual and nothing else
+      const json& res = r.at(j, "residual", "");
+      if (res.is_null()) r.fail("residual", "a file without a robot must hold an error model");
+      p.residual = read_residual(r, res, -1, "residual");
+      p.report_json = j.contains("report") ? j["report"].dump() : "{}";
+      return create(std::move(p));
+    }
     p.nominal_urdf = r.str(r.at(robot, "nominal_urdf", "robot"), "robot.nominal_urdf");
     p.base_link = r.str(r.at(robot, "base_link", "robot"), "robot.base_link");
     p.tip_link = r.str(r.at(robot, "tip_link", "robot"), "robot.tip_link");
@@ -337,10 +362,49 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
         const VectorX range = r.vec(r.at(jj[i], "range_rad", w), w + ".range_rad", 2);
         h.lower_rad = range[0];
         h.upper_rad = range[1];
+        if (jj[i].contains("coverage_rad")) {  // elmcal 0.3: the fitted range + margin
+          const json& cov = jj[i]["coverage_rad"];
+          if (!cov.is_array()) r.fail(w + ".coverage_rad", "expected an array of [lower, upper] intervals");
+          for (std::size_t k = 0; k < cov.size(); ++k) {
+            const VectorX c = r.vec(cov[k], w + ".coverage_rad[" + std::to_string(k) + "]", 2);
+            h.coverage_rad.push_back({c[0], c[1]});
+          }
+        }
+        if (jj[i].contains("correction")) {
+          const json& corr = jj[i]["correction"];
+          if (!corr.is_object()) r.fail(w + ".correction", "expected an object of parameter name: value");
+          for (auto it = corr.begin(); it != corr.end(); ++it)
+            h.correction.push_back({it.key(), r.num(it.value(), w + ".correction." + it.key())});
+        }
       }
       hs.push_back(h);
     }
-    p.joint_errors = JointErrorModel(std::move(hs), r.num(r.at(je, "margin_rad", "joint_errors"), "joint_errors.margin_rad"));
+    GravityCompliance gc;
+    if (je.contains("compliance") && !je["compliance"].is_null()) {
+      const json& c = je["compliance"];
+      const std::string w = "joint_errors.compliance";
+      gc.gravity_base = r.vec(r.at(c, "gravity_base", w), w + ".gravity_base", 3);
+      const json& terms = r.at(c, "terms", w);
+      if (!terms.is_array()) r.fail(w + ".terms", "expected an array");
+      const auto names = nominal.joint_names();
+      auto joint_index = [&](const json& v, const std::string& path) {
+        const std::string n = r.str(v, path);
+        const auto it = std::find(names.begin(), names.end(), n);
+        if (it == names.end()) r.fail(path, "'" + n + "' is no joint of the robot");
+        return static_cast<int>(it - names.begin());
+      };
+      for (std::size_t k = 0; k < terms.size(); ++k) {
+        const std::string tw = w + ".terms[" + std::to_string(k) + "]";
+        ComplianceTerm t;
+        t.joint = joint_index(r.at(terms[k], "joint", tw), tw + ".joint");
+        t.body = joint_index(r.at(terms[k], "body", tw), tw + ".body");
+        t.mass_rad_per_m = r.num(r.at(terms[k], "mass_rad_per_m", tw), tw + ".mass_rad_per_m");
+        t.moment_rad = r.vec(r.at(terms[k], "moment_rad", tw), tw + ".moment_rad", 3);
+        gc.terms.push_back(t);
+      }
+    }
+    p.joint_errors = JointErrorModel(std::move(hs), r.num(r.at(je, "margin_rad", "joint_errors"), "joint_errors.margin_rad"),
+                                     std::move(gc));
     const json& res = r.at(j, "residual", "");
     if (!res.is_null()) p.residual = read_residual(r, res, dof, "residual");
     const json& c = r.at(j, "cell", "");

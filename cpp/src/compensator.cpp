@@ -33,6 +33,9 @@ Compensator::Compensator(std::shared_ptr<const Calibration> calibration, Compens
   if (!(opt_.tolerance_m > 0) || opt_.max_iterations < 1 || !(opt_.max_correction_m > 0) ||
       !std::isfinite(opt_.tolerance_m) || !std::isfinite(opt_.max_correction_m) || opt_.max_iterations > 10000)
     throw InputError("compensator: tolerance_m and max_correction_m must be finite and > 0, max_iterations in 1..10000");
+  if (cal_->robot_free())
+    throw InputError("compensator: this is an error model fitted without a robot (elmcal fit without --robot): "
+                     "compensation needs the robot's kinematics. Re-run 'elmcal fit DATA --robot ROBOT -o MODEL.json'");
   if (cal_->dof() != 6)
     throw InputError("compensator: the robot must have 6 joints, '" + cal_->nominal().name() + "' has " +
                      std::to_string(cal_->dof()));
@@ -63,6 +66,9 @@ Compensator Compensator::from_model_file(const std::string& path, CompensatorOpt
     cal = Calibration::from_model_file(path, bare, cell, robot->T_flange_tcp());
   } else {
     cal = Calibration::from_json(head, "'" + path + "'");
+    if (cal->robot_free())
+      throw InputError("'" + path + "' is an error model fitted without a robot (elmcal fit without --robot): "
+                       "compensation needs the robot's kinematics. Re-run 'elmcal fit DATA --robot ROBOT -o MODEL.json'");
     if (robot && robot->urdf_digest() != cal->nominal_urdf_digest())
       throw InputError("calibration file '" + path + "' belongs to robot '" + cal->nominal().name() + "' (URDF digest " +
                        cal->nominal_urdf_digest() + "), not to '" + robot->name() + "' (digest " + robot->urdf_digest() + ")");

@@ -311,9 +311,68 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
   IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, {}, {}, 0, 0, 0, 0, 0, 0, {}, 0};
   Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
 
-  const std::vector<int> ident = identifiable(model, Q, params, o, res);
-  const Eigen::VectorXd rn = levenberg_marquardt(model, Q, P, ident, o, th, res);
-  uncertainty_and_outliers(model, Q, ident, o, th, rn, res);
+  std::vector<int> ident = identifiable(model, Q, params, o, res);
+  // Fit; drop the identified parameter that most exceeds the bounds (standard error, correlation),
+  // fit again without it, until every identified one is within them.
+  for (int round = 0;; ++round) {
+    th.setZero();
+    res.outliers.clear();
+    const Eigen::VectorXd rn = levenberg_marquardt(model, Q, P, ident, o, th, res);
+    uncertainty_and_outliers(model, Q, ident, o, th, rn, res);
+    if (round >= 12) break;
+    int worst = -1;
+    double worst_ratio = 1.0;
+    std::string why;
+    for (std::size_t c = 0; c < ident.size(); ++c) {
+      const ParamEstimate& pe = res.params[static_cast<std::size_t>(ident[c])];
+      const double bound = pe.unit == "rad" ? o.max_std_rad : o.max_std_m;
+      const double ratio = pe.std / bound;
+      if (ratio > worst_ratio) {
+        worst_ratio = ratio;
+        worst = ident[c];
+        std::ostringstream os;
+        os.precision(3);
+        os << "standard error " << (pe.unit == "rad" ? pe.std * 180.0 / M_PI : pe.std * 1e3)
+           << (pe.unit == "rad" ? " deg" : " mm") << " exceeds the bound of "
+           << (pe.unit == "rad" ? bound * 180.0 / M_PI : bound * 1e3) << (pe.unit == "rad" ? " deg" : " mm")
+           << ": these poses do not determine it";
+        why = os.str();
+      }
+    }
+    if (worst < 0) {  // correlations: drop the one of the pair with the larger relative standard error
+      double top = o.max_abs_correlation;
+      for (Eigen::Index a = 0; a < res.correlation.rows(); ++a)
+        for (Eigen::Index b = a + 1; b < res.correlation.cols(); ++b)
+          if (std::abs(res.correlation(a, b)) > top) {
+            top = std::abs(res.correlation(a, b));
+            const auto& pa = res.params[static_cast<std::size_t>(ident[static_cast<std::size_t>(a)])];
+            const auto& pb = res.params[static_cast<std::size_t>(ident[static_cast<std::size_t>(b)])];
+            const double ra = pa.std / (pa.unit == "rad" ? o.max_std_rad : o.max_std_m);
+            const double rb = pb.std / (pb.unit == "rad" ? o.max_std_rad : o.max_std_m);
+            const auto& drop = ra >= rb ? pa : pb;
+            const auto& keep = ra >= rb ? pb : pa;
+            worst = ident[static_cast<std::size_t>(ra >= rb ? a : b)];
+            std::ostringstream os;
+            os.precision(6);
+            os << "correlated " << res.correlation(a, b) << " with " << keep.name
+               << ": these poses cannot tell them apart";
+            why = os.str();
+            (void)drop;
+          }
+    }
+    if (worst < 0) break;
+    res.params[static_cast<std::size_t>(worst)].identified = false;
+    res.params[static_cast<std::size_t>(worst)].reason = why;
+    ident.erase(std::find(ident.begin(), ident.end(), worst));
+  }
+  res.rank = static_cast<int>(ident.size());
+  // angles wrapped to (-pi, pi]: a zero offset of -8293.7 rad is the same joint as one of 0.24 rad
+  for (std::size_t k = 0; k < params.size(); ++k)
+    if (std::string(params[k].unit) == "rad") {
+      double& v = th[static_cast<Eigen::Index>(k)];
+      v = std::remainder(v, 2.0 * M_PI);
+      res.params[k].value = v;
+    }
   model.build(th, res.calibrated, res.T_meas_base, res.p_tip);
   res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;

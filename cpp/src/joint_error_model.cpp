@@ -4,15 +4,16 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace elmcal {
 
-JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad)
-    : joints_(std::move(joints)), margin_rad_(margin_rad) {
+JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad, GravityCompliance compliance)
+    : joints_(std::move(joints)), margin_rad_(margin_rad), compliance_(std::move(compliance)) {
   if (!(margin_rad_ >= 0) || !std::isfinite(margin_rad_))
     throw InputError("joint errors: the margin must be finite and >= 0, got " + std::to_string(margin_rad_));
   for (std::size_t j = 0; j < joints_.size(); ++j) {
-    const JointHarmonics& h = joints_[j];
+    JointHarmonics& h = joints_[j];
     const std::string w = "joint errors: joint " + std::to_string(j + 1) + ": ";
     if (h.harmonics < -1) throw InputError(w + "harmonics must be >= -1, got " + std::to_string(h.harmonics));
     if (h.harmonics < 0) continue;
@@ -23,11 +24,42 @@ JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double marg
       throw InputError(w + "non-finite coefficient");
     if (!(h.lower_rad <= h.upper_rad) || !std::isfinite(h.lower_rad) || !std::isfinite(h.upper_rad))
       throw InputError(w + "fitted range must be finite with lower <= upper");
+    if (h.coverage_rad.empty()) h.coverage_rad.push_back({h.lower_rad - margin_rad_, h.upper_rad + margin_rad_});
+    for (std::size_t k = 0; k < h.coverage_rad.size(); ++k) {
+      const auto& c = h.coverage_rad[k];
+      if (!std::isfinite(c[0]) || !std::isfinite(c[1]) || !(c[0] <= c[1]) ||
+          (k > 0 && !(h.coverage_rad[k - 1][1] < c[0])))
+        throw InputError(w + "coverage interval " + std::to_string(k + 1) +
+                         " must be finite, lower <= upper, and after the one before it");
+    }
+    for (const auto& d : h.correction)
+      if (!std::isfinite(d.value)) throw InputError(w + "correction of '" + d.name + "' is not finite");
+  }
+  const double g = compliance_.gravity_base.norm();
+  if (!compliance_.empty() && !(std::abs(g - 1.0) < 1e-6))
+    throw InputError("joint errors: the gravity direction must be a unit vector");
+  const int n = dof();
+  for (const auto& t : compliance_.terms) {
+    if (t.joint < 0 || t.body < t.joint || t.body >= n)
+      throw InputError("joint errors: compliance term of joint " + std::to_string(t.joint + 1) + " and body " +
+                       std::to_string(t.body + 1) + ": need 0 <= joint <= body < " + std::to_string(n));
+    if (!std::isfinite(t.mass_rad_per_m) || !t.moment_rad.allFinite())
+      throw InputError("joint errors: non-finite compliance coefficient");
   }
 }
 
-bool JointErrorModel::empty() const noexcept {
-  return std::none_of(joints_.begin(), joints_.end(), [](const JointHarmonics& h) { return h.harmonics >= 0; });
+bool JointErrorModel::empty() const noexcept { return !has_series() && compliance_.empty(); }
+
+bool JointErrorModel::has_series() const noexcept {
+  return std::any_of(joints_.begin(), joints_.end(), [](const JointHarmonics& h) { return h.harmonics >= 0; });
+}
+
+bool JointErrorModel::covers(int j, double x) const noexcept {
+  const JointHarmonics& h = joints_[static_cast<std::size_t>(j)];
+  if (h.harmonics < 0) return false;
+  for (const auto& c : h.coverage_rad)
+    if (x >= c[0] && x <= c[1]) return true;
+  return false;
 }
 
 namespace {
@@ -96,31 +128,63 @@ double sum_series(const JointHarmonics& h, double x) noexcept {
 
 }  // namespace
 
+namespace {
+// The covered angle nearest x (x itself when covered).
+double nearest_covered(const JointHarmonics& h, double x) noexcept {
+  double best = x, dist = std::numeric_limits<double>::infinity();
+  for (const auto& c : h.coverage_rad) {
+    const double y = std::min(std::max(x, c[0]), c[1]);
+    if (std::abs(y - x) < dist) {
+      dist = std::abs(y - x);
+      best = y;
+    }
+  }
+  return best;
+}
+}  // namespace
+
 void JointErrorModel::derivative(const double* q, double* d) const noexcept {
   for (std::size_t j = 0; j < joints_.size(); ++j) {
     const JointHarmonics& h = joints_[j];
-    const double x = q[j];
-    d[j] = (h.harmonics > 0 && x >= h.lower_rad - margin_rad_ && x <= h.upper_rad + margin_rad_) ? sum_series<true>(h, x) : 0.0;
+    d[j] = (h.harmonics > 0 && covers(static_cast<int>(j), q[j])) ? sum_series<true>(h, q[j]) : 0.0;
   }
 }
 
-bool JointErrorModel::delta(const double* q, double* dq, DomainPolicy policy) const noexcept {
+bool JointErrorModel::delta(const double* q, double* dq, DomainPolicy policy, std::uint32_t* uncovered) const noexcept {
   bool inside = true;
+  std::uint32_t out = 0;
   for (std::size_t j = 0; j < joints_.size(); ++j) {
     const JointHarmonics& h = joints_[j];
     dq[j] = 0.0;
     if (h.harmonics < 0) continue;
     double x = q[j];
-    const double lo = h.lower_rad - margin_rad_, hi = h.upper_rad + margin_rad_;
-    if (!(x >= lo && x <= hi)) {
+    if (!covers(static_cast<int>(j), x)) {
       inside = false;
-      if (policy == DomainPolicy::Skip || !std::isfinite(x)) continue;
-      x = std::min(std::max(x, lo), hi);
+      if (policy == DomainPolicy::Skip || !std::isfinite(x)) {
+        out |= 1u << j;
+        continue;
+      }
+      x = nearest_covered(h, x);
     }
     dq[j] = h.offset_rad + sum_series<false>(h, x);
   }
+  if (uncovered) *uncovered = out;
   return inside;
 }
 
+void compliance_features(const Transform* F, const Vector3* axes, int /*dof*/, const Vector3& g, int j, int i,
+                         double out[4]) noexcept {
+  const Vector3 gz = g.cross(axes[j]);  // z . (v x g) = v . (g x z)
+  out[0] = (F[i].translation() - F[j].translation()).dot(gz);
+  for (int c = 0; c < 3; ++c) out[1 + c] = F[i].linear().col(c).dot(gz);
+}
+
+void JointErrorModel::add_compliance(const Transform* F, const Vector3* axes, double* dq) const noexcept {
+  for (const ComplianceTerm& t : compliance_.terms) {
+    double f[4];
+    compliance_features(F, axes, dof(), compliance_.gravity_base, t.joint, t.body, f);
+    dq[t.joint] += t.mass_rad_per_m * f[0] + t.moment_rad[0] * f[1] + t.moment_rad[1] * f[2] + t.moment_rad[2] * f[3];
+  }
+}
 
 }  // namespace elmcal

@@ -158,6 +158,18 @@ Transform RobotModel::fk_link(const Eigen::Ref<const VectorX>& q, const std::str
   throw InputError("link '" + link + "' is not in the chain '" + base_link_ + "' -> '" + tip_link_ + "'");
 }
 
+void RobotModel::body_frames(const double* q, Transform* frames, Vector3* axes) const noexcept {
+  Transform T = Transform::Identity();
+  for (const Segment& s : segments_) {
+    T = T * s.T_parent_joint;
+    if (s.q_index >= 0) {
+      axes[s.q_index] = T.linear() * s.axis;  // the motion about (along) the axis leaves it unchanged
+      apply_motion(s, q[s.q_index], T);
+      frames[s.q_index] = T;
+    }
+  }
+}
+
 void RobotModel::jacobian(const Eigen::Ref<const VectorX>& q, Eigen::Ref<Matrix6X> J) const noexcept {
   Transform T = T_world_base_;
   for (const Segment& s : segments_) {

@@ -118,7 +118,14 @@ TEST(JointErrors, CvChoosesNoHarmonicsWithoutThem) {
   twin.sample(1500, 3, Q, P);
   const CalibrateResult r = calibrate(twin.nominal, Q, P, harmonic_options());
   ASSERT_TRUE(r.report.joint_errors);
-  EXPECT_EQ(r.report.joint_errors->harmonics, 0) << "the CV picked K = " << r.report.joint_errors->harmonics;
+  // Nothing to find: no series at all (K = -1) or the offsets alone (K = 0), and the candidate is
+  // then no worse than the kinematic stage it builds on, on the random and the blocked folds.
+  EXPECT_LE(r.report.joint_errors->harmonics, 0) << "the CV picked K = " << r.report.joint_errors->harmonics;
+  const CandidateScore *kin = nullptr, *harm = nullptr;
+  for (const auto& c : r.report.cv) (c.kind == "kinematic" ? kin : c.kind == "joint_harmonics" ? harm : kin) = &c;
+  ASSERT_TRUE(kin && harm);
+  EXPECT_LE(harm->mean_m, kin->mean_m * 1.0001);
+  EXPECT_LE(harm->blocked_mean_m, kin->blocked_mean_m * 1.0001);
 }
 
 TEST(JointErrors, SeriesMatchesDirectSum) {

@@ -2,11 +2,14 @@
 //! \file calibrate.hpp
 //! From measurements to a Calibration, one pipeline: registration of the
 //! measurement frame (Kabsch, then least squares through the nominal chain) ->
-//! kinematic identification -> joint harmonics (ridge through the Jacobian, K and
-//! alpha by CV) -> a learned residual only where CV says it helps. Every candidate
-//! is scored by the same k-fold CV (each fold refits every stage on the other
-//! folds); the one with the smallest mean out-of-fold error is fitted on all the
-//! data. Units: SI in, SI out.
+//! kinematic identification -> joint errors (harmonic series, gravity compliance:
+//! ridge through the Jacobian, K and alphas by CV) -> a learned residual. Every
+//! candidate is scored on the same folds, random ones (interpolation) and blocked
+//! ones (a joint's range half, a workspace cluster: extrapolation), each fold
+//! refitting every stage on its training rows. A candidate is eligible only when
+//! it is no worse than the stage it builds on, on both kinds of fold, down to the
+//! nominal; the eligible one with the smallest mean of its random- and blocked-fold
+//! mean errors is fitted on all the data. Units: SI in, SI out.
 
 #include <elmcal/calibration.hpp>
 
@@ -18,12 +21,17 @@
 
 namespace elmcal {
 
-//! The candidates calibrate() knows, in the order it reports them.
+//! The candidates calibrate() knows, in the order it reports them (simplest first).
 const std::vector<std::string>& calibration_candidates();
 
 struct CalibrateOptions {
   std::vector<std::string> candidates = calibration_candidates();  //!< subset of calibration_candidates()
-  int folds = 5;                          //!< CV folds (>= 2)
+  int folds = 5;                          //!< random CV folds (>= 2)
+  bool blocked_cv = true;                 //!< also score on blocked folds (extrapolation)
+  double blocked_min_range_deg = 20.0;    //!< joints whose range is at least this get range-half folds
+  int workspace_clusters = 4;             //!< workspace clusters as blocked folds (k-means; < 2: none)
+  int max_blocked_rows = 3000;            //!< rows of the blocked folds, evenly spaced
+  int max_blocked_identification_poses = 1000;  //!< per blocked fold, evenly spaced
   int max_identification_poses = 3000;    //!< per fold, evenly spaced: bounds the time of a fold's identification
   int max_residual_poses = 3000;          //!< training rows of a learned residual, evenly spaced
   double huber_m = 0.0;                   //!< robust loss threshold [m] (0: least squares)
@@ -42,7 +50,12 @@ struct CalibrateOptions {
 //! Out-of-fold errors of one candidate [m] (norms of measured - predicted).
 struct CandidateScore {
   std::string kind;
-  double mean_m = 0, rms_m = 0, p95_m = 0, max_m = 0;
+  double mean_m = 0, rms_m = 0, p95_m = 0, max_m = 0;  //!< random folds
+  double blocked_mean_m = 0;       //!< mean over the blocked folds' test rows (0 without blocked folds)
+  std::vector<double> fold_mean_m; //!< per fold (CalibrateReport::fold_names)
+  std::string base;                //!< the stage it builds on ("" for nominal)
+  bool eligible = true;            //!< no worse than its base on random and blocked folds (and its base eligible)
+  std::string note;                //!< why not eligible
   double time_s = 0;  //!< time spent fitting this candidate over the folds
 };
 
@@ -51,9 +64,13 @@ struct CalibrateReport {
   std::string chosen;
   std::string reason;               //!< why it was chosen, in words
   int n = 0, folds = 0;
+  std::vector<std::string> fold_names;  //!< every fold, random then blocked
+  std::vector<bool> fold_blocked;
   double registration_rms_m = 0;
   std::optional<IdentificationResult> identification;  //!< kinematic stage on all the data (when a candidate used it)
-  std::optional<JointErrorFit> joint_errors;           //!< harmonic stage on all the data (when a candidate used it)
+  //! The joint-error fit of the chosen candidate (or of joint_harmonics) on all the data, when one used it.
+  std::optional<JointErrorFit> joint_errors;
+  std::vector<std::pair<std::string, JointErrorFit>> joint_error_fits;  //!< every variant fitted, by candidate
   double time_s = 0;
 };
 
@@ -69,7 +86,7 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
                           const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& options = {});
 
 //! One candidate fitted on all the data, without the candidates' CV (the joint
-//! harmonics still choose K and alpha by their own CV).
+//! errors still choose K and alphas by their own random and blocked CV).
 std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                                                  const Eigen::Ref<const MatrixX>& P, const std::string& kind,
                                                  const CalibrateOptions& options = {});

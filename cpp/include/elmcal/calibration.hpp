@@ -19,6 +19,7 @@
 #include <elmcal/identification.hpp>
 #include <elmcal/joint_errors.hpp>
 
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
@@ -58,8 +59,9 @@ struct LearnedResidual {
 
 //! Status bits of one prediction.
 struct PredictionFlags {
-  bool joints_in_range = true;     //!< every harmonic series inside its fitted range (+ margin)
+  bool joints_in_range = true;     //!< every harmonic series inside its coverage
   bool residual_in_domain = true;  //!< the learned residual inside its domain
+  std::uint32_t uncovered = 0;     //!< bit j: joint j's series (and its correction) was left out (Skip)
   bool ok() const noexcept { return joints_in_range && residual_in_domain; }
 };
 
@@ -99,6 +101,18 @@ class Calibration {
                                                              const RobotModel& nominal, const CalibrationCell& cell,
                                                              const Transform& T_flange_tcp = Transform::Identity());
 
+  //! An error model with no robot (what `elmcal fit` makes without --robot): e(x) [mm] learned on
+  //! inputs x (a file's nominal points [mm] or its joints [deg]), relative to the file's nominal
+  //! points, in the file's frame. It predicts errors (predict_error), not points: what needs the
+  //! robot's kinematics (predict from joints, compensation) is refused with a named error.
+  static std::shared_ptr<const Calibration> robot_free_error_model(Elm elm, ResidualInputs inputs, Domain domain);
+  //! True for robot_free_error_model().
+  bool robot_free() const noexcept { return !nominal_; }
+  //! The learned error [m] at inputs X (N x inputs, in the model's units: mm or deg) and whether each
+  //! row lies inside its domain. \throws InputError without a learned residual or on a wrong shape.
+  MatrixX predict_error(const Eigen::Ref<const MatrixX>& X, std::vector<bool>* inside = nullptr,
+                        DomainPolicy policy = DomainPolicy::Skip) const;
+
   std::string to_json() const;
   //! Write atomically. \throws Error naming the path; the old file is left as it was.
   void save(const std::string& path) const;
@@ -110,6 +124,7 @@ class Calibration {
 
   //! Predicted point in the base frame [m]. q has dof() entries. noexcept, allocation-free
   //! (dof() <= kMaxJoints). Not re-entrant when a learned residual is present (its ELM's scratch).
+  //! NaN for a robot-free error model (it has no kinematics).
   Vector3 predict_base(const double* q, DomainPolicy policy = DomainPolicy::Skip,
                        PredictionFlags* flags = nullptr) const noexcept;
   //! As predict_base, with the domain decision given (no domain checks): for iterations
@@ -133,11 +148,17 @@ class Calibration {
   std::vector<bool> in_domain(const Eigen::Ref<const MatrixX>& Q) const;
 
   const std::string& kind() const noexcept { return p_.kind; }
-  int dof() const noexcept { return nominal_->dof(); }
-  const RobotModel& nominal() const noexcept { return *nominal_; }
+  //! The robot's joints (robot-free: the joint inputs of the error model, or 0).
+  int dof() const noexcept { return dof_; }
+  //! \throws InputError for a robot-free error model.
+  const RobotModel& nominal() const;
   std::shared_ptr<const RobotModel> nominal_ptr() const noexcept { return nominal_; }
-  //! The calibrated chain (nominal + identified joint parameters), no base or tool transform.
-  const RobotModel& chain() const noexcept { return *chain_; }
+  //! The calibrated chain (nominal + identified joint parameters, every series' correction
+  //! included), no base or tool transform. \throws InputError for a robot-free error model.
+  const RobotModel& chain() const;
+  //! The chain and measured point [m] that apply when the series of the joints in `uncovered`
+  //! (bit j: joint j) are left out: their corrections taken off the parameters.
+  const RobotModel& chain_without(std::uint32_t uncovered, Vector3* p_tip = nullptr) const noexcept;
   const std::string& nominal_urdf_digest() const noexcept { return digest_; }
   const std::vector<ParamEstimate>& parameters() const noexcept { return p_.parameters; }
   const Transform& T_meas_base() const noexcept { return p_.T_meas_base; }
@@ -154,8 +175,19 @@ class Calibration {
   Vector3 predict_impl(const double* q, DomainPolicy policy, PredictionFlags* flags, const PredictionFlags* known) const noexcept;
   Parts p_;
   std::shared_ptr<const RobotModel> nominal_, chain_;
+  // The chain without the corrections of series left out: one per subset of the joints whose series
+  // owns a correction (bit k of the index: switching_[k] applies).
+  struct Variant {
+    std::shared_ptr<const RobotModel> chain;
+    Vector3 p_tip = Vector3::Zero();
+  };
+  std::vector<int> switching_;
+  std::vector<Variant> variants_;
+  std::size_t variant_of(std::uint32_t uncovered) const noexcept;
   std::string digest_;
   bool point_only_ = false;
+  int dof_ = 0;
+  void require_robot(const char* what) const;
   Vector3 residual_at(const Vector3& p, const double* qd, DomainPolicy policy, PredictionFlags& fl,
                       const PredictionFlags* known) const noexcept;
 };

@@ -9,6 +9,7 @@
 
 #include <elmcal/robot_model.hpp>
 
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,12 @@ struct IdentificationOptions {
   //! wrist-3 / tool combinations with standard errors of metres (condition 1e7-2e7 -> 30-130) and leaves
   //! every held-out and cross-set error unchanged to 0.1 um.
   double rank_tol = 1e-3;
+  //! After the fit, a parameter whose standard error exceeds a physical bound, or whose correlation
+  //! with another identified one is this close to +-1, is not identified (named with the reason) and
+  //! the fit is repeated without it: such an estimate is noise, whatever the rank test said.
+  double max_std_m = 0.5e-3;           //!< bound on a length's standard error [m]
+  double max_std_rad = 0.1 * M_PI / 180.0;  //!< bound on an angle's standard error [rad]
+  double max_abs_correlation = 0.999;  //!< bound on |correlation| between two identified parameters
   int max_iterations = 30;
   double huber_m = 0.0;        //!< Huber threshold [m] on a pose's residual; 0: plain least squares
   double outlier_sigmas = 6.0; //!< poses beyond this many robust sigmas are reported as outliers

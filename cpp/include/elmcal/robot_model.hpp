@@ -100,6 +100,9 @@ class RobotModel {
   Transform fk_chain(const Eigen::Ref<const VectorX>& q) const noexcept;
   //! World -> link frame of `link` (base transform applied, tool not).
   Transform fk_link(const Eigen::Ref<const VectorX>& q, const std::string& link) const;
+  //! Chain root -> child link of each actuated joint i at q (frames[i], no base transform), and
+  //! joint i's axis in the root frame (axes[i]); both arrays hold dof() entries. Allocation-free.
+  void body_frames(const double* q, Transform* frames, Vector3* axes) const noexcept;
   //! Geometric Jacobian of the TCP, rows [v; w], expressed in the world frame,
   //! reference point at the TCP. J must be 6 x dof. Allocation-free.
   void jacobian(const Eigen::Ref<const VectorX>& q, Eigen::Ref<Matrix6X> J) const noexcept;
