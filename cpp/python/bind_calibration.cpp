@@ -269,6 +269,27 @@ void bind_calibration_model(py::module_& m) {
            }, py::arg("Q"), py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"))
       .def("in_domain", [](const Calibration& c, const Array& Q) { return c.in_domain(joints_matrix(Q, c.dof(), "Q")); },
            py::arg("Q"))
+      .def("coverage", [](const Calibration& c, const Array& Q) {
+             const MatrixX M = joints_matrix(Q, c.dof(), "Q");
+             c.nominal();  // a robot-free error model has no joint coverage: named error
+             py::array_t<bool> series(M.rows()), residual(M.rows());
+             py::array_t<std::uint32_t> uncovered(M.rows());
+             auto s = series.mutable_unchecked<1>();
+             auto r = residual.mutable_unchecked<1>();
+             auto u = uncovered.mutable_unchecked<1>();
+             Eigen::VectorXd q(c.dof());
+             for (Eigen::Index i = 0; i < M.rows(); ++i) {
+               q = M.row(i).transpose();
+               PredictionFlags f;
+               c.predict_base(q.data(), DomainPolicy::Skip, &f);
+               s(i) = f.joints_in_range;
+               r(i) = f.residual_in_domain;
+               u(i) = f.uncovered;
+             }
+             return py::make_tuple(series, uncovered, residual);
+           }, py::arg("Q"),
+           "Per pose (N, dof) [rad]: (every joint series covered, bit mask of the joints whose series is left out, "
+           "learned residual inside its domain)")
       .def_property_readonly("kind", &Calibration::kind)
       .def_property_readonly("dof", &Calibration::dof)
       .def_property_readonly("nominal", &Calibration::nominal)

@@ -269,8 +269,14 @@ void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX
   const Eigen::Index N = Q.rows(), n_par = th.size();
   MatrixX Jk;
   jacobian(model, th, Q, ident, Jk);
-  const double dof = std::max<double>(1.0, 3.0 * static_cast<double>(N) - static_cast<double>(ident.size()));
-  const double s2 = rn.squaredNorm() / dof;
+  // With the Huber loss, the variance and the normal matrix are the weighted ones: an outlier the
+  // fit down-weights must not inflate every standard error.
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(N);
+  if (o.huber_m > 0)
+    for (Eigen::Index i = 0; i < N; ++i) w[i] = rn[i] <= o.huber_m ? 1.0 : o.huber_m / rn[i];
+  for (Eigen::Index i = 0; i < N; ++i) Jk.middleRows<3>(3 * i) *= std::sqrt(w[i]);
+  const double dof = std::max<double>(1.0, 3.0 * w.sum() - static_cast<double>(ident.size()));
+  const double s2 = w.dot(rn.cwiseAbs2()) / dof;
   const MatrixX cov = (Jk.transpose() * Jk).ldlt().solve(MatrixX::Identity(static_cast<Eigen::Index>(ident.size()),
                                                                            static_cast<Eigen::Index>(ident.size()))) * s2;
   for (std::size_t c = 0; c < ident.size(); ++c)
@@ -332,10 +338,10 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
         worst = ident[c];
         std::ostringstream os;
         os.precision(3);
-        os << "standard error " << (pe.unit == "rad" ? pe.std * 180.0 / M_PI : pe.std * 1e3)
+        os << "not identifiable from these poses: standard error " << (pe.unit == "rad" ? pe.std * 180.0 / M_PI : pe.std * 1e3)
            << (pe.unit == "rad" ? " deg" : " mm") << " exceeds the bound of "
            << (pe.unit == "rad" ? bound * 180.0 / M_PI : bound * 1e3) << (pe.unit == "rad" ? " deg" : " mm")
-           << ": these poses do not determine it";
+           << " (the fit cannot determine it)";
         why = os.str();
       }
     }
@@ -354,8 +360,8 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
             worst = ident[static_cast<std::size_t>(ra >= rb ? a : b)];
             std::ostringstream os;
             os.precision(6);
-            os << "correlated " << res.correlation(a, b) << " with " << keep.name
-               << ": these poses cannot tell them apart";
+            os << "not identifiable from these poses: correlated " << res.correlation(a, b) << " with " << keep.name
+               << " (the fit cannot tell them apart)";
             why = os.str();
             (void)drop;
           }

@@ -8,7 +8,7 @@ import numpy
 import numpy.typing
 import typing
 from . import comau
-__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamEstimate', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'name_of', 'parse_activation', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
+__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'ComplianceTerm', 'CvFold', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'GravityCompliance', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointErrorParts', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamDelta', 'ParamEstimate', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'blocked_folds', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'name_of', 'parse_activation', 'random_folds', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
 class Error(RuntimeError):
     pass
 class UrdfError(Error):
@@ -765,10 +765,28 @@ class IdentificationOptions:
     def huber_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
+    def max_abs_correlation(self) -> float:
+        ...
+    @max_abs_correlation.setter
+    def max_abs_correlation(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
     def max_iterations(self) -> int:
         ...
     @max_iterations.setter
     def max_iterations(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_std_m(self) -> float:
+        ...
+    @max_std_m.setter
+    def max_std_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_std_rad(self) -> float:
+        ...
+    @max_std_rad.setter
+    def max_std_rad(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def outlier_sigmas(self) -> float:
@@ -902,9 +920,24 @@ class Domain:
     @upper.setter
     def upper(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
         ...
+class ParamDelta:
+    def __repr__(self) -> str:
+        ...
+    @property
+    def name(self) -> str:
+        ...
+    @property
+    def value(self) -> float:
+        ...
 class JointHarmonics:
     @property
+    def correction(self) -> list[ParamDelta]:
+        ...
+    @property
     def cos_rad(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def coverage_rad(self) -> list[typing.Annotated[list[float], "FixedSize(2)"]]:
         ...
     @property
     def harmonics(self) -> int:
@@ -921,13 +954,46 @@ class JointHarmonics:
     @property
     def upper_rad(self) -> float:
         ...
-class JointErrorModel:
-    def delta(self, q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], policy: DomainPolicy = ...) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], list]:
-        """
-        (dq (N, dof) [rad], inside per row)
-        """
+class ComplianceTerm:
+    @property
+    def body(self) -> int:
+        ...
+    @property
+    def joint(self) -> int:
+        ...
+    @property
+    def mass_rad_per_m(self) -> float:
+        ...
+    @property
+    def moment_rad(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+        ...
+class GravityCompliance:
     @property
     def empty(self) -> bool:
+        ...
+    @property
+    def gravity_base(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+        ...
+    @property
+    def terms(self) -> list[ComplianceTerm]:
+        ...
+class JointErrorModel:
+    def covers(self, joint: typing.SupportsInt | typing.SupportsIndex, angles_rad: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> numpy.typing.NDArray[numpy.bool]:
+        """
+        Per angle [rad]: does joint `joint`'s series apply there?
+        """
+    def delta(self, q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], policy: DomainPolicy = ...) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], list]:
+        """
+        (harmonic dq (N, dof) [rad], every series covered per row); compliance not included
+        """
+    @property
+    def compliance(self) -> GravityCompliance:
+        ...
+    @property
+    def empty(self) -> bool:
+        ...
+    @property
+    def has_series(self) -> bool:
         ...
     @property
     def joints(self) -> list[JointHarmonics]:
@@ -943,6 +1009,24 @@ class JointErrorOptions:
         ...
     @alpha_grid.setter
     def alpha_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def compliance_alpha_grid(self) -> list[float]:
+        ...
+    @compliance_alpha_grid.setter
+    def compliance_alpha_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def coverage_periods(self) -> float:
+        ...
+    @coverage_periods.setter
+    def coverage_periods(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def gravity_base(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+        ...
+    @gravity_base.setter
+    def gravity_base(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"]) -> None:
         ...
     @property
     def harmonics_grid(self) -> list[int]:
@@ -968,19 +1052,120 @@ class JointErrorOptions:
     @min_lever_ratio.setter
     def min_lever_ratio(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
+    @property
+    def order_penalty(self) -> float:
+        ...
+    @order_penalty.setter
+    def order_penalty(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+class JointErrorParts:
+    """
+    Members:
+    
+      none
+    
+      harmonics
+    
+      compliance
+    
+      both
+    """
+    __members__: typing.ClassVar[dict[str, JointErrorParts]]
+    both: typing.ClassVar[JointErrorParts]
+    compliance: typing.ClassVar[JointErrorParts]
+    harmonics: typing.ClassVar[JointErrorParts]
+    none: typing.ClassVar[JointErrorParts]
+    @typing.overload
+    def __eq__(self, other: JointErrorParts) -> bool:
+        ...
+    @typing.overload
+    def __eq__(self, other: typing.Any) -> bool:
+        ...
+    def __getstate__(self) -> int:
+        ...
+    def __hash__(self) -> int:
+        ...
+    def __index__(self) -> int:
+        ...
+    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __int__(self) -> int:
+        ...
+    @typing.overload
+    def __ne__(self, other: JointErrorParts) -> bool:
+        ...
+    @typing.overload
+    def __ne__(self, other: typing.Any) -> bool:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __str__(self) -> str:
+        ...
+    @property
+    def name(self) -> str:
+        ...
+    @property
+    def value(self) -> int:
+        ...
+class CvFold:
+    blocked: bool
+    name: str
+    def __init__(self) -> None:
+        ...
+    @property
+    def partition(self) -> int:
+        ...
+    @partition.setter
+    def partition(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def test(self) -> list[int]:
+        ...
+    @test.setter
+    def test(self, arg0: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def train(self) -> list[int]:
+        ...
+    @train.setter
+    def train(self, arg0: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex]) -> None:
+        ...
 class JointErrorCvRow:
     @property
     def alpha(self) -> float:
         ...
     @property
+    def blocked_rms_m(self) -> float:
+        ...
+    @property
+    def compliance_alpha(self) -> float:
+        ...
+    @property
     def cv_rms_m(self) -> float:
+        ...
+    @property
+    def eligible(self) -> bool:
         ...
     @property
     def harmonics(self) -> int:
         ...
+    @property
+    def parts(self) -> str:
+        ...
 class JointErrorFit:
     @property
     def alpha(self) -> float:
+        ...
+    @property
+    def blocked_rms_m(self) -> float:
+        ...
+    @property
+    def blocked_rms_none_m(self) -> float:
+        ...
+    @property
+    def compliance_alpha(self) -> float:
         ...
     @property
     def cv_rms_m(self) -> float:
@@ -998,7 +1183,10 @@ class JointErrorFit:
     def model(self) -> JointErrorModel:
         ...
     @property
-    def out_of_fold_m(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+    def parts(self) -> str:
+        ...
+    @property
+    def reason(self) -> str:
         ...
     @property
     def table(self) -> list[JointErrorCvRow]:
@@ -1083,8 +1271,17 @@ class Calibration:
         """
         Read a calibration file (elmcal-calibration v1 or v2) -> Calibration. Raises InputError naming the field.
         """
+    @staticmethod
+    def robot_free_error_model(elm: Elm, inputs: ResidualInputs, domain: Domain) -> Calibration:
+        """
+        An error model e(x) [mm] with no robot, relative to a file's nominal points (elmcal fit without --robot).
+        """
     def __repr__(self) -> str:
         ...
+    def coverage(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> tuple[numpy.typing.NDArray[numpy.bool], numpy.typing.NDArray[numpy.uint32], numpy.typing.NDArray[numpy.bool]]:
+        """
+        Per pose (N, dof) [rad]: (every joint series covered, bit mask of the joints whose series is left out, learned residual inside its domain)
+        """
     def in_domain(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> list[bool]:
         ...
     def predict(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], policy: DomainPolicy = ...) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
@@ -1093,6 +1290,10 @@ class Calibration:
         """
     def predict_base(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], policy: DomainPolicy = ...) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         ...
+    def predict_error(self, X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], policy: DomainPolicy = ...) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], list[bool]]:
+        """
+        A robot-free error model's (error (N, 3) [m], inside its domain per row) at inputs X in its units (mm or deg).
+        """
     def save(self, path: typing.Any) -> None:
         ...
     def to_json(self) -> str:
@@ -1140,7 +1341,14 @@ class Calibration:
     @property
     def report_json(self) -> str:
         ...
+    @property
+    def residual_inputs(self) -> typing.Any:
+        ...
+    @property
+    def robot_free(self) -> bool:
+        ...
 class CalibrateOptions:
+    blocked_cv: bool
     identification: IdentificationOptions
     joint_errors: JointErrorOptions
     def __init__(self) -> None:
@@ -1150,6 +1358,12 @@ class CalibrateOptions:
         ...
     @alpha_grid.setter
     def alpha_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def blocked_min_range_deg(self) -> float:
+        ...
+    @blocked_min_range_deg.setter
+    def blocked_min_range_deg(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def candidates(self) -> list[str]:
@@ -1188,6 +1402,18 @@ class CalibrateOptions:
     def huber_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
+    def max_blocked_identification_poses(self) -> int:
+        ...
+    @max_blocked_identification_poses.setter
+    def max_blocked_identification_poses(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_blocked_rows(self) -> int:
+        ...
+    @max_blocked_rows.setter
+    def max_blocked_rows(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
     def max_identification_poses(self) -> int:
         ...
     @max_identification_poses.setter
@@ -1217,7 +1443,25 @@ class CalibrateOptions:
     @tool_start_m.setter
     def tool_start_m(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"]) -> None:
         ...
+    @property
+    def workspace_clusters(self) -> int:
+        ...
+    @workspace_clusters.setter
+    def workspace_clusters(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
 class CandidateScore:
+    @property
+    def base(self) -> str:
+        ...
+    @property
+    def blocked_mean_m(self) -> float:
+        ...
+    @property
+    def eligible(self) -> bool:
+        ...
+    @property
+    def fold_mean_m(self) -> list[float]:
+        ...
     @property
     def kind(self) -> str:
         ...
@@ -1226,6 +1470,9 @@ class CandidateScore:
         ...
     @property
     def mean_m(self) -> float:
+        ...
+    @property
+    def note(self) -> str:
         ...
     @property
     def p95_m(self) -> float:
@@ -1244,10 +1491,19 @@ class CalibrateReport:
     def cv(self) -> list[CandidateScore]:
         ...
     @property
+    def fold_blocked(self) -> list[bool]:
+        ...
+    @property
+    def fold_names(self) -> list[str]:
+        ...
+    @property
     def folds(self) -> int:
         ...
     @property
     def identification(self) -> IdentificationResult | None:
+        ...
+    @property
+    def joint_error_fits(self) -> list[tuple[str, JointErrorFit]]:
         ...
     @property
     def joint_errors(self) -> JointErrorFit | None:
@@ -1395,6 +1651,8 @@ class Compensator:
     @property
     def options(self) -> CompensatorOptions:
         ...
+def blocked_folds(Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], min_range_rad: typing.SupportsFloat | typing.SupportsIndex = 0.3490658503988659, clusters: typing.SupportsInt | typing.SupportsIndex = 4, max_rows: typing.SupportsInt | typing.SupportsIndex = 3000, first_partition: typing.SupportsInt | typing.SupportsIndex = 1) -> list[CvFold]:
+    ...
 def calibrate(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], options: CalibrateOptions = ...) -> CalibrateResult:
     ...
 def calibration_candidates() -> list[str]:
@@ -1405,7 +1663,7 @@ def comp_status_name(arg0: CompStatus) -> str:
     ...
 def fit_candidate(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], kind: str, options: CalibrateOptions = ...) -> Calibration:
     ...
-def fit_joint_errors(robot: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], R: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], fold: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], options: JointErrorOptions = ...) -> JointErrorFit:
+def fit_joint_errors(robot: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], R: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], folds: collections.abc.Sequence[CvFold], parts: JointErrorParts = ..., options: JointErrorOptions = ...) -> JointErrorFit:
     ...
 def identify(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], T_meas_base0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], p_tip0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"], options: IdentificationOptions = ...) -> IdentificationResult:
     ...
@@ -1432,6 +1690,8 @@ def name_of(arg0: Solver) -> str:
 def name_of(arg0: Task) -> str:
     ...
 def parse_activation(arg0: str) -> Activation:
+    ...
+def random_folds(N: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex = 0) -> list[CvFold]:
     ...
 def register_frame(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], tool_start_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> IdentificationResult:
     ...

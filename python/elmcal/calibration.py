@@ -155,11 +155,26 @@ def strongest_correlations(ident, threshold=0.5, at_most=12) -> list:
             for _, a, b in pairs[:at_most]]
 
 
+def joint_errors_dict(je) -> dict:
+    """A JointErrorFit as reports show it (mm, the CV table over random and blocked folds)."""
+    return {"parts": je.parts, "harmonics": je.harmonics, "alpha": je.alpha, "compliance_alpha": je.compliance_alpha,
+            "joints": [j + 1 for j in je.joints], "cv_rms_mm": je.cv_rms_m * 1e3, "blocked_rms_mm": je.blocked_rms_m * 1e3,
+            "cv_rms_none_mm": je.cv_rms_none_m * 1e3, "blocked_rms_none_mm": je.blocked_rms_none_m * 1e3,
+            "reason": je.reason, "time_s": je.time_s,
+            "table": [{"parts": r.parts, "harmonics": r.harmonics, "alpha": r.alpha, "compliance_alpha": r.compliance_alpha,
+                       "cv_rms_mm": r.cv_rms_m * 1e3, "blocked_rms_mm": r.blocked_rms_m * 1e3, "eligible": r.eligible}
+                      for r in je.table]}
+
+
 def report_dict(rep) -> dict:
     """The C++ CalibrateReport as a JSON-ready dict in mm."""
+    names = list(rep.fold_names)
     out = {"cv": {s.kind: {"mean_mm": s.mean_m * 1e3, "rms_mm": s.rms_m * 1e3, "p95_mm": s.p95_m * 1e3,
-                           "max_mm": s.max_m * 1e3, "time_s": s.time_s} for s in rep.cv},
+                           "max_mm": s.max_m * 1e3, "blocked_mean_mm": s.blocked_mean_m * 1e3,
+                           "eligible": s.eligible, "base": s.base, "note": s.note, "time_s": s.time_s,
+                           "folds_mean_mm": {n: v * 1e3 for n, v in zip(names, s.fold_mean_m)}} for s in rep.cv},
            "chosen": rep.chosen, "reason": rep.reason, "n": rep.n, "k": rep.folds, "time_s": rep.time_s,
+           "folds": [{"name": n, "blocked": bool(b)} for n, b in zip(names, rep.fold_blocked)],
            "registration_rms_mm": rep.registration_rms_m * 1e3}
     ident = rep.identification
     if ident is not None:
@@ -169,13 +184,9 @@ def report_dict(rep) -> dict:
             "rms_final_mm": ident.rms_final_m * 1000, "outliers": len(ident.outliers), "time_s": ident.time_s,
             "params": [parameter_dict(p) for p in ident.params],
             "correlations": strongest_correlations(ident)}
-    je = rep.joint_errors
-    if je is not None:
-        out["joint_harmonics"] = {"harmonics": je.harmonics, "alpha": je.alpha, "joints": [j + 1 for j in je.joints],
-                                  "cv_rms_mm": je.cv_rms_m * 1e3, "cv_rms_none_mm": je.cv_rms_none_m * 1e3,
-                                  "time_s": je.time_s,
-                                  "table": [{"harmonics": r.harmonics, "alpha": r.alpha, "cv_rms_mm": r.cv_rms_m * 1e3}
-                                            for r in je.table]}
+    if rep.joint_errors is not None:
+        out["joint_errors"] = joint_errors_dict(rep.joint_errors)
+    out["joint_error_fits"] = {k: joint_errors_dict(f) for k, f in rep.joint_error_fits}
     return out
 
 

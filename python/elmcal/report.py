@@ -28,6 +28,7 @@ from . import measurements as M
 from .io import read_text, write_text_atomic
 from .workflow import error_stats
 
+
 #: The page and figure files of a report.
 HTML_NAME = "report.html"
 
@@ -142,7 +143,8 @@ def gather(calibration_path, data: dict, data_path="data", reregister=0, mask=No
         "identification": ident, "correlations": ident.get("correlations", []),
         "joint_curves": _joint_curves(cal), "domain": _domain_columns(fj, evd),
         "iso": iso9283_repeats(evd.get("joints_deg"), before, after),
-        "source": {"calibration": str(calibration_path), "data": str(data_path), "robot": cal.nominal.name,
+        "source": {"calibration": str(calibration_path), "data": str(data_path),
+                   "robot": "no robot (relative to the file's nominal points)" if cal.robot_free else cal.nominal.name,
                    "urdf_digest": cal.nominal_urdf_digest, "kind": cal.kind,
                    "tool_mm": [float(v) for v in cal.T_tip_tool[:3, 3] * 1000.0],
                    "calibration_data": rep.get("data"), "created": fj.get("created"),

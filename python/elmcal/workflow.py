@@ -153,21 +153,6 @@ def errors_mm(data: dict, path="data") -> np.ndarray:
     return M.require(data, "measured_mm", path, "an error model") - M.require(data, "xyz_mm", path, "an error model")
 
 
-#: "after" above this many times "before" (and above PLAUSIBLE_AFTER_MM) is not a figure but a
-#: calibration that does not belong to the data (another set-up, frame, robot or tool).
-IMPLAUSIBLE_RATIO = 10.0
-PLAUSIBLE_AFTER_MM = 1.0
-
-
-def check_plausible(before: dict, after: dict, path, hint: str) -> None:
-    """Refuse an evaluation whose after-error is orders of magnitude above the before-error."""
-    b, a = before["mean_mm"], after["mean_mm"]
-    if a > PLAUSIBLE_AFTER_MM and a > IMPLAUSIBLE_RATIO * b:
-        raise InputError(f"{path}: the mean error after the calibration ({a:.4g} mm) is {a / max(b, 1e-12):.0f} "
-                         f"times the error before it ({b:.4g} mm): the calibration does not belong to this "
-                         f"data. {hint}")
-
-
 def fit(data: dict, inputs="xyz", hidden="auto", solver="ridge", seed=0, path="data"):
     """An error model e(inputs) from measurements. Returns (estimator, X, input names)."""
     X, names = model_inputs(data, inputs, path)
@@ -189,59 +174,46 @@ def calibration_cell(cell: Cell):
     return c
 
 
-def save_fit(path, est, X, names, cell: Cell, margin=0.05, distance_factor=2.0):
-    """Save an error model as a calibration file (format elmcal-calibration): the cell's
+def save_fit(path, est, X, names, cell: Cell | None, margin=0.05, distance_factor=2.0):
+    """Save an error model as a calibration file (format elmcal-calibration): with a cell, the cell's
     nominal robot with the model as its learned residual, its domain of validity (ranges +
-    nearest-sample distance) and the cell (user frame, configuration, orientation)."""
+    nearest-sample distance) and the cell (user frame, configuration, orientation); without one
+    (no --robot), a robot-free error model relative to the file's nominal points."""
     inputs = core.ResidualInputs.joints if names[0].startswith("j") else core.ResidualInputs.point
     dom = core.Domain.from_samples(X, margin, distance_factor)
-    bare = cell.robot.with_base(np.eye(4)).with_tool(np.eye(4))
-    cal = core.Calibration.from_error_model(est.elm_, inputs, dom, bare, calibration_cell(cell),
-                                             cell.robot.T_flange_tcp)
+    if cell is None:
+        cal = core.Calibration.robot_free_error_model(est.elm_, inputs, dom)
+    else:
+        bare = cell.robot.with_base(np.eye(4)).with_tool(np.eye(4))
+        cal = core.Calibration.from_error_model(est.elm_, inputs, dom, bare, calibration_cell(cell),
+                                                 cell.robot.T_flange_tcp)
     cal.save(str(path))
     return cal
 
 
-def errors_user_frame(model_path, data: dict, path="data") -> dict:
-    """Per-pose error vectors [mm] of an error model of `elmcal fit` on a measurement set in its
-    user frame: before_mm = e = measured - commanded, after_mm = measured - predicted (n x 3);
-    evaluated (all poses), in_domain (per pose)."""
-    from .io import is_calibration_file
-
-    E = errors_mm(data, path)
-    everything = np.ones(len(E), bool)
-    if not is_calibration_file(model_path):  # an elmcal-model file of elmcal 0.1
-        elm, meta = core.load_model(str(model_path))
-        inputs = "joints" if meta.inputs[0].startswith("j") else "xyz"
-        X, names = model_inputs(data, inputs, path)
-        if names != list(meta.inputs):
-            raise InputError(f"{path}: the model takes {list(meta.inputs)}, the file has {names}")
-        return {"before_mm": E, "after_mm": E - elm.predict(X), "evaluated": everything, "in_domain": everything}
-    cal = core.Calibration.load(str(model_path))
-    if "joints_deg" in data and data["joints_deg"] is not None:
-        Q = np.radians(data["joints_deg"])
-        if Q.shape[1] != cal.dof:
-            raise InputError(f"{path}: {Q.shape[1]} joint columns, the calibration's robot has {cal.dof}")
-    else:  # the commanded poses through the nominal IK of the calibration's cell
-        c = cal.cell
-        cell = Cell(cal.nominal.with_tool(cal.T_tip_tool), comau.transform_to_pos(c.T_base_uframe), c.cnfg,
-                    tuple(c.orientation_zyz_deg))
-        Q, ok = cell.joints_for(M.require(data, "xyz_mm", path, "evaluation"))
-        if not ok.all():
-            raise InputError(f"{path}: {int((~ok).sum())} commanded pose(s) unreachable for the nominal robot")
-    P = M.require(data, "measured_mm", path, "evaluation")
-    return {"before_mm": E, "after_mm": P - cal.predict(Q) * 1000.0, "evaluated": everything,
-            "in_domain": np.asarray(cal.in_domain(Q), bool), "calibration": cal}
+#: The mean distance [mm] beyond which a robot's FK of a file's joints is not the file's nominal points.
+FK_MISMATCH_MM = 1.0
 
 
-def evaluate(model_path, data: dict, path="data") -> dict:
-    """before = |e| = |measured - commanded|, after = |measured - predicted| on a measurement set
-    in the model's user frame (an error model of `elmcal fit`); an after-error orders of magnitude
-    above the before-error is refused."""
-    r = errors_user_frame(model_path, data, path)
-    out = {"n": int(len(r["before_mm"])), "before": error_stats(r["before_mm"]), "after": error_stats(r["after_mm"])}
-    check_plausible(out["before"], out["after"], path, "Was it made for another robot, tool or user frame?")
-    return out
+def check_robot_matches(cell: Cell, data: dict, path="data") -> float | None:
+    """The mean distance [mm] between the cell robot's FK of the file's joints and the file's nominal
+    points (x_mm..); refused beyond FK_MISMATCH_MM: the file is in another frame, or of another robot
+    or tool. None when the file has no joints or no nominal points."""
+    if data.get("joints_deg") is None or data.get("xyz_mm") is None:
+        return None
+    Q = np.radians(np.asarray(data["joints_deg"], float))
+    if Q.shape[1] != cell.robot.dof:
+        raise InputError(f"{path}: {Q.shape[1]} joint columns, robot '{cell.robot.name}' has {cell.robot.dof} joints")
+    fk = cell.to_uframe_mm(cell.robot.fk(Q)[:, :3, 3])
+    d = float(np.linalg.norm(fk - np.asarray(data["xyz_mm"]), axis=1).mean())
+    if not d <= FK_MISMATCH_MM:
+        raise InputError(f"{path}: the FK of robot '{cell.robot.name}' at the file's joints lies {d:.4g} mm (mean) from "
+                         f"the file's nominal points x_mm,y_mm,z_mm (more than {FK_MISMATCH_MM:g} mm): the file is in "
+                         "another frame, or of another robot or tool. Give the cell (--uframe, --tool) that makes them "
+                         "agree; or, if the measured points are in a tracker's frame, use 'elmcal calibrate DATA "
+                         "--robot ROBOT' (it registers the frame); or fit without --robot (an error model relative to "
+                         "the file's own nominal points)")
+    return d
 
 
 def compensator(model_path, cell: Cell | None, max_correction_mm=10.0, policy="skip"):

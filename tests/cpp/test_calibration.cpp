@@ -122,7 +122,10 @@ TEST(JointErrors, CvChoosesNoHarmonicsWithoutThem) {
   // then no worse than the kinematic stage it builds on, on the random and the blocked folds.
   EXPECT_LE(r.report.joint_errors->harmonics, 0) << "the CV picked K = " << r.report.joint_errors->harmonics;
   const CandidateScore *kin = nullptr, *harm = nullptr;
-  for (const auto& c : r.report.cv) (c.kind == "kinematic" ? kin : c.kind == "joint_harmonics" ? harm : kin) = &c;
+  for (const auto& c : r.report.cv) {
+    if (c.kind == "kinematic") kin = &c;
+    if (c.kind == "joint_harmonics") harm = &c;
+  }
   ASSERT_TRUE(kin && harm);
   EXPECT_LE(harm->mean_m, kin->mean_m * 1.0001);
   EXPECT_LE(harm->blocked_mean_m, kin->blocked_mean_m * 1.0001);

@@ -121,11 +121,13 @@ def test_cli_round_trip_json(tmp_path):
     ident, val, model = tmp_path / "id.csv", tmp_path / "val.csv", tmp_path / "m.json"
     assert run("simulate", "--twin", "thesis", "--poses", "150", "--dropout", "0.25", "-o", str(ident)).returncode == 0
     assert run("simulate", "--twin", "thesis", "--poses", "50", "--seed", "7", "-o", str(val)).returncode == 0
-    p = run("fit", str(ident), "-o", str(model), "--json")
+    p = run("fit", str(ident), "-o", str(model), "--robot", "ns12-185", "--json")
     assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["robot_fk_vs_nominal_mm"] < 1e-3  # the simulated cell: FK = commanded points
     p = run("evaluate", str(model), str(val), "--json")
     out = json.loads(p.stdout)
-    assert set(out) == {"n", "before", "after"} and out["n"] == 50
+    assert {"n", "before", "after", "before_is"} <= set(out) and out["n"] == 50
+    assert out["before_is"].startswith("as measured")
     for k in ("before", "after"):
         assert set(out[k]) == {"mean_mm", "rms_mm", "p95_mm", "max_mm"}
     assert out["after"]["mean_mm"] * 20 < out["before"]["mean_mm"]

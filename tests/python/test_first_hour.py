@@ -115,7 +115,7 @@ def test_progress_plain_lines_off_a_terminal_bar_on_one_and_quiet(ipa_cal, tmp_p
     cal, files, p = ipa_cal  # calibrate Series B (2-3 s), stderr not a terminal, --json
     json.loads(p.stdout)  # progress never on stdout
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("  ... calibrate: ")]
-    assert any("fold 2/5" in ln for ln in lines) and any("final fit" in ln for ln in lines), p.stderr
+    assert any("random 2/5" in ln for ln in lines) and any("final fit" in ln for ln in lines), p.stderr
     q = run("calibrate", files["B"], "--robot", "ur10", "--tool-start", "0,0,109", "--quiet", "-o", tmp_path / "q.json")
     assert q.returncode == 0 and "..." not in q.stderr
     # the display itself: a line per stage, a bar on a terminal, nothing when quiet or quick

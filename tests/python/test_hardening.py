@@ -76,7 +76,7 @@ def test_huge_cnfg_turn_is_an_error_not_a_traceback():
 def sim(tmp_path_factory):
     d = tmp_path_factory.mktemp("sim")
     assert run("simulate", "--twin", "thesis", "--poses", "60", "-o", d / "id.csv").returncode == 0
-    assert run("fit", d / "id.csv", "-o", d / "m.json").returncode == 0
+    assert run("fit", d / "id.csv", "-o", d / "m.json", "--robot", "ns12-185").returncode == 0
     return d
 
 

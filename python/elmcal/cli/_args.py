@@ -160,9 +160,12 @@ def _triple(what):
     return parse
 
 
-def _add_cell_args(p, twin=True, box=True):
-    p.add_argument("--robot", default="ns12-185", help="preset name (ns12-185, ur10) or URDF path "
-                   "(default: ns12-185)")
+def _add_cell_args(p, twin=True, box=True, robot_help=None):
+    if robot_help is None:
+        p.add_argument("--robot", default="ns12-185", help="preset name (ns12-185, ur10, wam7) or URDF path "
+                       "(default: ns12-185)")
+    else:
+        p.add_argument("--robot", default=None, help=robot_help)
     p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
                    help="user frame of targets and measurements in the base frame [mm, ZYZ deg] (default: "
                         "ns12-185 the thesis's 0,0,0,0,0,30; other robots 0,0,0,0,0,0)")
@@ -207,6 +210,11 @@ def _cell(args):
     """The cell of a simulation command: the options given, the robot's defaults for the rest."""
     from .. import workflow as W
 
+    if args.robot is None:  # fit without a robot: no cell
+        given = [k for k in ("uframe", "cnfg", "orientation") if getattr(args, k, None) is not None]
+        if given:
+            raise InputError(f"--{given[0]} describes the robot's cell: give --robot too")
+        return None
     robot = load_robot(args.robot)
     d = W.cell_defaults(args.robot)  # a preset name; a URDF path gets the generic defaults
     for k in ("uframe", "cnfg", "orientation", "box"):

@@ -144,12 +144,15 @@ def cmd_report(args) -> int:
 
 def _calibration_text(robot_name, rep, args) -> str:
     """The report of `calibrate` as the terminal shows it."""
+    n_blocked = sum(f["blocked"] for f in rep.get("folds", []))
     lines = [f"calibration of '{robot_name}' on {rep['n']} poses ({rep['n_holdout']} held out, every "
-             f"{args.holdout_every}th); {rep['k']}-fold CV on the training poses [mm]:",
-             f"  {'model':<24} {'mean':>8} {'p95':>8} {'max':>8} {'fit [s]':>8}"]
+             f"{args.holdout_every}th); {rep['k']}-fold CV (interpolation) and {n_blocked} blocked folds "
+             "(extrapolation: joint range halves, workspace clusters) on the training poses, mean error [mm]:",
+             f"  {'model':<28} {'random':>8} {'blocked':>8} {'p95':>8} {'max':>8} {'fit [s]':>8}"]
     for kd, st in rep["cv"].items():
-        mark = "  <- chosen" if kd == rep["chosen"] else ""
-        lines.append(f"  {kd:<24} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f} {st['time_s']:8.2f}{mark}")
+        mark = "  <- chosen" if kd == rep["chosen"] else ("" if st.get("eligible", True) else "  (not eligible)")
+        lines.append(f"  {kd:<28} {st['mean_mm']:8.4f} {st.get('blocked_mean_mm', 0.0):8.4f} {st['p95_mm']:8.4f} "
+                     f"{st['max_mm']:8.4f} {st['time_s']:8.2f}{mark}")
     lines.append(f"  chosen '{rep['chosen']}': {rep['reason']}")
     ident = rep.get("identification")
     if ident:
@@ -158,13 +161,17 @@ def _calibration_text(robot_name, rep, args) -> str:
                      f"(in the file, each with its reason); observability index {ident['observability_index']:.3g}, "
                      f"condition {ident['condition_number']:.3g}; RMS {ident['rms_start_mm']:.4f} -> "
                      f"{ident['rms_final_mm']:.4f} mm; {ident['outliers']} outlier(s); {ident['time_s']:.2f} s")
-    jh = rep.get("joint_harmonics")
-    if jh:
-        lines.append(f"  joint harmonics: K = {jh['harmonics']} on joints {jh['joints']}, alpha {jh['alpha']:g}; "
-                     f"CV RMS {jh['cv_rms_none_mm']:.4f} -> {jh['cv_rms_mm']:.4f} mm; {jh['time_s']:.2f} s")
+    je = rep.get("joint_errors")
+    if je:
+        what = je["parts"] + (f", K = {je['harmonics']} on joints {je['joints']}, alpha {je['alpha']:g}"
+                              if je["harmonics"] >= 0 else "")
+        if "compliance" in je["parts"]:
+            what += f", compliance alpha {je['compliance_alpha']:g}"
+        lines.append(f"  joint errors: {what}; RMS random/blocked {je['cv_rms_none_mm']:.4f}/{je['blocked_rms_none_mm']:.4f}"
+                     f" -> {je['cv_rms_mm']:.4f}/{je['blocked_rms_mm']:.4f} mm; {je['time_s']:.2f} s")
     if rep["holdout"]:
         lines.append("  held-out poses [mm]:")
         for kd, st in rep["holdout"].items():
-            lines.append(f"  {kd:<24} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}")
+            lines.append(f"  {kd:<28} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}")
     lines.append(f"  total {rep['time_s']:.1f} s")
     return "\n".join(lines)

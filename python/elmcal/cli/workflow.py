@@ -81,7 +81,11 @@ def _register_models(sub) -> None:
     p.add_argument("--solver", choices=["cod", "ridge"], default="ridge",
                    help="output weights: ridge or cod (Moore-Penrose, the thesis's pinv); default ridge")
     add_seed(p, "random hidden weights")
-    _add_cell_args(p, twin=False, box=False)
+    _add_cell_args(p, twin=False, box=False,
+                   robot_help="the nominal robot: preset name (ns12-185, ur10, wam7) or URDF path; its FK of the "
+                              "file's joints must agree with the file's nominal points (1 mm mean). Default: none, "
+                              "an error model relative to the file's own nominal points (evaluate and report use "
+                              "them; compensate and export-pdl need a robot)")
     add_output_flags(p)
     p.set_defaults(func=cmd_fit)
 
@@ -145,16 +149,19 @@ def cmd_fit(args) -> int:
 
     data = M.read(args.data)
     cell = _cell(args)
+    E = W.errors_mm(data, args.data)  # refuses tracker-frame files first
+    fk_mm = W.check_robot_matches(cell, data, args.data) if cell is not None else None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         est, X, names = W.fit(data, inputs=args.inputs, hidden=args.hidden, solver=args.solver, seed=args.seed,
                               path=args.data)
     W.save_fit(args.output, est, X, names, cell)
-    E = W.errors_mm(data, args.data)
     res = {"n": int(len(X)), "inputs": names, "hidden": int(est.hidden_), "alpha": float(est.alpha_),
            "train": W.error_stats(E - est.predict(X)), "before": W.error_stats(E),
-           "train_time_s": est.fit_report_.train_time_s, "output": args.output,
-           "warnings": [str(w.message) for w in caught]}
+           "robot": cell.robot.name if cell is not None else None, "train_time_s": est.fit_report_.train_time_s,
+           "output": args.output, "warnings": [str(w.message) for w in caught]}
+    if fk_mm is not None:
+        res["robot_fk_vs_nominal_mm"] = fk_mm
     if est.selection_ is not None:
         res["loo_rmse_mm"] = float(est.selection_.loo_rmse)
     if args.json:
@@ -164,6 +171,12 @@ def cmd_fit(args) -> int:
         print(f"warning: {w}", file=sys.stderr)
     print(f"fitted {args.inputs} -> (dx, dy, dz) on {res['n']} poses: {res['hidden']} neurons, alpha {res['alpha']:.1e}"
           + (f", LOO RMSE {res['loo_rmse_mm']:.4f} mm per axis" if "loo_rmse_mm" in res else ""))
+    if cell is None:
+        print("  no --robot: an error model relative to the file's nominal points (evaluate and report use them; "
+              "compensate and export-pdl need --robot)")
+    elif fk_mm is not None:
+        print(f"  robot '{cell.robot.name}': its FK of the file's joints agrees with the nominal points to "
+              f"{fk_mm:.4f} mm (mean)")
     _print_stats("before", res["before"])
     _print_stats("train", res["train"])
     print(f"wrote {args.output}")
@@ -181,14 +194,26 @@ def cmd_evaluate(args) -> int:
     if "reregistered_on" in res:
         print(f"{args.data}: re-registered on {res['reregistered_on']} poses spread over the file, evaluated on "
               f"the other {res['n']}")
-    if "kind" in res:
-        print(f"{args.data}: {res['n']} poses; before: nominal robot (registered), after: calibration "
-              f"'{res['kind']}' ({res['in_domain_fraction'] * 100:.0f} % of the poses inside the domain of its "
-              "learned parts)")
-    else:
-        print(f"{args.data}: {res['n']} poses; error |e| before and |e - e_hat| after the model")
+    print(f"{args.data}: {res['n']} poses; model '{res.get('kind', 'elmcal-model')}'"
+          + (f" of '{res['robot']}'" if res.get("robot") else " (no robot: relative to the file's nominal points)"
+             if res.get("frame") == "file" else ""))
+    if "as_measured" in res and res["before_is"].startswith("as measured") is False:
+        _print_stats("raw", res["as_measured"])
+        print("           (as measured: measured - the file's nominal points)")
+    if "nominal_registered" in res and not res["before_is"].startswith("the nominal robot registered"):
+        _print_stats("nominal", res["nominal_registered"])
+        print("           (the nominal robot re-registered on the data: what kinematics alone gives)")
     _print_stats("before", res["before"])
+    print(f"           ({res['before_is']})")
     _print_stats("after", res["after"])
+    cov = res.get("coverage")
+    if cov is not None:
+        per = ", ".join(f"{j} {f * 100:.0f} %" for j, f in cov["joints"].items())
+        line = f"  coverage: every joint series applies on {cov['series_covered_fraction'] * 100:.0f} % of the poses"
+        line += f" ({per})" if per else ""
+        if "residual_in_domain_fraction" in cov:
+            line += f"; learned residual inside its domain on {cov['residual_in_domain_fraction'] * 100:.0f} %"
+        print(line + "; outside, that part is left out (with its correction)")
     return 0
 
 
