@@ -166,6 +166,7 @@ void bind_joint_errors(py::module_& m) {
       .def_readwrite("order_penalty", &JointErrorOptions::order_penalty)
       .def_readwrite("compliance_alpha_grid", &JointErrorOptions::compliance_alpha_grid)
       .def_readwrite("gravity_base", &JointErrorOptions::gravity_base)
+      .def_readwrite("compliance_min_lever_ratio", &JointErrorOptions::compliance_min_lever_ratio)
       .def_readwrite("min_lever_ratio", &JointErrorOptions::min_lever_ratio)
       .def_readwrite("max_features_per_equation", &JointErrorOptions::max_features_per_equation)
       .def_readwrite("margin_deg", &JointErrorOptions::margin_deg)
@@ -269,6 +270,19 @@ void bind_calibration_model(py::module_& m) {
            }, py::arg("Q"), py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"))
       .def("in_domain", [](const Calibration& c, const Array& Q) { return c.in_domain(joints_matrix(Q, c.dof(), "Q")); },
            py::arg("Q"))
+      .def("joint_errors_at", [](const Calibration& c, const Array& Q, DomainPolicy pol) -> RowMat {
+             const MatrixX M = joints_matrix(Q, c.dof(), "Q");
+             c.nominal();  // named error for a robot-free error model
+             RowMat D(M.rows(), M.cols());
+             Eigen::VectorXd q(c.dof()), d(c.dof());
+             for (Eigen::Index i = 0; i < M.rows(); ++i) {
+               q = M.row(i).transpose();
+               c.joint_errors_at(q.data(), d.data(), pol);
+               D.row(i) = d.transpose();
+             }
+             return D;
+           }, py::arg("Q"), py::arg_v("policy", DomainPolicy::Skip, "DomainPolicy.skip"),
+           "The joint errors dq (N, dof) [rad] at joints Q (N, dof) [rad]: harmonic series where covered + gravity compliance.")
       .def("coverage", [](const Calibration& c, const Array& Q) {
              const MatrixX M = joints_matrix(Q, c.dof(), "Q");
              c.nominal();  // a robot-free error model has no joint coverage: named error

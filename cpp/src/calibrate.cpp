@@ -289,7 +289,7 @@ void stage2(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen:
   std::vector<std::string> names;
   for (std::size_t k : fs.params) names.push_back(st.kin_all.params[k].name);
   auto fits = fit_joint_errors_variants(chain, Qm, residuals(st.kin_all), folds, variants, pl.o.joint_errors, &R_fold,
-                                        &fs.X, &names);
+                                        &fs.X, &names, &nominal);
   for (std::size_t v = 0; v < variants.size(); ++v) {
     JointErrorFit& fit = fits[v];
     st.je_all[variants[v]] = corrected(st.kin_all, fs, fit.first_stage_correction);

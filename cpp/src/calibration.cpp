@@ -257,20 +257,15 @@ Vector3 Calibration::predict_impl(const double* q, DomainPolicy policy, Predicti
   JointVector qe(n);
   PredictionFlags fl;
   for (int j = 0; j < n; ++j) qe[j] = q[j];
-  const JointErrorModel& je = p_.joint_errors;
-  if (!je.empty()) {
+  Vector3 tilt = Vector3::Zero();
+  if (!p_.joint_errors.empty()) {
     double dq[kMaxJoints] = {0};
-    fl.joints_in_range = je.delta(q, dq, policy, &fl.uncovered);
-    if (!je.compliance().empty()) {
-      Transform F[kMaxJoints];
-      Vector3 ax[kMaxJoints];
-      chain_->body_frames(q, F, ax);
-      je.add_compliance(F, ax, dq);
-    }
+    fl.joints_in_range = joint_errors_at(q, dq, policy, &fl.uncovered, &tilt);
     for (int j = 0; j < n; ++j) qe[j] += dq[j];
   }
   const Variant& var = variants_[variant_of(fl.uncovered)];
   Vector3 p = var.chain->fk_chain(qe) * var.p_tip;
+  p += tilt.cross(p);  // the mount's tilt about the base origin (first order: micro-radians)
   if (p_.residual) {
     double qd[kMaxJoints];
     for (int j = 0; j < n; ++j) qd[j] = q[j] * (180.0 / M_PI);
@@ -305,6 +300,25 @@ Vector3 Calibration::residual_at(const Vector3& p, const double* qd, DomainPolic
   }
   r.elm.predict_one(x, y);
   return r.T_base_frame.linear() * (Vector3(y[0], y[1], y[2]) * 1e-3);
+}
+
+bool Calibration::joint_errors_at(const double* q, double* dq, DomainPolicy policy, std::uint32_t* uncovered,
+                                  Vector3* base_tilt) const noexcept {
+  const JointErrorModel& je = p_.joint_errors;
+  for (int j = 0; j < dof_; ++j) dq[j] = 0.0;
+  if (uncovered) *uncovered = 0;
+  if (base_tilt) base_tilt->setZero();
+  if (je.empty() || !nominal_) return true;
+  const bool inside = je.delta(q, dq, policy, uncovered);
+  if (!je.compliance().empty()) {
+    Transform F[kMaxJoints + 2];
+    Vector3 ax[kMaxJoints + 2];
+    nominal_->body_frames(q, F, ax);  // the designed axes: what the fit used
+    with_base_tilt(F, ax, dof_, je.compliance().gravity_base);
+    const Vector3 tilt = je.add_compliance(F, ax, dq);
+    if (base_tilt) *base_tilt = tilt;
+  }
+  return inside;
 }
 
 Vector3 Calibration::predict_from_point(const Vector3& p_nominal, DomainPolicy policy, PredictionFlags* flags,

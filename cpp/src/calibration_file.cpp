@@ -144,8 +144,11 @@ std::string Calibration::to_json() const {
   json compliance = nullptr;
   if (!gc.empty()) {
     json terms = json::array();
+    auto joint_name = [&](int j) {
+      return j < dof() ? names[static_cast<std::size_t>(j)] : "base_tilt_" + std::to_string(j - dof() + 1);
+    };
     for (const auto& t : gc.terms)
-      terms.push_back({{"joint", names[static_cast<std::size_t>(t.joint)]}, {"body", names[static_cast<std::size_t>(t.body)]},
+      terms.push_back({{"joint", joint_name(t.joint)}, {"body", names[static_cast<std::size_t>(t.body)]},
                        {"mass_rad_per_m", t.mass_rad_per_m}, {"moment_rad", vec_json(t.moment_rad)}});
     compliance = {{"gravity_base", vec_json(gc.gravity_base)}, {"terms", terms}};
   }
@@ -387,17 +390,20 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
       const json& terms = r.at(c, "terms", w);
       if (!terms.is_array()) r.fail(w + ".terms", "expected an array");
       const auto names = nominal.joint_names();
-      auto joint_index = [&](const json& v, const std::string& path) {
+      auto joint_index = [&](const json& v, const std::string& path, bool base) {
         const std::string n = r.str(v, path);
+        if (base && n == "base_tilt_1") return dof;
+        if (base && n == "base_tilt_2") return dof + 1;
         const auto it = std::find(names.begin(), names.end(), n);
-        if (it == names.end()) r.fail(path, "'" + n + "' is no joint of the robot");
+        if (it == names.end())
+          r.fail(path, "'" + n + "' is no joint of the robot" + (base ? " (nor base_tilt_1, base_tilt_2)" : ""));
         return static_cast<int>(it - names.begin());
       };
       for (std::size_t k = 0; k < terms.size(); ++k) {
         const std::string tw = w + ".terms[" + std::to_string(k) + "]";
         ComplianceTerm t;
-        t.joint = joint_index(r.at(terms[k], "joint", tw), tw + ".joint");
-        t.body = joint_index(r.at(terms[k], "body", tw), tw + ".body");
+        t.joint = joint_index(r.at(terms[k], "joint", tw), tw + ".joint", true);
+        t.body = joint_index(r.at(terms[k], "body", tw), tw + ".body", false);
         t.mass_rad_per_m = r.num(r.at(terms[k], "mass_rad_per_m", tw), tw + ".mass_rad_per_m");
         t.moment_rad = r.vec(r.at(terms[k], "moment_rad", tw), tw + ".moment_rad", 3);
         gc.terms.push_back(t);

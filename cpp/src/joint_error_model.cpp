@@ -40,9 +40,10 @@ JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double marg
     throw InputError("joint errors: the gravity direction must be a unit vector");
   const int n = dof();
   for (const auto& t : compliance_.terms) {
-    if (t.joint < 0 || t.body < t.joint || t.body >= n)
+    if (t.joint < 0 || t.joint > n + 1 || t.body < 0 || t.body >= n || (t.joint < n && t.body < t.joint))
       throw InputError("joint errors: compliance term of joint " + std::to_string(t.joint + 1) + " and body " +
-                       std::to_string(t.body + 1) + ": need 0 <= joint <= body < " + std::to_string(n));
+                       std::to_string(t.body + 1) + ": need 0 <= joint <= body < " + std::to_string(n) +
+                       " (or joint " + std::to_string(n + 1) + ".." + std::to_string(n + 2) + ": the base tilt)");
     if (!std::isfinite(t.mass_rad_per_m) || !t.moment_rad.allFinite())
       throw InputError("joint errors: non-finite compliance coefficient");
   }
@@ -179,12 +180,28 @@ void compliance_features(const Transform* F, const Vector3* axes, int /*dof*/, c
   for (int c = 0; c < 3; ++c) out[1 + c] = F[i].linear().col(c).dot(gz);
 }
 
-void JointErrorModel::add_compliance(const Transform* F, const Vector3* axes, double* dq) const noexcept {
+void base_tilt_axes(const Vector3& g, Vector3& a1, Vector3& a2) noexcept {
+  const Vector3 u = std::abs(g.x()) < 0.9 ? Vector3::UnitX() : Vector3::UnitY();
+  a1 = (u - u.dot(g) * g).normalized();
+  a2 = g.cross(a1).normalized();
+}
+
+void with_base_tilt(Transform* F, Vector3* axes, int dof, const Vector3& g) noexcept {
+  F[dof] = F[dof + 1] = Transform::Identity();
+  base_tilt_axes(g, axes[dof], axes[dof + 1]);
+}
+
+Vector3 JointErrorModel::add_compliance(const Transform* F, const Vector3* axes, double* dq) const noexcept {
+  Vector3 tilt = Vector3::Zero();
+  const int n = dof();
   for (const ComplianceTerm& t : compliance_.terms) {
     double f[4];
-    compliance_features(F, axes, dof(), compliance_.gravity_base, t.joint, t.body, f);
-    dq[t.joint] += t.mass_rad_per_m * f[0] + t.moment_rad[0] * f[1] + t.moment_rad[1] * f[2] + t.moment_rad[2] * f[3];
+    compliance_features(F, axes, n, compliance_.gravity_base, t.joint, t.body, f);
+    const double v = t.mass_rad_per_m * f[0] + t.moment_rad[0] * f[1] + t.moment_rad[1] * f[2] + t.moment_rad[2] * f[3];
+    if (t.joint < n) dq[t.joint] += v;
+    else tilt += axes[t.joint] * v;
   }
+  return tilt;
 }
 
 }  // namespace elmcal

@@ -6,6 +6,7 @@
 #include <elmcal/joint_errors.hpp>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 
 #include <algorithm>
 #include <atomic>
@@ -243,7 +244,7 @@ VectorX sub(const VectorX& b, const std::vector<Eigen::Index>& idx) {
   return s;
 }
 
-// Ridge: harmonic k gets alpha (1 + k^2)^s x their mean diagonal, compliance alpha_c x theirs, the
+// Ridge: harmonic k gets alpha (1 + k^2)^s x their mean diagonal, compliance alpha_c x its own, the
 // first-stage columns a scaled 1e-6 of their own diagonal (it keeps them out of directions the data
 // hardly see, where a linear step is no valid correction of a nonlinear chain).
 VectorX solve_cell(const MatrixX& G, const VectorX& b, const Columns& cols, const Cell& cell, double order_penalty) {
@@ -255,10 +256,9 @@ VectorX solve_cell(const MatrixX& G, const VectorX& b, const Columns& cols, cons
       A(k, k) += cell.alpha * dh * std::pow(1.0 + static_cast<double>(cols.kk[static_cast<std::size_t>(k)]) *
                                                       cols.kk[static_cast<std::size_t>(k)], order_penalty);
   }
-  if (nc > 0) {
-    const double dc = std::max(G.diagonal().segment(nh, nc).mean(), 1e-300);
-    for (Eigen::Index k = nh; k < nh + nc; ++k) A(k, k) += cell.alpha_c * dc;
-  }
+  // compliance: each column relative to its own diagonal (a wrist's small torques are not shrunk
+  // more than a shoulder's large ones)
+  for (Eigen::Index k = nh; k < nh + nc; ++k) A(k, k) += cell.alpha_c * std::max(G(k, k), 1e-300);
   for (Eigen::Index k = nh + nc; k < n; ++k) A(k, k) += 1e-6 * std::max(G(k, k), 1e-300);
   Eigen::LLT<MatrixX> llt(A);
   if (llt.info() == Eigen::Success) return llt.solve(b);
@@ -445,17 +445,24 @@ void check_inputs(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, c
 
 // Translational Jacobians of every pose, the joints with a lever worth a series, the compliance
 // columns the data see.
-void build(Design& d, const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, const JointErrorOptions& o,
-           bool compliance) {
+void build(Design& d, const RobotModel& robot, const RobotModel& gravity_chain, const Eigen::Ref<const MatrixX>& Q,
+           const JointErrorOptions& o, bool compliance) {
   const Eigen::Index N = Q.rows();
   const int dof = robot.dof();
   d.dof = dof;
   d.Jt.resize(static_cast<std::size_t>(N));
   VectorX lever = VectorX::Zero(dof);
   Matrix6X J(6, dof);
+  Vector3 a1, a2;  // the base tilt's axes: their "Jacobian columns" a x p (rotation about the root)
+  base_tilt_axes(o.gravity_base.normalized(), a1, a2);
   for (Eigen::Index i = 0; i < N; ++i) {
     robot.jacobian(Q.row(i).transpose(), J);
-    d.Jt[static_cast<std::size_t>(i)] = J.topRows<3>();
+    const Vector3 p = robot.fk_unchecked(Q.row(i).transpose()).translation();
+    auto& Jt = d.Jt[static_cast<std::size_t>(i)];
+    Jt.resize(3, dof + 2);
+    Jt.leftCols(dof) = J.topRows<3>();
+    Jt.col(dof) = a1.cross(p);
+    Jt.col(dof + 1) = a2.cross(p);
     lever += J.topRows<3>().colwise().squaredNorm().transpose();
   }
   lever = (lever / static_cast<double>(N)).cwiseSqrt();
@@ -469,16 +476,36 @@ void build(Design& d, const RobotModel& robot, const Eigen::Ref<const MatrixX>& 
   // Point masses at the bodies' origins (motors, housings) and the last body's centre of mass (the
   // tool and the payload): the free first moments of every body would let the compliance take on
   // errors of other kinds in the measured configurations, and extrapolate them wrongly.
-  for (int j = 0; j < dof; ++j)
-    if (robot.joint(j).type != JointType::Prismatic)
-      for (int i = j; i < dof; ++i)
-        for (int f = 0; f < (i == dof - 1 ? 4 : 1); ++f) d.ccols.push_back({j, i, f});
-  d.Fc.resize(N, d.nc());
-  std::vector<Transform> F(static_cast<std::size_t>(dof));
-  std::vector<Vector3> ax(static_cast<std::size_t>(dof));
+  // Which joints (and base axes) carry a gravity torque worth a model: the RMS over the poses of the
+  // torque lever of equal masses on every body beyond them, at least compliance_min_lever_ratio of
+  // the largest (a wrist's small torques give its lumped terms freedom to take on errors of other kinds).
+  std::vector<Transform> F(static_cast<std::size_t>(dof + 2));
+  std::vector<Vector3> ax(static_cast<std::size_t>(dof + 2));
+  VectorX tl = VectorX::Zero(dof + 2);
   for (Eigen::Index i = 0; i < N; ++i) {
     const VectorX q = Q.row(i).transpose();
-    robot.body_frames(q.data(), F.data(), ax.data());
+    gravity_chain.body_frames(q.data(), F.data(), ax.data());
+    with_base_tilt(F.data(), ax.data(), dof, g);
+    for (int j = 0; j < dof + 2; ++j) {
+      double sum = 0, f[4];
+      for (int b = j < dof ? j : 0; b < dof; ++b) {
+        compliance_features(F.data(), ax.data(), dof, g, j, b, f);
+        sum += f[0];
+      }
+      tl[j] += sum * sum;
+    }
+  }
+  tl = (tl / static_cast<double>(N)).cwiseSqrt();
+  for (int j = 0; j < dof + 2; ++j)  // the joints, then the base tilt's two axes (every body)
+    if ((j >= dof || robot.joint(j).type != JointType::Prismatic) && tl[j] > 0 &&
+        tl[j] >= o.compliance_min_lever_ratio * tl.maxCoeff())
+      for (int i = j < dof ? j : 0; i < dof; ++i)
+        for (int f = 0; f < (i == dof - 1 ? 4 : 1); ++f) d.ccols.push_back({j, i, f});
+  d.Fc.resize(N, d.nc());
+  for (Eigen::Index i = 0; i < N; ++i) {
+    const VectorX q = Q.row(i).transpose();
+    gravity_chain.body_frames(q.data(), F.data(), ax.data());
+    with_base_tilt(F.data(), ax.data(), dof, g);
     for (std::size_t k = 0; k < d.ccols.size(); ++k) {
       double f[4];
       compliance_features(F.data(), ax.data(), dof, g, d.ccols[k][0], d.ccols[k][1], f);
@@ -516,6 +543,47 @@ std::vector<Cell> cells_of(JointErrorParts parts, const std::vector<int>& grid, 
           out.push_back({parts, K, al, 0.0});
       }
   return out;
+}
+
+// k-means of the rows `rows` of X: farthest-point start (deterministic), 20 Lloyd iterations.
+std::vector<int> kmeans(const MatrixX& X, const std::vector<Eigen::Index>& rows, int clusters) {
+  const std::size_t n = rows.size();
+  std::vector<VectorX> c{VectorX(X.row(rows[0]).transpose())};
+  while (static_cast<int>(c.size()) < clusters) {
+    double best = -1;
+    VectorX far = c[0];
+    for (Eigen::Index i : rows) {
+      double dmin = std::numeric_limits<double>::infinity();
+      for (const auto& x : c) dmin = std::min(dmin, (VectorX(X.row(i).transpose()) - x).squaredNorm());
+      if (dmin > best) {
+        best = dmin;
+        far = X.row(i).transpose();
+      }
+    }
+    c.push_back(far);
+  }
+  std::vector<int> lab(n, 0);
+  for (int it = 0; it < 20; ++it) {
+    for (std::size_t k = 0; k < n; ++k) {
+      double best = std::numeric_limits<double>::infinity();
+      for (int q = 0; q < clusters; ++q) {
+        const double dd = (VectorX(X.row(rows[k]).transpose()) - c[static_cast<std::size_t>(q)]).squaredNorm();
+        if (dd < best) {
+          best = dd;
+          lab[k] = q;
+        }
+      }
+    }
+    std::vector<VectorX> s(static_cast<std::size_t>(clusters), VectorX::Zero(X.cols()));
+    std::vector<int> cnt(static_cast<std::size_t>(clusters), 0);
+    for (std::size_t k = 0; k < n; ++k) {
+      s[static_cast<std::size_t>(lab[k])] += X.row(rows[k]).transpose();
+      ++cnt[static_cast<std::size_t>(lab[k])];
+    }
+    for (int q = 0; q < clusters; ++q)
+      if (cnt[static_cast<std::size_t>(q)]) c[static_cast<std::size_t>(q)] = s[static_cast<std::size_t>(q)] / cnt[static_cast<std::size_t>(q)];
+  }
+  return lab;
 }
 
 }  // namespace
@@ -572,55 +640,53 @@ std::vector<CvFold> blocked_folds(const Eigen::Ref<const MatrixX>& Q, const Eige
     }
     ++part;
   }
-  if (clusters >= 2 && n >= static_cast<std::size_t>(clusters) * min_block) {
-    // k-means on the points: farthest-point start (deterministic), 20 Lloyd iterations
-    std::vector<Vector3> c{Vector3(P.row(rows[0]).transpose())};
-    while (static_cast<int>(c.size()) < clusters) {
-      double best = -1;
-      Vector3 far = c[0];
-      for (Eigen::Index i : rows) {
-        double dmin = std::numeric_limits<double>::infinity();
-        for (const auto& x : c) dmin = std::min(dmin, (Vector3(P.row(i).transpose()) - x).squaredNorm());
-        if (dmin > best) {
-          best = dmin;
-          far = P.row(i).transpose();
-        }
-      }
-      c.push_back(far);
-    }
-    std::vector<int> lab(n, 0);
-    for (int it = 0; it < 20; ++it) {
+  // Workspace halves: along each principal axis of the points, the two sides of the median.
+  {
+    MatrixX X(static_cast<Eigen::Index>(n), 3);
+    for (std::size_t k = 0; k < n; ++k) X.row(static_cast<Eigen::Index>(k)) = P.row(rows[k]);
+    const MatrixX Xc = X.rowwise() - X.colwise().mean();
+    Eigen::SelfAdjointEigenSolver<Matrix3> es(Matrix3(Xc.transpose() * Xc));
+    for (int a = 2; a >= 0; --a) {  // the largest spread first
+      const VectorX v = Xc * es.eigenvectors().col(a);
+      std::vector<double> sv(v.data(), v.data() + v.size());
+      std::nth_element(sv.begin(), sv.begin() + static_cast<std::ptrdiff_t>(n / 2), sv.end());
+      const double med = sv[n / 2];
+      CvFold lo, hi;
       for (std::size_t k = 0; k < n; ++k) {
-        double best = std::numeric_limits<double>::infinity();
-        for (int q = 0; q < clusters; ++q) {
-          const double dd = (Vector3(P.row(rows[k]).transpose()) - c[static_cast<std::size_t>(q)]).squaredNorm();
-          if (dd < best) {
-            best = dd;
-            lab[k] = q;
-          }
-        }
+        (v[static_cast<Eigen::Index>(k)] < med ? lo.test : hi.test).push_back(rows[k]);
+        (v[static_cast<Eigen::Index>(k)] < med ? hi.train : lo.train).push_back(rows[k]);
       }
-      std::vector<Vector3> s(static_cast<std::size_t>(clusters), Vector3::Zero());
-      std::vector<int> cnt(static_cast<std::size_t>(clusters), 0);
-      for (std::size_t k = 0; k < n; ++k) {
-        s[static_cast<std::size_t>(lab[k])] += P.row(rows[k]).transpose();
-        ++cnt[static_cast<std::size_t>(lab[k])];
+      if (lo.test.size() < min_block || hi.test.size() < min_block) continue;
+      lo.name = "workspace axis " + std::to_string(3 - a) + " lower half";
+      hi.name = "workspace axis " + std::to_string(3 - a) + " upper half";
+      for (CvFold* f : {&lo, &hi}) {
+        f->partition = part;
+        f->blocked = true;
+        out.push_back(std::move(*f));
       }
-      for (int q = 0; q < clusters; ++q)
-        if (cnt[static_cast<std::size_t>(q)]) c[static_cast<std::size_t>(q)] = s[static_cast<std::size_t>(q)] / cnt[static_cast<std::size_t>(q)];
-    }
-    std::vector<CvFold> cf(static_cast<std::size_t>(clusters));
-    for (std::size_t k = 0; k < n; ++k)
-      for (int q = 0; q < clusters; ++q) (lab[k] == q ? cf[static_cast<std::size_t>(q)].test : cf[static_cast<std::size_t>(q)].train).push_back(rows[k]);
-    for (int q = 0; q < clusters; ++q) {
-      CvFold& f = cf[static_cast<std::size_t>(q)];
-      if (f.test.size() < min_block || f.train.size() < min_block) continue;
-      f.name = "workspace cluster " + std::to_string(q + 1) + "/" + std::to_string(clusters);
-      f.partition = part;
-      f.blocked = true;
-      out.push_back(std::move(f));
+      ++part;
     }
   }
+  // Clusters of the workspace (the points) and of joint space (the joint vectors): leave one out.
+  if (clusters >= 2 && n >= static_cast<std::size_t>(clusters) * min_block)
+    for (const bool joints : {false, true}) {
+      const MatrixX X = joints ? MatrixX(Q) : MatrixX(P);
+      const std::vector<int> lab = kmeans(X, rows, clusters);
+      std::vector<CvFold> cf(static_cast<std::size_t>(clusters));
+      for (std::size_t k = 0; k < n; ++k)
+        for (int q = 0; q < clusters; ++q) (lab[k] == q ? cf[static_cast<std::size_t>(q)].test : cf[static_cast<std::size_t>(q)].train).push_back(rows[k]);
+      bool any = false;
+      for (int q = 0; q < clusters; ++q) {
+        CvFold& f = cf[static_cast<std::size_t>(q)];
+        if (f.test.size() < min_block || f.train.size() < min_block) continue;
+        f.name = std::string(joints ? "joint-space" : "workspace") + " cluster " + std::to_string(q + 1) + "/" + std::to_string(clusters);
+        f.partition = part;
+        f.blocked = true;
+        out.push_back(std::move(f));
+        any = true;
+      }
+      if (any) ++part;
+    }
   return out;
 }
 
@@ -628,8 +694,8 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
                                const Eigen::Ref<const MatrixX>& R, const std::vector<CvFold>& folds,
                                JointErrorParts parts, const JointErrorOptions& o,
                                const std::vector<MatrixX>* R_per_fold, const MatrixX* first_stage,
-                               const std::vector<std::string>* names) {
-  return fit_joint_errors_variants(robot, Q, R, folds, {parts}, o, R_per_fold, first_stage, names).front();
+                               const std::vector<std::string>* names, const RobotModel* gravity_chain) {
+  return fit_joint_errors_variants(robot, Q, R, folds, {parts}, o, R_per_fold, first_stage, names, gravity_chain).front();
 }
 
 std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q,
@@ -637,7 +703,8 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
                                                      const std::vector<JointErrorParts>& variants,
                                                      const JointErrorOptions& o, const std::vector<MatrixX>* R_per_fold,
                                                      const MatrixX* first_stage,
-                                                     const std::vector<std::string>* first_stage_names) {
+                                                     const std::vector<std::string>* first_stage_names,
+                                                     const RobotModel* gravity_chain) {
   const auto t0 = std::chrono::steady_clock::now();
   check_inputs(robot, Q, R, folds, o, R_per_fold, first_stage, first_stage_names);
   const Eigen::Index N = Q.rows();
@@ -647,7 +714,10 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
     want_c = want_c || has(v, JointErrorParts::Compliance);
   }
   Design d;
-  build(d, robot, Q, o, want_c);
+  if (gravity_chain && gravity_chain->dof() != robot.dof())
+    throw InputError("joint errors: the gravity chain has " + std::to_string(gravity_chain->dof()) + " joints, the robot " +
+                     std::to_string(robot.dof()));
+  build(d, robot, gravity_chain ? *gravity_chain : robot, Q, o, want_c);
   std::vector<std::string> names;
   std::vector<bool> is_base;
   if (first_stage && first_stage->cols() > 0) {
@@ -678,7 +748,7 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
       for (Eigen::Index k = 0; k < d.nc(); ++k)
         e[k] += d.Jt[static_cast<std::size_t>(i)].col(d.ccols[static_cast<std::size_t>(k)][0]).squaredNorm() * d.Fc(i, k) * d.Fc(i, k);
     const double top = e.size() ? e.maxCoeff() : 0.0;
-    for (Eigen::Index k = 0; k < d.nc(); ++k) live_c[static_cast<std::size_t>(k)] = top > 0 && e[k] > 1e-10 * top;
+    for (Eigen::Index k = 0; k < d.nc(); ++k) live_c[static_cast<std::size_t>(k)] = top > 0 && e[k] > 1e-8 * top;
   }
   // every cell of every variant, plus the first stage alone
   std::vector<std::vector<Cell>> vcells;

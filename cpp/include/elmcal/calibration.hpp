@@ -127,6 +127,12 @@ class Calibration {
   //! NaN for a robot-free error model (it has no kinematics).
   Vector3 predict_base(const double* q, DomainPolicy policy = DomainPolicy::Skip,
                        PredictionFlags* flags = nullptr) const noexcept;
+  //! The joint errors at q [rad]: dq (dof() entries) = harmonic series (where covered) + gravity
+  //! compliance, as predict_base applies them (q + dq through the chain). Returns false when a
+  //! series was outside its coverage (its bit set in `uncovered`). noexcept, allocation-free.
+  //! `base_tilt` (optional): the compliance's tilt of the whole arm about the base origin [rad].
+  bool joint_errors_at(const double* q, double* dq, DomainPolicy policy = DomainPolicy::Skip,
+                       std::uint32_t* uncovered = nullptr, Vector3* base_tilt = nullptr) const noexcept;
   //! As predict_base, with the domain decision given (no domain checks): for iterations
   //! that move q by far less than the domain's scale (the compensator's fixed point).
   Vector3 predict_base_known(const double* q, DomainPolicy policy, const PredictionFlags& known) const noexcept;

@@ -21,6 +21,10 @@
 //!   moments on every body absorb errors of other kinds and extrapolate them wrongly (IPA
 //!   Series B -> A). It does not depend on the arm's rotation about the gravity axis, so it
 //!   carries to joint-1 ranges never measured.
+//!   The mount deflects too: the whole arm tilts about two horizontal axes through the base
+//!   origin in proportion to the gravity moment of all its bodies about them (a pedestal, a
+//!   flange, a table are not rigid): two "base tilt" terms of the same form, with o_j the base
+//!   origin and z_j the tilt axis.
 //!
 //! The point moves by dp = sum_j J_j(q) dq_j(q) (J_j: translational Jacobian column of joint
 //! j), so both are fitted by ridge regression through the arm's Jacobian, together with a
@@ -59,6 +63,7 @@ struct JointHarmonics {
 
 //! One lumped gravity-compliance term of joint `joint` from body `body` (body >= joint,
 //! 0-based actuated-joint indices; body i is the child link of joint i with what is fixed to it).
+//! joint = dof and dof + 1: the base tilt about the two horizontal axes (base_tilt_axes), any body.
 struct ComplianceTerm {
   int joint = 0, body = 0;
   double mass_rad_per_m = 0;                //!< m_ij
@@ -91,9 +96,10 @@ class JointErrorModel {
   //! coverage: with Skip that joint's dq is 0 (and its bit is set in `uncovered`), with Clamp
   //! the series is evaluated at the nearest covered angle. noexcept, allocation-free.
   bool delta(const double* q, double* dq, DomainPolicy policy, std::uint32_t* uncovered = nullptr) const noexcept;
-  //! Adds the compliance deflection to dq, from the body frames and joint axes of the chain at q
-  //! (RobotModel::body_frames). noexcept, allocation-free.
-  void add_compliance(const Transform* body_frames, const Vector3* axes, double* dq) const noexcept;
+  //! Adds the compliance deflection to dq and returns the base tilt (a rotation vector [rad] about
+  //! the chain's root), from the body frames and joint axes of the chain at q (RobotModel::body_frames),
+  //! extended by two entries (with_base_tilt). noexcept, allocation-free.
+  Vector3 add_compliance(const Transform* body_frames, const Vector3* axes, double* dq) const noexcept;
   //! d(dq_j)/dq_j of the series at q (0 outside coverage or without a series). noexcept.
   void derivative(const double* q, double* d) const noexcept;
 
@@ -107,6 +113,11 @@ class JointErrorModel {
 //! (z_j . ((o_i - o_j) x g), z_j . ((R_i e_x) x g), .. e_y, .. e_z). Frames and axes in the base frame.
 void compliance_features(const Transform* body_frames, const Vector3* axes, int dof, const Vector3& gravity,
                          int joint, int body, double out[4]) noexcept;
+//! Two horizontal unit axes (orthogonal to the gravity direction g and to each other).
+void base_tilt_axes(const Vector3& g, Vector3& a1, Vector3& a2) noexcept;
+//! Extends body frames and axes (dof entries) by the base tilt's two: identity frames at the root,
+//! base_tilt_axes(g). The arrays must hold dof + 2 entries.
+void with_base_tilt(Transform* body_frames, Vector3* axes, int dof, const Vector3& g) noexcept;
 
 struct JointErrorOptions {
   std::vector<int> harmonics_grid = {0, 4, 8, 16, 32, 64, 128};  //!< K tried by CV (one K for all modelled joints)
@@ -114,8 +125,11 @@ struct JointErrorOptions {
   //! The ridge on harmonic k grows as alpha (1 + k^2)^order_penalty: smooth series between samples
   //! (1: the energy of the series' slope).
   double order_penalty = 1.0;
-  std::vector<double> compliance_alpha_grid = {1e-4, 1e-2};  //!< compliance's relative ridge alphas
+  std::vector<double> compliance_alpha_grid = {1e-4, 1e-2};  //!< compliance's ridge alphas, relative to each column's diagonal
   Vector3 gravity_base = Vector3(0, 0, -1);  //!< unit gravity direction in the base frame
+  //! Compliance only for joints (and base axes) whose gravity-torque lever (RMS over the poses) is at
+  //! least this x the largest: small torques give lumped terms room to take on other errors.
+  double compliance_min_lever_ratio = 0.25;
   double min_lever_ratio = 0.05;  //!< joints whose RMS lever arm is below this x the largest get no series
   double max_features_per_equation = 0.25;  //!< K is capped so that features <= this x 3N
   double margin_deg = 2.0;        //!< coverage: at least this far beyond a sample [deg]
@@ -179,6 +193,8 @@ struct JointErrorFit {
 //! the first stage's parameters, named by `first_stage_names`: fitted together, unpenalised
 //! but for a scaled 1e-6, as one Gauss-Newton step of the joint problem; the part each series
 //! needs is stored as that joint's correction, the rest as first_stage_correction.
+//! The compliance's body frames come from `gravity_chain` (the nominal chain, as Calibration
+//! evaluates them: its axes are the designed ones, so a vertical joint 1 sees no torque), else `robot`.
 //! Cells no better than the first stage alone on the random or the blocked folds are not
 //! eligible; among the eligible, the smallest mean of the random and blocked RMS wins (ties
 //! go to the simpler). None eligible: nothing is modelled (parts None).
@@ -187,7 +203,8 @@ JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const M
                                const Eigen::Ref<const MatrixX>& R, const std::vector<CvFold>& folds,
                                JointErrorParts parts, const JointErrorOptions& options = {},
                                const std::vector<MatrixX>* R_per_fold = nullptr, const MatrixX* first_stage = nullptr,
-                               const std::vector<std::string>* first_stage_names = nullptr);
+                               const std::vector<std::string>* first_stage_names = nullptr,
+                               const RobotModel* gravity_chain = nullptr);
 
 //! As fit_joint_errors, for several variants at once (the design and its Grams computed once);
 //! one result per variant, in their order.
@@ -197,12 +214,15 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
                                                      const JointErrorOptions& options = {},
                                                      const std::vector<MatrixX>* R_per_fold = nullptr,
                                                      const MatrixX* first_stage = nullptr,
-                                                     const std::vector<std::string>* first_stage_names = nullptr);
+                                                     const std::vector<std::string>* first_stage_names = nullptr,
+                                                     const RobotModel* gravity_chain = nullptr);
 
 //! Random k-fold partition of N rows (seeded) as CvFolds of partition 0.
 std::vector<CvFold> random_folds(Eigen::Index N, int k, std::uint64_t seed);
 //! Blocked folds: for each joint with a range of at least `min_range_rad`, its lower and upper
-//! half (at the median); and `clusters` workspace clusters (k-means of the points P, N x 3).
+//! half (at the median); the workspace's halves along each principal axis of the points P (N x 3);
+//! `clusters` workspace clusters (k-means of the points) and as many
+//! joint-space clusters (k-means of the joints: configurations never measured together).
 //! Rows limited to `max_rows` evenly spaced ones. Partitions numbered from `first_partition`.
 std::vector<CvFold> blocked_folds(const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
                                   double min_range_rad, int clusters, int max_rows, int first_partition = 1);

@@ -1,0 +1,110 @@
+"""Transfer benchmark (issue 16, "do no harm"): is a calibration still right outside its own data?
+
+On the IPA UR10 data (Landgraf et al., IEEE CASE 2021): calibrate on Series A and on Series B (every
+4th pose held out), then evaluate
+  - within each series on its held-out poses;
+  - across set-ups, A -> B and B -> A, re-registered on 31 poses spread over the other series;
+  - blocked splits within each series: calibrate on one half of joint 1's range (or of the
+    workspace, along the principal axis of the measured points) and evaluate on the other half
+    with the calibration's own registration;
+every candidate fitted on its own (fit_candidate) plus the one calibrate chooses, and the nominal.
+Mean error of the measured point [mm]; "worse" marks a chosen model worse than the kinematic stage.
+
+    .venv/bin/python benchmarks/bench_transfer.py [--data ../shared/data/ipa_ur10_landgraf2021] [--json]
+"""
+import argparse
+import json
+import os
+import tempfile
+import time
+
+import numpy as np
+
+import elmcal
+from elmcal import calibration as C
+from elmcal import ipa
+from elmcal import measurements as M
+
+FILES = {"A": "Series_A/measurements_grid.csv", "B": "Series_B/measurements_joint_configurations.csv"}
+TOOL = (0, 0, 109)
+KINDS = ("nominal", "kinematic", "compliance", "joint_harmonics", "joint_harmonics+compliance")
+
+
+def mean_mm(E):
+    return float(np.linalg.norm(E, axis=1).mean())
+
+
+def rereg(cal, Q, P, n=31):
+    fit = np.unique(np.linspace(0, len(Q) - 1, n).astype(int))
+    ev = np.setdiff1d(np.arange(len(Q)), fit)
+    return mean_mm(P[ev] - C.predict_mm(C.reregistered(cal, Q[fit], P[fit]), Q[ev]))
+
+
+def models(robot, Q, P):
+    """The chosen calibration and each candidate of KINDS fitted on its own."""
+    t = time.perf_counter()
+    cal, rep = C.calibrate(robot, Q, P, TOOL)
+    dt = time.perf_counter() - t
+    out = {k: C.fit_candidate(k, robot, Q, P, TOOL) for k in KINDS}
+    out["chosen"] = cal
+    return out, rep, dt
+
+
+def row(ms, err):
+    r = {k: err(c) for k, c in ms.items()}
+    r["worse"] = r["chosen"] > r["kinematic"] * 1.001
+    return r
+
+
+def main():
+    here = os.path.dirname(os.path.abspath(__file__))
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default=os.path.join(here, "..", "..", "shared", "data", "ipa_ur10_landgraf2021"))
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    robot = elmcal.load_robot("ur10")
+    tmp = tempfile.mkdtemp(prefix="elmcal-transfer-")
+    data = {}
+    for s, f in FILES.items():
+        out = os.path.join(tmp, f"{s}.csv")
+        ipa.convert(os.path.join(a.data, f), out)
+        d = M.read(out)
+        data[s] = (np.radians(d["joints_deg"]), d["measured_mm"])
+    t0 = time.perf_counter()
+    rows, chosen, cal_time, fitted = {}, {}, {}, {}
+    for s, (Q, P) in data.items():
+        test = np.arange(len(Q)) % 4 == 3
+        ms, rep, dt = models(robot, Q[~test], P[~test])
+        fitted[s], cal_time[s] = ms, dt
+        rows[f"within {s} (held-out every 4th)"] = row(ms, lambda c: mean_mm(P[test] - C.predict_mm(c, Q[test])))
+        chosen[f"within {s} (held-out every 4th)"] = rep["chosen"]
+    for src, dst in (("A", "B"), ("B", "A")):
+        Qd, Pd = data[dst]
+        key = f"{src} -> {dst} (re-registered on 31)"
+        rows[key] = row(fitted[src], lambda c: rereg(c, Qd, Pd))
+        chosen[key] = chosen[f"within {src} (held-out every 4th)"]
+    for s, (Q, P) in data.items():
+        Pc = P - P.mean(axis=0)
+        axis = np.linalg.eigh(Pc.T @ Pc)[1][:, -1]
+        for what, key in (("joint 1", Q[:, 0]), ("workspace", Pc @ axis)):
+            for half in ("lower", "upper"):
+                train = key < np.median(key) if half == "lower" else key >= np.median(key)
+                ms, rep, _ = models(robot, Q[train], P[train])
+                name = f"{s}: {what} {half} half -> other half"
+                rows[name] = row(ms, lambda c: mean_mm(P[~train] - C.predict_mm(c, Q[~train])))
+                chosen[name] = rep["chosen"]
+    res = {"rows": rows, "chosen": chosen, "calibrate_s": cal_time, "elapsed_s": time.perf_counter() - t0}
+    if a.json:
+        print(json.dumps(res))
+        return
+    cols = list(KINDS) + ["chosen"]
+    print("IPA UR10 (Landgraf et al. 2021): mean error of the measured point [mm]")
+    print(f"  {'case':<42}" + "".join(f"{c[:15]:>16}" for c in cols) + "  chosen model")
+    for case, r in rows.items():
+        print(f"  {case:<42}" + "".join(f"{r[c]:16.3f}" for c in cols) + f"  {chosen[case]}"
+              + ("  WORSE than kinematic" if r["worse"] else ""))
+    print(f"  calibrate (all candidates): A {cal_time['A']:.1f} s, B {cal_time['B']:.1f} s; total {res['elapsed_s']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
