@@ -17,6 +17,6 @@ print(f"pre {report['pre']['mean_mm']:.3f} mm -> post {report['post']['mean_mm']
 assert report["post"]["mean_mm"] * 20 < report["pre"]["mean_mm"]
 
 comp = W.compensator(model, cell, max_correction_mm=10, policy="skip")
-out = W.compensate(comp, cell, np.array([[1100.0, 0.0, 900.0]]))
+out = W.compensate(comp, np.array([[1100.0, 0.0, 900.0]]))
 print("command", out["xyz_mm"].round(3), "joints", out["joints_deg"].round(3), "status",
       W.status_counts(out["status"]))

@@ -73,7 +73,9 @@ int main(int argc, char** argv) {
   std::vector<int> iters(static_cast<std::size_t>(n));
   CompensatorInput in;
   CompensatorOutput out;
-  ik.solve(uf * targets[0], W, in.q_seed);
+  Vector6 q0;
+  ik.solve(uf * targets[0], W, q0);
+  in.q_seed = q0;
   std::string sched = "normal scheduling";
   if (rt) {  // as a controller would run: SCHED_FIFO, memory locked
     sched_param sp{};
@@ -97,7 +99,7 @@ int main(int argc, char** argv) {
   int spikes = 0;
   {
     CompensatorInput rin;
-    ik.solve(uf * targets[0], W, rin.q_seed);
+    rin.q_seed = q0;
     for (int i = 0; i < n; ++i) {
       rin.T_frame_target = targets[static_cast<std::size_t>(i)];
       if (t[static_cast<std::size_t>(i)] > 50.0) {

@@ -2,32 +2,109 @@
 
 #include <elmcal/error.hpp>
 
+#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <climits>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <ctime>
 #include <fstream>
 #include <sstream>
 
-namespace elmcal::detail {
+namespace elmcal {
+
+namespace {
+
+// The file a path names: itself, or the end of its chain of symlinks (relative links resolved
+// against their own folder). At most 40 links (the kernel's limit).
+std::string follow_links(const std::string& path) {
+  std::string p = path;
+  for (int hops = 0; hops < 40; ++hops) {
+    struct stat st {};
+    if (::lstat(p.c_str(), &st) != 0 || !S_ISLNK(st.st_mode)) return p;
+    char buf[PATH_MAX];
+    const ssize_t n = ::readlink(p.c_str(), buf, sizeof buf - 1);
+    if (n < 0) return p;
+    buf[n] = '\0';
+    std::string next(buf);
+    if (next.empty() || next[0] != '/') {
+      const auto slash = p.rfind('/');
+      next = (slash == std::string::npos ? std::string() : p.substr(0, slash + 1)) + next;
+    }
+    p = next;
+  }
+  errno = ELOOP;
+  return p;
+}
+
+}  // namespace
+
+AtomicFile::AtomicFile(const std::string& path, const std::string& what) : path_(path), what_(what) {
+  target_ = follow_links(path);
+  struct stat st {};
+  const bool exists = ::stat(target_.c_str(), &st) == 0;
+  if (exists && S_ISDIR(st.st_mode)) {
+    errno = EISDIR;
+    fail(EISDIR);
+  }
+  through_ = exists && !S_ISREG(st.st_mode);  // a device, a FIFO, a socket: written through
+  if (through_) {
+    fd_ = ::open(target_.c_str(), O_WRONLY | O_CLOEXEC);
+  } else {
+    tmp_ = target_ + ".tmp." + std::to_string(::getpid());
+    fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);  // the umask applies
+  }
+  if (fd_ < 0) {
+    const int err = errno;
+    tmp_.clear();
+    fail(err);
+  }
+}
+
+AtomicFile::~AtomicFile() {
+  if (fd_ >= 0) ::close(fd_);
+  if (!done_ && !tmp_.empty()) ::unlink(tmp_.c_str());
+}
+
+void AtomicFile::fail(int err) {
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+  if (!tmp_.empty()) ::unlink(tmp_.c_str());
+  tmp_.clear();
+  done_ = true;
+  throw Error("cannot write " + what_ + " '" + path_ + "': " + std::strerror(err ? err : EIO));
+}
+
+void AtomicFile::write(const std::string& bytes) {
+  std::size_t off = 0;
+  while (off < bytes.size()) {
+    const ssize_t n = ::write(fd_, bytes.data() + off, bytes.size() - off);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) fail(n < 0 ? errno : ENOSPC);
+    off += static_cast<std::size_t>(n);
+  }
+}
+
+void AtomicFile::commit() {
+  if (!through_ && ::fsync(fd_) != 0 && errno != EINVAL) fail(errno);
+  const int fd = fd_;
+  fd_ = -1;
+  if (::close(fd) != 0) fail(errno);
+  if (!through_ && std::rename(tmp_.c_str(), target_.c_str()) != 0) fail(errno);
+  done_ = true;
+}
 
 void write_file_atomic(const std::string& path, const std::string& text, const std::string& what) {
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  auto fail = [&](int err) {
-    std::remove(tmp.c_str());
-    throw Error("cannot write " + what + " '" + path + "': " + std::strerror(err));
-  };
-  std::FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) throw Error("cannot write " + what + " '" + path + "': " + std::strerror(errno));
-  const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size() && std::fflush(f) == 0 &&
-                  ::fsync(::fileno(f)) == 0;
-  const int err = errno;
-  if (std::fclose(f) != 0 || !ok) fail(err ? err : EIO);
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) fail(errno);
+  AtomicFile f(path, what);
+  f.write(text);
+  f.commit();
 }
+
+namespace detail {
 
 std::string read_file(const std::string& path, const std::string& what) {
   std::ifstream in(path, std::ios::binary);
@@ -46,4 +123,6 @@ std::string now_utc() {
   return buf;
 }
 
-}  // namespace elmcal::detail
+}  // namespace detail
+
+}  // namespace elmcal

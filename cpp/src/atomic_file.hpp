@@ -1,12 +1,12 @@
 #pragma once
-// Internal: the one atomic file writer of the C++ core (temporary file in the same
-// folder, fsync, rename). On any failure the target is left as it was.
+// Internal: reading whole files and the time stamp; the writer is public (elmcal/atomic_file.hpp).
+#include <elmcal/atomic_file.hpp>
+
 #include <string>
 
 namespace elmcal::detail {
 
-//! \throws Error "cannot write <what> '<path>': <reason>".
-void write_file_atomic(const std::string& path, const std::string& text, const std::string& what);
+using elmcal::write_file_atomic;
 //! The whole file as bytes. \throws Error "cannot open <what> '<path>'".
 std::string read_file(const std::string& path, const std::string& what);
 //! ISO 8601 UTC time now.

@@ -1,6 +1,7 @@
 #include "calibration_stages.hpp"
 
 #include <elmcal/calibrate.hpp>
+#include <elmcal/comau.hpp>
 #include <elmcal/error.hpp>
 
 #include <Eigen/SVD>
@@ -379,6 +380,27 @@ std::vector<CvFold> make_folds(const Eigen::Ref<const MatrixX>& Q, const Eigen::
   return folds;
 }
 
+// The calibration with (at most 500, evenly spaced) measured configurations as its references,
+// where a compensator without a seed starts; its cell orientation that of the median configuration.
+std::shared_ptr<const Calibration> with_references(const std::shared_ptr<const Calibration>& cal,
+                                                   const Eigen::Ref<const MatrixX>& Q) {
+  Calibration::Parts p = cal->parts();
+  p.reference_joints = rows_of(Q, evenly(all_rows(Q.rows()), 500));
+  // targets that give no orientation (and no joints) get the TCP orientation of the median configuration
+  VectorX med(Q.cols());
+  for (Eigen::Index j = 0; j < Q.cols(); ++j) {
+    std::vector<double> v(Q.col(j).data(), Q.col(j).data() + Q.rows());
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    med[j] = v[v.size() / 2];
+  }
+  Eigen::Index near = 0;
+  (Q.rowwise() - med.transpose()).rowwise().squaredNorm().minCoeff(&near);
+  const Transform F = cal->nominal().fk_chain(Q.row(near).transpose()) * p.T_tip_tool;  // base frame
+  const Transform T_targets_base = p.cell.targets_in_measurement_frame ? p.T_meas_base : p.cell.T_base_uframe.inverse();
+  p.cell.orientation_zyz_deg = comau::matrix_to_zyz((T_targets_base * F).linear()) * (180.0 / M_PI);
+  return Calibration::create(std::move(p));
+}
+
 std::vector<JointErrorParts> variants_of(const std::vector<std::string>& ks) {
   std::vector<JointErrorParts> v;
   for (const auto& k : ks) {
@@ -476,7 +498,7 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   else if (st.je.count(JointErrorParts::Harmonics)) rep.joint_errors = st.je.at(JointErrorParts::Harmonics);
   rep.reason = reason_of(rep, best, blocked);
   progress("final fit: " + rep.chosen, 0.0);  // the chosen candidate on all the data
-  out.calibration = pl.fit(rep.chosen, Q, P, all_rows(N), st.of(rep.chosen, -1), st.model_of(rep.chosen, -1));
+  out.calibration = with_references(pl.fit(rep.chosen, Q, P, all_rows(N), st.of(rep.chosen, -1), st.model_of(rep.chosen, -1)), Q);
   rep.time_s = seconds_since(t0);
   progress("done", 1.0);
   return out;
@@ -504,7 +526,7 @@ std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, cons
     }
     stage2(pl, Q, P, folds, {r.joint_errors}, st);
   }
-  return pl.fit(kind, Q, P, all_rows(Q.rows()), st.of(kind, -1), st.model_of(kind, -1));
+  return with_references(pl.fit(kind, Q, P, all_rows(Q.rows()), st.of(kind, -1), st.model_of(kind, -1)), Q);
 }
 
 }  // namespace elmcal

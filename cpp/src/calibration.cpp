@@ -8,9 +8,6 @@
 
 namespace elmcal {
 
-namespace {
-using JointVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxJoints, 1>;
-}  // namespace
 
 const char* residual_inputs_name(ResidualInputs i) noexcept { return i == ResidualInputs::Joints ? "joints_deg" : "point_mm"; }
 
@@ -147,6 +144,12 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
         params = without(std::move(params), c.p_.joint_errors.joints()[static_cast<std::size_t>(c.switching_[k])].correction, tip);
     c.variants_[v] = {std::make_shared<const RobotModel>(calibrated_chain(*c.nominal_, params)), tip};
   }
+  const MatrixX& R = c.p_.reference_joints;
+  if (R.size() && (R.cols() != c.dof_ || !R.allFinite()))
+    throw InputError("calibration: reference configurations must be finite with " + std::to_string(c.dof_) + " joints");
+  c.reference_points_.resize(R.rows(), 3);
+  for (Eigen::Index i = 0; i < R.rows(); ++i)
+    c.reference_points_.row(i) = (c.nominal_->fk_chain(R.row(i).transpose()) * c.p_.T_tip_tool.translation()).transpose();
   bool chain_nominal = true;
   for (const auto& pe : c.p_.parameters)
     if (pe.identified && pe.value != 0.0 && pe.name.rfind("base.", 0) != 0 && pe.name.rfind("tool.", 0) != 0)
@@ -207,6 +210,25 @@ MatrixX Calibration::predict_error(const Eigen::Ref<const MatrixX>& X, std::vect
     out.row(i) = Eigen::RowVector3d(y[0], y[1], y[2]) * 1e-3;
   }
   return out;
+}
+
+bool Calibration::nearest_reference(const Transform& T, JointVector& q) const noexcept {
+  const Eigen::Index m = reference_points_.rows();
+  if (m == 0) return false;
+  Eigen::Index best = 0;
+  double bd = std::numeric_limits<double>::infinity();
+  const Vector3 p = T.translation();
+  for (Eigen::Index i = 0; i < m; ++i) {
+    // position only: a target's orientation convention (a tool frame turned about its axis) would
+    // otherwise pull the choice towards the wrong wrist; the IK from the seed finds the orientation
+    const double d = (reference_points_.row(i).transpose() - p).squaredNorm();
+    if (d < bd) {
+      bd = d;
+      best = i;
+    }
+  }
+  q = p_.reference_joints.row(best).transpose();
+  return true;
 }
 
 std::size_t Calibration::variant_of(std::uint32_t uncovered) const noexcept {

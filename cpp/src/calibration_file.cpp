@@ -188,6 +188,11 @@ std::string Calibration::to_json() const {
                       {"T_base_uframe_m", transform_json(c.T_base_uframe)},
                       {"cnfg", c.cnfg},
                       {"orientation_zyz_deg", vec_json(c.orientation_zyz_deg)}}},
+            {"reference_joints_rad", [&] {
+               json a = json::array();
+               for (Eigen::Index i = 0; i < p_.reference_joints.rows(); ++i) a.push_back(vec_json(p_.reference_joints.row(i).transpose()));
+               return a;
+             }()},
             {"report", json::parse(p_.report_json)}};
   return j.dump(1);
 }
@@ -420,6 +425,14 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
     p.cell.T_base_uframe = r.transform(r.at(c, "T_base_uframe_m", "cell"), "cell.T_base_uframe_m");
     p.cell.cnfg = r.str(r.at(c, "cnfg", "cell"), "cell.cnfg");
     p.cell.orientation_zyz_deg = r.vec(r.at(c, "orientation_zyz_deg", "cell"), "cell.orientation_zyz_deg", 3);
+    if (j.contains("reference_joints_rad")) {  // elmcal 0.3 and before: none
+      const json& rj = j["reference_joints_rad"];
+      if (!rj.is_array()) r.fail("reference_joints_rad", "expected an array of joint vectors");
+      p.reference_joints.resize(static_cast<Eigen::Index>(rj.size()), dof);
+      for (std::size_t i = 0; i < rj.size(); ++i)
+        p.reference_joints.row(static_cast<Eigen::Index>(i)) =
+            r.vec(rj[i], "reference_joints_rad[" + std::to_string(i) + "]", dof).transpose();
+    }
     p.report_json = j.contains("report") ? j["report"].dump() : "{}";
     return create(std::move(p));
   } catch (const json::exception& e) {

@@ -4,10 +4,9 @@
 #include <elmcal/error.hpp>
 #include <elmcal/model_file.hpp>
 
-#include <Eigen/LU>
+#include <Eigen/Cholesky>
 
 #include <algorithm>
-#include <vector>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -26,26 +25,105 @@ const char* to_string(CompStatus s) noexcept {
   return "unknown";
 }
 
+namespace {
+
+using Jacobian = Eigen::Matrix<double, 6, Eigen::Dynamic, 0, 6, kMaxJoints>;
+
+Vector6 to6(const JointVector& q) noexcept {
+  Vector6 v = Vector6::Zero();
+  for (int i = 0; i < 6 && i < q.size(); ++i) v[i] = q[i];
+  return v;
+}
+
+// [position error; rotation vector of R_target R^T] of a pose F against a target.
+Vector6 pose_error(const Transform& T, const Transform& F) noexcept {
+  Vector6 e;
+  e.head<3>() = T.translation() - F.translation();
+  const Eigen::AngleAxisd aa(T.linear() * F.linear().transpose());
+  e.tail<3>() = aa.angle() * aa.axis();
+  return e;
+}
+
+// A minimum-norm, lightly damped Newton step dq = J^T (J J^T + l I)^-1 e (6 x n, n >= 6): for a
+// square J the plain step, for a redundant arm the smallest change of the joints (the seed's
+// redundancy kept). Allocation-free. False when J J^T is not positive definite.
+bool min_norm_step(const Jacobian& J, const Vector6& e, JointVector& dq) noexcept {
+  Eigen::Matrix<double, 6, 6> A = J * J.transpose();
+  A.diagonal().array() += 1e-12 * std::max(A.trace(), 1e-300);
+  const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(A);
+  if (llt.info() != Eigen::Success) return false;
+  dq.noalias() = J.transpose() * llt.solve(e);
+  // steps of at most 0.5 rad per joint: from a far seed a full step overshoots into another branch
+  const double big = dq.cwiseAbs().maxCoeff();
+  if (big > 0.5) dq *= 0.5 / big;
+  return dq.allFinite();
+}
+
+// Revolute joints by whole turns into their limits, nearest the seed; false if one cannot be.
+bool into_limits(const RobotModel& robot, JointVector& q, const JointVector& seed) noexcept {
+  for (int i = 0; i < q.size(); ++i) {
+    const Segment& s = robot.joint(i);
+    double v = q[i];
+    if (s.type != JointType::Prismatic) {
+      v += 2.0 * M_PI * std::round((seed[i] - v) / (2.0 * M_PI));
+      while (v > s.upper + 1e-9 && v - 2.0 * M_PI >= s.lower - 1e-9) v -= 2.0 * M_PI;
+      while (v < s.lower - 1e-9 && v + 2.0 * M_PI <= s.upper + 1e-9) v += 2.0 * M_PI;
+    }
+    if (!(v >= s.lower - 1e-9 && v <= s.upper + 1e-9)) return false;
+    q[i] = v;
+  }
+  return true;
+}
+
+}  // namespace
 
 Compensator::Compensator(std::shared_ptr<const Calibration> calibration, CompensatorOptions options)
     : cal_(std::move(calibration)), opt_(options) {
   if (!cal_) throw InputError("compensator: no calibration");
   if (!(opt_.tolerance_m > 0) || opt_.max_iterations < 1 || !(opt_.max_correction_m > 0) ||
-      !std::isfinite(opt_.tolerance_m) || !std::isfinite(opt_.max_correction_m) || opt_.max_iterations > 10000)
-    throw InputError("compensator: tolerance_m and max_correction_m must be finite and > 0, max_iterations in 1..10000");
+      !std::isfinite(opt_.tolerance_m) || !std::isfinite(opt_.max_correction_m) || opt_.max_iterations > 10000 ||
+      opt_.max_ik_iterations < 1 || opt_.max_ik_iterations > 10000)
+    throw InputError("compensator: tolerance_m and max_correction_m must be finite and > 0, max_iterations and "
+                     "max_ik_iterations in 1..10000");
   if (cal_->robot_free())
     throw InputError("compensator: this is an error model fitted without a robot (elmcal fit without --robot): "
                      "compensation needs the robot's kinematics. Re-run 'elmcal fit DATA --robot ROBOT -o MODEL.json'");
-  if (cal_->dof() != 6)
-    throw InputError("compensator: the robot must have 6 joints, '" + cal_->nominal().name() + "' has " +
-                     std::to_string(cal_->dof()));
+  const int n = cal_->dof();
+  if (n < 1 || n > kMaxJoints)
+    throw InputError("compensator: the robot must have 1.." + std::to_string(kMaxJoints) + " joints, '" +
+                     cal_->nominal().name() + "' has " + std::to_string(n));
   robot_ = std::make_shared<const RobotModel>(cal_->nominal().with_tool(cal_->T_tip_tool()));
   chain_tool_ = std::make_shared<const RobotModel>(cal_->chain().with_tool(cal_->T_tip_tool()));
-  T_world_frame_ = cal_->T_base_targets();
-  try {
-    ik_ = std::make_unique<AnalyticIK>(*robot_);
-  } catch (const KinematicsError&) {
-    nik_ = std::make_unique<NumericIK>(*robot_);  // not ortho-parallel: Newton from the seed, KDL as fallback
+  T_base_targets_ = cal_->T_base_targets();
+  if (n == 6) {
+    try {
+      ik_ = std::make_unique<AnalyticIK>(*robot_);
+    } catch (const KinematicsError&) {  // not ortho-parallel: Newton in joint space
+    }
+  }
+  if (!cal_->cell().cnfg.empty()) {
+    cnfg_ = comau::parse_cnfg(cal_->cell().cnfg);  // a named error for a bad one
+    has_cnfg_ = true;
+  }
+  // The reach check: the TCP is never farther from the first joint's origin than the sum of the
+  // chain's link lengths beyond it (plus the prismatic strokes and the tool).
+  bool after_first = false;
+  for (const Segment& s : robot_->segments()) {
+    if (after_first) reach_m_ += s.T_parent_joint.translation().norm();
+    if (s.q_index == 0) after_first = true;
+    if (after_first && s.type == JointType::Prismatic)
+      reach_m_ += std::max(std::abs(std::isfinite(s.lower) ? s.lower : 1e3), std::abs(std::isfinite(s.upper) ? s.upper : 1e3));
+  }
+  reach_m_ += cal_->T_tip_tool().translation().norm();
+  std::vector<Transform> F(static_cast<std::size_t>(n));
+  std::vector<Vector3> ax(static_cast<std::size_t>(n));
+  const VectorX zero = VectorX::Zero(n);
+  robot_->body_frames(zero.data(), F.data(), ax.data());
+  o_first_ = F[0].translation();
+  middle_.resize(n);
+  for (int i = 0; i < n; ++i) {
+    const Segment& s = robot_->joint(i);
+    middle_[i] = std::isfinite(s.lower) && std::isfinite(s.upper) ? 0.5 * (s.lower + s.upper) : 0.0;
   }
 }
 
@@ -76,40 +154,60 @@ Compensator Compensator::from_model_file(const std::string& path, CompensatorOpt
   return Compensator(std::move(cal), options);
 }
 
-bool Compensator::newton_ik(const Transform& T, const Vector6& seed, Vector6& q) const noexcept {
-  // Gauss-Newton on the 6-D pose error with the geometric Jacobian: fixed-size, no allocation.
-  Eigen::Matrix<double, 6, 6> J;
-  Vector6 x = seed;
-  for (int it = 0; it < 12; ++it) {
-    const Transform F = robot_->fk_unchecked(x);
-    Vector6 err;
-    err.head<3>() = T.translation() - F.translation();
-    const Eigen::AngleAxisd aa(T.linear() * F.linear().transpose());
-    err.tail<3>() = aa.angle() * aa.axis();
-    if (err.head<3>().norm() < 1e-10 && err.tail<3>().norm() < 1e-10) {
+bool Compensator::reachable(const Vector3& p) const noexcept {
+  return (p - o_first_).norm() <= reach_m_ + opt_.max_correction_m;
+}
+
+// Newton on the 6-D pose error with the nominal chain's geometric Jacobian (minimum-norm steps):
+// fixed capacity, no allocation, at most max_ik_iterations steps.
+bool Compensator::newton_ik(const Transform& T, const JointVector& seed, JointVector& q) const noexcept {
+  const int n = dof();
+  Jacobian J(6, n);
+  JointVector x = seed, dq(n);
+  double last = std::numeric_limits<double>::infinity();
+  for (int it = 0; it < opt_.max_ik_iterations; ++it) {
+    const Vector6 e = pose_error(T, robot_->fk_unchecked(x));
+    const double en = e.norm();
+    if (e.head<3>().norm() < 1e-10 && e.tail<3>().norm() < 1e-10) {
       q = x;
-      return robot_->within_limits(q, 1e-9);
+      return into_limits(*robot_, q, seed);
     }
+    if (it > 8 && en > 0.95 * last) return false;  // not converging (singular, out of reach): give up early
+    last = en;
     robot_->jacobian(x, J);
-    const Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> lu(J);
-    if (!(std::abs(J.determinant()) > 1e-12)) return false;
-    x += lu.solve(err);
-    if (!x.allFinite()) return false;
+    if (!min_norm_step(J, e, dq)) return false;
+    x += dq;
   }
   return false;
 }
 
-bool Compensator::solve_ik(const Transform& T, const Vector6& seed, Vector6& q) const noexcept {
-  if (ik_) return ik_->solve_nearest(T, seed, q) == IkStatus::Ok;
-  if (newton_ik(T, seed, q)) return true;
-  try {
-    const NumericIkResult r = nik_->solve(T, seed);
-    if (r.status != IkStatus::Ok) return false;
-    q = r.q;
+bool Compensator::solve_ik(const Transform& T, const JointVector& seed, JointVector& q) const noexcept {
+  if (ik_) {
+    Vector6 q6;
+    if (ik_->solve_nearest(T, to6(seed), q6) != IkStatus::Ok) return false;
+    q = q6;
     return true;
-  } catch (...) {  // allocation failure: report as unreachable rather than throw
-    return false;
   }
+  return newton_ik(T, seed, q);
+}
+
+void Compensator::seed_for(const Transform& T_frame_target, JointVector& q) const noexcept {
+  const Transform T = T_base_targets_ * T_frame_target;
+  if (ik_ && has_cnfg_) {
+    Vector6 q6;
+    if (ik_->solve(T, cnfg_, q6) == IkStatus::Ok) {
+      q = q6;
+      return;
+    }
+  }
+  if (cal_->nearest_reference(T, q)) {
+    if (ik_) {  // the closed-form branch nearest the measured configuration
+      Vector6 q6;
+      if (ik_->solve_nearest(T, to6(q), q6) == IkStatus::Ok) q = q6;
+    }
+    return;
+  }
+  q = middle_;
 }
 
 // What one update carries between its stages.
@@ -117,24 +215,34 @@ struct Compensator::Iterate {
   Transform T_target;  // the target in the base frame
   Vector3 p_t;         // its position
   Vector3 c;           // the command: the nominal TCP position the controller is sent
-  Vector6 q;           // the joints of the command (the IK seed while iterating)
+  JointVector q;       // the joints of the command (the IK seed while iterating)
+  JointVector seed;
   bool clamped = false, converged = false;
-  PredictionFlags known;  // domain / joint-range flags of the calibration's prediction
+  PredictionFlags known;  // domain flags of the calibration's prediction
 };
 
 CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& out) const noexcept {
   const auto t0 = std::chrono::steady_clock::now();
   out.iterations = 0;
-  out.in_domain = true;
+  out.in_domain = false;
   out.predicted_error_m.setZero();
+  out.q_command.resize(0);
+  out.T_frame_command = in.T_frame_target;
   CompStatus status = CompStatus::InvalidInput;
-  if (in.T_frame_target.matrix().allFinite() && in.q_seed.allFinite()) {
+  const bool seeded = in.q_seed.size() > 0;
+  if (in.T_frame_target.matrix().allFinite() && (!seeded || (in.q_seed.size() == dof() && in.q_seed.allFinite()))) {
     Iterate s;
-    s.T_target = T_world_frame_ * in.T_frame_target;  // work in the base frame
+    s.T_target = T_base_targets_ * in.T_frame_target;  // work in the base frame
     s.p_t = s.T_target.translation();
     s.c = s.p_t;
-    s.q = in.q_seed;
-    status = cal_->point_only() || ik_ ? fixed_point(s, out) : joint_newton(s, in.q_seed, out);
+    if (!reachable(s.p_t)) {
+      status = CompStatus::Unreachable;  // the cheap check first: no iteration for a target beyond the reach
+    } else {
+      if (seeded) s.seed = in.q_seed;
+      else seed_for(in.T_frame_target, s.seed);
+      s.q = s.seed;
+      status = cal_->point_only() || ik_ ? fixed_point(s, out) : joint_newton(s, out);
+    }
   }
   out.calculation_duration_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
   return status;
@@ -154,7 +262,7 @@ CompStatus Compensator::fixed_point(Iterate& s, CompensatorOutput& out) const no
                  : cal_->predict_from_point(s.c, opt_.policy, nullptr, &s.known);
     } else {
       T.translation() = s.c;
-      Vector6 qn;
+      JointVector qn(dof());
       if (!solve_ik(T, s.q, qn)) return CompStatus::Unreachable;
       s.q = qn;
       f = k == 0 ? cal_->predict_base(s.q.data(), opt_.policy, &s.known)
@@ -173,54 +281,68 @@ CompStatus Compensator::fixed_point(Iterate& s, CompensatorOutput& out) const no
       break;
     }
   }
-  return command_of(s, out);
+  return finish(s, out);
 }
 
-// The joints of command s.c (nominal IK from s.q) and the status.
-CompStatus Compensator::command_of(Iterate& s, CompensatorOutput& out) const noexcept {
-  out.in_domain = s.known.ok();
+// The joints of command s.c (nominal IK from s.q), the domain at them, and the status. Only an
+// executable status carries joints.
+CompStatus Compensator::finish(Iterate& s, CompensatorOutput& out) const noexcept {
   Transform T = s.T_target;
   T.translation() = s.c;
-  out.T_frame_command = T_world_frame_.inverse() * T;
-  if (!solve_ik(T, s.q, out.q_command)) return CompStatus::Unreachable;
-  if (!out.in_domain) return CompStatus::OutsideDomain;
+  out.T_frame_command = T_base_targets_.inverse() * T;
+  JointVector q(dof());
+  if (!solve_ik(T, s.q, q)) return CompStatus::Unreachable;
   if (!s.converged) return CompStatus::NotConverged;
+  PredictionFlags f;  // the domain where the command lands (not where the iteration started)
+  if (cal_->point_only()) cal_->predict_from_point(s.c, opt_.policy, &f);
+  else cal_->predict_base(q.data(), opt_.policy, &f);
+  out.in_domain = f.ok();
+  out.q_command = q;
+  if (!out.in_domain) return CompStatus::OutsideDomain;
   return s.clamped ? CompStatus::Clamped : CompStatus::Ok;
 }
 
 // No closed form: Newton in joint space on [f(q) - p_t; log(R_t R(q)^T)] = 0, f the calibration's
 // predicted point, R the nominal TCP orientation, with the calibrated Jacobian (refreshed while the
 // error is large): the same fixed point as above, c = p_nominal(q), without an IK per iteration.
-CompStatus Compensator::joint_newton(Iterate& s, const Vector6& q_seed, CompensatorOutput& out) const noexcept {
-  // From a far seed (the first target, a jump), plain Newton may wander: then seed again from the
-  // nominal IK of the target itself (Newton, or KDL's LMA: allocates, not real-time) and retry.
+CompStatus Compensator::joint_newton(Iterate& s, CompensatorOutput& out) const noexcept {
+  // From a far seed, plain Newton may wander: then seed again from the nominal IK of the target
+  // itself and retry, within the same budgets.
   for (int attempt = 0; attempt < 2 && !s.converged; ++attempt) {
     if (attempt == 1) {
-      Vector6 q0;
-      if (!solve_ik(s.T_target, q_seed, q0)) return CompStatus::Unreachable;
+      JointVector q0(dof());
+      if (!newton_ik(s.T_target, s.seed, q0)) return CompStatus::Unreachable;
       s.q = q0;
     }
     newton_attempt(s, out);
   }
-  if (!s.converged && (s.c - s.p_t).norm() > opt_.max_correction_m) s.c = s.p_t;  // no usable iterate
+  if (!s.converged) {
+    s.c = s.p_t;
+    return CompStatus::NotConverged;
+  }
   const double corr = (s.c - s.p_t).norm();
   if (corr > opt_.max_correction_m) {
     s.c = s.p_t + (s.c - s.p_t) * (opt_.max_correction_m / corr);
     s.clamped = true;
-  } else if (s.converged && robot_->within_limits(s.q, 1e-9)) {
-    out.in_domain = s.known.ok();
-    Transform T = s.T_target;
-    T.translation() = s.c;
-    out.T_frame_command = T_world_frame_.inverse() * T;
-    out.q_command = s.q;
-    return out.in_domain ? CompStatus::Ok : CompStatus::OutsideDomain;
+    return finish(s, out);
   }
-  return command_of(s, out);
+  JointVector q = s.q;
+  if (!into_limits(*robot_, q, s.seed)) return CompStatus::Unreachable;
+  PredictionFlags f;
+  cal_->predict_base(q.data(), opt_.policy, &f);
+  out.in_domain = f.ok();
+  Transform T = s.T_target;
+  T.translation() = s.c;
+  out.T_frame_command = T_base_targets_.inverse() * T;
+  out.q_command = q;
+  return out.in_domain ? CompStatus::Ok : CompStatus::OutsideDomain;
 }
 
-void Compensator::newton_attempt(Iterate& s, CompensatorOutput& out) const noexcept {
-  Eigen::Matrix<double, 6, 6> J;
-  Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> lu;
+bool Compensator::newton_attempt(Iterate& s, CompensatorOutput& out) const noexcept {
+  const int n = dof();
+  Jacobian J(6, n), Jc(6, n);
+  JointVector dq(n);
+  double dd[kMaxJoints];
   bool fresh = false;
   double last = std::numeric_limits<double>::infinity();
   for (int k = 0; k < opt_.max_iterations; ++k) {
@@ -235,36 +357,79 @@ void Compensator::newton_attempt(Iterate& s, CompensatorOutput& out) const noexc
     s.c = F.translation();
     out.predicted_error_m = f - s.c;
     if (err.head<3>().norm() < opt_.tolerance_m && err.tail<3>().norm() < 1e-8) {
-      s.converged = robot_->within_limits(s.q, 1e-9);
-      return;
+      s.converged = true;
+      return true;
     }
+    const double now = err.norm();
+    if (k > 4 && now > 0.9 * last) return false;  // not converging (singular, out of reach)
     // Jacobian: position rows of the calibrated chain, orientation rows of the nominal one;
     // refreshed while the error is large or falls slowly (near singularities), else reused.
-    const double now = err.norm();
     if (!fresh || now > 1e-4 || now > 0.1 * last) {
       robot_->jacobian(s.q, J);
-      chain_tool_->jacobian(s.q, Jc_);
-      // the joint errors move joint j by dq_j(q_j): d p / d q_j = J_j (1 + dq_j'(q_j))
-      double dd[6] = {0, 0, 0, 0, 0, 0};
-      if (!cal_->joint_errors().empty()) cal_->joint_errors().derivative(s.q.data(), dd);
-      for (int j = 0; j < 6; ++j) J.block<3, 1>(0, j) = Jc_.block<3, 1>(0, j) * (1.0 + dd[j]);
-      lu.compute(J);
-      if (!(std::abs(lu.determinant()) > 1e-12)) return;
+      chain_tool_->jacobian(s.q, Jc);
+      // the joint series move joint j by dq_j(q_j): d p / d q_j = J_j (1 + dq_j'(q_j))
+      for (int j = 0; j < n; ++j) dd[j] = 0.0;
+      if (cal_->joint_errors().has_series()) cal_->joint_errors().derivative(s.q.data(), dd);
+      for (int j = 0; j < n; ++j) J.block<3, 1>(0, j) = Jc.block<3, 1>(0, j) * (1.0 + dd[j]);
       fresh = true;
     }
     const double prev = last;
     last = now;
-    s.q += lu.solve(err);
-    if (!s.q.allFinite()) return;
-    // Linear convergence at the observed rate (now / previous): when the step just taken is
-    // predicted to leave well under half the tolerance, stop without evaluating the model once
-    // more (a third of the step's time).
+    if (!min_norm_step(J, err, dq)) return false;
+    s.q += dq;
+    // Linear convergence at the observed rate: when the step just taken is predicted to leave well
+    // under half the tolerance, stop without evaluating the model once more.
     if (k > 0 && now * (now / prev) < 0.5 * opt_.tolerance_m && err.tail<3>().norm() < 1e-8) {
       s.c = robot_->fk_unchecked(s.q).translation();
-      s.converged = robot_->within_limits(s.q, 1e-9);
-      return;
+      s.converged = true;
+      return true;
     }
   }
+  return false;
+}
+
+CompStatus CompensationStream::next(const StreamTarget& t, CompensatorOutput& out) noexcept {
+  CompensatorInput in;
+  in.T_frame_target = t.T_frame_target;
+  const bool seeded = t.q_seed.size() > 0;
+  if (!t.has_orientation) {  // the orientation rule
+    if (seeded && t.q_seed.size() == comp_.dof() && t.q_seed.allFinite())
+      in.T_frame_target.linear() = (comp_.T_base_targets().inverse() * comp_.robot().fk_unchecked(t.q_seed)).linear();
+    else
+      in.T_frame_target.linear() = comau::zyz_to_matrix(comp_.calibration().cell().orientation_zyz_deg[0] * M_PI / 180.0,
+                                                        comp_.calibration().cell().orientation_zyz_deg[1] * M_PI / 180.0,
+                                                        comp_.calibration().cell().orientation_zyz_deg[2] * M_PI / 180.0);
+  }
+  CompStatus st;
+  if (seeded) {
+    in.q_seed = t.q_seed;
+    st = comp_.update(in, out);
+  } else if (last_.size() > 0) {
+    in.q_seed = last_;
+    st = comp_.update(in, out);
+    if (st != CompStatus::Ok && st != CompStatus::InvalidInput) {  // from the calibration's own seed once more
+      CompensatorOutput o2;
+      in.q_seed.resize(0);
+      const CompStatus st2 = comp_.update(in, o2);
+      if (static_cast<int>(st2) < static_cast<int>(st)) {
+        o2.calculation_duration_us += out.calculation_duration_us;
+        out = o2;
+        st = st2;
+      } else {
+        out.calculation_duration_us += o2.calculation_duration_us;
+      }
+    }
+  } else {
+    st = comp_.update(in, out);
+  }
+  if (executable(st)) last_ = out.q_command;
+  ++counts_[static_cast<std::size_t>(st)];
+  return st;
+}
+
+void CompensationStream::reset() noexcept {
+  last_.resize(0);
+  counts_.fill(0);
 }
 
 }  // namespace elmcal

@@ -8,7 +8,7 @@ import numpy
 import numpy.typing
 import typing
 from . import comau
-__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'ComplianceTerm', 'CvFold', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'GravityCompliance', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointErrorParts', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamDelta', 'ParamEstimate', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'blocked_folds', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'name_of', 'parse_activation', 'random_folds', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
+__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'ComplianceTerm', 'CvFold', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'GravityCompliance', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointErrorParts', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamDelta', 'ParamEstimate', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'blocked_folds', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'executable', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'name_of', 'parse_activation', 'random_folds', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
 class Error(RuntimeError):
     pass
 class UrdfError(Error):
@@ -1017,6 +1017,12 @@ class JointErrorOptions:
     def compliance_alpha_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
         ...
     @property
+    def compliance_min_lever_ratio(self) -> float:
+        ...
+    @compliance_min_lever_ratio.setter
+    def compliance_min_lever_ratio(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
     def coverage_periods(self) -> float:
         ...
     @coverage_periods.setter
@@ -1284,6 +1290,10 @@ class Calibration:
         """
     def in_domain(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> list[bool]:
         ...
+    def joint_errors_at(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], policy: DomainPolicy = ...) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        The joint errors dq (N, dof) [rad] at joints Q (N, dof) [rad]: harmonic series where covered + gravity compliance.
+        """
     def predict(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], policy: DomainPolicy = ...) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         """
         Predicted measured points (N, 3) [m] in the measurement frame for joints (N, dof) [rad].
@@ -1595,6 +1605,12 @@ class CompensatorOptions:
     def max_correction_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
+    def max_ik_iterations(self) -> int:
+        ...
+    @max_ik_iterations.setter
+    def max_ik_iterations(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
     def max_iterations(self) -> int:
         ...
     @max_iterations.setter
@@ -1623,7 +1639,7 @@ class CompensatorOutput:
     def predicted_error_m(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
         ...
     @property
-    def q_command(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[6, 1]"]:
+    def q_command(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
 class Compensator:
     @staticmethod
@@ -1631,14 +1647,17 @@ class Compensator:
         ...
     def __init__(self, calibration: Calibration, options: CompensatorOptions = ...) -> None:
         ...
-    def compensate(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], q_seed: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] = ...) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.float64]]:
+    def compensate(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], has_orientation: typing.Any = None, seeds: typing.Any = None) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.float64]]:
         """
-        Compensate N targets in order (each IK seeded by the previous command): (commands (N,4,4), joints (N,6), status codes (N,), iterations (N,), predicted errors [m] (N,3)).
+        Compensate N targets in order as a controller does (elmcal::CompensationStream: the orientation rule, the first-seed rule, the seed carry): (commands (N,4,4), joints (N,dof) [rad] -- NaN rows where the status is not executable, status codes (N,), iterations (N,), predicted errors [m] (N,3)). Seeds: (N,dof) [rad], NaN rows: none.
         """
-    def update(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], q_seed: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] = ...) -> tuple[CompStatus, CompensatorOutput]:
+    def update(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], q_seed: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None = None) -> tuple[CompStatus, CompensatorOutput]:
         """
-        (status, CompensatorOutput)
+        (status, CompensatorOutput); without a seed the calibration's nearest measured configuration
         """
+    @property
+    def T_base_targets(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
+        ...
     @property
     def analytic_ik(self) -> bool:
         ...
@@ -1646,10 +1665,16 @@ class Compensator:
     def calibration(self) -> Calibration:
         ...
     @property
-    def has_robot(self) -> bool:
+    def dof(self) -> int:
         ...
     @property
     def options(self) -> CompensatorOptions:
+        ...
+    @property
+    def reach_m(self) -> float:
+        ...
+    @property
+    def robot(self) -> RobotModel:
         ...
 def blocked_folds(Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], min_range_rad: typing.SupportsFloat | typing.SupportsIndex = 0.3490658503988659, clusters: typing.SupportsInt | typing.SupportsIndex = 4, max_rows: typing.SupportsInt | typing.SupportsIndex = 3000, first_partition: typing.SupportsInt | typing.SupportsIndex = 1) -> list[CvFold]:
     ...
@@ -1661,6 +1686,10 @@ def check_reachability(ik: AnalyticIK, T_world_tcp: typing.Annotated[numpy.typin
     ...
 def comp_status_name(arg0: CompStatus) -> str:
     ...
+def executable(status: CompStatus) -> bool:
+    """
+    Does a compensation with this status carry joints to execute?
+    """
 def fit_candidate(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], kind: str, options: CalibrateOptions = ...) -> Calibration:
     ...
 def fit_joint_errors(robot: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], R: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], folds: collections.abc.Sequence[CvFold], parts: JointErrorParts = ..., options: JointErrorOptions = ...) -> JointErrorFit:

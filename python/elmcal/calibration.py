@@ -216,66 +216,36 @@ def registered_nominal_mm(nominal, Q_fit, P_fit, Q_eval, p0_mm):
     return (points_base(nominal, Q_eval, p) @ T[:3, :3].T + T[:3, 3]) * 1000
 
 
-def compensate(cal, targets_mm, orientation_deg, seed_q=None, options=None):
-    """Joint commands for a controller that runs the nominal kinematics, so that the
-    measured point lands on the targets [mm] of the calibration's target frame (its
-    cell: the measurement frame, or a user frame), by the C++ Compensator. One
-    orientation (ZYZ deg) or one per target. Seeds [rad]: one joint vector, one per
-    target (e.g. the joints the targets were planned with), or None: with a closed-form
-    IK each target is seeded by the last command, otherwise each gets its own seed (the
-    numerical IK from the calibration's joint ranges), since a far jump could land a
-    Newton step on another arm configuration. Returns commanded TCP positions in the
-    target frame [mm], joints [deg], iterations and status names per target."""
+def compensate(cal, targets_mm, orientation_deg=None, seed_q=None, options=None):
+    """Joint commands for a controller that runs the nominal kinematics, so that the measured point
+    lands on the targets [mm] of the calibration's target frame (its cell: the measurement frame, or
+    a user frame), by the C++ CompensationStream -- the one place of the rules:
+    orientation: the targets' own (ZYZ deg, one for all or one per target); None: with seed joints
+    their nominal TCP orientation, else the calibration cell's default;
+    seeds [rad]: one per target (NaN rows: none), one joint vector (the first target's), or None; a
+    target without one is seeded by the last executable command, and the first by the calibration's
+    nearest measured configuration (or the cell's configuration flags).
+    Returns commanded TCP positions [mm], joints [deg] (NaN rows where the status carries none),
+    iterations, status names, and "executable" per target."""
     from . import comau
 
     comp = core.Compensator(cal, options or core.CompensatorOptions())
     X = np.atleast_2d(np.asarray(targets_mm, float))
-    O = np.broadcast_to(np.asarray(orientation_deg, float), X.shape)
+    has_ori = orientation_deg is not None
+    O = np.broadcast_to(np.asarray(orientation_deg if has_ori else (0.0, 0.0, 0.0), float), X.shape)
     T = np.stack([comau.pos_to_transform(*x, *o) for x, o in zip(X, O)])
     seeds = None if seed_q is None else np.asarray(seed_q, float)
-    if seeds is None and comp.analytic_ik:
-        seeds = _first_seed(comp, T[0])
-    if seeds is not None and seeds.ndim == 1:  # one seed: the targets in order, each seeded by the last command
-        cmd, Q, st, it, _ = comp.compensate(T, seeds)
-    else:
-        rows = [comp.compensate(T[i:i + 1], seeds[i] if seeds is not None else _first_seed(comp, T[i]))
-                for i in range(len(T))]
-        cmd, Q, st, it = (np.concatenate([r[k] for r in rows]) for k in range(4))
-    return {"xyz_mm": cmd[:, :3, 3] * 1000.0, "joints_deg": np.degrees(Q), "iterations": it,
-            "status": [core.comp_status_name(core.CompStatus(int(s))) for s in st]}
-
-
-def _first_seed(comp, T_frame_target):
-    """A seed for the first target: the cell's configuration (closed-form IK), else the
-    numerical IK started from the middle of the joint ranges the calibration was fitted
-    on (the configuration family of its data), then from zero; a solution inside the
-    calibration's domain is preferred."""
-    from . import AnalyticIK, IkStatus, KinematicsError, NumericIK
-
-    cal = comp.calibration
-    T = cal.T_base_targets @ T_frame_target
-    robot = cal.nominal.with_tool(cal.T_tip_tool)
-    try:
-        q, st = AnalyticIK(robot).solve(T[None], cal.cell.cnfg or "")
-        if int(st[0]) == int(IkStatus.ok):
-            return q[0]
-    except KinematicsError:
-        pass
-    starts = []
-    ranges = [(h.lower_rad, h.upper_rad) for h in cal.joint_errors.joints if h.harmonics >= 0]
-    if len(ranges) == cal.dof or ranges:
-        starts.append(np.array([0.5 * (h.lower_rad + h.upper_rad) if h.harmonics >= 0 else 0.0
-                                for h in cal.joint_errors.joints]) if cal.joint_errors.joints else np.zeros(cal.dof))
-    starts.append(np.zeros(cal.dof))
-    found = None
-    for q0 in starts:
-        r = NumericIK(robot).solve(T, q0)
-        if r.status == IkStatus.ok:
-            q = np.asarray(r.q)
-            if cal.in_domain(q[None])[0]:
-                return q
-            found = q if found is None else found
-    return found if found is not None else np.zeros(cal.dof)
+    if seeds is not None and seeds.ndim == 1:  # the first target's seed; the others carry
+        first = seeds
+        seeds = np.full((len(X), len(first)), np.nan)
+        seeds[0] = first
+    if seeds is not None and seeds.shape != (len(X), cal.dof):
+        raise InputError(f"seeds: expected ({len(X)}, {cal.dof}) joints, got {seeds.shape}")
+    cmd, Q, st, it, _ = comp.compensate(T, [has_ori] * len(X), seeds)
+    status = [core.comp_status_name(core.CompStatus(int(s))) for s in st]
+    return {"xyz_mm": cmd[:, :3, 3] * 1000.0, "orientation_deg": np.array([comau.transform_to_pos(c)[3:] for c in cmd]),
+            "joints_deg": np.degrees(Q), "iterations": it, "status": status,
+            "executable": np.array([core.executable(core.CompStatus(int(s))) for s in st], bool)}
 
 
 # --- services a script (and the CLI) calls ----------------------------------------------
@@ -348,21 +318,16 @@ def load_for_cell(path, robot=None, uframe=None, cnfg=None, orientation=None):
 
 def compensate_data(cal, data: dict, data_path="targets", max_correction_mm=None, policy="skip"):
     """Compensate the targets of a measurement-CSV dict (x_mm.., optional e*_deg orientations and
-    j*_deg planned joints as seeds). Returns the compensate() dict plus "orientation_deg" and
-    "keep" (the targets that have joints)."""
+    j*_deg planned joints as seeds). Returns the compensate() dict plus "status_counts"."""
     from . import measurements as M
 
     xyz = M.require(data, "xyz_mm", data_path, "compensation")
-    ori = data.get("orientation_deg")
-    o = ori if ori is not None else cal.cell.orientation_zyz_deg
     d = core.CompensatorOptions()
     opts = core.CompensatorOptions(max_correction_m=d.max_correction_m if max_correction_mm is None
                                    else max_correction_mm / 1000.0, policy=getattr(core.DomainPolicy, policy))
     seeds = np.radians(data["joints_deg"]) if data.get("joints_deg") is not None else None
     if seeds is not None and seeds.shape[1] != cal.dof:
         raise InputError(f"{data_path}: {seeds.shape[1]} joint columns, the calibration's robot has {cal.dof}")
-    out = compensate(cal, xyz, o, seed_q=seeds, options=opts)
-    out["orientation_deg"] = np.broadcast_to(np.asarray(o, float), xyz.shape)
-    out["keep"] = np.array([st not in ("unreachable", "invalid_input") for st in out["status"]])
+    out = compensate(cal, xyz, data.get("orientation_deg"), seed_q=seeds, options=opts)
     out["status_counts"] = {s: out["status"].count(s) for s in sorted(set(out["status"]))}
     return out

@@ -127,3 +127,51 @@ def require(data: dict, key: str, path: str, why: str):
         cols = {"joints_deg": "j1_deg..", "xyz_mm": "x_mm,y_mm,z_mm", "measured_mm": "mx_mm,my_mm,mz_mm"}[key]
         raise InputError(f"{path}: no {cols} columns, which {why} needs")
     return data[key]
+
+
+#: The commands CSV (elmcal compensate): one row per target, in order.
+COMMAND_COLUMNS = ["pose", "status"]
+
+
+def write_commands(path, *, pose, status, joints_deg, xyz_mm, orientation_deg, comments=()):
+    """The commands CSV of `elmcal compensate`: pose, status, j1_deg..jn_deg, x_mm, y_mm, z_mm,
+    e1_deg, e2_deg, e3_deg (the nominal controller's commanded TCP pose). Every target has its row;
+    a status that carries no executable joints (not_converged, unreachable, invalid_input) leaves the
+    joint and pose fields empty -- as elmcal-controller writes them."""
+    from .core import CompStatus, executable
+
+    Q = np.atleast_2d(np.asarray(joints_deg, float))
+    n, dof = Q.shape
+    cols = COMMAND_COLUMNS + [f"j{i + 1}_deg" for i in range(dof)] + XYZ + ORI
+    lines = [f"# {c}" for c in comments] + [",".join(cols)]
+    for i in range(n):
+        ok = executable(getattr(CompStatus, status[i]))
+        vals = list(Q[i]) + list(xyz_mm[i]) + list(orientation_deg[i])
+        lines.append(",".join([str(pose[i]), status[i]] + [f"{v:.6f}" if ok else "" for v in vals]))
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as f:
+            f.write("\n".join(lines) + "\n")
+
+
+def read_commands(path) -> dict:
+    """The commands CSV back: pose, status (lists), joints_deg, xyz_mm, orientation_deg (NaN rows
+    where the status carries no joints)."""
+    rows = [ln for ln in read_text(path, "commands file").split("\n") if ln.strip() and not ln.startswith("#")]
+    if not rows:
+        raise InputError(f"{path}: no header line")
+    head = rows[0].split(",")
+    if head[:2] != COMMAND_COLUMNS:
+        raise InputError(f"{path}: not a commands CSV (the header starts with {head[:2]}, expected {COMMAND_COLUMNS})")
+    jc = [c for c in head if re.fullmatch(r"j[0-9]+_deg", c)]
+    pose, status, vals = [], [], []
+    for no, ln in enumerate(rows[1:], 2):
+        f = ln.split(",")
+        if len(f) != len(head):
+            raise InputError(f"{path}: line {no}: {len(f)} fields, the header has {len(head)}")
+        pose.append(f[0])
+        status.append(f[1])
+        vals.append([parse_number(t, f"{path}: line {no}") if t else np.nan for t in f[2:]])
+    V = np.asarray(vals, float).reshape(len(pose), len(head) - 2)
+    k = len(jc)
+    return {"pose": pose, "status": status, "joints_deg": V[:, :k], "xyz_mm": V[:, k:k + 3],
+            "orientation_deg": V[:, k + 3:k + 6]}

@@ -227,24 +227,19 @@ def compensator(model_path, cell: Cell | None, max_correction_mm=10.0, policy="s
     return core.Compensator.from_model_file(str(model_path), opts, cell.robot, cell.uframe, cell.cnfg)
 
 
-def compensate(comp, cell: Cell | None, xyz_mm, orientation_deg=THESIS_ORIENTATION) -> dict:
-    """Compensated commands for targets [mm] in the user frame."""
+def compensate(comp, xyz_mm, orientation_deg=THESIS_ORIENTATION) -> dict:
+    """Compensated commands for targets [mm] in the compensator's target frame, in order, as a
+    controller runs them (the C++ CompensationStream)."""
     T = pose_matrices(xyz_mm, orientation_deg)
-    seed = np.zeros(6)
-    if cell is not None:
-        Q0, ok = cell.joints_for(np.atleast_2d(xyz_mm)[:1])
-        seed = Q0[0] if ok[0] else seed
-    cmd, Q, st, it, E = comp.compensate(T, seed)
+    cmd, Q, st, it, E = comp.compensate(T)
     return {"xyz_mm": cmd[:, :3, 3] * 1000.0, "joints_deg": np.degrees(Q), "status": st, "iterations": it,
-            "predicted_error_mm": E * 1000.0}
-
-
-STATUS_NAMES = {int(v): k for k, v in core.CompStatus.__members__.items()}
+            "predicted_error_m": E}
 
 
 def status_counts(st) -> dict:
+    """Status name -> count of the status codes st (names from the C++ core)."""
     u, c = np.unique(np.asarray(st), return_counts=True)
-    return {STATUS_NAMES[int(k)]: int(n) for k, n in zip(u, c)}
+    return {core.comp_status_name(core.CompStatus(int(k))): int(n) for k, n in zip(u, c)}
 
 
 def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validation=50, box_mm=THESIS_BOX,
@@ -264,7 +259,7 @@ def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validatio
     notify(progress, "validation: nominal, then compensated commands", 0.6)
     pre = cell.to_uframe_mm(twin.measure(Q)) - targets
     comp = compensator(model_path, cell)
-    out = compensate(comp, cell, targets, cell.orientation)
+    out = compensate(comp, targets, cell.orientation)
     good = np.isin(out["status"], [int(core.CompStatus.ok), int(core.CompStatus.clamped)])
     Qc = np.where(good[:, None], np.radians(out["joints_deg"]), Q)
     post = cell.to_uframe_mm(twin.measure(Qc)) - targets
@@ -295,7 +290,7 @@ def iso9283(cell: Cell, twin, comp=None, cycles=30, box_mm=THESIS_BOX) -> dict:
     if not ok.all():
         raise InputError(f"ISO 9283: pose(s) {list(np.where(~ok)[0] + 1)} of the cube are not reachable")
     if comp is not None:
-        out = compensate(comp, cell, P, cell.orientation)
+        out = compensate(comp, P, cell.orientation)
         Q = np.radians(out["joints_deg"])
     seq = np.tile(Q, (cycles, 1))
     meas = cell.to_uframe_mm(twin.measure(seq)).reshape(cycles, len(P), 3)

@@ -187,6 +187,7 @@ TEST(Compensator, NewtonIkForOtherChains) {
   EXPECT_FALSE(c.analytic_ik());
   CompensatorInput in;
   in.T_frame_target = comau::pos_to_transform({600, -300, 500, 0, 180, 0, ""});
+  in.q_seed.resize(6);
   in.q_seed << 0.0, -1.2, 1.5, -1.9, -1.57, 0.0;
   CompensatorOutput out;
   ASSERT_EQ(c.update(in, out), CompStatus::Ok);

@@ -12,9 +12,8 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   std::istringstream in(std::string(reinterpret_cast<const char*>(data), size));
-  const double orientation_deg[3] = {0.0, 90.0, 0.0};
   try {
-    const auto file = elmcal::controller::read_targets(in, orientation_deg);
+    const auto file = elmcal::controller::read_targets(in);
     for (const auto& t : file.targets)
       if (!t.T.matrix().allFinite() || !t.q_seed.allFinite()) std::abort();  // a non-finite target got through
   } catch (const elmcal::Error&) {

@@ -52,7 +52,8 @@ def test_a_users_urdf_is_evaluated_compensated_and_exported(twin_data):
     assert ev["after"]["mean_mm"] < 0.3 * ev["before"]["mean_mm"]
     p = run("compensate", d / "cal.json", d / "val.csv", "-o", d / "cmd.csv", "--robot", d / "my_arm.urdf", "--json")
     assert p.returncode == 0, p.stderr
-    assert M.read(d / "cmd.csv")["joints_deg"].shape == (200, 6)
+    cmd = M.read_commands(d / "cmd.csv")
+    assert cmd["joints_deg"].shape == (200, 6) and len(cmd["status"]) == 200
     p = run("export-pdl", d / "cal.json", d / "val.csv", "-o", d / "p.pdl")
     assert p.returncode == 0, p.stderr
     assert (d / "p.pdl").read_text().count("JNT(wr_JointPos[") == 200

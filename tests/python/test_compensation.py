@@ -47,7 +47,7 @@ def test_fixed_point_beats_one_shot_closed_loop(cell, tmp_path):
     targets = W.sample_targets(60, rng=np.random.default_rng(9))
     Q0, ok = cell.joints_for(targets)
     targets = targets[ok]
-    fixed = W.compensate(W.compensator(tmp_path / "m.json", cell), cell, targets)
+    fixed = W.compensate(W.compensator(tmp_path / "m.json", cell), targets)
     assert (fixed["iterations"] > 1).all()
     one_shot = targets - est.predict(targets)
     Q1, ok1 = cell.joints_for(one_shot)
@@ -67,10 +67,10 @@ def test_guard_stops_wild_corrections_outside_the_training_box(cell, tmp_path):
     raw = est.predict(far)
     true = cell.to_uframe_mm(twin.measure(cell.joints_for(far)[0], noise=False)) - far
     assert np.linalg.norm(raw - true, axis=1).max() > 1.0
-    out = W.compensate(W.compensator(tmp_path / "m.json", cell), cell, far)
+    out = W.compensate(W.compensator(tmp_path / "m.json", cell), far)
     assert (out["status"] == int(_core.CompStatus.outside_domain)).all()
     np.testing.assert_allclose(out["xyz_mm"], far, atol=1e-9)  # skip: sent uncorrected
-    clamp = W.compensate(W.compensator(tmp_path / "m.json", cell, max_correction_mm=4.0, policy="clamp"), cell, far)
+    clamp = W.compensate(W.compensator(tmp_path / "m.json", cell, max_correction_mm=4.0, policy="clamp"), far)
     assert np.linalg.norm(clamp["xyz_mm"] - far, axis=1).max() <= 4.0 + 1e-9
 
 
@@ -80,7 +80,7 @@ def test_unreachable_target_and_other_robot(cell, tmp_path):
     est, X, names = W.fit(ident)
     W.save_fit(tmp_path / "m.json", est, X, names, cell)
     comp = W.compensator(tmp_path / "m.json", cell, policy="clamp")
-    out = W.compensate(comp, cell, np.array([[5000.0, 0, 500]]))
+    out = W.compensate(comp, np.array([[5000.0, 0, 500]]))
     assert out["status"][0] == int(_core.CompStatus.unreachable)
     other = cell.robot.perturbed(elmcal.GeometricPerturbation.thesis())  # same URDF text -> same digest
     assert other.urdf_digest() == cell.robot.urdf_digest()
@@ -137,8 +137,8 @@ def test_cli_round_trip_json(tmp_path):
     cmds = tmp_path / "cmd.csv"
     p = run("compensate", str(model), str(val), "-o", str(cmds), "--robot", "ns12-185")
     assert p.returncode == 0, p.stderr
-    c = M.read(cmds)
-    assert c["joints_deg"].shape == (50, 6)
+    c = M.read_commands(cmds)
+    assert c["joints_deg"].shape == (50, 6) and set(c["status"]) <= {"ok", "clamped", "outside_domain"}
     pdl = tmp_path / "p.pdl"
     p = run("export-pdl", str(model), str(val), "-o", str(pdl))
     assert p.returncode == 0, p.stderr

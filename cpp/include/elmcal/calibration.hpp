@@ -27,8 +27,6 @@
 
 namespace elmcal {
 
-//! The largest number of joints a Calibration predicts for allocation-free.
-constexpr int kMaxJoints = 16;
 
 //! Where targets live and how the controller picks its arm configuration.
 struct CalibrationCell {
@@ -78,6 +76,9 @@ class Calibration {
     JointErrorModel joint_errors;
     std::optional<LearnedResidual> residual;
     CalibrationCell cell;
+    //! Joint configurations [rad] the calibration was measured in (M x dof, a subsample): where
+    //! a compensator without a seed starts (the measured configuration nearest the target).
+    MatrixX reference_joints;
     std::string report_json = "{}";  //!< what produced it (CV table, hold-out, data): stored verbatim
   };
 
@@ -154,6 +155,8 @@ class Calibration {
   std::vector<bool> in_domain(const Eigen::Ref<const MatrixX>& Q) const;
 
   const std::string& kind() const noexcept { return p_.kind; }
+  //! What it is made of (to build a changed copy with create()).
+  const Parts& parts() const noexcept { return p_; }
   //! The robot's joints (robot-free: the joint inputs of the error model, or 0).
   int dof() const noexcept { return dof_; }
   //! \throws InputError for a robot-free error model.
@@ -175,6 +178,12 @@ class Calibration {
   //! The target frame in the base frame: T_meas_base^-1 or the cell's user frame.
   Transform T_base_targets() const noexcept;
   const std::string& report_json() const noexcept { return p_.report_json; }
+  //! The measured configurations (M x dof) [rad] and their nominal points (M x 3, base frame) [m].
+  const MatrixX& reference_joints() const noexcept { return p_.reference_joints; }
+  const MatrixX& reference_points() const noexcept { return reference_points_; }
+  //! The reference configuration whose nominal TCP point is nearest T_base's; false without any.
+  //! noexcept, allocation-free.
+  bool nearest_reference(const Transform& T_base, JointVector& q) const noexcept;
 
  private:
   explicit Calibration(Parts p);
@@ -188,6 +197,7 @@ class Calibration {
     Vector3 p_tip = Vector3::Zero();
   };
   std::vector<int> switching_;
+  MatrixX reference_points_;
   std::vector<Variant> variants_;
   std::size_t variant_of(std::uint32_t uncovered) const noexcept;
   std::string digest_;

@@ -15,4 +15,9 @@ using Matrix3 = Eigen::Matrix3d;
 using Matrix6X = Eigen::Matrix<double, 6, Eigen::Dynamic>;
 using Transform = Eigen::Isometry3d;  //!< rigid transform, translation [m]
 
+//! The largest number of joints elmcal handles allocation-free (predictions, compensation).
+constexpr int kMaxJoints = 16;
+//! A joint vector of up to kMaxJoints entries: dynamic size, fixed capacity (no heap).
+using JointVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxJoints, 1>;
+
 }  // namespace elmcal

@@ -1,9 +1,14 @@
 #pragma once
-// elmcal-controller: the fixed-cycle loop. Compensator::update once per cycle, nothing else.
+// elmcal-controller: the fixed-cycle loop. Targets stream in (a reader thread fills a bounded ring),
+// each cycle runs one CompensationStream::next, results stream out (a writer thread empties
+// another ring): memory does not depend on the number of targets, and the loop does no I/O.
 #include "targets.hpp"
 
 #include <elmcal/compensator.hpp>
 
+#include <array>
+#include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -15,22 +20,37 @@ struct LoopOptions {
   bool rt = false;        //!< SCHED_FIFO 80 with memory locked (needs root or CAP_SYS_NICE)
 };
 
-struct LoopResult {
-  std::vector<CompensatorOutput> outputs;
-  std::vector<CompStatus> status;
-  std::vector<double> latency_us;    //!< per cycle: the update call
-  std::vector<double> wake_late_us;  //!< per cycle: how late the loop woke up (not with fast)
-  int deadline_misses = 0;
-  std::string scheduling;            //!< what the loop ran as
+//! Latencies [us] as a histogram (0.05 us bins up to 5 ms, then one overflow bin): percentiles
+//! in constant memory.
+struct LatencyHistogram {
+  static constexpr double kBinUs = 0.05;
+  static constexpr int kBins = 100000;
+  std::vector<std::uint32_t> bins = std::vector<std::uint32_t>(kBins + 1, 0);
+  std::uint64_t n = 0;
+  double max_us = 0;
+  void add(double us) noexcept;
+  double percentile(double p) const noexcept;
 };
 
-//! Run the loop over the targets, each seeded by its own j*_deg or by the last command
-//! (`first_seed` for the first). Allocates before the loop only.
-LoopResult run_loop(const Compensator& comp, const std::vector<Target>& targets, const Vector6& first_seed,
-                    const LoopOptions& options);
+//! One cycle's result, as the writer gets it.
+struct CycleResult {
+  Target target;
+  CompStatus status = CompStatus::InvalidInput;
+  CompensatorOutput out;
+};
 
-//! The seed of the first target: its own joints, the closed-form IK with the cell's
-//! configuration, or the numerical IK from zero (before the loop: may allocate).
-Vector6 first_seed(const Compensator& comp, const std::vector<Target>& targets);
+struct LoopResult {
+  std::size_t cycles = 0, bad_lines = 0;
+  std::array<int, kCompStatusCount> counts{};
+  LatencyHistogram latency, wake_late;  //!< the update call; how late the loop woke (not with fast)
+  int deadline_misses = 0, starved = 0;  //!< starved: cycles that waited for the reader
+  std::string scheduling;
+};
+
+//! Run the loop over the reader's targets. `bad_line` is called (on the reader's thread) for each
+//! line skipped; `result` (on the writer's thread) for each cycle, in order. Rethrows a reader error.
+LoopResult run_loop(const Compensator& comp, TargetReader& reader, const LoopOptions& options,
+                    const std::function<void(const BadLine&)>& bad_line,
+                    const std::function<void(const CycleResult&)>& result);
 
 }  // namespace elmcal::controller

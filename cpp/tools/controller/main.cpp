@@ -1,12 +1,15 @@
 // elmcal-controller: emulates the controller-side compensation loop. Loads a calibration file
 // (or an elmcal-model file with its robot), reads target poses (CSV file or stdin; targets.cpp),
-// runs Compensator::update once per cycle at a fixed period or as fast as possible (loop.cpp) and
-// emits joint commands as CSV with latency, deadline and status statistics (report.cpp).
+// runs CompensationStream::next once per cycle at a fixed period or as fast as possible (loop.cpp:
+// targets stream in and commands stream out) and emits joint commands as CSV with latency,
+// deadline and status statistics (report.cpp).
 // This file only parses the options, calls and prints.
-#include "../../src/atomic_file.hpp"  // the core's one atomic writer (internal header)
 #include "report.hpp"
 
+#include <elmcal/atomic_file.hpp>
 #include <elmcal/error.hpp>
+
+#include <sys/stat.h>
 
 #include <cmath>
 #include <cstdio>
@@ -28,16 +31,19 @@ const char* kUsage =
     "  --model FILE           a calibration file (elmcal calibrate/fit), or an elmcal-model file with --robot\n"
     "  --robot/--urdf         the robot: checked against a calibration file's digest\n"
     "  --targets FILE|-       target poses, one per line: x_mm,y_mm,z_mm[,e1,e2,e3] (default: stdin), or a CSV\n"
-    "                         with a header naming x_mm,y_mm,z_mm[,e1_deg..][,j1_deg..j6_deg: the IK seed]\n"
+    "                         with a header naming x_mm,y_mm,z_mm[,e1_deg..][,j1_deg..jn_deg: the IK seed]\n"
     "  --uframe X,Y,Z,E1,E2,E3  user frame of the targets [mm, ZYZ deg] (default: the calibration's cell;\n"
     "                         for elmcal-model files 0,0,0,0,0,30)\n"
-    "  --cnfg CNFG            configuration of the first IK seed (default: the calibration's cell, else W)\n"
-    "  --orientation E1,E2,E3 TCP orientation when a line gives none (default 0,90,0)\n"
+    "  --cnfg CNFG            arm configuration (Comau flags S E W T4:n T6:n) of targets without a seed\n"
+    "                         (default: the calibration's cell; for elmcal-model files W)\n"
+    "  --orientation E1,E2,E3 TCP orientation [ZYZ deg] of targets that give none and no joints (default: the\n"
+    "                         calibration's cell; with joints, their own orientation)\n"
     "  --cycle-ms T           cycle time (default 2 like the C5G; >= 0.4), or --fast: as fast as possible\n"
     "  --max-correction MM    bound on each correction (default: the library's, 10)\n"
     "  --policy skip|clamp    outside a learned part's domain (default skip)\n"
     "  --twin thesis          also report the error a thesis twin reaches before/after\n"
-    "  --output FILE          joint commands CSV (default stdout; '-' for stdout)\n"
+    "  --output FILE          joint commands CSV (default stdout; '-' for stdout); a row that is not ok,\n"
+    "                         clamped or outside_domain has empty joint fields (nothing to execute)\n"
     "  --json                 print the stats as one JSON object (commands then go to --output only)\n"
     "  --rt                   run the loop as SCHED_FIFO 80 with memory locked (needs root or CAP_SYS_NICE)\n";
 
@@ -62,11 +68,17 @@ std::vector<double> numbers(const std::string& text, const std::string& what, st
 
 struct Args {
   std::string robot_name, urdf, model, targets = "-", output = "-", twin, cnfg = "W", policy = "skip";
-  std::vector<double> uframe{0, 0, 0, 0, 0, 30}, orientation{0, 90, 0};
+  std::vector<double> uframe{0, 0, 0, 0, 0, 30}, orientation;
   double max_corr_mm = CompensatorOptions{}.max_correction_m * 1000.0;  // the library's default
   LoopOptions loop;
   bool json = false, uframe_given = false, cnfg_given = false;
 };
+
+// True when both paths name one existing file.
+bool same_file(const std::string& a, const std::string& b) {
+  struct stat sa {}, sb {};
+  return ::stat(a.c_str(), &sa) == 0 && ::stat(b.c_str(), &sb) == 0 && sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+}
 
 Args parse(int argc, char** argv) {
   Args a;
@@ -101,6 +113,16 @@ Args parse(int argc, char** argv) {
   if (!a.loop.fast && a.loop.cycle_ms < 0.4) die("--cycle-ms must be at least 0.4, got " + std::to_string(a.loop.cycle_ms));
   if (a.policy != "skip" && a.policy != "clamp") die("--policy must be skip or clamp, got '" + a.policy + "'");
   if (!a.twin.empty() && a.twin != "thesis") die("--twin: only 'thesis' is built into the C++ tool (the Python twins: elmcal validate)");
+  if (a.cnfg_given) {
+    try {
+      comau::parse_cnfg(a.cnfg);  // named, as the CLI names it
+    } catch (const Error& e) {
+      die(std::string("--cnfg: ") + e.what());
+    }
+  }
+  for (const std::string& in : {a.model, a.targets})  // an output that is an input would replace what it reads
+    if (a.output != "-" && in != "-" && same_file(a.output, in))
+      die("--output '" + a.output + "' is the input '" + in + "': refused (it would replace what it reads)");
   return a;
 }
 
@@ -117,21 +139,15 @@ Compensator make_compensator(const Args& a) {
   opt.max_correction_m = a.max_corr_mm / 1000.0;
   opt.policy = a.policy == "clamp" ? DomainPolicy::Clamp : DomainPolicy::Skip;
   Compensator comp = Compensator::from_model_file(a.model, opt, given, given ? given->T_world_base() * T_uf : T_uf, a.cnfg);
-  if (!a.uframe_given && !a.cnfg_given) return comp;
+  if (!a.uframe_given && !a.cnfg_given && a.orientation.empty()) return comp;
   CalibrationCell cell = comp.calibration().cell();
   if (a.uframe_given) {
     cell.targets_in_measurement_frame = false;
     cell.T_base_uframe = T_uf;
   }
   if (a.cnfg_given) cell.cnfg = a.cnfg;
+  if (!a.orientation.empty()) cell.orientation_zyz_deg = Vector3(a.orientation[0], a.orientation[1], a.orientation[2]);
   return Compensator(comp.calibration().with_cell(cell), opt);
-}
-
-TargetFile read(const Args& a) {
-  if (a.targets == "-") return read_targets(std::cin, a.orientation.data());
-  std::ifstream file(a.targets);
-  if (!file) die("cannot open targets file '" + a.targets + "'");
-  return read_targets(file, a.orientation.data());
 }
 
 }  // namespace
@@ -140,18 +156,33 @@ int main(int argc, char** argv) {
   const Args a = parse(argc, argv);
   try {
     const Compensator comp = make_compensator(a);
-    const TargetFile tf = read(a);
-    for (const BadLine& b : tf.bad)
-      std::fprintf(stderr, "elmcal-controller: line %d skipped: %s\n", b.line, b.reason.c_str());
-    if (tf.targets.empty())  // nothing to run: no output is written (an existing one is kept)
-      die("no valid target in '" + a.targets + "'" + (tf.bad.empty() ? "" : " (" + std::to_string(tf.bad.size()) +
-                                                       " bad line(s), see above)"));
-    const LoopResult r = run_loop(comp, tf.targets, first_seed(comp, tf.targets), a.loop);
-    const std::string csv = commands_csv(tf.targets, r);
-    if (a.output != "-") detail::write_file_atomic(a.output, csv, "commands file");
-    else if (!a.json) std::fputs(csv.c_str(), stdout);
-    const Stats s = stats(r, a.loop, status_counts(r, tf.bad.size()),
-                          a.twin.empty() ? TwinError{} : thesis_twin_error(comp, tf.targets, r));
+    std::ifstream file;
+    if (a.targets != "-") {
+      file.open(a.targets);
+      if (!file) die("cannot open targets file '" + a.targets + "'");
+    }
+    TargetReader reader(a.targets == "-" ? std::cin : file);
+    std::unique_ptr<AtomicFile> out;  // the commands: one unit, committed when every cycle ran
+    if (a.output != "-") out = std::make_unique<AtomicFile>(a.output, "commands file");
+    std::unique_ptr<ThesisTwin> twin;
+    if (!a.twin.empty()) twin = std::make_unique<ThesisTwin>(comp);
+    bool header = false;
+    const int dof = comp.dof();
+    const LoopResult r = run_loop(
+        comp, reader, a.loop,
+        [](const BadLine& b) { std::fprintf(stderr, "elmcal-controller: line %d skipped: %s\n", b.line, b.reason.c_str()); },
+        [&](const CycleResult& c) {
+          std::string line = command_line(c, dof);
+          if (!header) line = commands_header(dof) + line, header = true;
+          if (out) out->write(line);
+          else if (!a.json) std::fputs(line.c_str(), stdout);
+          if (twin) twin->add(c);
+        });
+    if (r.cycles == 0)  // nothing ran: no output is written (an existing one is kept)
+      die("no valid target in '" + a.targets + "'" + (r.bad_lines ? " (" + std::to_string(r.bad_lines) +
+                                                       " bad line(s), see above)" : std::string()));
+    if (out) out->commit();
+    const Stats s = stats(r, a.loop, twin.get());
     if (a.json) std::printf("%s\n", to_json(s).dump().c_str());
     else std::fputs(to_text(s).c_str(), a.output != "-" ? stdout : stderr);
     return 0;

@@ -1,26 +1,38 @@
 #pragma once
-// elmcal-controller: what the loop did, as a commands CSV and as statistics (text or JSON).
+// elmcal-controller: what the loop did, as a commands CSV (one line per cycle, streamed) and as
+// statistics (text or JSON).
 #include "loop.hpp"
 
 #include <nlohmann/json.hpp>
 
 #include <map>
+#include <memory>
+#include <ostream>
 #include <string>
 
 namespace elmcal::controller {
 
-//! The error a thesis twin of the robot reaches before (nominal IK) and after (the commands) [mm].
-struct TwinError {
+//! The commands CSV header: line, status, j1_deg..jn_deg, x_mm, y_mm, z_mm, iterations, calc_us.
+std::string commands_header(int dof);
+//! One command line. A status that is not executable (not_converged, unreachable, invalid_input)
+//! leaves the joint and position fields empty: no joints a robot could execute.
+std::string command_line(const CycleResult& c, int dof);
+
+//! The error a thesis twin of the robot reaches before (nominal IK) and after (the commands) [mm],
+//! accumulated cycle by cycle (needs the closed-form IK of the nominal robot).
+class ThesisTwin {
+ public:
+  explicit ThesisTwin(const Compensator& comp);
+  void add(const CycleResult& c);
   int n = 0;
   double before_mean = 0, before_max = 0, after_mean = 0, after_max = 0;
-};
 
-//! Per target: line, status, joints [deg], commanded TCP position [mm], iterations, calc time [us].
-std::string commands_csv(const std::vector<Target>& targets, const LoopResult& r);
-//! Status name -> count (with "bad_line" for the lines skipped).
-std::map<std::string, int> status_counts(const LoopResult& r, std::size_t bad_lines);
-//! The thesis twin's error (needs the closed-form IK of the nominal robot; n = 0 without it).
-TwinError thesis_twin_error(const Compensator& comp, const std::vector<Target>& targets, const LoopResult& r);
+ private:
+  const Compensator& comp_;
+  std::unique_ptr<AnalyticIK> ik_;
+  RobotModel real_;
+  comau::Config cfg_;
+};
 
 struct Stats {
   std::size_t cycles = 0;
@@ -29,9 +41,9 @@ struct Stats {
   int deadline_misses = 0;
   std::string scheduling;
   std::map<std::string, int> status;
-  TwinError twin;
+  const ThesisTwin* twin = nullptr;
 };
-Stats stats(const LoopResult& r, const LoopOptions& o, std::map<std::string, int> counts, const TwinError& twin);
+Stats stats(const LoopResult& r, const LoopOptions& o, const ThesisTwin* twin);
 nlohmann::json to_json(const Stats& s);
 std::string to_text(const Stats& s);
 

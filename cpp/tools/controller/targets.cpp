@@ -14,21 +14,14 @@ namespace elmcal::controller {
 
 namespace {
 
-// Column positions of x, y, z (and e1, e2, e3 / j1..j6 when >= 0) in a line; positional by default.
-struct Columns {
-  int xyz[3] = {0, 1, 2};
-  int e[3] = {3, 4, 5};
-  int j[6] = {-1, -1, -1, -1, -1, -1};
-  bool named = false;
-};
-
 // True when the line names x_mm, y_mm and z_mm: a header.
 bool is_header(const std::string& line) {
   return line.find("x_mm") != std::string::npos && line.find("y_mm") != std::string::npos &&
          line.find("z_mm") != std::string::npos;
 }
 
-Columns header_columns(const std::string& line, int no) {
+// Column positions: x, y, z, e1, e2, e3 (-1: absent), then j1.. (as many as the header names).
+std::vector<int> header_columns(const std::string& line, int no) {
   std::vector<std::string> names;
   std::stringstream hs(line);
   std::string tok;
@@ -36,25 +29,38 @@ Columns header_columns(const std::string& line, int no) {
     const auto f = tok.find_first_not_of(" \t\r"), l = tok.find_last_not_of(" \t\r");
     names.push_back(f == std::string::npos ? "" : tok.substr(f, l - f + 1));
   }
+  const std::string where = "targets line " + std::to_string(no) + ": ";
+  for (std::size_t i = 0; i < names.size(); ++i)
+    for (std::size_t k = i + 1; k < names.size(); ++k)
+      if (!names[i].empty() && names[i] == names[k])
+        throw InputError(where + "the header names column '" + names[i] + "' twice");
   auto col = [&](const std::string& n) {
     const auto it = std::find(names.begin(), names.end(), n);
     return it == names.end() ? -1 : static_cast<int>(it - names.begin());
   };
-  const std::string where = "targets line " + std::to_string(no) + ": ";
-  Columns cols;
-  cols.named = true;
+  std::vector<int> cols;
   const char* xyz[3] = {"x_mm", "y_mm", "z_mm"};
   const char* eul[3] = {"e1_deg", "e2_deg", "e3_deg"};
   for (int k = 0; k < 3; ++k) {
-    cols.xyz[k] = col(xyz[k]);
-    if (cols.xyz[k] < 0) throw InputError(where + "the header has no column '" + xyz[k] + "'");
-    cols.e[k] = col(eul[k]);
+    cols.push_back(col(xyz[k]));
+    if (cols.back() < 0) throw InputError(where + "the header has no column '" + xyz[k] + "'");
   }
-  int nj = 0;
-  for (int k = 0; k < 6; ++k) nj += (cols.j[k] = col("j" + std::to_string(k + 1) + "_deg")) >= 0;
-  if (nj != 0 && nj != 6) throw InputError(where + "j1_deg..j6_deg must come together");
-  if ((cols.e[0] < 0) != (cols.e[1] < 0) || (cols.e[0] < 0) != (cols.e[2] < 0))
+  for (int k = 0; k < 3; ++k) cols.push_back(col(eul[k]));
+  if ((cols[3] < 0) != (cols[4] < 0) || (cols[3] < 0) != (cols[5] < 0))
     throw InputError(where + "e1_deg, e2_deg, e3_deg must come together");
+  for (int k = 1; k <= kMaxJoints; ++k) {
+    const int c = col("j" + std::to_string(k) + "_deg");
+    if (c < 0) break;
+    cols.push_back(c);
+  }
+  for (const auto& n : names)  // a j<k>_deg beyond the first gap: the joints must be j1..jn
+    if (n.size() > 5 && n[0] == 'j' && n.compare(n.size() - 4, 4, "_deg") == 0) {
+      const std::string digits = n.substr(1, n.size() - 5);
+      if (!digits.empty() && std::all_of(digits.begin(), digits.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); }) &&
+          (digits.size() > 2 || std::stoi(digits) > static_cast<int>(cols.size()) - 6))
+        throw InputError(where + "joint columns must be j1_deg..jn_deg without gaps (n <= " + std::to_string(kMaxJoints) +
+                         "), got '" + n + "'");
+    }
   return cols;
 }
 
@@ -121,69 +127,75 @@ bool in_range(double x, double limit, const char* what, std::string& why) {
   return false;
 }
 
-bool parse_line(const std::string& raw, const double* ori, const Columns& cols, Target& t, std::string& why) {
+bool parse_line(const std::string& raw, const std::vector<int>& cols, bool named, Target& t, std::string& why) {
   std::vector<double> v;
   if (!fields(raw, v, why)) return false;
   auto at = [&](int c) { return v[static_cast<std::size_t>(c)]; };
-  // The columns c[0..n) that are present (>= 0) within +-limit.
-  auto within = [&](const int* c, int n, double limit, const char* what) {
-    for (int k = 0; k < n; ++k)
-      if (c[k] >= 0 && !in_range(at(c[k]), limit, what, why)) return false;
+  auto within = [&](std::size_t from, std::size_t to, double limit, const char* what) {
+    for (std::size_t k = from; k < to && k < cols.size(); ++k)
+      if (cols[k] >= 0 && !in_range(at(cols[k]), limit, what, why)) return false;
     return true;
   };
-  if (!cols.named) {
+  if (!named) {
     if (v.size() != 3 && v.size() != 6) {
       why = std::to_string(v.size()) + " values, expected 3 (x,y,z) or 6 (x,y,z,e1,e2,e3)";
       return false;
     }
-    const bool e = v.size() == 6;
-    const int mm[3] = {0, 1, 2}, deg[3] = {e ? 3 : -1, e ? 4 : -1, e ? 5 : -1};
-    if (!within(mm, 3, kMaxAbsMm, "position [mm]") || !within(deg, 3, kMaxAbsDeg, "angle [deg]")) return false;
-    t.T = comau::pos_to_transform({v[0], v[1], v[2], e ? v[3] : ori[0], e ? v[4] : ori[1], e ? v[5] : ori[2], ""});
+    for (std::size_t k = 0; k < v.size(); ++k)
+      if (!in_range(v[k], k < 3 ? kMaxAbsMm : kMaxAbsDeg, k < 3 ? "position [mm]" : "angle [deg]", why)) return false;
+    t.has_orientation = v.size() == 6;
+    t.T = comau::pos_to_transform({v[0], v[1], v[2], t.has_orientation ? v[3] : 0.0, t.has_orientation ? v[4] : 0.0,
+                                   t.has_orientation ? v[5] : 0.0, ""});
     return true;
   }
-  int need = std::max({cols.xyz[0], cols.xyz[1], cols.xyz[2], cols.e[0], cols.e[1], cols.e[2]});
-  for (int k = 0; k < 6; ++k) need = std::max(need, cols.j[k]);
+  const int need = *std::max_element(cols.begin(), cols.end());
   if (static_cast<int>(v.size()) < need + 1) {
     why = std::to_string(v.size()) + " values, the header names at least " + std::to_string(need + 1);
     return false;
   }
-  if (!within(cols.xyz, 3, kMaxAbsMm, "position [mm]") || !within(cols.e, 3, kMaxAbsDeg, "angle [deg]") ||
-      !within(cols.j, 6, kMaxAbsDeg, "angle [deg]"))
-    return false;
-  if (cols.j[0] >= 0) {
-    for (int k = 0; k < 6; ++k) t.q_seed[k] = at(cols.j[k]) * M_PI / 180.0;
-    t.has_seed = true;
-  }
-  const bool e = cols.e[0] >= 0;
-  t.T = comau::pos_to_transform({at(cols.xyz[0]), at(cols.xyz[1]), at(cols.xyz[2]), e ? at(cols.e[0]) : ori[0],
-                                 e ? at(cols.e[1]) : ori[1], e ? at(cols.e[2]) : ori[2], ""});
+  if (!within(0, 3, kMaxAbsMm, "position [mm]") || !within(3, cols.size(), kMaxAbsDeg, "angle [deg]")) return false;
+  const std::size_t nj = cols.size() - 6;
+  t.q_seed.resize(static_cast<Eigen::Index>(nj));
+  for (std::size_t k = 0; k < nj; ++k) t.q_seed[static_cast<Eigen::Index>(k)] = at(cols[6 + k]) * M_PI / 180.0;
+  t.has_orientation = cols[3] >= 0;
+  const bool e = t.has_orientation;
+  t.T = comau::pos_to_transform({at(cols[0]), at(cols[1]), at(cols[2]), e ? at(cols[3]) : 0.0, e ? at(cols[4]) : 0.0,
+                                 e ? at(cols[5]) : 0.0, ""});
   return true;
 }
 
 }  // namespace
 
-TargetFile read_targets(std::istream& in, const double orientation_deg[3]) {
-  TargetFile out;
+bool TargetReader::next(Target& t, BadLine& bad) {
   std::string line;
-  int no = 0;
-  bool header_seen = false;
-  Columns cols;
-  while (std::getline(in, line)) {
-    ++no;
+  bad = BadLine{};
+  while (std::getline(in_, line)) {
+    ++no_;
     const auto b = line.find_first_not_of(" \t\r");
     if (b == std::string::npos || line[b] == '#') continue;
-    if (out.targets.empty() && out.bad.empty() && !header_seen && std::isalpha(static_cast<unsigned char>(line[b])) &&
-        is_header(line)) {
-      header_seen = true;  // pick the columns by name, e.g. a measurement CSV
-      cols = header_columns(line, no);
+    if (!any_ && !header_seen_ && std::isalpha(static_cast<unsigned char>(line[b])) && is_header(line)) {
+      header_seen_ = named_ = true;  // pick the columns by name, e.g. a measurement CSV
+      cols_ = header_columns(line, no_);
       continue;
     }
-    Target t;
-    t.line = no;
+    any_ = true;
+    t = Target{};
+    t.line = no_;
     std::string why;
-    if (parse_line(line, orientation_deg, cols, t, why)) out.targets.push_back(t);
-    else out.bad.push_back({no, why});
+    if (!parse_line(line, cols_, named_, t, why)) bad = {no_, why.size() > 200 ? why.substr(0, 200) + "..." : why};
+    return true;
+  }
+  return false;
+}
+
+TargetFile read_targets(std::istream& in) {
+  TargetFile out;
+  TargetReader r(in);
+  Target t;
+  BadLine bad;
+  while (r.next(t, bad)) {
+    if (bad.line) out.bad.push_back(bad);
+    else out.targets.push_back(t);
   }
   return out;
 }

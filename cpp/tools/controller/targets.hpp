@@ -10,10 +10,10 @@ namespace elmcal::controller {
 
 //! One target pose of the file.
 struct Target {
-  int line = 0;                       //!< line number in the file
+  int line = 0;                         //!< line number in the file
   Transform T = Transform::Identity();  //!< target TCP pose in the target frame [m]
-  bool has_seed = false;              //!< the line gave j1_deg..j6_deg
-  Vector6 q_seed = Vector6::Zero();   //!< that configuration [rad]: the IK seed of this target
+  bool has_orientation = false;         //!< the line gave e1..e3 (else the orientation rule applies)
+  JointVector q_seed;                   //!< the line's j1_deg..jn_deg [rad] (the IK seed); empty: none
 };
 
 //! A line that was skipped, and why.
@@ -27,10 +27,26 @@ struct TargetFile {
   std::vector<BadLine> bad;
 };
 
-//! Read targets: bare lines x,y,z[,e1,e2,e3] [mm, ZYZ deg], or a CSV whose header names x_mm,y_mm,z_mm
-//! (and optionally e1_deg,e2_deg,e3_deg and j1_deg..j6_deg) in any order; '#' lines are comments.
-//! `orientation_deg` is used where a line gives none. Bad lines are collected, not fatal.
-//! \throws InputError for a header that lacks x_mm/y_mm/z_mm or splits a group of columns.
-TargetFile read_targets(std::istream& in, const double orientation_deg[3]);
+//! Reads targets one line at a time (a stream: memory independent of their number): bare lines
+//! x,y,z[,e1,e2,e3] [mm, ZYZ deg], or a CSV whose header names x_mm,y_mm,z_mm (and optionally
+//! e1_deg,e2_deg,e3_deg and j1_deg..jn_deg) in any order; '#' lines are comments.
+class TargetReader {
+ public:
+  explicit TargetReader(std::istream& in) : in_(in) {}
+  //! The next target; false at the end. A bad line fills `bad` and returns true with
+  //! bad.line != 0 (the caller skips it). \throws InputError for a header that lacks
+  //! x_mm/y_mm/z_mm, names a column twice, or splits a group of columns.
+  bool next(Target& t, BadLine& bad);
+
+ private:
+  std::istream& in_;
+  int no_ = 0;
+  bool header_seen_ = false, any_ = false;
+  std::vector<int> cols_;  // x, y, z, e1, e2, e3 (-1: absent), then the joints
+  bool named_ = false;
+};
+
+//! Every target of a stream (tests, small files).
+TargetFile read_targets(std::istream& in);
 
 }  // namespace elmcal::controller

@@ -250,5 +250,5 @@ def progress(args, job):
 def _report_dropped(poses, keep):
     dropped = [p for p, k in zip(poses, keep) if not k]
     if dropped:
-        print(f"warning: {len(dropped)} target(s) unreachable, left out of the output: pose "
+        print(f"warning: {len(dropped)} target(s) without joints to execute (their rows have empty fields): pose "
               + ", ".join(map(str, dropped[:20])) + (" ..." if len(dropped) > 20 else ""), file=sys.stderr)

@@ -231,22 +231,23 @@ def cmd_compensate(args) -> int:
     from .. import measurements as M
 
     data, cal, out = _compensated(args)
-    keep, counts = out["keep"], out["status_counts"]
-    _report_dropped(data["pose"], keep)
-    if not keep.any():
+    ok, counts = out["executable"], out["status_counts"]
+    _report_dropped(data["pose"], ok)
+    if not ok.any():
         raise InputError(f"{args.targets}: no target could be compensated ({counts}); nothing written")
     frame = "measurement frame" if cal.cell.targets_in_measurement_frame else "user frame"
-    M.write(args.output, xyz_mm=out["xyz_mm"][keep], joints_deg=out["joints_deg"][keep],
-            pose=[p for p, k in zip(data["pose"], keep) if k], orientation_deg=out["orientation_deg"][keep],
-            comments=[f"elmcal compensate: calibration {args.model} ({cal.kind}); targets {args.targets} in the "
-                      f"{frame}; x_mm.. are the nominal controller's commanded TCP positions in that frame",
-                      "status: " + json.dumps(counts)])
+    M.write_commands(args.output, pose=data["pose"], status=out["status"], joints_deg=out["joints_deg"],
+                     xyz_mm=out["xyz_mm"], orientation_deg=out["orientation_deg"],
+                     comments=[f"elmcal compensate: calibration {args.model} ({cal.kind}); targets {args.targets} in "
+                               f"the {frame}; x_mm.. e*_deg are the nominal controller's commanded TCP pose there",
+                               "a row whose status is not ok, clamped or outside_domain carries no joints",
+                               "status: " + json.dumps(counts)])
     xyz = data["xyz_mm"]
     if args.json:
         emit({"n": int(len(xyz)), "status": counts, "output": args.output,
-              "max_correction_mm": float(np.linalg.norm(out["xyz_mm"][keep] - xyz[keep], axis=1).max())})
+              "max_correction_mm": float(np.linalg.norm(out["xyz_mm"][ok] - xyz[ok], axis=1).max())})
     else:
-        print(f"wrote {args.output}: {int(keep.sum())} commands; status {counts}")
+        print(f"wrote {args.output}: {int(ok.sum())} commands of {len(xyz)} targets; status {counts}")
     return 0
 
 
@@ -315,9 +316,9 @@ def cmd_export_pdl(args) -> int:
 
     data, cal, out = _compensated(args)
     counts = out["status_counts"]
-    bad = [st not in ("ok", "clamped", "outside_domain") for st in out["status"]]
-    if any(bad):
-        raise InputError(f"{args.targets}: {sum(bad)} target(s) could not be compensated ({counts}); nothing written")
+    bad = ~out["executable"]
+    if bad.any():
+        raise InputError(f"{args.targets}: {int(bad.sum())} target(s) could not be compensated ({counts}); nothing written")
     outside = [p for p, st in zip(data["pose"], out["status"]) if st == "outside_domain"]
     if outside:
         print(f"warning: {len(outside)} target(s) outside the calibration's domain, compensated without its learned "
