@@ -206,3 +206,64 @@ TEST(Compensator, NewtonIkForOtherChains) {
   }
   EXPECT_EQ(elmcal_test::allocation_count() - before, 0);
 }
+
+// A 7-joint arm (wam7) with joint errors: Newton in joint space with minimum-norm steps lands the
+// predicted real point on the target, keeps the seed's redundancy, allocates nothing per step; the
+// stream seeds targets without joints from the calibration's references; hard targets are answered.
+TEST(Compensator, SevenJointsRedundantArm) {
+  const RobotModel nominal = RobotModel::preset("wam7");
+  ASSERT_EQ(nominal.dof(), 7);
+  Calibration::Parts parts;
+  parts.nominal_urdf = nominal.urdf();
+  parts.T_tip_tool.translation() = Vector3(0.1, 0.0, 0.08);
+  std::vector<JointHarmonics> hs(7);
+  for (int j = 0; j < 7; ++j) {
+    hs[static_cast<std::size_t>(j)].harmonics = 1;
+    hs[static_cast<std::size_t>(j)].offset_rad = 2e-4 * (j + 1);
+    hs[static_cast<std::size_t>(j)].sin_rad = VectorX::Constant(1, 1e-4);
+    hs[static_cast<std::size_t>(j)].cos_rad = VectorX::Constant(1, -5e-5);
+    hs[static_cast<std::size_t>(j)].lower_rad = -5;
+    hs[static_cast<std::size_t>(j)].upper_rad = 5;
+  }
+  parts.joint_errors = JointErrorModel(hs, 0.0);
+  parts.cell.targets_in_measurement_frame = false;
+  MatrixX refs(3, 7);
+  refs << 0.1, 0.6, 0.0, 1.4, 0.0, 0.8, 0.0, -0.5, 0.4, 0.3, 1.8, -0.2, 0.6, 0.3, 0.6, 0.9, -0.2, 1.2, 0.1, 0.5, -0.4;
+  parts.reference_joints = refs;
+  const Compensator c(Calibration::create(parts), {});
+  EXPECT_FALSE(c.analytic_ik());
+  EXPECT_EQ(c.dof(), 7);
+  JointVector q(7);
+  q << 0.2, 0.5, 0.1, 1.5, 0.1, 0.7, -0.1;
+  CompensatorInput in;
+  in.T_frame_target = c.robot().fk(q);
+  in.q_seed = q;
+  in.q_seed[2] += 0.05;  // a seed with another elbow angle: the redundancy the step keeps
+  CompensatorOutput out;
+  ASSERT_EQ(c.update(in, out), CompStatus::Ok);
+  ASSERT_EQ(out.q_command.size(), 7);
+  const Vector3 real = c.calibration().predict_base(out.q_command.data());
+  EXPECT_LT((real - in.T_frame_target.translation()).norm(), 1e-6);
+  // minimum-norm steps: no farther from the seed than the configuration the target was made from
+  EXPECT_LE((out.q_command - in.q_seed).norm(), (q - in.q_seed).norm());
+  // Seeded by the last command, a step allocates nothing.
+  in.q_seed = out.q_command;
+  const long before = elmcal_test::allocation_count();
+  for (int k = 0; k < 50; ++k) {
+    in.T_frame_target.translation().x() += 1e-4;
+    c.update(in, out);
+    in.q_seed = out.q_command;
+  }
+  EXPECT_EQ(elmcal_test::allocation_count() - before, 0);
+  // The stream: no seed -> the nearest reference; a far target -> unreachable at once, no joints.
+  CompensationStream s(c);
+  StreamTarget t;
+  t.T_frame_target = c.robot().fk(refs.row(1).transpose());
+  ASSERT_EQ(s.next(t, out), CompStatus::Ok);
+  t.T_frame_target.translation() = Vector3(50, 0, 0);
+  EXPECT_EQ(s.next(t, out), CompStatus::Unreachable);
+  EXPECT_EQ(out.q_command.size(), 0);
+  EXPECT_LT(out.calculation_duration_us, 50.0);  // the reach check, not an iteration
+  EXPECT_EQ(s.counts()[static_cast<int>(CompStatus::Ok)], 1);
+  EXPECT_EQ(s.counts()[static_cast<int>(CompStatus::Unreachable)], 1);
+}
