@@ -1,7 +1,7 @@
 // 01 (C++): what a controller vendor links: load the robot and a model file,
 // compensate one target in the thesis's user frame, allocation-free.
 // Usage: example_compensator MODEL.json   (a model from `elmcal fit ... --robot ns12-185`)
-#include <elmcal/compensator.hpp>
+#include <elmcal/compensation/compensator.hpp>
 
 #include <cstdio>
 

@@ -4,8 +4,8 @@
 // the harmonic ranges. Prints median, p99 and worst [us] of predict_base (joint errors, learned
 // residual, domain check), of the whole Compensator::update (fixed point or Newton + IK) seeded
 // near the answer, of CompensationStream::next without seeds, and of the hard inputs, each re-timed.
-#include <elmcal/compensator.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/compensation/compensator.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <algorithm>
 #include <chrono>

@@ -2,7 +2,7 @@
 // NS 12-1.85 with an XYZ error model of 20 sigmoid neurons trained on the thesis
 // twin's errors: median, p99 and worst over N steps.
 // Usage: elmcal-bench-compensator [--quick] [--hidden L]
-#include <elmcal/compensator.hpp>
+#include <elmcal/compensation/compensator.hpp>
 
 #include <sched.h>
 #include <sys/mman.h>

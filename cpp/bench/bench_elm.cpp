@@ -2,9 +2,9 @@
 // sample, where the time of a fit goes at every SIMD level this CPU runs, and ridge fits at
 // 10k x 200 and 100k x 1000 (time and peak memory).
 // Usage: elmcal-bench-elm [--quick]
-#include <elmcal/elm.hpp>
+#include <elmcal/elm/elm.hpp>
 
-#include "elm_kernels.hpp"  // the per-level kernels, for the anatomy of a fit
+#include "elm_detail.hpp"  // the per-level kernels, for the anatomy of a fit
 
 #include <sys/resource.h>
 

@@ -1,7 +1,7 @@
 // Per-call timing of FK, analytic IK and KDL IK on the NS 12-1.85:
 // median, p99 and worst over N calls on random configurations.
 // Usage: elmcal-bench-kinematics [--quick] [--robot PRESET]
-#include <elmcal/ik.hpp>
+#include <elmcal/kinematics/ik.hpp>
 
 #include <algorithm>
 #include <chrono>

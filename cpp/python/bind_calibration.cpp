@@ -1,9 +1,9 @@
 // Bindings of calibration.hpp, calibrate.hpp, joint_errors.hpp, domain.hpp, compensator.hpp.
 #include "bind_common.hpp"
 
-#include <elmcal/calibrate.hpp>
-#include <elmcal/identification.hpp>
-#include <elmcal/compensator.hpp>
+#include <elmcal/calibration/calibrate.hpp>
+#include <elmcal/calibration/identification.hpp>
+#include <elmcal/compensation/compensator.hpp>
 
 #include <pybind11/functional.h>
 

@@ -1,8 +1,8 @@
 #pragma once
 // Helpers shared by the binding files: array checks and conversions (inline).
-#include <elmcal/comau.hpp>
-#include <elmcal/error.hpp>
-#include <elmcal/types.hpp>
+#include <elmcal/kinematics/comau.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/core/types.hpp>
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>

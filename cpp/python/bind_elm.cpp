@@ -1,9 +1,9 @@
 // Bindings of elm.hpp and model_file.hpp.
 #include "bind_common.hpp"
 
-#include <elmcal/elm.hpp>
-#include <elmcal/error.hpp>
-#include <elmcal/model_file.hpp>
+#include <elmcal/elm/elm.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/elm/model_file.hpp>
 
 #include <optional>
 

@@ -1,10 +1,10 @@
 // Bindings of robot_model.hpp, comau.hpp and ik.hpp.
 #include "bind_common.hpp"
 
-#include <elmcal/comau.hpp>
-#include <elmcal/error.hpp>
-#include <elmcal/ik.hpp>
-#include <elmcal/robot_model.hpp>
+#include <elmcal/kinematics/comau.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/kinematics/ik.hpp>
+#include <elmcal/kinematics/robot_model.hpp>
 
 #include <optional>
 

@@ -2,8 +2,8 @@
 // Names mirror the C++ API one-to-one; arrays are NumPy float64.
 #include "bind_common.hpp"
 
-#include <elmcal/error.hpp>
-#include <elmcal/version.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/core/version.hpp>
 
 #include <cstring>
 

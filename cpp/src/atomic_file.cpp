@@ -1,6 +1,6 @@
 #include "atomic_file.hpp"
 
-#include <elmcal/error.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <fcntl.h>
 #include <sys/stat.h>

@@ -1,6 +1,6 @@
 #pragma once
 // Internal: reading whole files and the time stamp; the writer is public (elmcal/atomic_file.hpp).
-#include <elmcal/atomic_file.hpp>
+#include <elmcal/core/atomic_file.hpp>
 
 #include <string>
 

@@ -1,8 +1,8 @@
 #include "calibration_stages.hpp"
 
-#include <elmcal/calibrate.hpp>
-#include <elmcal/comau.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/calibration/calibrate.hpp>
+#include <elmcal/kinematics/comau.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <Eigen/SVD>
 

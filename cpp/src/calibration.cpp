@@ -1,5 +1,5 @@
-#include <elmcal/calibration.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/calibration/calibration.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <algorithm>
 #include <cmath>

@@ -2,9 +2,9 @@
 // and the conversion of elmcal 0.1's error models (elmcal-model). Every error names the field.
 #include "atomic_file.hpp"
 
-#include <elmcal/calibration.hpp>
-#include <elmcal/error.hpp>
-#include <elmcal/model_file.hpp>
+#include <elmcal/calibration/calibration.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/elm/model_file.hpp>
 
 #include <nlohmann/json.hpp>
 

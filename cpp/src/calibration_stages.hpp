@@ -2,7 +2,7 @@
 // Internal to calibrate.cpp: the first stage of a calibration (registration or kinematic
 // identification) as the pipeline passes it around, and its first-order correction by the
 // joint-error fit. Not installed.
-#include <elmcal/calibration.hpp>
+#include <elmcal/calibration/calibration.hpp>
 
 #include <vector>
 

@@ -1,8 +1,8 @@
 #include "atomic_file.hpp"
 
-#include <elmcal/compensator.hpp>
-#include <elmcal/error.hpp>
-#include <elmcal/model_file.hpp>
+#include <elmcal/compensation/compensator.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/elm/model_file.hpp>
 
 #include <Eigen/Cholesky>
 

@@ -1,5 +1,5 @@
-#include <elmcal/domain.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/calibration/domain.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <algorithm>
 #include <cmath>

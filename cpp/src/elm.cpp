@@ -1,7 +1,7 @@
-#include <elmcal/elm.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/elm/elm.hpp>
+#include <elmcal/core/error.hpp>
 
-#include "elm_kernels.hpp"
+#include "elm_detail.hpp"
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>

@@ -7,7 +7,7 @@
 // vectorises, which std::exp does not. Sine and tanh use the standard library lane by lane.
 #include "elm_kernels.hpp"
 
-#include <elmcal/error.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <algorithm>
 #include <cmath>

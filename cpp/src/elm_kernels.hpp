@@ -4,7 +4,8 @@
 // Not installed; the public face is Elm and elmcal::simd_level().
 #pragma once
 
-#include <elmcal/elm.hpp>
+#include <elmcal/core/types.hpp>
+#include <elmcal/elm/activation.hpp>
 
 #include <cmath>
 #include <cstddef>
@@ -52,17 +53,6 @@ struct Kernels {
 //! ELMCAL_SIMD (baseline, x86-64-v3, x86-64-v4; capped at what the CPU supports). The first call
 //! throws InputError if ELMCAL_SIMD names no level.
 const Kernels& kernels();
-
-//! [R | Q^T Y], the top L rows of the QR of [H | Y] (N x (L + K), N >= L), by tall-skinny QR with
-//! k.householder_qr; R's strictly lower part is zero. (In elm.cpp: it allocates.)
-MatrixX tsqr_top(const Kernels& k, const MatrixX& HY, Eigen::Index L);
-
-//! Input checks shared by the ELM translation units (InputError naming the row and column).
-void check_finite(const Eigen::Ref<const MatrixX>& M, const char* what);
-void check_xy(const Eigen::Ref<const MatrixX>& X, Eigen::Index y_rows, int hidden);
-inline double rmse_of(const MatrixX& E) {
-  return E.size() ? std::sqrt(E.squaredNorm() / static_cast<double>(E.size())) : 0.0;
-}
 
 //! A level by name, or nullptr if it is unknown or this CPU cannot run it (for tests and benchmarks).
 const Kernels* kernels_named(const char* name) noexcept;

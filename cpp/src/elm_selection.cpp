@@ -1,9 +1,9 @@
 // Model selection and validation of the ELM: closed-form leave-one-out (PRESS) over a grid of
 // hidden sizes and ridge alphas, leave-one-out residuals, k-fold RMSE.
-#include <elmcal/elm.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/elm/elm.hpp>
+#include <elmcal/core/error.hpp>
 
-#include "elm_kernels.hpp"
+#include "elm_detail.hpp"
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>

@@ -1,5 +1,5 @@
-#include <elmcal/error.hpp>
-#include <elmcal/identification.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/calibration/identification.hpp>
 
 #include <Eigen/QR>
 #include <Eigen/SVD>

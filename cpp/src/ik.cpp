@@ -1,5 +1,5 @@
-#include <elmcal/error.hpp>
-#include <elmcal/ik.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/kinematics/ik.hpp>
 
 #include "ik_detail.hpp"
 

@@ -1,6 +1,6 @@
 // NumericIK: KDL's Levenberg-Marquardt from a seed, for chains without a closed form.
-#include <elmcal/error.hpp>
-#include <elmcal/ik.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/kinematics/ik.hpp>
 
 #include "ik_detail.hpp"
 

@@ -1,6 +1,6 @@
 // JointErrorModel: evaluating the per-joint series and their derivatives (real-time path).
-#include <elmcal/error.hpp>
-#include <elmcal/joint_errors.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/calibration/joint_errors.hpp>
 
 #include <algorithm>
 #include <cmath>

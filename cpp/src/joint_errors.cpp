@@ -2,8 +2,8 @@
 // together with a first-order correction of the first stage; K and the alphas by CV on
 // random and blocked folds (the blocked ones score extrapolation, with the coverage rule
 // of the model itself: a series outside its coverage is left out with its correction).
-#include <elmcal/error.hpp>
-#include <elmcal/joint_errors.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/calibration/joint_errors.hpp>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>

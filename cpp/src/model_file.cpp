@@ -1,7 +1,7 @@
 #include "atomic_file.hpp"
 
-#include <elmcal/error.hpp>
-#include <elmcal/model_file.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/elm/model_file.hpp>
 
 #include <nlohmann/json.hpp>
 

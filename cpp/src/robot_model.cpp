@@ -1,5 +1,5 @@
-#include <elmcal/error.hpp>
-#include <elmcal/robot_model.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/kinematics/robot_model.hpp>
 
 #include <kdl/frames.hpp>
 

@@ -1,7 +1,7 @@
 // Reading a URDF into a RobotModel: XML pre-validation (bounded depth, located errors), urdfdom,
 // and the walk from the tip link to the base link.
-#include <elmcal/error.hpp>
-#include <elmcal/robot_model.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/kinematics/robot_model.hpp>
 
 #include <console_bridge/console.h>
 #include <tinyxml.h>

@@ -1,4 +1,4 @@
-#include <elmcal/version.hpp>
+#include <elmcal/core/version.hpp>
 
 namespace elmcal {
 

@@ -1349,6 +1349,11 @@ class Calibration:
     def parameters(self) -> list[ParamEstimate]:
         ...
     @property
+    def reference_joints(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        The measured configurations (M, dof) [rad] a compensator without a seed starts from
+        """
+    @property
     def report_json(self) -> str:
         ...
     @property

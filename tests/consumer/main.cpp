@@ -1,6 +1,5 @@
 // Prints the POS of the thesis's Appendix A point 1 from its joints.
-#include <elmcal/comau.hpp>
-#include <elmcal/robot_model.hpp>
+#include <elmcal/elmcal.hpp>  // the whole core, by concept
 
 #include <cmath>
 #include <cstdio>

@@ -3,9 +3,9 @@
 // compensation step with the full model, closed loop on the twin, bad files named.
 #include "test_support.hpp"
 
-#include <elmcal/calibrate.hpp>
-#include <elmcal/compensator.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/calibration/calibrate.hpp>
+#include <elmcal/compensation/compensator.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <gtest/gtest.h>
 

@@ -1,5 +1,5 @@
-#include <elmcal/comau.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/kinematics/comau.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <gtest/gtest.h>
 

@@ -1,8 +1,8 @@
 #include "test_support.hpp"
 
-#include <elmcal/elm.hpp>
-#include <elmcal/error.hpp>
-#include <elmcal/model_file.hpp>
+#include <elmcal/elm/elm.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/elm/model_file.hpp>
 
 #include <gtest/gtest.h>
 

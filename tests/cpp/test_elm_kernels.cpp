@@ -1,7 +1,7 @@
 // The SIMD kernels of the ELM, every level this CPU runs, against plain Eigen/std references.
 #include "elm_kernels.hpp"
 
-#include <elmcal/elm.hpp>
+#include <elmcal/elm/elm.hpp>
 
 #include <gtest/gtest.h>
 

@@ -1,10 +1,10 @@
 // Regression tests of the inputs issue #11 found crashing the C++ side: each is a named
 // error now, never an abort or a stack overflow.
-#include <elmcal/calibration.hpp>
-#include <elmcal/comau.hpp>
-#include <elmcal/error.hpp>
-#include <elmcal/model_file.hpp>
-#include <elmcal/robot_model.hpp>
+#include <elmcal/calibration/calibration.hpp>
+#include <elmcal/kinematics/comau.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/elm/model_file.hpp>
+#include <elmcal/kinematics/robot_model.hpp>
 
 #include <gtest/gtest.h>
 

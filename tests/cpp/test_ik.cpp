@@ -1,8 +1,8 @@
 #include "test_support.hpp"
 
-#include <elmcal/comau.hpp>
-#include <elmcal/error.hpp>
-#include <elmcal/ik.hpp>
+#include <elmcal/kinematics/comau.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/kinematics/ik.hpp>
 
 #include <gtest/gtest.h>
 

@@ -1,7 +1,7 @@
 #include "test_support.hpp"
 
-#include <elmcal/error.hpp>
-#include <elmcal/robot_model.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/kinematics/robot_model.hpp>
 
 #include <gtest/gtest.h>
 #include <kdl/chainfksolverpos_recursive.hpp>

@@ -2,7 +2,7 @@
 // Shared helpers of the C++ tests: an allocation counter (global operator new is
 // replaced in test_robot_model.cpp for the whole test binary)
 // and the thesis's Appendix A pairs.
-#include <elmcal/types.hpp>
+#include <elmcal/core/types.hpp>
 
 #include <atomic>
 #include <fstream>

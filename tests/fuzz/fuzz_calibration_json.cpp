@@ -1,9 +1,9 @@
 // Fuzz target: the two JSON file readers (elmcal-calibration and elmcal-model). Any input must
 // either load or throw elmcal::Error; anything else (another exception, a crash, a sanitizer
 // report) is a finding.
-#include <elmcal/calibration.hpp>
-#include <elmcal/error.hpp>
-#include <elmcal/model_file.hpp>
+#include <elmcal/calibration/calibration.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/elm/model_file.hpp>
 
 #include <cstddef>
 #include <cstdint>

@@ -2,7 +2,7 @@
 // throw, and only elmcal::Error. Every target it returns must be finite.
 #include "targets.hpp"
 
-#include <elmcal/error.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <cstddef>
 #include <cstdint>

@@ -1,7 +1,7 @@
 // Fuzz target: the URDF reader (XML pre-validation, urdfdom, the chain walk) and FK of what it
 // accepts. Any input must either load or throw elmcal::Error.
-#include <elmcal/error.hpp>
-#include <elmcal/robot_model.hpp>
+#include <elmcal/core/error.hpp>
+#include <elmcal/kinematics/robot_model.hpp>
 
 #include <cstddef>
 #include <cstdint>

@@ -1,6 +1,6 @@
 #include "loop.hpp"
 
-#include <elmcal/error.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <sched.h>
 #include <sys/mman.h>

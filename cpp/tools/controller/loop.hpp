@@ -4,7 +4,7 @@
 // another ring): memory does not depend on the number of targets, and the loop does no I/O.
 #include "targets.hpp"
 
-#include <elmcal/compensator.hpp>
+#include <elmcal/compensation/compensator.hpp>
 
 #include <array>
 #include <cstdint>

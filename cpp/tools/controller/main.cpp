@@ -6,8 +6,8 @@
 // This file only parses the options, calls and prints.
 #include "report.hpp"
 
-#include <elmcal/atomic_file.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/core/atomic_file.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <sys/stat.h>
 

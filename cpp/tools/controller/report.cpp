@@ -1,6 +1,6 @@
 #include "report.hpp"
 
-#include <elmcal/error.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <algorithm>
 #include <cmath>

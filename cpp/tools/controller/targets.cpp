@@ -1,7 +1,7 @@
 #include "targets.hpp"
 
-#include <elmcal/comau.hpp>
-#include <elmcal/error.hpp>
+#include <elmcal/kinematics/comau.hpp>
+#include <elmcal/core/error.hpp>
 
 #include <algorithm>
 #include <cctype>

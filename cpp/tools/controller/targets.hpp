@@ -1,6 +1,6 @@
 #pragma once
 // elmcal-controller: the target reader. Targets are read before the loop (the loop does no I/O).
-#include <elmcal/types.hpp>
+#include <elmcal/core/types.hpp>
 
 #include <istream>
 #include <string>

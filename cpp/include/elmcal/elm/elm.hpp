@@ -5,7 +5,8 @@
 //! Regression and classification (one-hot +-1 targets, label = argmax), as in
 //! the thesis's Appendix B (elm_train / elm_predict).
 
-#include <elmcal/types.hpp>
+#include <elmcal/core/types.hpp>
+#include <elmcal/elm/activation.hpp>
 
 #include <chrono>
 #include <cstdint>
@@ -15,15 +16,6 @@
 namespace elmcal {
 
 
-
-//! Hidden-neuron activation.
-enum class Activation {
-  Sigmoid,   //!< 1 / (1 + exp(-a))     ("sig", the thesis's)
-  Sine,      //!< sin(a)                ("sin")
-  HardLimit, //!< a >= 0 ? 1 : 0        ("hardlim")
-  Tanh,      //!< tanh(a)               ("tanh")
-  Gaussian,  //!< exp(-a^2)             ("rbf")
-};
 
 //! How input weights are drawn and inputs preprocessed.
 enum class Init {
@@ -39,7 +31,6 @@ enum class Solver {
 
 enum class Task { Regression, Classification };
 
-const char* to_string(Activation a) noexcept;
 const char* to_string(Init i) noexcept;
 const char* to_string(Solver s) noexcept;
 const char* to_string(Task t) noexcept;
@@ -53,7 +44,6 @@ namespace detail {
 struct HiddenLayer;
 }
 //! Parse "sig"/"sigmoid", "sin"/"sine", "hardlim", "tanh", "rbf"/"gaussian". \throws InputError
-Activation parse_activation(const std::string& s);
 Init parse_init(const std::string& s);
 Solver parse_solver(const std::string& s);
 Task parse_task(const std::string& s);

@@ -4,8 +4,8 @@
 //! spherical wrist (all 8 branches), a general numerical solver on KDL, and a
 //! reachability verdict. Targets are world -> TCP transforms of the RobotModel.
 
-#include <elmcal/comau.hpp>
-#include <elmcal/robot_model.hpp>
+#include <elmcal/kinematics/comau.hpp>
+#include <elmcal/kinematics/robot_model.hpp>
 
 #include <array>
 #include <complex>

@@ -4,7 +4,7 @@
 //! do outside it. Learned models never extrapolate silently: outside their
 //! domain they are skipped or clamped, and the caller is told.
 
-#include <elmcal/types.hpp>
+#include <elmcal/core/types.hpp>
 
 namespace elmcal {
 

@@ -5,7 +5,7 @@
 //! belongs to a robot, the robot's name and URDF digest. Written atomically
 //! (temporary file + rename); readable from C++ without Python.
 
-#include <elmcal/elm.hpp>
+#include <elmcal/elm/elm.hpp>
 
 #include <string>
 #include <vector>

@@ -31,8 +31,8 @@
 //! first-order correction of the kinematic stage, with the number of harmonics K and the
 //! ridge alphas chosen by cross-validation on random *and* blocked folds (extrapolation).
 
-#include <elmcal/domain.hpp>
-#include <elmcal/robot_model.hpp>
+#include <elmcal/calibration/domain.hpp>
+#include <elmcal/kinematics/robot_model.hpp>
 
 #include <array>
 #include <cstdint>

@@ -3,7 +3,7 @@
 //! Immutable serial-chain robot model built from a URDF (parsed with urdfdom;
 //! the KDL chain is built here, without kdl_parser). SI units: m, rad.
 
-#include <elmcal/types.hpp>
+#include <elmcal/core/types.hpp>
 
 #include <kdl/chain.hpp>
 

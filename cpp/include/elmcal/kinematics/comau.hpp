@@ -3,7 +3,7 @@
 //! COMAU PDL2 conventions: POSITION values (mm, ZYZ Euler degrees), the
 //! configuration string, and the $BASE / $UFRAME / $TOOL frame composition.
 
-#include <elmcal/types.hpp>
+#include <elmcal/core/types.hpp>
 
 #include <string>
 

@@ -14,10 +14,10 @@
 //! The file (`elmcal-calibration`, version 2, JSON, mm and degrees, names carry
 //! units) is described in the README; version-1 files still load.
 
-#include <elmcal/domain.hpp>
-#include <elmcal/elm.hpp>
-#include <elmcal/identification.hpp>
-#include <elmcal/joint_errors.hpp>
+#include <elmcal/calibration/domain.hpp>
+#include <elmcal/elm/elm.hpp>
+#include <elmcal/calibration/identification.hpp>
+#include <elmcal/calibration/joint_errors.hpp>
 
 #include <cstdint>
 #include <memory>

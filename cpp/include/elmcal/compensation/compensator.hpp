@@ -15,8 +15,8 @@
 //! the first-seed rule and the seed carry, the status counts, in one place for the controller,
 //! the bindings and the CLI.
 
-#include <elmcal/calibration.hpp>
-#include <elmcal/ik.hpp>
+#include <elmcal/calibration/calibration.hpp>
+#include <elmcal/kinematics/ik.hpp>
 
 #include <array>
 #include <cstdint>

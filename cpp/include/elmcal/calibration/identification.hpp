@@ -7,7 +7,7 @@
 //! the pose set cannot tell apart are dropped and reported by name with the
 //! reason. A per-pose Huber weight gives a robust loss; outliers are reported.
 
-#include <elmcal/robot_model.hpp>
+#include <elmcal/kinematics/robot_model.hpp>
 
 #include <cmath>
 #include <string>

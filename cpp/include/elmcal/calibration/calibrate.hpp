@@ -11,7 +11,7 @@
 //! nominal; the eligible one with the smallest mean of its random- and blocked-fold
 //! mean errors is fitted on all the data. Units: SI in, SI out.
 
-#include <elmcal/calibration.hpp>
+#include <elmcal/calibration/calibration.hpp>
 
 #include <cstdint>
 #include <functional>
