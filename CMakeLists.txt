@@ -5,7 +5,7 @@ project(elmcal VERSION ${ELMCAL_VERSION} LANGUAGES CXX)
 
 option(ELMCAL_BUILD_TESTS "Build the C++ tests (GoogleTest, ctest)" OFF)
 option(ELMCAL_BUILD_PYTHON "Build the Python module elmcal._core" OFF)
-option(ELMCAL_BUILD_TOOLS "Build the command-line tools (elmcal-ik)" ON)
+option(ELMCAL_BUILD_TOOLS "Build the command-line tools (elmcal-controller)" ON)
 option(ELMCAL_BUILD_BENCHMARKS "Build the C++ benchmarks" OFF)
 option(ELMCAL_BUILD_EXAMPLES "Build the C++ examples (run by ctest with the tests)" OFF)
 option(ELMCAL_BUILD_FUZZERS "Build the parser fuzz targets (bounded runs in ctest; libFuzzer with make fuzz)" ${ELMCAL_BUILD_TESTS})
@@ -55,6 +55,7 @@ add_library(elmcal
   cpp/src/calibration_file.cpp
   cpp/src/domain.cpp
   cpp/src/calibrate.cpp
+  cpp/src/calibrate_report.cpp
   cpp/src/calibration_stages.cpp
   cpp/src/atomic_file.cpp
   cpp/src/version.cpp
@@ -84,7 +85,7 @@ if(ELMCAL_BUILD_TOOLS)
   add_subdirectory(cpp/tools)
 endif()
 if(ELMCAL_BUILD_BENCHMARKS)
-  add_subdirectory(cpp/bench)
+  add_subdirectory(benchmarks/cpp)
 endif()
 if(ELMCAL_BUILD_EXAMPLES)
   add_subdirectory(examples)

@@ -11,7 +11,7 @@ CPP_BUILD := build/cpp
 JOBS     ?= 2
 DEB_PKGS := g++ make python3-venv python3-dev libeigen3-dev liborocos-kdl-dev liburdfdom-dev libgtest-dev nlohmann-json3-dev
 PY_TOOLS := pip scikit-build-core pybind11 cmake ninja
-SOURCES  := VERSION $(shell find cpp python data tests/cpp examples cmake -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.pyi' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' -o -name '*.cmake' -o -name '*.toml' \) 2>/dev/null) CMakeLists.txt pyproject.toml
+SOURCES  := VERSION $(shell find cpp python data tests/cpp benchmarks/cpp examples cmake -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.pyi' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' -o -name '*.cmake' -o -name '*.toml' \) 2>/dev/null) CMakeLists.txt pyproject.toml
 
 .PHONY: demo test bench deps python cpp clean stubs fuzz sanitize sanitize-ci
 .DEFAULT_GOAL := demo
@@ -27,7 +27,7 @@ CTL := $(CPP_BUILD)/cpp/tools/elmcal-controller
 demo: python cpp
 	@mkdir -p $(DEMO_OUT)
 	$(EL) demo
-	$(CPP_BUILD)/cpp/bench/elmcal-bench-kinematics --quick
+	$(CPP_BUILD)/benchmarks/cpp/elmcal-bench-kinematics --quick
 	$(EL) thesis --seeds 20 --plots $(DEMO_OUT)/thesis
 	$(EL) simulate --twin realistic --poses 150 --dropout 0.25 --seed 1 -o $(DEMO_OUT)/identification.csv
 	$(EL) fit $(DEMO_OUT)/identification.csv -o $(DEMO_OUT)/model.json --robot ns12-185
@@ -62,15 +62,15 @@ test: python cpp $(STAMPS)/deb-test
 	ELMCAL_TEST_ARTEFACTS=$(abspath build/test-artefacts) $(VPY) -m pytest -q
 
 bench: python cpp
-	$(CPP_BUILD)/cpp/bench/elmcal-bench-kinematics
+	$(CPP_BUILD)/benchmarks/cpp/elmcal-bench-kinematics
 	$(VPY) benchmarks/bench_kinematics.py
-	$(CPP_BUILD)/cpp/bench/elmcal-bench-elm
+	$(CPP_BUILD)/benchmarks/cpp/elmcal-bench-elm
 	$(VPY) -m pip install -q hpelm && $(VPY) benchmarks/bench_elm.py
-	$(CPP_BUILD)/cpp/bench/elmcal-bench-compensator
+	$(CPP_BUILD)/benchmarks/cpp/elmcal-bench-compensator
 	@if [ -d $(IPA) ]; then \
 	  $(EL) convert --from ipa $(IPA)/Series_A/measurements_grid.csv -o build/bench-ipa-A.csv >/dev/null && \
 	  $(EL) calibrate build/bench-ipa-A.csv --robot ur10 --tool-start 0,0,109 --quiet -o build/bench-calA.json && \
-	  $(CPP_BUILD)/cpp/bench/elmcal-bench-calibration build/bench-calA.json 5000; fi
+	  $(CPP_BUILD)/benchmarks/cpp/elmcal-bench-calibration build/bench-calA.json 5000; fi
 	$(EL) simulate --twin thesis --poses 800 -o build/bench-id.csv >/dev/null
 	$(EL) fit build/bench-id.csv -o build/bench-model-20.json --hidden 20 --robot ns12-185 >/dev/null
 	$(EL) simulate --twin thesis --poses 5000 --seed 9 -o build/bench-targets.csv >/dev/null
@@ -174,7 +174,7 @@ sanitize-ci:
 # the kept corpus tests/fuzz/corpus/ (new inputs go to build/fuzz/work/, crashes to build/fuzz/).
 FUZZ_BUILD := build/fuzz
 FUZZ_RUNS  ?= 100000
-FUZZERS    := calibration_json urdf targets
+FUZZERS    := calibration_json calibration_meaning urdf targets
 fuzz: $(STAMPS)/deb-clang python
 	$(VENV)/bin/cmake -S . -B $(FUZZ_BUILD) -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer" \

@@ -5,14 +5,12 @@ UR10 Series A (51 parameters before the identifiability check; LM to convergence
 """
 import argparse
 import os
-import tempfile
 
 import numpy as np
 
 import elmcal
 from elmcal import calibration as C
 from elmcal import ipa
-from elmcal import measurements as M
 
 
 def main():
@@ -21,9 +19,7 @@ def main():
     ap.add_argument("--data", default=os.path.join(here, "..", "..", "shared", "data", "ipa_ur10_landgraf2021"))
     a = ap.parse_args()
     robot = elmcal.load_robot("ur10")
-    out = os.path.join(tempfile.mkdtemp(), "A.csv")
-    ipa.convert(os.path.join(a.data, "Series_A", "measurements_grid.csv"), out)
-    d = M.read(out)
+    d = ipa.load(os.path.join(a.data, ipa.SERIES["A"]))
     Q, P = np.radians(d["joints_deg"]), d["measured_mm"]
     print("elmcal kinematic identification benchmark (IPA UR10 Series A)")
     print(f"  {'poses':>6} {'registration [s]':>17} {'identification [s]':>19} {'iterations':>10} {'rank':>5} "

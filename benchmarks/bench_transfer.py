@@ -15,7 +15,6 @@ Mean error of the measured point [mm]; "worse" marks a chosen model worse than t
 import argparse
 import json
 import os
-import tempfile
 import time
 
 import numpy as np
@@ -23,9 +22,7 @@ import numpy as np
 import elmcal
 from elmcal import calibration as C
 from elmcal import ipa
-from elmcal import measurements as M
 
-FILES = {"A": "Series_A/measurements_grid.csv", "B": "Series_B/measurements_joint_configurations.csv"}
 TOOL = (0, 0, 109)
 KINDS = ("nominal", "kinematic", "compliance", "joint_harmonics", "joint_harmonics+compliance")
 
@@ -43,9 +40,9 @@ def rereg(cal, Q, P, n=31):
 def models(robot, Q, P):
     """The chosen calibration and each candidate of KINDS fitted on its own."""
     t = time.perf_counter()
-    cal, rep = C.calibrate(robot, Q, P, TOOL)
+    cal, rep = C.calibrate_mm(robot, Q, P, TOOL)
     dt = time.perf_counter() - t
-    out = {k: C.fit_candidate(k, robot, Q, P, TOOL) for k in KINDS}
+    out = {k: C.fit_candidate(robot, Q, P, k, TOOL) for k in KINDS}
     out["chosen"] = cal
     return out, rep, dt
 
@@ -63,12 +60,9 @@ def main():
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     robot = elmcal.load_robot("ur10")
-    tmp = tempfile.mkdtemp(prefix="elmcal-transfer-")
     data = {}
-    for s, f in FILES.items():
-        out = os.path.join(tmp, f"{s}.csv")
-        ipa.convert(os.path.join(a.data, f), out)
-        d = M.read(out)
+    for s, f in ipa.SERIES.items():
+        d = ipa.load(os.path.join(a.data, f))
         data[s] = (np.radians(d["joints_deg"]), d["measured_mm"])
     t0 = time.perf_counter()
     rows, chosen, cal_time, fitted = {}, {}, {}, {}

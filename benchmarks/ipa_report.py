@@ -9,7 +9,6 @@ plus what the learned parts would do across set-ups if held at their domain's ed
 import argparse
 import json
 import os
-import tempfile
 import time
 
 import numpy as np
@@ -17,9 +16,7 @@ import numpy as np
 import elmcal
 from elmcal import calibration as C
 from elmcal import ipa
-from elmcal import measurements as M
 
-FILES = {"A": "Series_A/measurements_grid.csv", "B": "Series_B/measurements_joint_configurations.csv"}
 
 
 def fmt(st):
@@ -33,22 +30,19 @@ def main():
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     robot = elmcal.load_robot("ur10")
-    tmp = tempfile.mkdtemp(prefix="elmcal-ipa-")
     data = {}
-    for s, f in FILES.items():
-        out = os.path.join(tmp, f"{s}.csv")
-        ipa.convert(os.path.join(a.data, f), out)
-        d = M.read(out)
+    for s, f in ipa.SERIES.items():
+        d = ipa.load(os.path.join(a.data, f))
         data[s] = (np.radians(d["joints_deg"]), d["measured_mm"])
     rows, cals = {}, {}
     t0 = time.perf_counter()
     for s, (Q, P) in data.items():
         test = np.arange(len(Q)) % 4 == 3
         t = time.perf_counter()
-        cal, rep = C.calibrate(robot, Q[~test], P[~test], (0, 0, 109))
+        cal, rep = C.calibrate_mm(robot, Q[~test], P[~test], (0, 0, 109))
         t_cal = time.perf_counter() - t
-        kin = C.fit_candidate("kinematic", robot, Q[~test], P[~test], (0, 0, 109))
-        nom = C.fit_candidate("nominal", robot, Q[~test], P[~test], (0, 0, 109))
+        kin = C.fit_candidate(robot, Q[~test], P[~test], "kinematic", (0, 0, 109))
+        nom = C.fit_candidate(robot, Q[~test], P[~test], "nominal", (0, 0, 109))
         rows[f"within {s}"] = {"nominal": C.error_stats(P[test] - C.predict_mm(nom, Q[test])),
                                "kinematic": C.error_stats(P[test] - C.predict_mm(kin, Q[test])),
                                "chosen": C.error_stats(P[test] - C.predict_mm(cal, Q[test])),

@@ -21,7 +21,7 @@ d = M.read(csv)
 Q, P = np.radians(d["joints_deg"]), d["measured_mm"]       # P in the tracker frame
 ur10 = elmcal.load_robot("ur10")
 train = np.arange(len(Q)) % 4 != 3
-cal, report = C.calibrate(ur10, Q[train], P[train], (0, 0, 109), k=3)
+cal, report = C.calibrate_mm(ur10, Q[train], P[train], (0, 0, 109), k=3)
 err = np.linalg.norm(P[~train] - C.predict_mm(cal, Q[~train]), axis=1)
 print(f"chosen '{report['chosen']}', held-out mean {err.mean():.3f} mm")
 assert err.mean() < 0.5

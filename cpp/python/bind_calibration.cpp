@@ -1,6 +1,8 @@
 // Bindings of calibration.hpp, calibrate.hpp, joint_errors.hpp, domain.hpp, compensator.hpp.
 #include "bind_common.hpp"
 
+#include <elmcal/core/atomic_file.hpp>
+
 #include <elmcal/calibration/calibrate.hpp>
 #include <elmcal/calibration/identification.hpp>
 #include <elmcal/compensation/compensator.hpp>
@@ -93,7 +95,6 @@ void bind_identification(py::module_& m) {
           return identify(nominal, Q, P, to_transform(T0), p0, o);
         }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("p_tip0"),
         py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"));
-
 }
 
 // the validity domain and the per-joint error series
@@ -336,6 +337,8 @@ void bind_calibrate(py::module_& m) {
       .def_readwrite("workspace_clusters", &CalibrateOptions::workspace_clusters)
       .def_readwrite("max_blocked_rows", &CalibrateOptions::max_blocked_rows)
       .def_readwrite("max_blocked_identification_poses", &CalibrateOptions::max_blocked_identification_poses)
+      .def_readwrite("holdout_every", &CalibrateOptions::holdout_every)
+      .def_readwrite("data_name", &CalibrateOptions::data_name)
       .def_readwrite("max_identification_poses", &CalibrateOptions::max_identification_poses)
       .def_readwrite("max_residual_poses", &CalibrateOptions::max_residual_poses)
       .def_readwrite("huber_m", &CalibrateOptions::huber_m)
@@ -369,6 +372,8 @@ void bind_calibrate(py::module_& m) {
       .def_readonly("fold_names", &CalibrateReport::fold_names)
       .def_readonly("fold_blocked", &CalibrateReport::fold_blocked)
       .def_readonly("joint_error_fits", &CalibrateReport::joint_error_fits)
+      .def_readonly("n_holdout", &CalibrateReport::n_holdout)
+      .def("to_json", &CalibrateReport::to_json, "The report as the calibration file stores it (JSON, mm, units in the keys)")
       .def_readonly("registration_rms_m", &CalibrateReport::registration_rms_m)
       .def_readonly("identification", &CalibrateReport::identification)
       .def_readonly("joint_errors", &CalibrateReport::joint_errors)
@@ -377,6 +382,18 @@ void bind_calibrate(py::module_& m) {
       .def_property_readonly("calibration", [](const CalibrateResult& r) { return hold(r.calibration); })
       .def_readonly("report", &CalibrateResult::report);
   m.def("calibration_candidates", &calibration_candidates);
+  m.def("calibrated_urdf", &calibrated_urdf, py::arg("calibration"),
+        "The nominal URDF with the calibration's identified joint origins and zero offsets, as text");
+  m.def("write_file_atomic", [](const py::object& path, const py::bytes& data, const std::string& what) {
+          const std::string bytes = data;
+          const std::string p = path_of(path);
+          py::gil_scoped_release rel;
+          write_file_atomic(p, bytes, what);
+        }, py::arg("path"), py::arg("data"), py::arg("what") = "file",
+        "The core's one file writer (elmcal::AtomicFile): a regular file through a temporary one and a rename, a "
+        "symlink's target likewise, a device or FIFO written through; errors named (ENOSPC, EFBIG, ...).");
+  m.def("detect_format", [](const py::bytes& b) { return detect_format(std::string(b)); }, py::arg("text"),
+        "'elmcal-calibration', 'elmcal-model' or '' for a file's bytes");
   m.def("calibrate", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
                         const CalibrateOptions& o) {
           CalibrateOptions oo = o;
@@ -449,7 +466,7 @@ void bind_compensator(py::module_& m) {
              return Compensator::from_model_file(path, o, r, to_transform(Twf), cnfg);
            },
            py::arg("path"), py::arg_v("options", CompensatorOptions(), "CompensatorOptions()"), py::arg("robot") = py::none(),
-           py::arg("T_world_frame") = Eigen::Matrix4d::Identity(), py::arg("cnfg") = "")
+           py::arg("T_world_uframe") = Eigen::Matrix4d::Identity(), py::arg("cnfg") = "")
       .def_property_readonly("calibration", [](const Compensator& c) { return hold(c.calibration_ptr()); })
       .def_property_readonly("analytic_ik", &Compensator::analytic_ik)
       .def_property_readonly("options", &Compensator::options)

@@ -132,6 +132,11 @@ void bind_elm_files(py::module_& m) {
       .def_readonly("alpha", &Selection::alpha)
       .def_readonly("loo_rmse", &Selection::loo_rmse)
       .def_readonly("table", &Selection::table);
+  py::class_<SelectionGrid>(m, "SelectionGrid", "The hidden sizes and ridge alphas a selection tries by default.")
+      .def(py::init<>())
+      .def_readwrite("hidden", &SelectionGrid::hidden)
+      .def_readwrite("alpha", &SelectionGrid::alpha)
+      .def_readwrite("max_rows", &SelectionGrid::max_rows);
   m.def("select_by_loo", &select_by_loo, py::arg("X"), py::arg("Y"), py::arg("hidden_grid"),
         py::arg("alpha_grid"), py::arg("options"), py::call_guard<py::gil_scoped_release>());
   m.def("loo_residuals", &loo_residuals, py::arg("X"), py::arg("Y"), py::arg("options"));

@@ -3,6 +3,8 @@
 #include <elmcal/core/error.hpp>
 
 #include <fcntl.h>
+#include <pthread.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -57,6 +59,7 @@ AtomicFile::AtomicFile(const std::string& path, const std::string& what) : path_
   } else {
     tmp_ = target_ + ".tmp." + std::to_string(::getpid());
     fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);  // the umask applies
+    if (fd_ >= 0 && exists) (void)::fchmod(fd_, st.st_mode & 07777);   // an existing file keeps its mode
   }
   if (fd_ < 0) {
     const int err = errno;
@@ -98,7 +101,33 @@ void AtomicFile::commit() {
   done_ = true;
 }
 
+namespace {
+
+// Termination signals held back while a one-shot write runs (then delivered): a kill lands before
+// the write or after it, never between the temporary file and the rename.
+class SignalsDeferred {
+ public:
+  SignalsDeferred() {
+    sigset_t set;
+    sigemptyset(&set);
+    for (int s : {SIGTERM, SIGINT, SIGHUP, SIGQUIT}) sigaddset(&set, s);
+    ok_ = pthread_sigmask(SIG_BLOCK, &set, &old_) == 0;
+  }
+  ~SignalsDeferred() {
+    if (ok_) pthread_sigmask(SIG_SETMASK, &old_, nullptr);
+  }
+  SignalsDeferred(const SignalsDeferred&) = delete;
+  SignalsDeferred& operator=(const SignalsDeferred&) = delete;
+
+ private:
+  sigset_t old_;
+  bool ok_ = false;
+};
+
+}  // namespace
+
 void write_file_atomic(const std::string& path, const std::string& text, const std::string& what) {
+  const SignalsDeferred deferred;
   AtomicFile f(path, what);
   f.write(text);
   f.commit();

@@ -370,6 +370,8 @@ IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<
 
 namespace {
 
+// The CV folds; a fold whose training rows cannot identify the kinematic stage (3 equations per pose
+// for the parameters and 3 spare, e.g. a small workspace cluster's complement of a small data set) is left out.
 std::vector<CvFold> make_folds(const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
                                const CalibrateOptions& o) {
   std::vector<CvFold> folds = random_folds(Q.rows(), o.folds, o.seed);
@@ -377,6 +379,15 @@ std::vector<CvFold> make_folds(const Eigen::Ref<const MatrixX>& Q, const Eigen::
     const auto b = blocked_folds(Q, P, o.blocked_min_range_deg * M_PI / 180.0, o.workspace_clusters, o.max_blocked_rows, 1);
     folds.insert(folds.end(), b.begin(), b.end());
   }
+  const IdentificationOptions& io = o.identification;
+  const long n_par = static_cast<long>(Q.cols()) * (6 * io.joint_origins + io.zero_offsets) + 6 * io.base + 3 * io.tool_point;
+  const std::size_t min_train = static_cast<std::size_t>(std::max<long>(12, (n_par + 3 + 2) / 3));
+  folds.erase(std::remove_if(folds.begin(), folds.end(), [&](const CvFold& f) { return f.train.size() < min_train; }),
+              folds.end());
+  if (std::none_of(folds.begin(), folds.end(), [](const CvFold& f) { return !f.blocked; }))
+    throw InputError("calibrate: " + std::to_string(Q.rows()) + " poses are too few for a " + std::to_string(o.folds) +
+                     "-fold cross-validation: each fold must train on at least " + std::to_string(min_train) +
+                     " poses to identify " + std::to_string(n_par) + " parameters; measure more poses");
   return folds;
 }
 
@@ -412,8 +423,10 @@ std::vector<JointErrorParts> variants_of(const std::vector<std::string>& ks) {
 
 }  // namespace
 
-CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
-                          const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& o) {
+namespace {
+
+CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                               const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   check(nominal, Q, P, o);
   const std::function<void(const std::string&, double)> progress = [&](const std::string& stage, double f) {
@@ -500,8 +513,54 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   progress("final fit: " + rep.chosen, 0.0);  // the chosen candidate on all the data
   out.calibration = with_references(pl.fit(rep.chosen, Q, P, all_rows(N), st.of(rep.chosen, -1), st.model_of(rep.chosen, -1)), Q);
   rep.time_s = seconds_since(t0);
-  progress("done", 1.0);
   return out;
+}
+
+HoldoutScore holdout_score(const std::string& kind, const Calibration& c, const MatrixX& Q, const MatrixX& P) {
+  const MatrixX pred = c.predict(Q);
+  std::vector<double> d(static_cast<std::size_t>(Q.rows()));
+  for (Eigen::Index i = 0; i < Q.rows(); ++i) d[static_cast<std::size_t>(i)] = (P.row(i) - pred.row(i)).norm();
+  const Errors e = stats(d);
+  return {kind, e.mean, e.rms, e.p95, e.max};
+}
+
+}  // namespace
+
+CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                          const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (o.holdout_every < 0 || o.holdout_every == 1)
+    throw InputError("calibrate: holdout_every must be 0 (none) or at least 2, got " + std::to_string(o.holdout_every));
+  std::vector<Eigen::Index> train, test;
+  for (Eigen::Index i = 0; i < Q.rows(); ++i)
+    (o.holdout_every >= 2 && i % o.holdout_every == o.holdout_every - 1 ? test : train).push_back(i);
+  if (train.size() == static_cast<std::size_t>(Q.rows()) || P.rows() != Q.rows()) {
+    CalibrateResult r = calibrate_rows(nominal, Q, P, o);
+    r.report.data_name = o.data_name;
+    r.report.time_s = seconds_since(t0);
+    Calibration::Parts parts = r.calibration->parts();
+    parts.report_json = r.report.to_json();
+    r.calibration = Calibration::create(std::move(parts));
+    if (o.progress) o.progress("done", 1.0);
+    return r;
+  }
+  const MatrixX Qtr = rows_of(Q, train), Ptr = rows_of(P, train), Qte = rows_of(Q, test), Pte = rows_of(P, test);
+  CalibrateResult r = calibrate_rows(nominal, Qtr, Ptr, o);
+  CalibrateReport& rep = r.report;
+  if (o.progress) o.progress("held-out poses", 0.99);
+  for (const std::string k : {"nominal", "kinematic"})
+    if (uses(with_bases(o.candidates), k) && k != rep.chosen)
+      rep.holdout.push_back(holdout_score(k, *fit_candidate(nominal, Qtr, Ptr, k, o), Qte, Pte));
+  rep.holdout.push_back(holdout_score(rep.chosen, *r.calibration, Qte, Pte));
+  rep.n_holdout = static_cast<int>(test.size());
+  rep.holdout_every = o.holdout_every;
+  rep.data_name = o.data_name;
+  rep.time_s = seconds_since(t0);
+  Calibration::Parts parts = r.calibration->parts();
+  parts.report_json = rep.to_json();
+  r.calibration = Calibration::create(std::move(parts));
+  if (o.progress) o.progress("done", 1.0);
+  return r;
 }
 
 std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,

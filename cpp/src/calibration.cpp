@@ -148,8 +148,12 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   if (R.size() && (R.cols() != c.dof_ || !R.allFinite()))
     throw InputError("calibration: reference configurations must be finite with " + std::to_string(c.dof_) + " joints");
   c.reference_points_.resize(R.rows(), 3);
-  for (Eigen::Index i = 0; i < R.rows(); ++i)
-    c.reference_points_.row(i) = (c.nominal_->fk_chain(R.row(i).transpose()) * c.p_.T_tip_tool.translation()).transpose();
+  c.reference_axes_.resize(R.rows(), 3);
+  for (Eigen::Index i = 0; i < R.rows(); ++i) {
+    const Transform T = c.nominal_->fk_chain(R.row(i).transpose());
+    c.reference_points_.row(i) = (T * c.p_.T_tip_tool.translation()).transpose();
+    c.reference_axes_.row(i) = T.linear().col(2).transpose();
+  }
   bool chain_nominal = true;
   for (const auto& pe : c.p_.parameters)
     if (pe.identified && pe.value != 0.0 && pe.name.rfind("base.", 0) != 0 && pe.name.rfind("tool.", 0) != 0)
@@ -217,11 +221,14 @@ bool Calibration::nearest_reference(const Transform& T, JointVector& q) const no
   if (m == 0) return false;
   Eigen::Index best = 0;
   double bd = std::numeric_limits<double>::infinity();
-  const Vector3 p = T.translation();
+  const Vector3 p = T.translation(), a = T.linear().col(2);
+  constexpr double kAxisWeight = 0.25 * 0.25;  // an opposite approach direction counts like 0.5 m
   for (Eigen::Index i = 0; i < m; ++i) {
-    // position only: a target's orientation convention (a tool frame turned about its axis) would
-    // otherwise pull the choice towards the wrong wrist; the IK from the seed finds the orientation
-    const double d = (reference_points_.row(i).transpose() - p).squaredNorm();
+    // the position, and the approach axis (the tip's z): a seed of another approach leaves the IK a
+    // long way (or a branch it cannot reach within its budget); the turn about the axis is left out
+    // (a target's tool frame may be turned about it by convention)
+    const double d = (reference_points_.row(i).transpose() - p).squaredNorm() +
+                     kAxisWeight * (reference_axes_.row(i).transpose() - a).squaredNorm();
     if (d < bd) {
       bd = d;
       best = i;

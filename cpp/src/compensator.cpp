@@ -2,6 +2,7 @@
 
 #include <elmcal/compensation/compensator.hpp>
 #include <elmcal/core/error.hpp>
+#include <elmcal/calibration/calibrate.hpp>
 #include <elmcal/elm/model_file.hpp>
 
 #include <Eigen/Cholesky>
@@ -128,17 +129,17 @@ Compensator::Compensator(std::shared_ptr<const Calibration> calibration, Compens
 }
 
 Compensator Compensator::from_model_file(const std::string& path, CompensatorOptions options,
-                                         std::shared_ptr<const RobotModel> robot, const Transform& T_world_frame,
+                                         std::shared_ptr<const RobotModel> robot, const Transform& T_world_uframe,
                                          const std::string& cnfg) {
   std::string head = detail::read_file(path, "calibration file");
   std::shared_ptr<const Calibration> cal;
-  if (head.find("\"elmcal-model\"") != std::string::npos && head.find("\"elmcal-calibration\"") == std::string::npos) {
+  if (detect_format(head) == "elmcal-model") {
     if (!robot)
       throw InputError("'" + path + "' is an error model of 'elmcal fit' (format elmcal-model): give the robot it "
                        "belongs to, or re-run 'elmcal fit' to write a calibration file");
     CalibrationCell cell;
     cell.targets_in_measurement_frame = false;
-    cell.T_base_uframe = robot->T_world_base().inverse() * T_world_frame;
+    cell.T_base_uframe = robot->T_world_base().inverse() * T_world_uframe;
     cell.cnfg = cnfg;
     const RobotModel bare = robot->with_base(Transform::Identity()).with_tool(Transform::Identity());
     cal = Calibration::from_model_file(path, bare, cell, robot->T_flange_tcp());

@@ -128,14 +128,20 @@ namespace {
 // Identifiability at the start: column-scaled Jacobian, QR with column pivoting. Returns the
 // identified parameters' indices; fills each parameter's name, flag and reason, the rank, the
 // observability index and the condition number.
-std::vector<int> identifiable(const Model& model, const Eigen::Ref<const MatrixX>& Q, const std::vector<Param>& params,
-                              const IdentificationOptions& o, IdentificationResult& res) {
-  const Eigen::Index N = Q.rows(), n_par = static_cast<Eigen::Index>(params.size());
-  const Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
+MatrixX start_jacobian(const Model& model, const Eigen::Ref<const MatrixX>& Q) {
+  const Eigen::Index n_par = static_cast<Eigen::Index>(model.params.size());
   std::vector<int> all(static_cast<std::size_t>(n_par));
   for (Eigen::Index k = 0; k < n_par; ++k) all[static_cast<std::size_t>(k)] = static_cast<int>(k);
   MatrixX J;
-  jacobian(model, th, Q, all, J);
+  jacobian(model, Eigen::VectorXd::Zero(n_par), Q, all, J);
+  return J;
+}
+
+// J: the start Jacobian (start_jacobian) of the N poses.
+template <typename Result>
+std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params, const IdentificationOptions& o,
+                              Result& res) {
+  const Eigen::Index N = J.rows() / 3, n_par = static_cast<Eigen::Index>(params.size());
   Eigen::VectorXd scale = J.colwise().norm().transpose();
   res.params.resize(static_cast<std::size_t>(n_par));
   for (Eigen::Index k = 0; k < n_par; ++k) {
@@ -145,7 +151,9 @@ std::vector<int> identifiable(const Model& model, const Eigen::Ref<const MatrixX
   const double jmax = scale.maxCoeff();
   std::vector<int> live;
   for (Eigen::Index k = 0; k < n_par; ++k) {
-    if (scale[k] <= 1e-12 * jmax) {
+    // 1e-8: the central differences (h = 1e-6) carry ~1e-10 of rounding; a column below this is that
+    // rounding (e.g. the last joint's zero with the point on its axis), not an effect to identify
+    if (scale[k] <= 1e-8 * jmax) {
       res.params[static_cast<std::size_t>(k)].reason = "no effect on the measured point";
       scale[k] = 1;
     } else {
@@ -298,6 +306,23 @@ void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX
 
 }  // namespace
 
+IdentificationJacobian identification_jacobian(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                              const Transform& T_meas_base, const Vector3& p_tip,
+                                              const IdentificationOptions& o) {
+  if (Q.cols() != nominal.dof())
+    throw InputError("identification_jacobian: expected " + std::to_string(nominal.dof()) + " joint columns, got " +
+                     std::to_string(Q.cols()));
+  if (Q.rows() == 0) throw InputError("identification_jacobian: no poses");
+  if (!Q.allFinite()) throw InputError("identification_jacobian: joints have non-finite values");
+  const std::vector<Param> params = make_params(nominal, o);
+  if (params.empty()) throw InputError("identification_jacobian: the options select no parameter");
+  const Model model{nominal, params, T_meas_base, p_tip};
+  IdentificationJacobian res;
+  res.J = start_jacobian(model, Q);
+  res.identified = identifiable(res.J, params, o, res);
+  return res;
+}
+
 IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                               const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
                               const Vector3& p_tip0, const IdentificationOptions& o) {
@@ -317,7 +342,7 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
   IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, {}, {}, 0, 0, 0, 0, 0, 0, {}, 0};
   Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
 
-  std::vector<int> ident = identifiable(model, Q, params, o, res);
+  std::vector<int> ident = identifiable(start_jacobian(model, Q), params, o, res);
   // Fit; drop the identified parameter that most exceeds the bounds (standard error, correlation),
   // fit again without it, until every identified one is within them.
   for (int round = 0;; ++round) {

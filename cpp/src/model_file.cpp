@@ -1,4 +1,5 @@
 #include "atomic_file.hpp"
+#include "json_read.hpp"
 
 #include <elmcal/core/error.hpp>
 #include <elmcal/elm/model_file.hpp>
@@ -126,11 +127,9 @@ Elm model_from_json_impl(const std::string& text, ModelMeta* meta, const std::st
   Reader r{source};
   json j;
   try {
-    j = json::parse(text);
-  } catch (const json::parse_error& e) {
-    r.fail(std::string("not valid JSON (truncated or corrupt) at byte ") + std::to_string(e.byte) + ": " + e.what());
-  } catch (const json::exception& e) {  // e.g. a number that overflows a double (1e999)
-    r.fail(std::string("not valid JSON: ") + e.what());
+    j = detail::parse_json(text, "JSON");
+  } catch (const InputError& e) {
+    r.fail(e.what());
   }
   if (!j.is_object()) r.fail("not a JSON object");
   if (!j.contains("format") || j["format"] != "elmcal-model") r.fail("not an elmcal model file (no \"format\": \"elmcal-model\")");

@@ -112,7 +112,33 @@ void check_tree_edge(const TiXmlElement& j, const std::string& name, const std::
   }
 }
 
+// The offset of the first byte that is not part of a well-formed UTF-8 sequence, or npos.
+std::size_t first_bad_utf8(const std::string& s) {
+  const auto* b = reinterpret_cast<const unsigned char*>(s.data());
+  const std::size_t n = s.size();
+  for (std::size_t i = 0; i < n;) {
+    const unsigned char c = b[i];
+    int len = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 0;
+    if (len == 0 || c == 0xC0 || c == 0xC1 || c > 0xF4 || i + len > n) return i;
+    for (int k = 1; k < len; ++k)
+      if ((b[i + k] & 0xC0) != 0x80) return i;
+    if (len == 3 && ((c == 0xE0 && b[i + 1] < 0xA0) || (c == 0xED && b[i + 1] >= 0xA0))) return i;  // overlong, surrogate
+    if (len == 4 && ((c == 0xF0 && b[i + 1] < 0x90) || (c == 0xF4 && b[i + 1] >= 0x90))) return i;
+    i += static_cast<std::size_t>(len);
+  }
+  return std::string::npos;
+}
+
 void prevalidate(const std::string& xml, const std::string& source) {
+  // XML without an encoding declaration is UTF-8; names carried on (robot, joints, links) reach
+  // Python and JSON, which hold text only.
+  if (const std::size_t at = first_bad_utf8(xml); at != std::string::npos) {
+    std::ostringstream os;
+    os << source << ": byte 0x" << std::hex << std::uppercase << static_cast<int>(static_cast<unsigned char>(xml[at]))
+       << std::dec << " at line " << 1 + std::count(xml.begin(), xml.begin() + static_cast<std::ptrdiff_t>(at), '\n')
+       << " is not UTF-8 (a URDF is UTF-8 text: re-save it as UTF-8)";
+    throw UrdfError(os.str());
+  }
   check_depth(xml, source);
   TiXmlDocument doc;
   doc.Parse(xml.c_str());

@@ -8,7 +8,7 @@ import numpy
 import numpy.typing
 import typing
 from . import comau
-__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'ComplianceTerm', 'CvFold', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'GravityCompliance', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointErrorParts', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamDelta', 'ParamEstimate', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'blocked_folds', 'calibrate', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'executable', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'name_of', 'parse_activation', 'random_folds', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level']
+__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'ComplianceTerm', 'CvFold', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'GravityCompliance', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointErrorParts', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamDelta', 'ParamEstimate', 'PlanCoverage', 'PlanCriterion', 'PlanOptions', 'PlanResult', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionGrid', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'blocked_folds', 'calibrate', 'calibrated_urdf', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'detect_format', 'executable', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'name_of', 'parse_activation', 'plan_poses', 'random_folds', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level', 'write_file_atomic']
 class Error(RuntimeError):
     pass
 class UrdfError(Error):
@@ -730,6 +730,30 @@ class Selection:
     @property
     def table(self) -> list[SelectionRow]:
         ...
+class SelectionGrid:
+    """
+    The hidden sizes and ridge alphas a selection tries by default.
+    """
+    def __init__(self) -> None:
+        ...
+    @property
+    def alpha(self) -> list[float]:
+        ...
+    @alpha.setter
+    def alpha(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def hidden(self) -> list[int]:
+        ...
+    @hidden.setter
+    def hidden(self, arg0: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def max_rows(self) -> int:
+        ...
+    @max_rows.setter
+    def max_rows(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
 class ParamEstimate:
     def __repr__(self) -> str:
         ...
@@ -844,6 +868,145 @@ class IdentificationResult:
         ...
     @property
     def time_s(self) -> float:
+        ...
+class PlanCriterion:
+    """
+    Members:
+    
+      i_optimal
+    
+      d_optimal
+    """
+    __members__: typing.ClassVar[dict[str, PlanCriterion]]
+    d_optimal: typing.ClassVar[PlanCriterion]
+    i_optimal: typing.ClassVar[PlanCriterion]
+    @typing.overload
+    def __eq__(self, other: PlanCriterion) -> bool:
+        ...
+    @typing.overload
+    def __eq__(self, other: typing.Any) -> bool:
+        ...
+    def __getstate__(self) -> int:
+        ...
+    def __hash__(self) -> int:
+        ...
+    def __index__(self) -> int:
+        ...
+    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __int__(self) -> int:
+        ...
+    @typing.overload
+    def __ne__(self, other: PlanCriterion) -> bool:
+        ...
+    @typing.overload
+    def __ne__(self, other: typing.Any) -> bool:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __str__(self) -> str:
+        ...
+    @property
+    def name(self) -> str:
+        ...
+    @property
+    def value(self) -> int:
+        ...
+class PlanOptions:
+    criterion: PlanCriterion
+    identification: IdentificationOptions
+    def __init__(self, poses: typing.SupportsInt | typing.SupportsIndex = 0, target_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, max_poses: typing.SupportsInt | typing.SupportsIndex = 0, noise_m: typing.SupportsFloat | typing.SupportsIndex = 2e-05, harmonics: typing.SupportsInt | typing.SupportsIndex = 32, coverage_share: typing.SupportsFloat | typing.SupportsIndex = 1.0, exchange_passes: typing.SupportsInt | typing.SupportsIndex = 1, criterion: PlanCriterion = ..., identification: IdentificationOptions = ...) -> None:
+        ...
+    @property
+    def coverage_share(self) -> float:
+        ...
+    @coverage_share.setter
+    def coverage_share(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def exchange_passes(self) -> int:
+        ...
+    @exchange_passes.setter
+    def exchange_passes(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def harmonics(self) -> int:
+        ...
+    @harmonics.setter
+    def harmonics(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_poses(self) -> int:
+        ...
+    @max_poses.setter
+    def max_poses(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def noise_m(self) -> float:
+        ...
+    @noise_m.setter
+    def noise_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def poses(self) -> int:
+        ...
+    @poses.setter
+    def poses(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def target_m(self) -> float:
+        ...
+    @target_m.setter
+    def target_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+class PlanCoverage:
+    @property
+    def cells(self) -> int:
+        ...
+    @property
+    def covered(self) -> int:
+        ...
+    @property
+    def joint(self) -> str:
+        ...
+    @property
+    def max_gap_rad(self) -> float:
+        ...
+class PlanResult:
+    @property
+    def condition_number(self) -> float:
+        ...
+    @property
+    def coverage(self) -> list[PlanCoverage]:
+        ...
+    @property
+    def observability_index(self) -> float:
+        ...
+    @property
+    def params(self) -> list[ParamEstimate]:
+        ...
+    @property
+    def predicted_measured_rms_m(self) -> float:
+        ...
+    @property
+    def predicted_rms_by_n_m(self) -> list[float]:
+        ...
+    @property
+    def predicted_rms_m(self) -> float:
+        ...
+    @property
+    def rank(self) -> int:
+        ...
+    @property
+    def selected(self) -> list[int]:
+        ...
+    @property
+    def time_s(self) -> float:
+        ...
+    @property
+    def travel_rad(self) -> float:
         ...
 class DomainPolicy:
     """
@@ -1364,6 +1527,7 @@ class Calibration:
         ...
 class CalibrateOptions:
     blocked_cv: bool
+    data_name: str
     identification: IdentificationOptions
     joint_errors: JointErrorOptions
     def __init__(self) -> None:
@@ -1409,6 +1573,12 @@ class CalibrateOptions:
         ...
     @hidden_grid.setter
     def hidden_grid(self, arg0: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def holdout_every(self) -> int:
+        ...
+    @holdout_every.setter
+    def holdout_every(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
         ...
     @property
     def huber_m(self) -> float:
@@ -1499,6 +1669,10 @@ class CandidateScore:
     def time_s(self) -> float:
         ...
 class CalibrateReport:
+    def to_json(self) -> str:
+        """
+        The report as the calibration file stores it (JSON, mm, units in the keys)
+        """
     @property
     def chosen(self) -> str:
         ...
@@ -1525,6 +1699,9 @@ class CalibrateReport:
         ...
     @property
     def n(self) -> int:
+        ...
+    @property
+    def n_holdout(self) -> int:
         ...
     @property
     def reason(self) -> str:
@@ -1648,7 +1825,7 @@ class CompensatorOutput:
         ...
 class Compensator:
     @staticmethod
-    def from_model_file(path: str, options: CompensatorOptions = ..., robot: RobotModel | None = None, T_world_frame: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"] = ..., cnfg: str = '') -> Compensator:
+    def from_model_file(path: str, options: CompensatorOptions = ..., robot: RobotModel | None = None, T_world_uframe: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"] = ..., cnfg: str = '') -> Compensator:
         ...
     def __init__(self, calibration: Calibration, options: CompensatorOptions = ...) -> None:
         ...
@@ -1685,12 +1862,20 @@ def blocked_folds(Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 
     ...
 def calibrate(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], options: CalibrateOptions = ...) -> CalibrateResult:
     ...
+def calibrated_urdf(calibration: Calibration) -> str:
+    """
+    The nominal URDF with the calibration's identified joint origins and zero offsets, as text
+    """
 def calibration_candidates() -> list[str]:
     ...
 def check_reachability(ik: AnalyticIK, T_world_tcp: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], cnfg: typing.Any = '') -> Reachability:
     ...
 def comp_status_name(arg0: CompStatus) -> str:
     ...
+def detect_format(text: bytes) -> str:
+    """
+    'elmcal-calibration', 'elmcal-model' or '' for a file's bytes
+    """
 def executable(status: CompStatus) -> bool:
     """
     Does a compensation with this status carry joints to execute?
@@ -1725,6 +1910,8 @@ def name_of(arg0: Task) -> str:
     ...
 def parse_activation(arg0: str) -> Activation:
     ...
+def plan_poses(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], T_meas_base: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], p_tip: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"], options: PlanOptions = ...) -> PlanResult:
+    ...
 def random_folds(N: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex = 0) -> list[CvFold]:
     ...
 def register_frame(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], tool_start_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> IdentificationResult:
@@ -1738,6 +1925,10 @@ def select_by_loo(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 
 def simd_level() -> str:
     """
     SIMD level of the ELM kernels: 'x86-64-v4', 'x86-64-v3' or 'baseline' (lower it with ELMCAL_SIMD)
+    """
+def write_file_atomic(path: typing.Any, data: bytes, what: str = 'file') -> None:
+    """
+    The core's one file writer (elmcal::AtomicFile): a regular file through a temporary one and a rename, a symlink's target likewise, a device or FIFO written through; errors named (ENOSPC, EFBIG, ...).
     """
 MODEL_FORMAT_VERSION: int = 1
 __version__: str = '0.2.0'

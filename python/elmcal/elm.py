@@ -47,10 +47,6 @@ except ImportError:  # pragma: no cover - exercised only without scikit-learn
             return float(np.mean(self.predict(X) == np.asarray(y)))
 
 
-HIDDEN_GRID = (10, 20, 40, 80, 160, 320, 640, 1280)  # capped at half the samples
-LAMBDA_GRID = tuple(10.0 ** np.arange(-10, 1))
-
-
 def _as_2d(X, what="X"):
     X = np.asarray(X, dtype=float)
     if X.ndim == 1:
@@ -101,7 +97,9 @@ class ELMRegressor(RegressorMixin, _ELMBase):
 
     Parameters: n_hidden (int or "auto"), activation ("sig", "sin", "hardlim",
     "tanh", "rbf"), init ("huang" as the thesis, or "standardized"), solver
-    ("cod" Moore-Penrose, or "ridge"), alpha (ridge regularisation), random_state."""
+    ("cod" Moore-Penrose, or "ridge"), alpha (ridge regularisation), random_state. With "auto" on
+    more than SelectionGrid.max_rows rows (10,000) the choice is made on a seeded subset of them
+    and the model then fitted on all (memory per row: the inputs and outputs only)."""
 
     def fit(self, X, y):
         X = _as_2d(X)
@@ -115,8 +113,14 @@ class ELMRegressor(RegressorMixin, _ELMBase):
         if isinstance(hidden, str):
             if hidden != "auto":
                 raise InputError(f"n_hidden must be an integer or 'auto', got '{hidden}'")
-            grid = [h for h in HIDDEN_GRID if h <= max(10, X.shape[0] // 2)]
-            sel = core.select_by_loo(X, Y, grid, list(LAMBDA_GRID),
+            defaults = core.SelectionGrid()  # one set of defaults: the C++ struct
+            Xs, Ys = X, Y
+            if X.shape[0] > defaults.max_rows:  # select on a seeded subset; the final fit takes every row
+                rows = np.sort(np.random.default_rng(self.random_state).choice(X.shape[0], defaults.max_rows,
+                                                                               replace=False))
+                Xs, Ys = X[rows], Y[rows]
+            grid = [h for h in defaults.hidden if h <= max(10, Xs.shape[0] // 2)]
+            sel = core.select_by_loo(Xs, Ys, grid, list(defaults.alpha),
                                       _options(grid[0], self.activation, self.init, "ridge", 1.0, self.random_state))
             hidden, alpha, solver = sel.hidden, sel.alpha, "ridge"
             self.selection_ = sel

@@ -21,7 +21,7 @@ from . import calibration as C
 from . import core
 from . import measurements as M
 from .core import InputError
-from .workflow import error_stats
+from .stats import error_stats
 
 #: An after-error beyond IMPLAUSIBLE_FACTOR x before + IMPLAUSIBLE_OFFSET_MM is no figure but a model
 #: that does not belong to the data.
@@ -81,15 +81,15 @@ def _tracker_frame(cal, data: dict, data_path, reregister) -> dict:
 
 def _user_frame(cal, data: dict, data_path) -> dict:
     """An error model of `fit`: before |measured - commanded|, after |measured - predicted|."""
-    from . import workflow as W
+    from . import error_models
 
-    E = W.errors_mm(data, data_path)
+    E = error_models.errors_mm(data, data_path)
     everything = np.ones(len(E), bool)
     P = M.require(data, "measured_mm", data_path, "evaluation")
     hint = "Was it made for another robot, tool or user frame?"
     if cal.robot_free:  # relative to the file's own nominal points
         inputs = "xyz" if cal.residual_inputs == core.ResidualInputs.point else "joints"
-        X, _ = W.model_inputs(data, inputs, data_path)
+        X, _ = error_models.model_inputs(data, inputs, data_path)
         if X.shape[1] != (3 if inputs == "xyz" else cal.dof):
             raise InputError(f"{data_path}: the error model takes {cal.dof} joints, the file has {X.shape[1]}")
         e_hat, inside = cal.predict_error(X)
@@ -102,9 +102,11 @@ def _user_frame(cal, data: dict, data_path) -> dict:
         c = cal.cell
         from . import comau
 
-        cell = W.Cell(cal.nominal.with_tool(cal.T_tip_tool), comau.transform_to_pos(c.T_base_uframe), c.cnfg,
+        from .cell import Cell
+
+        the_cell = Cell(cal.nominal.with_tool(cal.T_tip_tool), comau.transform_to_pos(c.T_base_uframe), c.cnfg,
                       tuple(c.orientation_zyz_deg))
-        Q, ok = cell.joints_for(M.require(data, "xyz_mm", data_path, "evaluation"))
+        Q, ok = the_cell.joints_for(M.require(data, "xyz_mm", data_path, "evaluation"))
         if not ok.all():
             raise InputError(f"{data_path}: {int((~ok).sum())} commanded pose(s) unreachable for the nominal robot")
     return {"before_mm": E, "after_mm": P - cal.predict(Q) * 1000.0, "evaluated": everything, "Q": Q,
@@ -113,12 +115,12 @@ def _user_frame(cal, data: dict, data_path) -> dict:
 
 def _legacy_model(model_path, data: dict, data_path) -> dict:
     """An elmcal-model file of elmcal 0.1 (an ELM on commanded xyz or joints)."""
-    from . import workflow as W
+    from . import error_models
 
-    E = W.errors_mm(data, data_path)
+    E = error_models.errors_mm(data, data_path)
     elm, meta = core.load_model(str(model_path))
     inputs = "joints" if meta.inputs[0].startswith("j") else "xyz"
-    X, names = W.model_inputs(data, inputs, data_path)
+    X, names = error_models.model_inputs(data, inputs, data_path)
     if names != list(meta.inputs):
         raise InputError(f"{data_path}: the model takes {list(meta.inputs)}, the file has {names}")
     everything = np.ones(len(E), bool)
@@ -140,21 +142,33 @@ def coverage(cal, Q) -> dict:
     return out
 
 
-def errors_of(model_path, data: dict, data_path="data", reregister=0, check=True) -> dict:
+def load_model(path):
+    """A calibration file as a Calibration; None for an elmcal-model file of elmcal 0.1 (the one
+    format detector is the core's)."""
+    from .io import read_bytes
+
+    fmt = core.detect_format(read_bytes(path, "calibration file"))
+    if fmt == "elmcal-model":
+        return None
+    return core.Calibration.load(str(path))
+
+
+def errors_of(model, data: dict, data_path="data", reregister=0, check=True, force=False) -> dict:
     """Per-pose error vectors before and after any calibration or error model (what reports plot):
     before_mm, after_mm (n x 3, the evaluated poses), evaluated (mask over the file), in_domain (per
     evaluated pose: every part of the model applies), frame ("tracker", "user" or "file"),
     before_is (what before means), as_measured_mm and nominal_registered_mm where the file allows,
-    coverage, calibration. Refused (InputError) when the after-error is implausible."""
-    from .io import is_calibration_file
-
-    if not is_calibration_file(model_path):
+    coverage, calibration. Refused (InputError) when the after-error is implausible. `model`: a
+    Calibration, or the path of a calibration file or of an elmcal-model file."""
+    cal = model if isinstance(model, core.Calibration) else load_model(model)
+    model_path = model if not isinstance(model, core.Calibration) else "the calibration"
+    _screen(cal, data, data_path, reregister, force)
+    if cal is None:
         if reregister:
             raise InputError(f"--reregister applies to calibrations made by elmcal calibrate; {model_path} is an "
                              "error model of elmcal fit (user frame)")
         r = _legacy_model(model_path, data, data_path)
     else:
-        cal = core.Calibration.load(str(model_path))
         if cal.robot_free or not cal.cell.targets_in_measurement_frame:
             if reregister:
                 raise InputError("--reregister applies to calibrations made by elmcal calibrate (tracker frame); "
@@ -179,11 +193,24 @@ def errors_of(model_path, data: dict, data_path="data", reregister=0, check=True
     return r
 
 
-def evaluate_any(model_path, data: dict, data_path="data", reregister=0) -> dict:
+def _screen(cal, data, data_path, reregister, force) -> None:
+    """elmcal.plausibility before an evaluation: the joints within the calibration robot's limits,
+    enough distinct poses (12 to re-register on, else 3)."""
+    from . import plausibility
+
+    key = "joints_deg" if data.get("joints_deg") is not None else "xyz_mm"
+    if data.get(key) is None:
+        return
+    plausibility.check_distinct(data[key], data_path, need=12 if reregister else 3, what="an evaluation")
+    if cal is not None and not cal.robot_free and key == "joints_deg" and data[key].shape[1] == cal.dof:
+        plausibility.check_joints(cal.nominal, data[key], data_path, force)
+
+
+def evaluate_any(model_path, data: dict, data_path="data", reregister=0, force=False) -> dict:
     """`elmcal evaluate`: the statistics of errors_of, named: before (and what it is), after, the
     raw error as measured and the nominal robot re-registered on the data where the file allows,
     and where the calibration's parts apply."""
-    r = errors_of(model_path, data, data_path, reregister)
+    r = errors_of(model_path, data, data_path, reregister, force=force)
     cal = r["calibration"]
     out = {"n": int(r["evaluated"].sum()), "before": error_stats(r["before_mm"]), "before_is": r["before_is"],
            "after": error_stats(r["after_mm"]), "frame": r["frame"]}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
+import signal
 import tempfile
 
 import numpy as np
@@ -11,53 +13,94 @@ import numpy as np
 from .core import InputError
 
 
-def _mode_for(path) -> int:
-    """The permissions an ordinary write would give: the existing file's, else 0666 minus the umask."""
+def write_bytes_atomic(path, data: bytes, what="file"):
+    """The core's one file writer (elmcal::AtomicFile): a regular file is replaced as one unit (a
+    temporary file beside it, then a rename: a failure keeps the old one), a symlink's target
+    likewise, a device or FIFO written through; a full disk or a size limit is a named error."""
+    from . import core
+
     try:
-        return os.stat(path).st_mode & 0o7777
-    except OSError:
-        mask = os.umask(0)
-        os.umask(mask)
-        return 0o666 & ~mask
+        with signals_deferred():
+            core.write_file_atomic(os.fspath(path), bytes(data), what)
+    except core.Error as e:
+        raise InputError(str(e)) from None
+
+
+def write_text_atomic(path, text: str, what="file"):
+    write_bytes_atomic(path, text.encode("utf-8"), what)
+
+
+_DEFERRED = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 
 
 @contextlib.contextmanager
-def atomic_path(path):
-    """Yield a temporary path beside `path`; rename it onto `path` only if the
-    block succeeds, so a failed write never leaves a half-written file."""
+def signals_deferred():
+    """Hold SIGTERM, SIGINT and SIGHUP back while a write runs: a signal that arrives is noted and
+    raised again when the write is done, so a kill lands before the write or after it, never in its
+    middle. (Outside writes the CLI dies at once on SIGTERM, even inside long computations of the
+    core.) Only the main thread may change handlers; elsewhere this does nothing."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got = []
+    old = {s: signal.signal(s, lambda signum, _frame: got.append(signum)) for s in _DEFERRED}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        for s in dict.fromkeys(got):  # each once, in the order they came
+            signal.raise_signal(s)
+
+
+@contextlib.contextmanager
+def atomic_path(path, what="file"):
+    """Yield a scratch path (in a private temporary folder) to write into; when the block succeeds,
+    its bytes go to `path` through write_bytes_atomic (so a failed write never leaves a half-written
+    file, and devices, FIFOs and symlinks are treated as the core treats them)."""
     path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    try:
-        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
-    except OSError as e:
-        raise InputError(f"cannot write '{path}': {e.strerror}") from None
-    os.close(fd)
-    try:
-        yield tmp
-        os.chmod(tmp, _mode_for(path))  # mkstemp makes 0600; an output is an ordinary file
-        os.replace(tmp, path)
-    except BaseException as e:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        if isinstance(e, OSError):  # a full disk, a size limit, a read-only folder: named, the old file kept
-            raise InputError(f"cannot write '{path}': {e.strerror or e}") from None
-        raise
+    with signals_deferred(), tempfile.TemporaryDirectory(prefix="elmcal-") as d:
+        tmp = os.path.join(d, os.path.basename(path) or "out")
+        try:
+            yield tmp
+        except OSError as e:  # EFBIG, ENOSPC, ... while the bytes were made: nothing written to `path`
+            raise InputError(f"cannot write {what} '{path}': {e.strerror or e} (nothing written; "
+                             "the old file, if any, is kept)") from None
+        with open(tmp, "rb") as f:
+            data = f.read()
+        write_bytes_atomic(path, data, what)
 
 
-def write_text_atomic(path, text: str):
-    with atomic_path(path) as tmp:
-        with open(tmp, "w") as f:
-            f.write(text)
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")  # ASCII digits only
+
+
+def excerpt(text, limit: int = 60) -> str:
+    """A bounded, escaped excerpt of bad input for a message (control bytes and long lines shown safely)."""
+    t = str(text)
+    out = t[:limit].encode("unicode_escape").decode("ascii")
+    return out + (f"... ({len(t)} characters)" if len(t) > limit else "")
+
+
+def _float_or_none(token):
+    try:
+        return float(token)
+    except ValueError:
+        return None
 
 
 def parse_number(token: str, where: str) -> float:
-    """A finite float from text; the error names `where` and the token."""
-    try:
-        v = float(token)
-    except ValueError:
-        raise InputError(f"{where}'{token}' is not a number") from None
+    """A finite float from a plain decimal (sign, digits, point, exponent: no '1_000', 'inf', hex);
+    the error names `where` and an excerpt of the token."""
+    if not _DECIMAL.fullmatch(token):
+        if token.strip().lstrip("+-").lower() in ("nan", "inf", "infinity"):
+            raise InputError(f"{where}'{excerpt(token)}' is not finite")
+        raise InputError(f"{where}'{excerpt(token)}' is not a number" + (
+            " (plain decimals only: digits, a point, an exponent)" if _float_or_none(token) is not None else ""))
+    v = float(token)
     if not np.isfinite(v):
-        raise InputError(f"{where}'{token}' is not finite")
+        raise InputError(f"{where}'{excerpt(token)}' is not finite")
     return v
 
 
@@ -100,12 +143,18 @@ def read_text(path, what="file") -> str:
     return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
-def is_calibration_file(path) -> bool:
-    """True for a calibration file (format elmcal-calibration), false for another JSON
-    (an elmcal-model file). \raises InputError when the file cannot be read."""
+def read_bytes(path, what="file") -> bytes:
+    """A file's bytes; \raises InputError naming the file when it cannot be read."""
     try:
         with open(path, "rb") as f:
-            text = f.read()
+            return f.read()
     except OSError as e:
-        raise InputError(f"cannot open '{path}': {e.strerror}") from None
-    return b'"elmcal-calibration"' in text  # JSON keys may come in any order
+        raise InputError(f"cannot open {what} '{path}': {e.strerror}") from None
+
+
+def is_calibration_file(path) -> bool:
+    """True for a calibration file (format elmcal-calibration), false for another file (an
+    elmcal-model file): the core's one detector. \raises InputError when the file cannot be read."""
+    from . import core
+
+    return core.detect_format(read_bytes(path, "calibration file")) == "elmcal-calibration"

@@ -45,25 +45,38 @@ def read(path) -> dict:
     return {h: data[:, k] for k, h in enumerate(head)}
 
 
-def convert(path, out):
-    """Write an IPA file as an elmcal measurement CSV: joints [deg], commanded T-Mac
-    point [mm] and orientation (ZYZ deg) in base_link, measured point [mm] in the
-    tracker frame (register before comparing), temperature."""
+#: The two series of the data set, as laid out in its folder.
+SERIES = {"A": "Series_A/measurements_grid.csv", "B": "Series_B/measurements_joint_configurations.csv"}
+
+
+def load(path) -> dict:
+    """An IPA file as the measurement dict `elmcal.measurements.read` returns: joints [deg],
+    commanded T-Mac point [mm] and orientation (ZYZ deg) in base_link, measured point [mm] in the
+    tracker frame (frame "tracker": register before comparing), temperature, pose ids."""
     d = read(path)
     n = len(d["Timestamp"])
-    joints = np.degrees(np.column_stack([d[j] for j in JOINTS]))
-    xyz = np.column_stack([d["Goal x"], d["Goal y"], d["Goal z"]]) * 1000.0
     ori = np.empty((n, 3))
     for i in range(n):
         T = np.eye(4)
         T[:3, :3] = rpy_to_matrix(d["Goal roll"][i], d["Goal pitch"][i], d["Goal yaw"][i])
         ori[i] = comau.transform_to_pos(T)[3:]
-    meas = np.column_stack([d["measurement_x"], d["measurement_y"], d["measurement_z"]])
-    temp = d.get("measurement_temperature")
-    M.write(out, joints_deg=joints, xyz_mm=xyz, orientation_deg=ori, measured_mm=meas,
-            temperature_C=temp, pose=[f"{int(t)}" if t == int(t) else f"{t:.6g}" for t in d["Timestamp"]],
+    out = {"joints_deg": np.degrees(np.column_stack([d[j] for j in JOINTS])),
+           "xyz_mm": np.column_stack([d["Goal x"], d["Goal y"], d["Goal z"]]) * 1000.0, "orientation_deg": ori,
+           "measured_mm": np.column_stack([d["measurement_x"], d["measurement_y"], d["measurement_z"]]),
+           "pose": np.array([f"{int(t)}" if t == int(t) else f"{t:.6g}" for t in d["Timestamp"]]),
+           "frame": "tracker"}
+    if "measurement_temperature" in d:
+        out["temperature_C"] = d["measurement_temperature"]
+    return out
+
+
+def convert(path, out):
+    """Write an IPA file as an elmcal measurement CSV (`load`); returns the number of poses."""
+    d = load(path)
+    M.write(out, joints_deg=d["joints_deg"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
+            measured_mm=d["measured_mm"], temperature_C=d.get("temperature_C"), pose=d["pose"],
             comments=[f"converted from IPA file {path} (Landgraf et al., IEEE CASE 2021, MIT licence)",
                       "frames: x_mm,y_mm,z_mm and e*_deg commanded T-Mac pose in base_link; "
                       "mx_mm,my_mm,mz_mm measured in the TRACKER frame: register before comparing",
                       "measured_frame: tracker"])
-    return n
+    return len(d["pose"])

@@ -21,6 +21,11 @@ import numpy as np
 from .core import InputError
 from .io import atomic_path, parse_number, read_text
 
+_FRAME = re.compile(r"#\s*measured[_ ]frame\s*:\s*(\w+)", re.IGNORECASE)
+#: Physical ranges of a measurement file's fields: beyond them a value is a corrupt field, not a measurement.
+MAX_ABS_MM = 1e6
+MAX_ABS_DEG = 1e5
+
 XYZ = ["x_mm", "y_mm", "z_mm"]
 MEAS = ["mx_mm", "my_mm", "mz_mm"]
 ORI = ["e1_deg", "e2_deg", "e3_deg"]
@@ -64,8 +69,9 @@ def read(path) -> dict:
     header, rows, frame = None, [], "same"
     for no, line in enumerate(lines, 1):
         s = line.strip()
-        if s.startswith("# measured_frame:"):
-            frame = s.split(":", 1)[1].strip()
+        m = _FRAME.match(s)
+        if m:  # "# measured_frame: tracker", "#measured_frame:tracker", "# Measured_Frame: Tracker"
+            frame = m.group(1).lower()
         if not s or s.startswith("#"):
             continue
         fields = [t.strip() for t in s.split(",")]
@@ -102,7 +108,11 @@ def read(path) -> dict:
         out = np.empty((len(rows), len(names)))
         for r, (no, fields) in enumerate(rows):
             for k, c in enumerate(names):
-                out[r, k] = parse_number(fields[idx[c]], f"{path}: line {no}, column {c}: ")
+                v = parse_number(fields[idx[c]], f"{path}: line {no}, column {c}: ")
+                limit = MAX_ABS_DEG if c.endswith("_deg") else MAX_ABS_MM if c.endswith("_mm") else 1e3
+                if not abs(v) <= limit:
+                    raise InputError(f"{path}: line {no}, column {c}: {v:g} is outside the physical range +-{limit:g}")
+                out[r, k] = v
         return out
 
     res = {"pose": [f[idx["pose"]] if "pose" in idx else str(r + 1) for r, (no, f) in enumerate(rows)],
@@ -120,6 +130,21 @@ def read(path) -> dict:
                 raise InputError(f"{path}: {key[:-3]} columns look like metres (largest |value| {big:.3g}); "
                                  "elmcal measurement files are in millimetres")
     return res
+
+
+def select_rows(data: dict, mask) -> dict:
+    """The measurement dict restricted to the poses in mask (per-pose arrays and lists)."""
+    mask = np.asarray(mask, bool)
+    n = len(mask)
+    out = {}
+    for k, v in data.items():
+        if isinstance(v, np.ndarray) and v.shape[:1] == (n,):
+            out[k] = v[mask]
+        elif isinstance(v, list) and len(v) == n:
+            out[k] = [x for x, m in zip(v, mask) if m]
+        else:
+            out[k] = v
+    return out
 
 
 def require(data: dict, key: str, path: str, why: str):

@@ -7,7 +7,8 @@ whole job done, 0..1). The services never print; the CLI passes a :class:`Progre
 - on a terminal, a tqdm bar on stderr (the stage as its description);
 - otherwise (a log, a pipe, CI), one plain line per stage on stderr;
 - nothing with ``quiet``. Never anything on stdout (``--json`` output stays clean).
-Jobs done within ``delay_s`` (0.3 s) show nothing: only long jobs talk.
+Jobs done within ``delay_s`` (0.3 s) write no lines: only long jobs talk into a log; a bar shows
+from the first stage and is cleared at the end, so the result starts on a clean line.
 """
 from __future__ import annotations
 
@@ -53,11 +54,10 @@ class Progress:
     def __call__(self, stage: str, fraction: float) -> None:
         if self.quiet:
             return
-        if self.elapsed_s < self.delay_s:  # a quick job says nothing
-            self._stage = stage
-            return
-        if self.bar:
+        if self.bar:  # from the first stage (a quick job's bar is cleared at the end: nothing stays)
             self._bar(stage, fraction)
+        elif self.elapsed_s < self.delay_s:  # a quick job writes no lines into a log
+            pass
         elif stage != self._shown:
             print(f"  ... {self.job}: {stage}", file=self.stream, flush=True)
             self._shown = stage

@@ -16,6 +16,8 @@ import base64
 import datetime as _dt
 import json
 import os
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,8 +27,8 @@ from . import __version__, core
 from . import calibration as C
 from . import evaluation as E
 from . import measurements as M
-from .io import read_text, write_text_atomic
-from .workflow import error_stats
+from .io import signals_deferred, write_text_atomic
+from .stats import error_stats, iso9283_ap_rp
 
 
 #: The page and figure files of a report.
@@ -39,21 +41,6 @@ class ReportFiles:
     html: str
     figures: list = field(default_factory=list)
     summary: dict = field(default_factory=dict)
-
-
-def select_rows(data: dict, mask) -> dict:
-    """The measurement dict restricted to the poses in mask (per-pose arrays and lists)."""
-    mask = np.asarray(mask, bool)
-    n = len(mask)
-    out = {}
-    for k, v in data.items():
-        if isinstance(v, np.ndarray) and v.shape[:1] == (n,):
-            out[k] = v[mask]
-        elif isinstance(v, list) and len(v) == n:
-            out[k] = [x for x, m in zip(v, mask) if m]
-        else:
-            out[k] = v
-    return out
 
 
 def iso9283_repeats(joints_deg, before_mm, after_mm, min_repeats=3) -> list:
@@ -70,12 +57,10 @@ def iso9283_repeats(joints_deg, before_mm, after_mm, min_repeats=3) -> list:
     for k, idx in groups.items():
         if len(idx) < min_repeats:
             continue
-        b, a = before_mm[idx], after_mm[idx]
-        l = np.linalg.norm(b - b.mean(axis=0), axis=1)  # measured minus a fixed command: same spread
+        ap_before, rp = iso9283_ap_rp(before_mm[idx])  # measured minus a fixed command: the same spread
+        ap_after, _ = iso9283_ap_rp(after_mm[idx])
         rows.append({"pose": f"J({', '.join(f'{v:.1f}' for v in k)})", "n": len(idx),
-                     "AP_before_mm": float(np.linalg.norm(b.mean(axis=0))),
-                     "AP_after_mm": float(np.linalg.norm(a.mean(axis=0))),
-                     "RP_mm": float(l.mean() + 3 * l.std(ddof=1))})
+                     "AP_before_mm": ap_before, "AP_after_mm": ap_after, "RP_mm": rp})
     return rows
 
 
@@ -89,8 +74,16 @@ def _domain_columns(file_json: dict, data: dict):
     dom = res.get("domain")
     if not dom:
         return None
-    names = list(res.get("model", {}).get("inputs", []))
-    cols = {f"j{i + 1}_deg": ("joints_deg", i) for i in range(64)}
+    lower, upper = np.asarray(dom["lower"], float), np.asarray(dom["upper"], float)
+    # The domain spans the domain inputs (every joint, or the point), not only the joints the
+    # learned part reads: one row per domain input.
+    if res.get("domain_inputs", res.get("inputs")) == "joints_deg":
+        names = [f"j{i + 1}_deg" for i in range(len(lower))]
+    else:
+        names = list(M.XYZ)
+    if len(names) != len(lower):
+        return None
+    cols = {f"j{i + 1}_deg": ("joints_deg", i) for i in range(len(lower))}
     cols.update({n: ("xyz_mm", i) for i, n in enumerate(M.XYZ)})
     vals = []
     for n in names:
@@ -98,7 +91,7 @@ def _domain_columns(file_json: dict, data: dict):
         if key is None or data.get(key) is None:
             return None
         vals.append(np.asarray(data[key])[:, i])
-    return names, np.asarray(dom["lower"], float), np.asarray(dom["upper"], float), np.column_stack(vals)
+    return names, lower, upper, np.column_stack(vals)
 
 
 def _joint_curves(cal):
@@ -121,14 +114,19 @@ def _joint_curves(cal):
     return out
 
 
-def gather(calibration_path, data: dict, data_path="data", reregister=0, mask=None) -> dict:
-    """Everything the report shows, as numbers (no figures yet)."""
-    cal = C.Calibration.load(str(calibration_path))
-    fj = json.loads(read_text(calibration_path, "calibration file"))
+def gather(model, data: dict, data_path="data", reregister=0, mask=None, force=False) -> dict:
+    """Everything the report shows, as numbers (no figures yet). `model`: a Calibration (what
+    calibrate holds in memory) or the path of a calibration or model file."""
+    cal = model if isinstance(model, core.Calibration) else E.load_model(model)
+    calibration_path = getattr(cal, "_path", None) or (model if not isinstance(model, core.Calibration) else "(in memory)")
+    if cal is None:
+        raise core.InputError(f"{model}: an elmcal-model file of elmcal 0.1 has no report: evaluate it instead, or "
+                              "re-run elmcal fit to write a calibration file")
+    fj = json.loads(cal.to_json())  # the calibration in memory, as the core writes it (no file read back)
     rep = fj.get("report", {})
-    sub = data if mask is None else select_rows(data, mask)
-    ev = E.errors_of(calibration_path, sub, data_path, reregister)
-    evd = select_rows(sub, ev["evaluated"])
+    sub = data if mask is None else M.select_rows(data, mask)
+    ev = E.errors_of(cal, sub, data_path, reregister, force=force)
+    evd = M.select_rows(sub, ev["evaluated"])
     before, after = np.asarray(ev["before_mm"]), np.asarray(ev["after_mm"])  # both on the evaluated poses
     params = C.report_parameters(cal)
     ident = rep.get("identification") or {}
@@ -160,25 +158,53 @@ def _embed(path: str) -> str:
     return "data:image/png;base64," + base64.b64encode(Path(path).read_bytes()).decode("ascii")
 
 
-def write(calibration_path, data_path, out_dir, reregister=0, mask=None, title=None, data=None) -> ReportFiles:
+def write(model, data_path, out_dir, reregister=0, mask=None, title=None, data=None, force=False) -> ReportFiles:
     """Write the report of a calibration on a validation set into out_dir (an existing folder):
     report.html (self-contained) and one PNG per figure. `mask` restricts the set to some poses
     (calibrate --report: the held-out ones); `data` is the measurement dict if already read."""
-    from . import report_figures as F
     from .core import InputError
 
     if not os.path.isdir(out_dir):
         raise InputError(f"report folder '{out_dir}' does not exist")
     data = M.read(data_path) if data is None else data
-    g = gather(calibration_path, data, data_path, reregister, mask)
-    figs = F.all_figures(g, out_dir)
-    html = render(g, figs, title or f"Calibration report: {g['source']['robot']} ({g['source']['kind']})")
+    g = gather(model, data, data_path, reregister, mask, force)
+    # The report is written as one unit: every file into a scratch folder first; only when all of
+    # them are made do they replace the old report's (a report without a figure removes the old one).
+    with signals_deferred():  # a kill lands before the report or after it
+        figs = _write_unit(g, out_dir, title)
     page = os.path.join(out_dir, HTML_NAME)
-    write_text_atomic(page, html)
+    figures = [os.path.join(out_dir, os.path.basename(f["path"])) for f in figs]
     summary = {"n": int(len(g["after_mm"])), "before": g["before"], "after": g["after"],
                "in_domain_fraction": float(g["in_domain"].mean()) if len(g["in_domain"]) else 0.0,
                "chosen": g["report"].get("chosen", g["source"]["kind"])}
-    return ReportFiles(html=page, figures=[f["path"] for f in figs], summary=summary)
+    return ReportFiles(html=page, figures=figures, summary=summary)
+
+
+def _write_unit(g, out_dir, title) -> list:
+    """The page and figures into a scratch folder, then over the old report's (see write)."""
+    from . import report_figures as F
+    from .core import InputError
+
+    try:
+        scratch = tempfile.mkdtemp(prefix=".elmcal-report-", dir=out_dir)
+    except OSError as e:
+        raise InputError(f"cannot write into the report folder '{out_dir}': {e.strerror}") from None
+    try:
+        figs = F.all_figures(g, scratch)
+        html = render(g, figs, title or f"Calibration report: {g['source']['robot']} ({g['source']['kind']})")
+        write_text_atomic(os.path.join(scratch, HTML_NAME), html)
+        made = {os.path.basename(f["path"]) for f in figs} | {HTML_NAME}
+        for name in F.FIGURE_FILES:  # the old report's figures this one does not have
+            if name not in made and os.path.isfile(os.path.join(out_dir, name)):
+                os.remove(os.path.join(out_dir, name))
+        for name in sorted(made - {HTML_NAME}) + [HTML_NAME]:  # the page last: it names the figures
+            os.replace(os.path.join(scratch, name), os.path.join(out_dir, name))
+    except OSError as e:
+        raise InputError(f"cannot write the report into '{out_dir}': {e.strerror or e} (the old report, if any, "
+                         "is kept)") from None
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return figs
 
 
 def render(g: dict, figs: list, title: str) -> str:

@@ -12,6 +12,9 @@ import numpy as np
 from .plots import _plt, _save
 
 BEFORE, AFTER = "#c0504d", "#1f77b4"
+#: Every file a figure may be written to (a new report removes those it does not write).
+FIGURE_FILES = ("errors_histogram.png", "errors_per_pose.png", "errors_per_axis.png", "errors_workspace.png",
+                "joint_errors.png", "domain_coverage.png")
 
 
 def _entry(key, title, caption, path):

@@ -19,17 +19,34 @@ try:
 except ImportError:  # Python < 3.11
     import tomli as tomllib
 
-SECTIONS = {"geometry", "transmission", "compliance", "backlash", "thermal", "repeatability", "measurement"}
 G = 9.80665
 
 
 def preset_names() -> list[str]:
     folder = resources.files("elmcal") / "twins"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+    return sorted(["thesis"] + [p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")])
+
+
+def _thesis_config() -> dict:
+    """The thesis's "real" NS 12-1.85 as a twin configuration, from its one definition in the core
+    (GeometricPerturbation::thesis: upper arm +2 mm, forearm +3 mm, nothing else)."""
+    geometry = {}
+    for joint, p in GeometricPerturbation.thesis().joints.items():
+        g = {"length_mm": p.length_m * 1e3}
+        if p.zero_offset:
+            g["zero_offset_deg"] = float(np.degrees(p.zero_offset))
+        if np.any(p.origin_xyz_m):
+            g["origin_xyz_mm"] = [float(v) * 1e3 for v in p.origin_xyz_m]
+        if np.any(p.origin_rpy_rad):
+            g["origin_rpy_deg"] = [float(v) for v in np.degrees(p.origin_rpy_rad)]
+        geometry[joint] = g
+    return {"geometry": geometry, "_source": "twin preset 'thesis' (GeometricPerturbation::thesis)"}
 
 
 def load_config(name_or_path: str) -> dict:
     """A twin configuration from a preset name or a TOML file."""
+    if name_or_path == "thesis":
+        return _thesis_config()
     if name_or_path in preset_names():
         text = (resources.files("elmcal") / "twins" / f"{name_or_path}.toml").read_text()
         src = f"twin preset '{name_or_path}'"
@@ -42,14 +59,101 @@ def load_config(name_or_path: str) -> dict:
         cfg = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{src}: not valid TOML: {e}") from None
-    unknown = set(cfg) - SECTIONS
-    if unknown:
-        raise InputError(f"{src}: unknown section(s) {sorted(unknown)} (known: {sorted(SECTIONS)})")
     cfg["_source"] = src
     return cfg
 
 
+# The schema of a twin configuration: section -> key -> (kind, lower, upper). Kinds: "num" a number,
+# "vec3" three numbers, "vecn" one number per joint, "ints" whole numbers >= 1, "nums" numbers, "table3"
+# a table of link -> three numbers, "tablenum" a table of link -> a number. Sections geometry and
+# transmission are tables of joint -> these keys.
+SCHEMA = {
+    "geometry": {"origin_xyz_mm": ("vec3", -100.0, 100.0), "origin_rpy_deg": ("vec3", -10.0, 10.0),
+                 "zero_offset_deg": ("num", -10.0, 10.0), "length_mm": ("num", -100.0, 100.0)},
+    "transmission": {"harmonics": ("ints", 1, 1000), "sin_urad": ("nums", -1e5, 1e5), "cos_urad": ("nums", -1e5, 1e5)},
+    "compliance": {"stiffness_Nm_per_rad": ("vecn", 1e-3, 1e12), "payload_kg": ("num", 0.0, 1e4),
+                   "payload_com_mm": ("vec3", -1e4, 1e4), "link_mass_kg": ("tablenum", 0.0, 1e5),
+                   "link_com_mm": ("table3", -1e4, 1e4)},
+    "backlash": {"play_deg": ("vecn", 0.0, 10.0)},
+    "thermal": {"delta_T_K": ("num", -100.0, 100.0), "alpha_per_K": ("num", 0.0, 1e-3)},
+    "repeatability": {"rp_mm": ("num", 0.0, 10.0)},
+    "measurement": {"noise_um": ("num", 0.0, 1e5), "noise_um_per_m": ("num", 0.0, 1e5),
+                    "tracker_position_mm": ("vec3", -1e6, 1e6)},
+}
+PER_JOINT = {"geometry", "transmission"}
+SECTIONS = set(SCHEMA)
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_value(v, kind, lo, hi, where, dof):
+    """One value against its kind and range; a named InputError otherwise."""
+    def numbers(x, n=None):
+        if not isinstance(x, list) or not all(_is_num(e) for e in x):
+            raise InputError(f"{where}: expected a list of numbers, got {type(x).__name__}")
+        if n is not None and len(x) != n:
+            raise InputError(f"{where}: expected {n} values, got {len(x)}")
+        for e in x:
+            if not (lo <= e <= hi):  # also refuses nan and inf
+                raise InputError(f"{where}: {e!r} is outside the physical range {lo:g}..{hi:g}")
+    if kind == "num":
+        if not _is_num(v):
+            raise InputError(f"{where}: expected a number, got {type(v).__name__}")
+        if not (lo <= v <= hi):
+            raise InputError(f"{where}: {v!r} is outside the physical range {lo:g}..{hi:g}")
+    elif kind == "vec3":
+        numbers(v, 3)
+    elif kind == "vecn":
+        numbers(v, dof)
+    elif kind == "nums":
+        numbers(v)
+    elif kind == "ints":
+        numbers(v)
+        if any(e != int(e) for e in v):
+            raise InputError(f"{where}: expected whole numbers")
+    elif kind in ("table3", "tablenum"):
+        if not isinstance(v, dict):
+            raise InputError(f"{where}: expected a table of link = value, got {type(v).__name__}")
+        for link, x in v.items():
+            _check_value(x, "vec3" if kind == "table3" else "num", lo, hi, f"{where}.{link}", dof)
+
+
+def check_config(cfg: dict, src: str, dof: int) -> None:
+    """A twin configuration against SCHEMA: no unknown section or key, every value of its type and
+    shape and within its physical range; errors name the file and the field."""
+    unknown = set(cfg) - SECTIONS - {"_source"}
+    if unknown:
+        raise InputError(f"{src}: unknown section(s) {sorted(unknown)} (known: {sorted(SECTIONS)})")
+    for sec, keys in SCHEMA.items():
+        if sec not in cfg:
+            continue
+        body = cfg[sec]
+        if not isinstance(body, dict):
+            raise InputError(f"{src}: [{sec}] must be a table, got {type(body).__name__}")
+        tables = body.items() if sec in PER_JOINT else [(None, body)]
+        for name, d in tables:
+            where = f"{src}: [{sec}.{name}]" if name else f"{src}: [{sec}]"
+            if not isinstance(d, dict):
+                raise InputError(f"{where} must be a table, got {type(d).__name__}")
+            bad = set(d) - set(keys)
+            if bad:
+                raise InputError(f"{where}: unknown key(s) {sorted(bad)} (known: {sorted(keys)})")
+            for k, v in d.items():
+                kind, lo, hi = keys[k]
+                _check_value(v, kind, lo, hi, f"{where}.{k}", dof)
+        if sec == "transmission":
+            for name, d in body.items():
+                n = len(d.get("harmonics", []))
+                for k in ("sin_urad", "cos_urad"):
+                    if len(d.get(k, [])) != n:
+                        raise InputError(f"{src}: [transmission.{name}].{k}: {len(d.get(k, []))} values for {n} harmonics")
+
+
 def _vec(cfg, key, n, src):
+    if key not in cfg:
+        raise InputError(f"{src}: '{key}' is missing")
     v = np.asarray(cfg[key], dtype=float)
     if v.shape != (n,):
         raise InputError(f"{src}: '{key}' needs {n} values, got {v.size}")
@@ -69,6 +173,7 @@ class Twin:
         src = config.get("_source", "twin config")
         n = nominal.dof
         names = nominal.joint_names
+        check_config(config, src, n)
         # geometry (+ thermal growth of every non-zero origin)
         joints = {}
         for jname, d in config.get("geometry", {}).items():

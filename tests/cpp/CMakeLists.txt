@@ -8,7 +8,7 @@ add_executable(elmcal_tests
   test_compensator.cpp
   test_identification.cpp
   test_calibration.cpp
-  test_hardening.cpp)
+  test_bad_input.cpp)
 # test_elm_kernels.cpp reaches the internal kernels header.
 target_include_directories(elmcal_tests PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)
 target_link_libraries(elmcal_tests PRIVATE elmcal::elmcal GTest::gtest_main elmcal::kdl)

@@ -6,7 +6,7 @@ option(ELMCAL_LIBFUZZER "Link the fuzz targets with libFuzzer (clang)" OFF)
 set(ELMCAL_FUZZ_RUNS 3000 CACHE STRING "mutants per fuzz target in ctest")
 set(_corpus ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
 
-foreach(name calibration_json urdf targets)
+foreach(name calibration_json calibration_meaning urdf targets)
   if(ELMCAL_LIBFUZZER)
     add_executable(fuzz_${name} fuzz_${name}.cpp)
     target_compile_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)

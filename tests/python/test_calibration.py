@@ -8,6 +8,7 @@ import pytest
 
 import elmcal
 from elmcal import calibration as C
+from elmcal import compensation as K
 from elmcal import measurements as M
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -92,19 +93,19 @@ def test_too_few_poses_metres_and_outliers(ur10):
     assert err(robust) < 0.5 * err(plain)
 
 
-def test_calibrated_urdf_reproduces_identified_model(ur10):
+def test_calibrated_urdf_reproduces_the_calibrated_chain(ur10):
     Q, P, *_ = synthetic(ur10, n=300)
-    ident = C.identify(ur10, Q, P, C.register(ur10, Q, P, (0, 0, 100)))
-    text = C.calibrated_urdf(ur10, ident)
+    cal = C.fit_candidate(ur10, Q, P, "kinematic", (0, 0, 100))
+    assert any(p.identified and p.name.endswith(".zero") and p.value for p in cal.parameters)  # zero offsets folded
+    text = elmcal.core.calibrated_urdf(cal)  # the core writes it
     rob = elmcal.RobotModel.from_urdf_string(text)
-    a = C.points_base(rob, Q, np.asarray(ident.p_tip))
-    b = C.points_base(ident.calibrated, Q, np.asarray(ident.p_tip))
-    assert np.abs(a - b).max() < 1e-9
+    p_tip = cal.T_tip_tool[:3, 3]
+    np.testing.assert_allclose(C.points_base(rob, Q, p_tip), C.points_base(cal.chain, Q, p_tip), atol=1e-9)
 
 
 def test_choice_by_cv_never_picks_worse_and_file_round_trip(ur10, tmp_path):
     Q, P, *_ = synthetic(ur10, n=300, noise_mm=0.02)
-    cal, rep = C.calibrate(ur10, Q, P, (0, 0, 100), kinds=("nominal", "kinematic", "learned"), k=3)
+    cal, rep = C.calibrate_mm(ur10, Q, P, (0, 0, 100), kinds=("nominal", "kinematic", "learned"), k=3)
     assert rep["chosen"] == min(rep["cv"], key=lambda k: rep["cv"][k]["mean_mm"])
     assert rep["chosen"] == "kinematic"  # pure geometric errors: nothing left to learn
     cal.save(tmp_path / "c.json")
@@ -145,10 +146,10 @@ def test_ipa_series_b_within_and_across(series, ur10, tmp_path):
     assert 0.7 < reg.rms_final_m * 1000 < 1.3                 # nominal: ~1 mm
     p_tip = np.asarray(reg.p_tip) * 1000
     assert 85 < p_tip[2] < 100                                 # the measured point is not the 109 mm TCP
-    kin = C.fit_candidate("kinematic", ur10, Q[~test], P[~test], (0, 0, 109))
+    kin = C.fit_candidate(ur10, Q[~test], P[~test], "kinematic", (0, 0, 109))
     e_kin = np.linalg.norm(P[test] - C.predict_mm(kin, Q[test]), axis=1).mean()
     assert e_kin < 0.5
-    hyb = C.fit_candidate("joint_harmonics+learned", ur10, Q[~test], P[~test], (0, 0, 109))
+    hyb = C.fit_candidate(ur10, Q[~test], P[~test], "joint_harmonics+learned", (0, 0, 109))
     e_hyb = np.linalg.norm(P[test] - C.predict_mm(hyb, Q[test]), axis=1).mean()
     assert e_hyb < 0.16                                        # the bound within Series B
     # across: Series A joints lie outside the domain the residual was learned in
@@ -166,7 +167,7 @@ def test_ipa_series_b_within_and_across(series, ur10, tmp_path):
 
 def test_compensation_with_a_calibration_lands_on_target(ur10):
     Q, P, T, p_tip = synthetic(ur10, n=400)
-    cal = C.fit_candidate("kinematic", ur10, Q, P, (0, 0, 100))
+    cal = C.fit_candidate(ur10, Q, P, "kinematic", (0, 0, 100))
     # the "real" robot of the synthetic data, and targets for the measured point [mm, base frame]
     real = ur10.perturbed(elmcal.GeometricPerturbation({
         "shoulder_lift_joint": elmcal.JointPerturbation(zero_offset=0.002),
@@ -175,12 +176,12 @@ def test_compensation_with_a_calibration_lands_on_target(ur10):
     to_meas = lambda p_base_mm: p_base_mm @ T[:3, :3].T + T[:3, 3] * 1000
     targets = to_meas(np.array([[600.0, -300, 500], [-500, 400, 700], [300, 800, 200]]))  # tracker frame
     seed = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
-    out = C.compensate(cal, targets, (0, 180, 0), seed)
+    out = K.compensate(cal, targets, (0, 180, 0), seed)
     assert out["status"] == ["ok"] * 3 and (out["iterations"] > 1).all()
     landed = to_meas(C.points_base(real, np.radians(out["joints_deg"]), p_tip) * 1000)
     assert np.linalg.norm(landed - targets, axis=1).max() < 0.01
     # uncompensated: the nominal robot, registered, misses by about a millimetre or more
-    nominal = C.fit_candidate("nominal", ur10, Q, P, (0, 0, 100))
-    plain = C.compensate(nominal, targets, (0, 180, 0), seed, options=elmcal._core.CompensatorOptions(max_iterations=1))
+    nominal = C.fit_candidate(ur10, Q, P, "nominal", (0, 0, 100))
+    plain = K.compensate(nominal, targets, (0, 180, 0), seed, options=elmcal._core.CompensatorOptions(max_iterations=1))
     missed = to_meas(C.points_base(real, np.radians(plain["joints_deg"]), p_tip) * 1000)
     assert np.linalg.norm(missed - targets, axis=1).min() > 0.5

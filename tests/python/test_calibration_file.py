@@ -12,6 +12,7 @@ import pytest
 
 import elmcal
 from elmcal import calibration as C
+from elmcal import compensation as K
 from elmcal import measurements as M
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -84,7 +85,7 @@ def test_controller_runs_a_calibration_and_agrees_with_python(twin_data):
     rows = [l.split(",") for l in (d / "ctl.csv").read_text().splitlines()[1:]]
     ctl_q = np.array([[float(v) for v in r[2:8]] for r in rows if r[1] == "ok"])
     # the same targets through the Python API (the same C++ engine), each seeded the same way
-    out = [C.compensate(cal, data["measured_mm"][i:i + 1], E[i], seed_q=Q[i]) for i in range(len(Q))]
+    out = [K.compensate(cal, data["measured_mm"][i:i + 1], E[i], seed_q=Q[i]) for i in range(len(Q))]
     py_q = np.array([o["joints_deg"][0] for o in out if o["status"][0] == "ok"])
     assert ctl_q.shape == py_q.shape
     assert np.abs(ctl_q - py_q).max() < 2e-6  # the controller prints 6 decimals

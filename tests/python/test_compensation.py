@@ -6,15 +6,18 @@ import numpy as np
 import pytest
 
 import elmcal
-from elmcal import _core
 from elmcal import measurements as M
-from elmcal import workflow as W
+from elmcal import cell as cells
+from elmcal import compensation
+from elmcal import error_models
+from elmcal import simulation
+from elmcal import validation
 from elmcal.twin import Twin
 
 
 @pytest.fixture(scope="module")
 def cell():
-    return W.Cell(elmcal.load_robot("ns12-185"))
+    return cells.Cell(elmcal.load_robot("ns12-185"))
 
 
 def run(*a):
@@ -23,7 +26,7 @@ def run(*a):
 
 def test_thesis_twin_closed_loop_cuts_mean_error_20x(cell, tmp_path):
     twin = Twin.from_preset("thesis", cell.robot)
-    r = W.krypton_validate(cell, twin, tmp_path / "m.json", seed=3)
+    r = validation.krypton_validate(cell, twin, tmp_path / "m.json", seed=3)
     assert r["n_validation"] == 50 and 90 <= r["n_identification"] <= 130
     assert r["n_dropped"] > 0
     assert r["pre"]["mean_mm"] > 1.0
@@ -32,7 +35,7 @@ def test_thesis_twin_closed_loop_cuts_mean_error_20x(cell, tmp_path):
 
 def test_realistic_twin_lands_near_repeatability(cell, tmp_path):
     twin = Twin.from_preset("realistic", cell.robot, seed=2)
-    runs = [W.krypton_validate(cell, twin, tmp_path / "m.json", seed=s) for s in (1, 2, 3)]
+    runs = [validation.krypton_validate(cell, twin, tmp_path / "m.json", seed=s) for s in (1, 2, 3)]
     assert min(r["pre"]["mean_mm"] for r in runs) > 2.0
     # the NS 12-1.85's repeatability is 0.05 mm; compliance, backlash, heat and tracker
     # noise are in the twin: the closed-loop mean error lands within 2x of it
@@ -41,13 +44,13 @@ def test_realistic_twin_lands_near_repeatability(cell, tmp_path):
 
 def test_fixed_point_beats_one_shot_closed_loop(cell, tmp_path):
     twin = Twin.from_preset("thesis", cell.robot)
-    ident = W.simulate(cell, twin, 400, seed=1)
-    est, X, names = W.fit(ident)
-    W.save_fit(tmp_path / "m.json", est, X, names, cell)
-    targets = W.sample_targets(60, rng=np.random.default_rng(9))
+    ident = simulation.simulate(cell, twin, 400, seed=1)
+    est, X, names = error_models.fit(ident)
+    error_models.save_fit(tmp_path / "m.json", est, X, names, cell)
+    targets = cells.sample_targets(60, rng=np.random.default_rng(9))
     Q0, ok = cell.joints_for(targets)
     targets = targets[ok]
-    fixed = W.compensate(W.compensator(tmp_path / "m.json", cell), targets)
+    fixed = compensation.compensate(compensation.compensator(tmp_path / "m.json", cell), targets)
     assert (fixed["iterations"] > 1).all()
     one_shot = targets - est.predict(targets)
     Q1, ok1 = cell.joints_for(one_shot)
@@ -59,40 +62,40 @@ def test_fixed_point_beats_one_shot_closed_loop(cell, tmp_path):
 def test_guard_stops_wild_corrections_outside_the_training_box(cell, tmp_path):
     twin = Twin.from_preset("thesis", cell.robot)
     small = (1000, 1200, -200, 0, 700, 900)
-    ident = W.simulate(cell, twin, 150, small, seed=2)
-    est, X, names = W.fit(ident)
-    W.save_fit(tmp_path / "m.json", est, X, names, cell)
-    far = W.sample_targets(40, (800, 1400, 100, 399, 312, 600), np.random.default_rng(1))
+    ident = simulation.simulate(cell, twin, 150, small, seed=2)
+    est, X, names = error_models.fit(ident)
+    error_models.save_fit(tmp_path / "m.json", est, X, names, cell)
+    far = cells.sample_targets(40, (800, 1400, 100, 399, 312, 600), np.random.default_rng(1))
     # without the guard the model extrapolates: its raw predictions there are off
     raw = est.predict(far)
     true = cell.to_uframe_mm(twin.measure(cell.joints_for(far)[0], noise=False)) - far
     assert np.linalg.norm(raw - true, axis=1).max() > 1.0
-    out = W.compensate(W.compensator(tmp_path / "m.json", cell), far)
-    assert (out["status"] == int(_core.CompStatus.outside_domain)).all()
+    out = compensation.compensate(compensation.compensator(tmp_path / "m.json", cell), far)
+    assert set(out["status"]) == {"outside_domain"}
     np.testing.assert_allclose(out["xyz_mm"], far, atol=1e-9)  # skip: sent uncorrected
-    clamp = W.compensate(W.compensator(tmp_path / "m.json", cell, max_correction_mm=4.0, policy="clamp"), far)
+    clamp = compensation.compensate(compensation.compensator(tmp_path / "m.json", cell, max_correction_mm=4.0, policy="clamp"), far)
     assert np.linalg.norm(clamp["xyz_mm"] - far, axis=1).max() <= 4.0 + 1e-9
 
 
 def test_unreachable_target_and_other_robot(cell, tmp_path):
     twin = Twin.from_preset("thesis", cell.robot)
-    ident = W.simulate(cell, twin, 100, seed=2)
-    est, X, names = W.fit(ident)
-    W.save_fit(tmp_path / "m.json", est, X, names, cell)
-    comp = W.compensator(tmp_path / "m.json", cell, policy="clamp")
-    out = W.compensate(comp, np.array([[5000.0, 0, 500]]))
-    assert out["status"][0] == int(_core.CompStatus.unreachable)
+    ident = simulation.simulate(cell, twin, 100, seed=2)
+    est, X, names = error_models.fit(ident)
+    error_models.save_fit(tmp_path / "m.json", est, X, names, cell)
+    comp = compensation.compensator(tmp_path / "m.json", cell, policy="clamp")
+    out = compensation.compensate(comp, np.array([[5000.0, 0, 500]]))
+    assert out["status"][0] == "unreachable" and np.isnan(out["joints_deg"][0]).all()
     other = cell.robot.perturbed(elmcal.GeometricPerturbation.thesis())  # same URDF text -> same digest
     assert other.urdf_digest() == cell.robot.urdf_digest()
-    ur10 = W.Cell(elmcal.load_robot("ur10"), (0, 0, 0, 0, 0, 0), "", (0, 180, 0))
+    ur10 = cells.Cell(elmcal.load_robot("ur10"), (0, 0, 0, 0, 0, 0), "", (0, 180, 0))
     with pytest.raises(elmcal.InputError, match="belongs to robot"):
-        W.compensator(tmp_path / "m.json", ur10)
+        compensation.compensator(tmp_path / "m.json", ur10)
     m = json.loads((tmp_path / "m.json").read_text())
     assert m["format"] == "elmcal-calibration" and m["version"] == 2 and m["kind"] == "learned"
     m["robot"]["nominal_urdf_digest"] = "ffffffffffffffff"  # edited by hand
     (tmp_path / "x.json").write_text(json.dumps(m))
     with pytest.raises(elmcal.InputError, match="does not match the embedded URDF"):
-        W.compensator(tmp_path / "x.json", cell)
+        compensation.compensator(tmp_path / "x.json", cell)
 
 
 def test_measurement_csv_errors_name_the_problem(tmp_path):

@@ -14,9 +14,11 @@ import pytest
 
 import elmcal
 from elmcal import calibration as C
+from elmcal import compensation as K
 from elmcal import core
 from elmcal import measurements as M
-from elmcal import workflow as W
+from elmcal import cell as cells
+from elmcal import simulation
 from elmcal.twin import Twin
 
 from conftest import IPA
@@ -49,7 +51,7 @@ def series_a(ipa_series, tmp_path_factory):
     _, files = ipa_series
     d = M.read(files["A"])
     Q = np.radians(d["joints_deg"])
-    cal, _ = C.calibrate(elmcal.load_robot("ur10"), Q[::3], d["measured_mm"][::3], (0, 0, 109))
+    cal, _ = C.calibrate_mm(elmcal.load_robot("ur10"), Q[::3], d["measured_mm"][::3], (0, 0, 109))
     path = tmp_path_factory.mktemp("a") / "calA.json"
     in_base_frame(cal).save(str(path))
     idx = np.arange(0, len(Q), 50)
@@ -60,10 +62,10 @@ def series_a(ipa_series, tmp_path_factory):
 def test_a_robot_programs_poses_land_in_the_configurations_the_calibration_covers(series_a):
     cal, _, d, idx = series_a
     X, O, Q = d["xyz_mm"][idx], d["orientation_deg"][idx], np.radians(d["joints_deg"][idx])
-    free = C.compensate(cal, X, O)
+    free = K.compensate(cal, X, O)
     ok = free["status"].count("ok") / len(idx)
     assert ok >= 0.95, {s: free["status"].count(s) for s in set(free["status"])}
-    seeded = C.compensate(cal, X, O, seed_q=Q)
+    seeded = K.compensate(cal, X, O, seed_q=Q)
     assert seeded["status"].count("ok") / len(idx) >= 0.99
     # ok means inside the calibration's coverage where the command lands
     good = [i for i, s in enumerate(free["status"]) if s == "ok"]
@@ -74,7 +76,7 @@ def test_a_robot_programs_poses_land_in_the_configurations_the_calibration_cover
 def test_a_status_without_joints_carries_none(series_a):
     cal, _, d, idx = series_a
     X = np.vstack([d["xyz_mm"][idx[1:6]], [[5000.0, 0.0, 500.0], [1e5, 0.0, 0.0]]])  # (pose 0: the stretched home)
-    out = C.compensate(cal, X, np.vstack([d["orientation_deg"][idx[1:6]], [[0, 180, 0]] * 2]))
+    out = K.compensate(cal, X, np.vstack([d["orientation_deg"][idx[1:6]], [[0, 180, 0]] * 2]))
     assert out["status"][-2:] == ["unreachable", "unreachable"]
     assert np.isnan(out["joints_deg"][-2:]).all() and not np.isnan(out["joints_deg"][:5]).any()
     assert list(out["executable"]) == [True] * 5 + [False] * 2
@@ -141,13 +143,13 @@ def wam(tmp_path_factory):
     robot = elmcal.load_robot("wam7")
     T = np.eye(4)
     T[:3, 3] = [0.12, 0.0, 0.08]
-    defaults = W.cell_defaults("wam7")
-    cell = W.Cell(robot.with_tool(T), defaults["uframe"], "", defaults["orientation"], defaults["home_deg"])
+    defaults = cells.cell_defaults("wam7")
+    cell = cells.Cell(robot.with_tool(T), defaults["uframe"], "", defaults["orientation"], defaults["home_deg"])
     twin = Twin.from_preset("wam7", robot.with_tool(T), seed=1)
-    s = W.simulate(cell, twin, 1500, defaults["box"], seed=1)
-    cal, rep = C.calibrate(robot, np.radians(s["joints_deg"]), s["measured_mm"], (120, 0, 80))
+    s = simulation.simulate(cell, twin, 1500, defaults["box"], seed=1)
+    cal, rep = C.calibrate_mm(robot, np.radians(s["joints_deg"]), s["measured_mm"], (120, 0, 80))
     cal.save(str(d / "cal.json"))  # targets in the measurement frame (the twin's world, registered)
-    v = W.simulate(cell, twin, 120, defaults["box"], seed=7)
+    v = simulation.simulate(cell, twin, 120, defaults["box"], seed=7)
     M.write(d / "targets.csv", xyz_mm=v["measured_mm"], orientation_deg=v["orientation_deg"], joints_deg=v["joints_deg"])
     return d, cal, twin, v
 
@@ -156,7 +158,7 @@ def test_a_seven_joint_calibration_compensates_in_closed_loop(wam):
     d, cal, twin, v = wam
     assert cal.dof == 7
     targets = v["measured_mm"]  # reachable points, where the real arm went: land on them
-    out = C.compensate(cal, targets, v["orientation_deg"], seed_q=np.radians(v["joints_deg"]))
+    out = K.compensate(cal, targets, v["orientation_deg"], seed_q=np.radians(v["joints_deg"]))
     ok = np.array([s in ("ok", "outside_domain", "clamped") for s in out["status"]])
     assert ok.mean() > 0.95, out["status"]
     landed = twin.measure(np.radians(out["joints_deg"][ok]), noise=False) * 1000.0
@@ -187,7 +189,7 @@ def test_a_seven_joint_calibration_runs_in_compensate_and_the_controller(wam):
     assert p.returncode == 0, p.stderr
     stats = json.loads(p.stdout)
     assert stats["cycles"] == n and stats["status"].get("ok", 0) + stats["status"].get("outside_domain", 0) > 0.95 * n
-    rows = [r.split(",") for r in (d / "ctl.csv").read_text().splitlines()]
-    assert rows[0][:9] == ["line", "status"] + [f"j{k}_deg" for k in range(1, 8)]
-    q_ctl = np.array([[float(x) if x else np.nan for x in r[2:9]] for r in rows[1:]])
-    np.testing.assert_allclose(q_ctl, py["joints_deg"], atol=2e-6, equal_nan=True)
+    cpp = M.read_commands(d / "ctl.csv")  # one commands format, the controller's with its timing
+    assert cpp["pose"] == py["pose"] and cpp["status"] == py["status"]
+    np.testing.assert_allclose(cpp["joints_deg"], py["joints_deg"], atol=2e-6, equal_nan=True)
+    np.testing.assert_allclose(cpp["xyz_mm"], py["xyz_mm"], atol=2e-5, equal_nan=True)

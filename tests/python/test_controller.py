@@ -38,19 +38,21 @@ def test_loop_json_stats_bad_lines_and_twin(model):
     assert set(s["latency_us"]) == {"p50", "p99", "max"}
     assert s["cycles"] == 4
     assert s["status"]["bad_line"] == 2 and s["status"]["ok"] == 3 and s["status"]["unreachable"] == 1
-    assert "line 5 skipped: 'oops' is not a decimal number" in p.stderr
+    assert "line 5 skipped: 'oops' is not a number" in p.stderr
     assert "line 6 skipped: 2 values" in p.stderr
     assert s["error_mm"]["after"]["mean"] * 20 < s["error_mm"]["before"]["mean"]
     rows = out.read_text().splitlines()
-    assert rows[0].startswith("line,status,j1_deg") and len(rows) == 5
-    assert rows[1].split(",")[:2] == ["3", "ok"]
+    assert rows[0] == "pose,status,j1_deg,j2_deg,j3_deg,j4_deg,j5_deg,j6_deg,x_mm,y_mm,z_mm,e1_deg,e2_deg,e3_deg," \
+                      "iterations,calc_us" and len(rows) == 5
+    assert rows[1].split(",")[:2] == ["1", "ok"]  # the first data line; bad lines keep their number
+    assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "5", "6"]
 
 
 def test_stdin_and_fast_mode(model):
     p = subprocess.run([str(BIN), "--robot", "ns12-185", "--model", str(model / "m.json"), "--fast"],
                        input="1000,-100,800\n1050,-100,800\n", capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.splitlines()[0].startswith("line,status") and len(p.stdout.splitlines()) == 3
+    assert p.stdout.splitlines()[0].startswith("pose,status") and len(p.stdout.splitlines()) == 3
     assert "2 cycles (as fast as possible)" in p.stderr
 
 
@@ -75,8 +77,8 @@ def test_strict_numbers_and_no_output_without_targets(model, tmp_path):
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     assert s["status"] == {"bad_line": 5, "ok": 1}
-    for msg in ("line 1 skipped: 'abc' is not a decimal number", "'0x4b0' is not a decimal number",
-                "line 3 skipped: empty field", "'inf' is not a decimal number", "a NUL byte in the line"):
+    for msg in ("line 1 skipped: 'abc' is not a number", "'0x4b0' is not a number",
+                "line 3 skipped: empty field", "'inf' is not a number", "a NUL byte in the line"):
         assert msg in p.stderr, msg
     keep = tmp_path / "keep.csv"
     keep.write_text("keep me\n")
@@ -100,3 +102,37 @@ def test_values_beyond_their_physical_range_are_bad_lines(model, tmp_path):
     assert json.loads(p.stdout)["status"]["bad_line"] == 2
     assert "line 2 skipped: angle [deg] -1.79769e+308 is outside +-100000" in p.stderr
     assert "line 3 skipped: position [mm] 2e+06 is outside +-1e+06" in p.stderr
+
+
+def test_the_controller_streams_its_targets(model):
+    """The first command comes out while the input is still open (a controller streams: memory does
+    not grow with the number of targets), and a header naming a column twice is refused."""
+    import queue
+    import threading
+
+    p = subprocess.Popen([str(BIN), "--robot", "ns12-185", "--model", str(model / "m.json"), "--cycle-ms", "1"],
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1)
+    lines = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(ln) for ln in p.stdout], daemon=True)
+    reader.start()
+    try:
+        p.stdin.write("x_mm,y_mm,z_mm\n1000,-100,800\n")
+        p.stdin.flush()
+        header, first = lines.get(timeout=20), lines.get(timeout=20)  # the header and the first command
+        assert header.startswith("pose,status,") and first.startswith("1,ok,"), (header, first)
+        assert p.poll() is None  # still waiting for more targets
+        p.stdin.write("1050,-100,800\n")
+        p.stdin.close()
+        assert p.wait(timeout=20) == 0
+        reader.join(timeout=10)
+        assert lines.get(timeout=1).startswith("2,ok,")
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        reader.join(timeout=10)
+        p.stdout.close()
+        p.stderr.close()
+    c = subprocess.run([str(BIN), "--robot", "ns12-185", "--model", str(model / "m.json"), "--fast"],
+                       input="x_mm,x_mm,y_mm,z_mm\n1,2,3,4\n", capture_output=True, text=True)
+    assert c.returncode == 2 and "names column 'x_mm' twice" in c.stderr, c.stderr

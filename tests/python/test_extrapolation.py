@@ -11,7 +11,8 @@ import elmcal
 from elmcal import calibration as C
 from elmcal import core
 from elmcal import measurements as M
-from elmcal import workflow as W
+from elmcal import cell as cells
+from elmcal import simulation
 from elmcal.twin import Twin
 
 from conftest import IPA
@@ -25,10 +26,10 @@ def mean_mm(E):
 
 def simulate(robot, twin_cfg, n, seed, tool=None, home=None, box=None, orientation=None, uframe=(0,) * 6, cnfg=""):
     r = robot.with_tool(tool) if tool is not None else robot
-    d = W.cell_defaults(robot.name)
-    cell = W.Cell(r, uframe, cnfg, orientation or d["orientation"], home if home is not None else d["home_deg"])
+    d = cells.cell_defaults(robot.name)
+    cell = cells.Cell(r, uframe, cnfg, orientation or d["orientation"], home if home is not None else d["home_deg"])
     tw = Twin(r, twin_cfg, seed=seed) if isinstance(twin_cfg, dict) else Twin.from_preset(twin_cfg, r, seed=seed)
-    s = W.simulate(cell, tw, n, box or d["box"], seed=seed)
+    s = simulation.simulate(cell, tw, n, box or d["box"], seed=seed)
     return np.radians(s["joints_deg"]), s["measured_mm"], tw
 
 
@@ -49,7 +50,7 @@ def test_compliance_recovers_the_stiffness_of_a_twin():
     robot = elmcal.load_robot("ns12-185")
     Q, P, tw = simulate(robot, dict(COMPLIANT), 2500, 1, box=(600, 1500, -800, 800, 0, 1500), orientation=(0, 90, 0),
                         cnfg="W")
-    cal, rep = C.calibrate(robot, Q, P, kinds=("nominal", "kinematic", "compliance"))
+    cal, rep = C.calibrate_mm(robot, Q, P, kinds=("nominal", "kinematic", "compliance"))
     assert rep["chosen"] == "compliance", rep["reason"]
     assert rep["cv"]["compliance"]["mean_mm"] < 0.2 * rep["cv"]["kinematic"]["mean_mm"]
     # the model's deflection per unit of the twin's true gravity torque is 1/stiffness
@@ -131,7 +132,7 @@ def wam_data(n, seed):
 def test_a_seven_joint_arm_gets_a_series_on_every_joint():
     robot, Q, P = wam_data(1200, 1)
     assert robot.dof == 7
-    cal, rep = C.calibrate(robot, Q, P, (120, 0, 80))
+    cal, rep = C.calibrate_mm(robot, Q, P, (120, 0, 80))
     assert rep["chosen"].startswith("joint_harmonics"), rep["reason"]
     assert rep["joint_errors"]["joints"] == [1, 2, 3, 4, 5, 6, 7] and rep["joint_errors"]["harmonics"] >= 1
     assert rep["cv"][rep["chosen"]]["mean_mm"] < 0.5 * rep["cv"]["kinematic"]["mean_mm"]
@@ -139,7 +140,7 @@ def test_a_seven_joint_arm_gets_a_series_on_every_joint():
 
 def test_on_a_small_set_the_chosen_model_is_never_worse_than_kinematic():
     robot, Q, P = wam_data(180, 2)
-    cal, rep = C.calibrate(robot, Q, P, (120, 0, 80))
+    cal, rep = C.calibrate_mm(robot, Q, P, (120, 0, 80))
     kin = rep["cv"]["kinematic"]
     chosen = rep["cv"][rep["chosen"]]
     assert chosen["mean_mm"] <= kin["mean_mm"] and chosen["blocked_mean_mm"] <= kin["blocked_mean_mm"]
@@ -156,8 +157,8 @@ def test_on_a_small_set_the_chosen_model_is_never_worse_than_kinematic():
 def test_no_parameter_is_identified_beyond_its_bound_on_the_demo_twin():
     robot = elmcal.load_robot("ur10")
     Q, P, _ = simulate(robot, "ur10", 2000, 1)
-    cal, rep = C.calibrate(robot, Q, P, kinds=("nominal", "kinematic"))
-    params = rep["identification"]["params"]
+    cal, rep = C.calibrate_mm(robot, Q, P, kinds=("nominal", "kinematic"))
+    params = C.report_parameters(cal)
     for p in params:
         if p["identified"]:
             assert p.get("std_mm", 0.0) <= 0.5 and p.get("std_deg", 0.0) <= 0.1, p
@@ -196,9 +197,9 @@ def test_no_harmonic_count_is_worse_than_kinematic_on_another_set_up(ipa_data, s
     if src == "A":
         Q, P = Q[::2], P[::2]  # half of A: the test's time
     Qd, Pd = ipa_data[dst]
-    kin = rereg_mean(C.fit_candidate("kinematic", robot, Q, P, (0, 0, 109)), Qd, Pd)
+    kin = rereg_mean(C.fit_candidate(robot, Q, P, "kinematic", (0, 0, 109)), Qd, Pd)
     for K in (0, 4, 8, 16, 32, 64, 128):
-        o = C.options(("kinematic", "joint_harmonics+compliance"), p_tip0_mm=(0, 0, 109))
+        o = C.options(("kinematic", "joint_harmonics+compliance"), tool_start_mm=(0, 0, 109))
         je = o.joint_errors
         je.harmonics_grid = [K]
         o.joint_errors = je
@@ -218,8 +219,8 @@ def test_joint_1_halves_are_never_worse_than_kinematic(ipa_data, series, split):
         Q, P = Q[::2], P[::2]  # half of A: the test's time
     key = Q[:, 0]
     train = key < np.median(key) if split == "lower" else key >= np.median(key)
-    cal, rep = C.calibrate(robot, Q[train], P[train], (0, 0, 109))
-    kin = C.fit_candidate("kinematic", robot, Q[train], P[train], (0, 0, 109))
+    cal, rep = C.calibrate_mm(robot, Q[train], P[train], (0, 0, 109))
+    kin = C.fit_candidate(robot, Q[train], P[train], "kinematic", (0, 0, 109))
     e_cal = mean_mm(P[~train] - C.predict_mm(cal, Q[~train]))
     e_kin = mean_mm(P[~train] - C.predict_mm(kin, Q[~train]))
     assert e_cal <= e_kin * 1.001, f"{split}: chosen '{rep['chosen']}' {e_cal:.3f} mm, kinematic {e_kin:.3f} mm"

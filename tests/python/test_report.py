@@ -77,19 +77,18 @@ def test_report_of_the_ipa_series_b_calibration(ipa_report):
 @pytest.fixture(scope="module")
 def twin_report(tmp_path_factory):
     """A UR10 twin calibration and a validation set that repeats five poses ten times (ISO 9283)."""
-    from elmcal import workflow as W
+    from elmcal import cell
     from elmcal.twin import Twin
 
     d = tmp_path_factory.mktemp("twin_report")
     assert run("simulate", "--robot", "ur10", "--poses", "500", "--seed", "1", "-o", d / "id.csv").returncode == 0
     assert run("calibrate", d / "id.csv", "--robot", "ur10", "--quiet", "-o", d / "cal.json").returncode == 0
-    cell = W.Cell(elmcal.load_robot("ur10"), *[W.cell_defaults("ur10")[k] for k in ("uframe", "cnfg", "orientation")],
-                  W.cell_defaults("ur10")["home_deg"])
-    twin = Twin.from_preset("ur10", cell.robot, seed=3)
-    xyz = W.sample_targets(40, W.cell_defaults("ur10")["box"], np.random.default_rng(5))
-    Q, ok = cell.joints_for(xyz)
+    c, box, _ = cell.cell_of("ur10", box=None)
+    twin = Twin.from_preset("ur10", c.robot, seed=3)
+    xyz = cell.sample_targets(40, box, np.random.default_rng(5))
+    Q, ok = c.joints_for(xyz)
     Q = np.vstack([Q[ok][:30], np.repeat(Q[ok][30:35], 10, axis=0)])
-    M.write(d / "val.csv", joints_deg=np.degrees(Q), measured_mm=cell.to_uframe_mm(twin.measure(Q)),
+    M.write(d / "val.csv", joints_deg=np.degrees(Q), measured_mm=c.to_uframe_mm(twin.measure(Q)),
             comments=["measured_frame: tracker"])
     r = R.write(d / "cal.json", d / "val.csv", str(d))
     return d, r

@@ -175,7 +175,7 @@ int main(int argc, char** argv) {
           std::string line = command_line(c, dof);
           if (!header) line = commands_header(dof) + line, header = true;
           if (out) out->write(line);
-          else if (!a.json) std::fputs(line.c_str(), stdout);
+          else if (!a.json) std::fputs(line.c_str(), stdout), std::fflush(stdout);  // downstream gets each command now
           if (twin) twin->add(c);
         });
     if (r.cycles == 0)  // nothing ran: no output is written (an existing one is kept)

@@ -1,6 +1,7 @@
 #include "report.hpp"
 
 #include <elmcal/core/error.hpp>
+#include <elmcal/kinematics/comau.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -9,24 +10,26 @@
 namespace elmcal::controller {
 
 std::string commands_header(int dof) {
-  std::string h = "line,status";
+  std::string h = "pose,status";
   for (int j = 0; j < dof; ++j) h += ",j" + std::to_string(j + 1) + "_deg";
-  return h + ",x_mm,y_mm,z_mm,iterations,calc_us\n";
+  return h + ",x_mm,y_mm,z_mm,e1_deg,e2_deg,e3_deg,iterations,calc_us\n";
 }
 
 std::string command_line(const CycleResult& c, int dof) {
   std::ostringstream csv;
   csv.setf(std::ios::fixed);
-  csv << c.target.line << "," << to_string(c.status);
+  csv << c.target.pose << "," << to_string(c.status);
   csv.precision(6);
   const bool joints = executable(c.status) && c.out.q_command.size() == dof;
   for (int j = 0; j < dof; ++j) {
     csv << ",";
     if (joints) csv << c.out.q_command[j] * 180.0 / M_PI;
   }
-  for (int j = 0; j < 3; ++j) {
+  const comau::Pos pos = joints ? comau::transform_to_pos(c.out.T_frame_command) : comau::Pos{};
+  const double fields[6] = {pos.x_mm, pos.y_mm, pos.z_mm, pos.e1_deg, pos.e2_deg, pos.e3_deg};
+  for (double v : fields) {
     csv << ",";
-    if (joints) csv << c.out.T_frame_command.translation()[j] * 1000.0;
+    if (joints) csv << v;
   }
   csv.precision(3);
   csv << "," << c.out.iterations << "," << c.out.calculation_duration_us << "\n";

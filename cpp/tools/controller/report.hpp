@@ -12,7 +12,8 @@
 
 namespace elmcal::controller {
 
-//! The commands CSV header: line, status, j1_deg..jn_deg, x_mm, y_mm, z_mm, iterations, calc_us.
+//! The commands CSV header: the one commands format (as `elmcal compensate` writes it: pose, status,
+//! j1_deg..jn_deg, x_mm, y_mm, z_mm, e1_deg, e2_deg, e3_deg) and the loop's iterations, calc_us.
 std::string commands_header(int dof);
 //! One command line. A status that is not executable (not_converged, unreachable, invalid_input)
 //! leaves the joint and position fields empty: no joints a robot could execute.

@@ -20,8 +20,9 @@ bool is_header(const std::string& line) {
          line.find("z_mm") != std::string::npos;
 }
 
-// Column positions: x, y, z, e1, e2, e3 (-1: absent), then j1.. (as many as the header names).
-std::vector<int> header_columns(const std::string& line, int no) {
+// Column positions: x, y, z, e1, e2, e3 (-1: absent), then j1.. (as many as the header names);
+// `pose_col` the pose column's (-1: none).
+std::vector<int> header_columns(const std::string& line, int no, int& pose_col) {
   std::vector<std::string> names;
   std::stringstream hs(line);
   std::string tok;
@@ -38,6 +39,7 @@ std::vector<int> header_columns(const std::string& line, int no) {
     const auto it = std::find(names.begin(), names.end(), n);
     return it == names.end() ? -1 : static_cast<int>(it - names.begin());
   };
+  pose_col = col("pose");
   std::vector<int> cols;
   const char* xyz[3] = {"x_mm", "y_mm", "z_mm"};
   const char* eul[3] = {"e1_deg", "e2_deg", "e3_deg"};
@@ -99,7 +101,7 @@ bool fields(const std::string& raw, std::vector<double>& v, std::string& why) {
     }
     const std::string t = tok.substr(b, e - b + 1);
     if (!plain_decimal(t)) {
-      why = "'" + t + "' is not a decimal number";
+      why = "'" + t + "' is not a number";
       return false;
     }
     const double x = std::strtod(t.c_str(), nullptr);
@@ -127,9 +129,20 @@ bool in_range(double x, double limit, const char* what, std::string& why) {
   return false;
 }
 
-bool parse_line(const std::string& raw, const std::vector<int>& cols, bool named, Target& t, std::string& why) {
+bool parse_line(const std::string& raw, const std::vector<int>& cols, int pose_col, bool named, Target& t,
+                std::string& why) {
   std::vector<double> v;
   if (!fields(raw, v, why)) return false;
+  if (named && pose_col >= 0 && pose_col < static_cast<int>(v.size())) {
+    const double p = v[static_cast<std::size_t>(pose_col)];
+    if (p != std::floor(p) || std::abs(p) > 1e15) {
+      std::ostringstream os;
+      os << "pose " << p << " is not a whole number";
+      why = os.str();
+      return false;
+    }
+    t.pose = static_cast<long long>(p);
+  }
   auto at = [&](int c) { return v[static_cast<std::size_t>(c)]; };
   auto within = [&](std::size_t from, std::size_t to, double limit, const char* what) {
     for (std::size_t k = from; k < to && k < cols.size(); ++k)
@@ -175,14 +188,15 @@ bool TargetReader::next(Target& t, BadLine& bad) {
     if (b == std::string::npos || line[b] == '#') continue;
     if (!any_ && !header_seen_ && std::isalpha(static_cast<unsigned char>(line[b])) && is_header(line)) {
       header_seen_ = named_ = true;  // pick the columns by name, e.g. a measurement CSV
-      cols_ = header_columns(line, no_);
+      cols_ = header_columns(line, no_, pose_col_);
       continue;
     }
     any_ = true;
     t = Target{};
     t.line = no_;
+    t.pose = ++ordinal_;
     std::string why;
-    if (!parse_line(line, cols_, named_, t, why)) bad = {no_, why.size() > 200 ? why.substr(0, 200) + "..." : why};
+    if (!parse_line(line, cols_, pose_col_, named_, t, why)) bad = {no_, why.size() > 200 ? why.substr(0, 200) + "..." : why};
     return true;
   }
   return false;

@@ -11,6 +11,7 @@ namespace elmcal::controller {
 //! One target pose of the file.
 struct Target {
   int line = 0;                         //!< line number in the file
+  long long pose = 0;                   //!< the pose column's value, else the n-th data line (1, 2, ...)
   Transform T = Transform::Identity();  //!< target TCP pose in the target frame [m]
   bool has_orientation = false;         //!< the line gave e1..e3 (else the orientation rule applies)
   JointVector q_seed;                   //!< the line's j1_deg..jn_deg [rad] (the IK seed); empty: none
@@ -43,6 +44,8 @@ class TargetReader {
   int no_ = 0;
   bool header_seen_ = false, any_ = false;
   std::vector<int> cols_;  // x, y, z, e1, e2, e3 (-1: absent), then the joints
+  int pose_col_ = -1;      // the pose column (-1: none)
+  long long ordinal_ = 0;  // data lines so far
   bool named_ = false;
 };
 

@@ -44,15 +44,15 @@ def _join_negative_lists(argv):
     return out
 
 
-def _terminate(signum, _frame):
-    raise SystemExit(128 + signum)  # unwinds: temporary files of atomic writes are removed
 
 
 def main(argv=None) -> int:
     argv = _join_negative_lists(sys.argv[1:] if argv is None else list(argv))
     if hasattr(signal, "SIGPIPE"):  # `elmcal info | head`: end quietly, as other tools do
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
-    signal.signal(signal.SIGTERM, _terminate)
+    # SIGTERM ends the process at once, inside the core's computations too; every write holds it back
+    # while it runs (elmcal.io.signals_deferred, elmcal::write_file_atomic), so nothing is left half-written.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     args = build_parser().parse_args(argv)
     try:
         check_paths(args)
@@ -60,3 +60,6 @@ def main(argv=None) -> int:
     except Error as e:
         print(f"elmcal: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: one line, the shell's code; atomic writes left nothing partial
+        print("\nelmcal: interrupted", file=sys.stderr)
+        return 130

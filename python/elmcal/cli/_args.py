@@ -40,8 +40,8 @@ def emit(obj) -> None:
 
 
 #: The arguments of each command that name files it reads and files it writes.
-_READS = ("data", "targets", "file", "model")
-_WRITES = ("output", "urdf")
+_READS = ("data", "targets", "file", "model", "robot", "pool")
+_WRITES = ("output", "urdf", "pdl")  # calibrate --report DIR: checked (and made) by the command before any work
 
 
 def check_paths(args) -> None:
@@ -95,6 +95,12 @@ def add_seed(p, what="random draws", default=0) -> None:
                    help=f"seed of the {what}; the same seed gives the same result (default {default})")
 
 
+def add_force(p) -> None:
+    p.add_argument("--force", action="store_true", help="take measurements that fail the plausibility checks "
+                   "(joints beyond the limits or in radians, a nominal miss beyond 50 mm) as they are (default: "
+                   "refused, with what they probably are)")
+
+
 def add_reregister(p, what: str) -> None:
     """--reregister N: a calibration of calibrate seen from another tracker set-up."""
     p.add_argument("--reregister", type=int_in(0, 10**7, "--reregister"), default=0, metavar="N",
@@ -138,26 +144,33 @@ def _fmt(v, nd=3):
     return ", ".join(f"{x:.{nd}f}" for x in v)
 
 
-def _box(text):
-    try:
-        v = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--box: '{text}' is not six numbers x0,x1,y0,y1,z0,z1") from None
-    if len(v) != 6:
-        raise argparse.ArgumentTypeError(f"--box: expected x0,x1,y0,y1,z0,z1 [mm], got {len(v)} values")
-    return tuple(v)
+def numbers(what, count, limit, names):
+    """An argparse type: `count` comma-separated plain decimals, each finite and within +-limit (the
+    message names the option and what the values are)."""
+    from ..io import parse_number
 
-
-def _triple(what):
     def parse(text):
+        parts = text.split(",")
+        if len(parts) != count:
+            raise argparse.ArgumentTypeError(f"{what}: expected {count} comma-separated values {names}, "
+                                             f"got {len(parts)}")
         try:
-            v = tuple(float(x) for x in text.split(","))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what}: '{text}' is not three numbers") from None
-        if len(v) != 3:
-            raise argparse.ArgumentTypeError(f"{what}: expected 3 comma-separated values, got {len(v)}")
+            v = tuple(parse_number(x.strip(), f"{what}: ") for x in parts)
+        except InputError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        for x in v:
+            if abs(x) > limit:
+                raise argparse.ArgumentTypeError(f"{what}: {x:g} is beyond +-{limit:g}")
         return v
     return parse
+
+
+#: --box: six coordinates [mm] within a kilometre
+_box = numbers("--box", 6, 1e6, "x0,x1,y0,y1,z0,z1 [mm]")
+
+
+def _triple(what, limit=1e6, names="x,y,z"):
+    return numbers(what, 3, limit, names)
 
 
 def _add_cell_args(p, twin=True, box=True, robot_help=None):
@@ -171,7 +184,7 @@ def _add_cell_args(p, twin=True, box=True, robot_help=None):
                         "ns12-185 the thesis's 0,0,0,0,0,30; other robots 0,0,0,0,0,0)")
     p.add_argument("--cnfg", default=None, help="arm configuration string for the IK, e.g. 'W' (default: "
                    "ns12-185 'W', others '')")
-    p.add_argument("--orientation", type=_triple("--orientation"), default=None, metavar="E1,E2,E3",
+    p.add_argument("--orientation", type=_triple("--orientation", 1e5, "e1,e2,e3 [ZYZ deg]"), default=None, metavar="E1,E2,E3",
                    help="TCP orientation of the poses, ZYZ deg (default: ns12-185 0,90,0; others 0,180,0)")
     if twin:
         p.add_argument("--twin", default=None, help="the simulated real robot: preset (thesis: upper arm +2 mm, "
@@ -195,7 +208,7 @@ def _add_compensation_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
                    help="user frame of the targets in the base frame [mm, ZYZ deg] (default: the file's cell)")
     p.add_argument("--cnfg", default=None, help="arm configuration for the first IK (default: the file's cell)")
-    p.add_argument("--orientation", type=_triple("--orientation"), default=None, metavar="E1,E2,E3",
+    p.add_argument("--orientation", type=_triple("--orientation", 1e5, "e1,e2,e3 [ZYZ deg]"), default=None, metavar="E1,E2,E3",
                    help="TCP orientation of targets that give none, ZYZ deg (default: the file's cell)")
     max_corr_mm = core.CompensatorOptions().max_correction_m * 1000.0  # the C++ default
     p.add_argument("--max-correction", type=positive("--max-correction"), default=max_corr_mm,
@@ -207,26 +220,27 @@ def _add_compensation_args(p: argparse.ArgumentParser) -> None:
 
 
 def _cell(args):
-    """The cell of a simulation command: the options given, the robot's defaults for the rest."""
-    from .. import workflow as W
+    """The cell of a command (cell.cell_of: the options given, the robot's defaults for the rest);
+    None for fit without --robot. Sets args.box and args.twin to the robot's defaults where unset."""
+    from .. import cell
 
     if args.robot is None:  # fit without a robot: no cell
         given = [k for k in ("uframe", "cnfg", "orientation") if getattr(args, k, None) is not None]
         if given:
             raise InputError(f"--{given[0]} describes the robot's cell: give --robot too")
         return None
-    robot = load_robot(args.robot)
-    d = W.cell_defaults(args.robot)  # a preset name; a URDF path gets the generic defaults
-    for k in ("uframe", "cnfg", "orientation", "box"):
-        if hasattr(args, k) and getattr(args, k) is None:
+    d = cell.cell_defaults(args.robot)  # what the command prints and records: the values used
+    for k in ("uframe", "cnfg", "orientation"):
+        if getattr(args, k, None) is None:
             setattr(args, k, d[k])
-    if hasattr(args, "box") and args.box is None:
-        raise InputError(f"robot '{robot.name}' has no default measurement volume: give --box X0,X1,Y0,Y1,Z0,Z1 [mm]")
+    c, box, twin = cell.cell_of(args.robot, args.uframe, args.cnfg, args.orientation, getattr(args, "box", "unused"))
+    if hasattr(args, "box"):
+        args.box = box
     if hasattr(args, "twin") and args.twin is None:
-        if d["twin"] is None:
-            raise InputError(f"robot '{robot.name}' has no default twin: give --twin FILE.toml")
-        args.twin = d["twin"]
-    return W.Cell(robot, args.uframe, args.cnfg, args.orientation, d["home_deg"])
+        if twin is None:
+            raise InputError(f"robot '{c.robot.name}' has no default twin: give --twin FILE.toml")
+        args.twin = twin
+    return c
 
 
 def _twin(args, cell):

@@ -1,22 +1,31 @@
 """`convert`, `calibrate`: real measurements to a calibration file."""
 from __future__ import annotations
 
+import sys
 
 from .. import InputError, core, load_robot
-from ._args import _triple, add_output_flags, add_reregister, add_seed, emit, int_in, progress
+from ._args import _triple, add_force, add_output_flags, add_reregister, add_seed, emit, int_in, progress
 
 
 def register(sub) -> None:
     """The parsers of convert and calibrate."""
     p = sub.add_parser("convert", help="convert a foreign measurement file to the elmcal measurement CSV",
-                       description="Read a measurement file of another tool and write it as an elmcal measurement "
-                                   "CSV (joints [deg], commanded point [mm], measured point [mm] in the tracker "
-                                   "frame, marked '# measured_frame: tracker').")
-    p.add_argument("--from", dest="source", required=True, choices=["ipa"],
+                       description="Read a measurement file of another tool or layout and write it as an elmcal "
+                                   "measurement CSV (joints [deg], commanded point [mm], measured point [mm]).")
+    p.add_argument("--from", dest="source", required=True, choices=["ipa", "csv"],
                    help="source format: ipa (the IPA UR10 data set of Landgraf et al., 2021: ';'-separated, "
-                        "decimal commas, metres and radians)")
+                        "decimal commas, metres and radians; measured in the tracker frame) or csv (any table, "
+                        "mapped by --columns)")
     p.add_argument("file", help="the file to convert")
     p.add_argument("-o", "--output", required=True, metavar="CSV", help="the measurement CSV to write")
+    p.add_argument("--columns", metavar="SPEC", help="--from csv: COLUMN=SOURCE[+|-SOURCE][:UNIT],... e.g. "
+                   "'j1_deg=q1:rad,...,x_mm=x_t,y_mm=y_t,z_mm=z_t,mx_mm=x_t+x_dif,my_mm=y_t+y_dif,mz_mm=z_t+z_dif' "
+                   "(units deg, rad, mm, m, um; a source by header name or as #N, its position); the separator "
+                   "(',' ';' tab) and decimal commas are detected")
+    p.add_argument("--measured-frame", choices=["tracker", "user"], default=None,
+                   help="--from csv: the measured points' frame: tracker (registered by elmcal calibrate) or "
+                        "user (the commanded points' frame) (default: user when x_mm,y_mm,z_mm are mapped, "
+                        "else tracker)")
     add_output_flags(p)
     p.set_defaults(func=cmd_convert)
 
@@ -37,11 +46,12 @@ def register(sub) -> None:
                    help=f"folds of the cross-validation that chooses the model (default {folds})")
     p.add_argument("--candidates", help="comma-separated subset of " + ",".join(core.calibration_candidates())
                    + " (default: all)")
-    p.add_argument("--tool-start", type=_triple("--tool-start"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+    p.add_argument("--tool-start", type=_triple("--tool-start", 1e4, "x,y,z [mm]"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="start value of the measured point (reflector) in the flange frame [mm] (default 0,0,0)")
     p.add_argument("--robust", action="store_true", help="Huber loss (0.3 mm) against outliers (default: least "
                    "squares)")
     add_seed(p, "CV folds and learned residuals")
+    add_force(p)
     p.add_argument("--report", metavar="DIR", help="also write the calibration report (HTML and PNGs) into this "
                    "folder (default: none; see elmcal report)")
     add_output_flags(p, quiet=True)
@@ -59,20 +69,28 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="the folder to write report.html and the "
                    "PNGs into (created if missing)")
     add_reregister(p, "report on")
+    add_force(p)
     p.add_argument("--title", help="the page title (default: 'Calibration report: ROBOT (MODEL)')")
     add_output_flags(p)
     p.set_defaults(func=cmd_report)
 
 def cmd_convert(args) -> int:
-    from .. import ipa
+    from .. import csv_import, ipa
 
-    if args.source != "ipa":
-        raise InputError(f"--from: unknown source format '{args.source}' (known: ipa)")
-    n = ipa.convert(args.file, args.output)
+    if args.source == "csv":
+        if not args.columns:
+            raise InputError("--from csv needs --columns SPEC (which source column is which elmcal column)")
+        n, frame = csv_import.convert(args.file, args.output, args.columns, args.measured_frame)
+    else:
+        if args.columns or args.measured_frame:
+            raise InputError("--columns and --measured-frame apply to --from csv (the IPA layout is fixed)")
+        n, frame = ipa.convert(args.file, args.output), "tracker"
     if args.json:
-        emit({"n": int(n), "output": args.output, "measured_frame": "tracker"})
+        emit({"n": int(n), "output": args.output, "measured_frame": frame})
         return 0
-    print(f"wrote {args.output}: {n} poses (measured points in the tracker frame: register with elmcal calibrate)")
+    print(f"wrote {args.output}: {n} poses" + (" (measured points in the tracker frame: register with elmcal "
+                                               "calibrate)" if frame == "tracker" else " (measured points in the "
+                                               "user frame)"))
     return 0
 
 
@@ -86,18 +104,19 @@ def cmd_calibrate(args) -> int:
         _report_dir(args.report)  # before the work: a bad folder is refused first
     kinds = tuple(args.candidates.split(",")) if args.candidates else C.CANDIDATES
     with progress(args, "calibrate") as show:
-        data = M.read(args.data)
-    cal, rep = C.calibrate_with_holdout(robot, data, args.data, args.holdout_every, args.tool_start,
-                                            kinds, args.cv, args.robust, args.seed, progress=show)
-    C.save_with_report(args.output, cal, rep, args.data)
+        cal, rep, data = C.calibrate_data(robot, M.read(args.data), args.data, args.holdout_every, args.tool_start,
+                                          kinds, args.cv, args.robust, args.seed, progress=show, force=args.force)
+    for note in rep["screening"]["notes"]:
+        print(f"warning: {note}", file=sys.stderr)
+    if args.report:  # from the calibration in memory: nothing written is read back
+        rep["report"] = _write_report(args, data, cal)
+    cal.save(args.output)  # the core writes the whole file, its report included
     if args.urdf:
-        write_text_atomic(args.urdf, C.calibrated_urdf(robot, cal))
-    if args.report:
-        rep["report"] = _write_report(args, data)
+        write_text_atomic(args.urdf, core.calibrated_urdf(cal))
     if args.json:
         emit(rep)
         return 0
-    print(_calibration_text(robot.name, rep, args))
+    print(_calibration_text(robot.name, rep, args, cal))
     print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else "")
           + (f"; report {rep['report']}" if args.report else ""))
     return 0
@@ -115,7 +134,7 @@ def _report_dir(path) -> None:
         raise InputError(f"cannot create the report folder '{path}': {e.strerror}") from None
 
 
-def _write_report(args, data) -> str:
+def _write_report(args, data, cal) -> str:
     """calibrate --report: the report of the new calibration on its held-out poses."""
     from .. import calibration as C
     from .. import report
@@ -125,15 +144,15 @@ def _write_report(args, data) -> str:
     held = bool(mask.any())
     title = (f"Calibration report: {args.data}, {int(mask.sum())} held-out poses" if held else
              f"Calibration report: {args.data} (no held-out poses: on the training poses)")
-    return report.write(args.output, args.data, args.report, mask=mask if held else None, title=title,
-                        data=data).html
+    return report.write(cal, args.data, args.report, mask=mask if held else None, title=title, data=data).html
 
 
 def cmd_report(args) -> int:
     from .. import report
 
     _report_dir(args.output)
-    r = report.write(args.model, args.data, args.output, reregister=args.reregister, title=args.title)
+    r = report.write(args.model, args.data, args.output, reregister=args.reregister, title=args.title,
+                     force=args.force)
     if args.json:
         emit({"html": r.html, "figures": r.figures, **r.summary})
         return 0
@@ -142,7 +161,7 @@ def cmd_report(args) -> int:
     return 0
 
 
-def _calibration_text(robot_name, rep, args) -> str:
+def _calibration_text(robot_name, rep, args, cal) -> str:
     """The report of `calibrate` as the terminal shows it."""
     n_blocked = sum(f["blocked"] for f in rep.get("folds", []))
     lines = [f"calibration of '{robot_name}' on {rep['n']} poses ({rep['n_holdout']} held out, every "
@@ -156,7 +175,7 @@ def _calibration_text(robot_name, rep, args) -> str:
     lines.append(f"  chosen '{rep['chosen']}': {rep['reason']}")
     ident = rep.get("identification")
     if ident:
-        dropped = [p["name"] for p in ident["params"] if not p["identified"]]
+        dropped = [p.name for p in cal.parameters if not p.identified]
         lines.append(f"  identification: {ident['rank']} parameters identified, {len(dropped)} not identifiable "
                      f"(in the file, each with its reason); observability index {ident['observability_index']:.3g}, "
                      f"condition {ident['condition_number']:.3g}; RMS {ident['rms_start_mm']:.4f} -> "

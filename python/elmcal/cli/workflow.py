@@ -7,8 +7,8 @@ import sys
 
 import numpy as np
 
-from .. import InputError, comau
-from ._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats, _report_dropped, _twin,
+from .. import InputError, comau, compensation, error_models, pdl2, simulation, stats, validation
+from ._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats, _report_dropped, _twin, add_force,
                     add_output_flags, add_reregister, add_seed, emit, fraction, hidden_arg, int_in, progress)
 
 
@@ -86,7 +86,8 @@ def _register_models(sub) -> None:
                               "file's joints must agree with the file's nominal points (1 mm mean). Default: none, "
                               "an error model relative to the file's own nominal points (evaluate and report use "
                               "them; compensate and export-pdl need a robot)")
-    add_output_flags(p)
+    add_force(p)
+    add_output_flags(p, quiet=True)
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("evaluate", help="error before and after a calibration on a measurement CSV",
@@ -96,6 +97,7 @@ def _register_models(sub) -> None:
     p.add_argument("model", help="a calibration file (elmcal calibrate or fit), or an elmcal-model file")
     p.add_argument("data", help="measurement CSV with j*_deg (or x_mm,y_mm,z_mm) and mx_mm,my_mm,mz_mm")
     add_reregister(p, "evaluate on")
+    add_force(p)
     add_output_flags(p)
     p.set_defaults(func=cmd_evaluate)
 
@@ -120,12 +122,11 @@ def _register_models(sub) -> None:
 
 def cmd_simulate(args) -> int:
     from .. import measurements as M
-    from .. import workflow as W
 
     cell = _cell(args)
     twin = _twin(args, cell)
     with progress(args, "simulate") as show:
-        d = W.simulate(cell, twin, args.poses, args.box, seed=args.seed, dropout=args.dropout, progress=show)
+        d = simulation.simulate(cell, twin, args.poses, args.box, seed=args.seed, dropout=args.dropout, progress=show)
     M.write(args.output, joints_deg=d["joints_deg"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
             measured_mm=d["measured_mm"],
             comments=[f"elmcal simulate: robot {args.robot}, twin {args.twin} (seed {args.twin_seed}), "
@@ -145,21 +146,21 @@ def cmd_fit(args) -> int:
     import warnings
 
     from .. import measurements as M
-    from .. import workflow as W
 
-    data = M.read(args.data)
     cell = _cell(args)
-    E = W.errors_mm(data, args.data)  # refuses tracker-frame files first
-    fk_mm = W.check_robot_matches(cell, data, args.data) if cell is not None else None
+    data, notes = error_models.screen(M.read(args.data), args.data, cell, args.force)  # tracker-frame files first
+    E = error_models.errors_mm(data, args.data)
+    fk_mm = error_models.check_robot_matches(cell, data, args.data) if cell is not None else None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        est, X, names = W.fit(data, inputs=args.inputs, hidden=args.hidden, solver=args.solver, seed=args.seed,
-                              path=args.data)
-    W.save_fit(args.output, est, X, names, cell)
+        with progress(args, "fit") as show:
+            est, X, names = error_models.fit(data, inputs=args.inputs, hidden=args.hidden, solver=args.solver,
+                                             seed=args.seed, path=args.data, progress=show)
+    error_models.save_fit(args.output, est, X, names, cell)
     res = {"n": int(len(X)), "inputs": names, "hidden": int(est.hidden_), "alpha": float(est.alpha_),
-           "train": W.error_stats(E - est.predict(X)), "before": W.error_stats(E),
+           "train": stats.error_stats(E - est.predict(X)), "before": stats.error_stats(E),
            "robot": cell.robot.name if cell is not None else None, "train_time_s": est.fit_report_.train_time_s,
-           "output": args.output, "warnings": [str(w.message) for w in caught]}
+           "output": args.output, "warnings": notes + [str(w.message) for w in caught]}
     if fk_mm is not None:
         res["robot_fk_vs_nominal_mm"] = fk_mm
     if est.selection_ is not None:
@@ -187,7 +188,7 @@ def cmd_evaluate(args) -> int:
     from .. import evaluation as E
     from .. import measurements as M
 
-    res = E.evaluate_any(args.model, M.read(args.data), args.data, args.reregister)
+    res = E.evaluate_any(args.model, M.read(args.data), args.data, args.reregister, force=args.force)
     if args.json:
         emit(res)
         return 0
@@ -219,12 +220,12 @@ def cmd_evaluate(args) -> int:
 
 def _compensated(args):
     """The calibration with the cell options given, the targets file and its compensation."""
-    from .. import calibration as C
+    from .. import compensation as K
     from .. import measurements as M
 
-    cal = C.load_for_cell(args.model, args.robot, args.uframe, args.cnfg, args.orientation)
+    cal = K.load_for_cell(args.model, args.robot, args.uframe, args.cnfg, args.orientation)
     data = M.read(args.targets)
-    return data, cal, C.compensate_data(cal, data, args.targets, args.max_correction, args.policy)
+    return data, cal, K.compensate_data(cal, data, args.targets, args.max_correction, args.policy)
 
 
 def cmd_compensate(args) -> int:
@@ -255,13 +256,12 @@ def cmd_validate(args) -> int:
     import os
     import tempfile
 
-    from .. import workflow as W
 
     cell = _cell(args)
     twin = _twin(args, cell)
     with tempfile.TemporaryDirectory(prefix="elmcal-validate-") as tmp, progress(args, "validate") as show:
         model = args.model or os.path.join(tmp, "model.json")
-        res = W.krypton_validate(cell, twin, model, n_programmed=args.poses, n_validation=args.validation,
+        res = validation.krypton_validate(cell, twin, model, n_programmed=args.poses, n_validation=args.validation,
                                  box_mm=args.box, inputs=args.inputs, dropout=args.dropout,
                                  seed=args.seed, progress=show)
     if not args.model:
@@ -292,15 +292,14 @@ def cmd_validate(args) -> int:
 
 
 def cmd_iso9283(args) -> int:
-    from .. import workflow as W
 
     cell = _cell(args)
     twin = _twin(args, cell)
     box = args.box
-    before = W.iso9283(cell, twin, None, args.cycles, box)
+    before = validation.iso9283(cell, twin, None, args.cycles, box)
     res = {"before": before}
     if args.model:
-        res["after"] = W.iso9283(cell, twin, W.compensator(args.model, cell), args.cycles, box)
+        res["after"] = validation.iso9283(cell, twin, compensation.compensator(args.model, cell), args.cycles, box)
     if args.json:
         emit(res)
         return 0
@@ -312,7 +311,6 @@ def cmd_iso9283(args) -> int:
 
 
 def cmd_export_pdl(args) -> int:
-    from .. import workflow as W
 
     data, cal, out = _compensated(args)
     counts = out["status_counts"]
@@ -330,7 +328,7 @@ def cmd_export_pdl(args) -> int:
         uf = [round(float(v), 6) + 0.0 for v in comau.transform_to_pos(cal.T_base_targets)]
         if abs(uf[4]) < 1e-9:  # a turn about z alone: written as the last angle, like the thesis's POS(0,0,0,0,0,30,'')
             uf[3], uf[5] = 0.0, round(uf[3] + uf[5], 6) + 0.0
-    W.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
+    pdl2.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
                  cal.cell.cnfg, uf)
     if args.json:
         emit({"n": int(len(out["xyz_mm"])), "status": counts, "output": args.output, "program": args.name})

@@ -32,6 +32,10 @@ struct CalibrateOptions {
   int workspace_clusters = 4;             //!< workspace clusters as blocked folds (k-means; < 2: none)
   int max_blocked_rows = 3000;            //!< rows of the blocked folds, evenly spaced
   int max_blocked_identification_poses = 1000;  //!< per blocked fold, evenly spaced
+  //! Hold out every Nth pose (the last of each group of N) for an honest report: fitted on none,
+  //! the chosen, nominal and kinematic models scored on them (CalibrateReport::holdout). 0: none.
+  int holdout_every = 0;
+  std::string data_name;                  //!< where the poses came from (the report names it)
   int max_identification_poses = 3000;    //!< per fold, evenly spaced: bounds the time of a fold's identification
   int max_residual_poses = 3000;          //!< training rows of a learned residual, evenly spaced
   double huber_m = 0.0;                   //!< robust loss threshold [m] (0: least squares)
@@ -59,6 +63,12 @@ struct CandidateScore {
   double time_s = 0;  //!< time spent fitting this candidate over the folds
 };
 
+//! Errors of one model on the held-out poses [m].
+struct HoldoutScore {
+  std::string kind;
+  double mean_m = 0, rms_m = 0, p95_m = 0, max_m = 0;
+};
+
 struct CalibrateReport {
   std::vector<CandidateScore> cv;   //!< in the order of the candidates
   std::string chosen;
@@ -71,7 +81,12 @@ struct CalibrateReport {
   //! The joint-error fit of the chosen candidate (or of joint_harmonics) on all the data, when one used it.
   std::optional<JointErrorFit> joint_errors;
   std::vector<std::pair<std::string, JointErrorFit>> joint_error_fits;  //!< every variant fitted, by candidate
+  std::vector<HoldoutScore> holdout;  //!< nominal, kinematic and the chosen one on the held-out poses
+  int n_holdout = 0, holdout_every = 0;
+  std::string data_name;
   double time_s = 0;
+  //! The report as the calibration file stores it (JSON, mm and degrees, units in the keys).
+  std::string to_json() const;
 };
 
 struct CalibrateResult {
@@ -90,6 +105,13 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
 std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                                                  const Eigen::Ref<const MatrixX>& P, const std::string& kind,
                                                  const CalibrateOptions& options = {});
+
+//! The nominal URDF with the calibration's identified joint origin changes and zero offsets (a
+//! zero offset folded into the origin rotation about the joint axis), as text.
+std::string calibrated_urdf(const Calibration& calibration);
+
+//! What a file is, from its text: "elmcal-calibration", "elmcal-model" or "" (neither).
+std::string detect_format(const std::string& text);
 
 //! Rigid transform (R, t) minimising sum |R a_i + t - b_i|^2 (Kabsch, no scale); rows are points.
 Transform kabsch(const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const MatrixX>& B);

@@ -181,7 +181,8 @@ class Calibration {
   //! The measured configurations (M x dof) [rad] and their nominal points (M x 3, base frame) [m].
   const MatrixX& reference_joints() const noexcept { return p_.reference_joints; }
   const MatrixX& reference_points() const noexcept { return reference_points_; }
-  //! The reference configuration whose nominal TCP point is nearest T_base's; false without any.
+  //! The reference configuration nearest T_base: its nominal TCP point, and its approach axis (the tip's z)
+  //! with an opposite one counting like 0.5 m; false without any.
   //! noexcept, allocation-free.
   bool nearest_reference(const Transform& T_base, JointVector& q) const noexcept;
 
@@ -197,7 +198,7 @@ class Calibration {
     Vector3 p_tip = Vector3::Zero();
   };
   std::vector<int> switching_;
-  MatrixX reference_points_;
+  MatrixX reference_points_, reference_axes_;  // nominal TCP points and tip z axes of the references (base frame)
   std::vector<Variant> variants_;
   std::size_t variant_of(std::uint32_t uncovered) const noexcept;
   std::string digest_;

@@ -65,6 +65,24 @@ struct IdentificationResult {
   MatrixX predict(const Eigen::Ref<const MatrixX>& Q) const;
 };
 
+//! The identification Jacobian at the start point: d(measured point)/d(parameter) [m per unit],
+//! 3N x P with rows 3i..3i+2 for pose i, and what these poses identify (identify()'s rank test:
+//! column-scaled, column-pivoted QR with `rank_tol`). Used to plan poses before measuring them.
+struct IdentificationJacobian {
+  MatrixX J;
+  std::vector<ParamEstimate> params;  //!< name, unit, identified, reason (value and std 0)
+  std::vector<int> identified;        //!< indices into params of the identified ones
+  int rank = 0;
+  double observability_index = 0;     //!< as IdentificationResult's
+  double condition_number = 0;
+};
+
+//! identification_jacobian of joints Q (N x dof) [rad] for the start T_meas_base and p_tip.
+//! \throws InputError for a wrong column count, no poses or non-finite joints.
+IdentificationJacobian identification_jacobian(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                              const Transform& T_meas_base, const Vector3& p_tip,
+                                              const IdentificationOptions& options = {});
+
 //! Identify from joints Q (N x dof) [rad] and measured points P (N x 3) [m] in
 //! the measurement frame, starting from T_meas_base0 and p_tip0.
 //! \throws InputError for mismatched shapes, non-finite values or too few poses.

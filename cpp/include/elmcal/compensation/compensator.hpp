@@ -76,11 +76,11 @@ class Compensator {
 
   //! From a calibration file (version 2 or 1), or an error model of `elmcal fit` (format
   //! elmcal-model) with the robot it belongs to: then `robot` (with its $BASE and $TOOL),
-  //! T_world_frame (the user frame) and `cnfg` give the cell. With a calibration file and a
+  //! T_world_uframe (the user frame) and `cnfg` give the cell. With a calibration file and a
   //! robot, the robot's URDF digest must match the file's.
   static Compensator from_model_file(const std::string& path, CompensatorOptions options,
                                      std::shared_ptr<const RobotModel> robot = nullptr,
-                                     const Transform& T_world_frame = Transform::Identity(),
+                                     const Transform& T_world_uframe = Transform::Identity(),
                                      const std::string& cnfg = "");
 
   //! One compensation step. noexcept, allocation-free, bounded time.

@@ -32,7 +32,8 @@ class AtomicFile {
   bool through_ = false, done_ = false;
 };
 
-//! The whole text as one file (AtomicFile). \throws Error "cannot write <what> '<path>': <reason>".
+//! The whole text as one file (AtomicFile), with SIGTERM, SIGINT, SIGHUP and SIGQUIT held back
+//! while it runs (a kill lands before or after it). \throws Error "cannot write <what> '<path>': <reason>".
 void write_file_atomic(const std::string& path, const std::string& text, const std::string& what);
 
 }  // namespace elmcal

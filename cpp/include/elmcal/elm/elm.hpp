@@ -154,6 +154,16 @@ Selection select_by_loo(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<con
                         const std::vector<int>& hidden_grid, const std::vector<double>& alpha_grid,
                         ElmOptions base);
 
+//! The grid a selection tries unless told otherwise (a general regressor; capped at N/2 by the
+//! caller). The calibration's learned residual has its own in CalibrateOptions.
+struct SelectionGrid {
+  std::vector<int> hidden = {10, 20, 40, 80, 160, 320, 640, 1280};
+  std::vector<double> alpha = {1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0};
+  //! Beyond this many rows the selection runs on a seeded random subset of them (its memory is
+  //! rows x hidden; the final ridge fit on all rows accumulates in chunks, memory hidden^2).
+  int max_rows = 10000;
+};
+
 //! Leave-one-out residuals (N x n_out) of a ridge ELM with the given options, by PRESS.
 MatrixX loo_residuals(const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y,
                       const ElmOptions& options);

@@ -1,5 +1,5 @@
-// Regression tests of the inputs issue #11 found crashing the C++ side: each is a named
-// error now, never an abort or a stack overflow.
+// Inputs that once crashed the C++ side (fuzzing and review): each is a named error now, never an
+// abort or a stack overflow.
 #include <elmcal/calibration/calibration.hpp>
 #include <elmcal/kinematics/comau.hpp>
 #include <elmcal/core/error.hpp>
@@ -25,7 +25,7 @@ std::string message_of(F&& f) {
 }
 }  // namespace
 
-TEST(Hardening, NumberBeyondDoubleInAModelFileIsNamed) {
+TEST(BadInput, NumberBeyondDoubleInAModelFileIsNamed) {
   // was: terminate called after throwing nlohmann::json out_of_range (exit 134) in elmcal-controller
   const std::string text = R"({"format": "elmcal-model", "version": 1, "alpha": 1e999})";
   const std::string m = message_of<Error>([&] { model_from_json(text, nullptr, "'m.json'"); });
@@ -42,14 +42,14 @@ TEST(Hardening, NumberBeyondDoubleInAModelFileIsNamed) {
   EXPECT_NE(t.find("'t.json'"), std::string::npos) << t;
 }
 
-TEST(Hardening, HugeTurnNumberInACnfgIsNamed) {
+TEST(BadInput, HugeTurnNumberInACnfgIsNamed) {
   // was: std::out_of_range from std::stoi (abort in the controller, IndexError in pos-to-jnt)
   const std::string m = message_of<InputError>([] { comau::parse_cnfg("T4:99999999999"); });
   EXPECT_NE(m.find("out of range"), std::string::npos) << m;
   EXPECT_EQ(comau::parse_cnfg("T4:-3 T6:12").turn6, 12);
 }
 
-TEST(Hardening, DeeplyNestedUrdfIsRefusedQuickly) {
+TEST(BadInput, DeeplyNestedUrdfIsRefusedQuickly) {
   // was: a stack overflow (segfault) in the XML pre-validation; 20,000 levels took 3.5 s
   std::string xml = "<robot name=\"x\">";
   for (int i = 0; i < 100000; ++i) xml += "<a>";
@@ -66,7 +66,7 @@ TEST(Hardening, DeeplyNestedUrdfIsRefusedQuickly) {
   EXPECT_EQ(RobotModel::from_urdf_string(with_comment).dof(), 6);
 }
 
-TEST(Hardening, UrdfLinksMustFormATree) {
+TEST(BadInput, UrdfLinksMustFormATree) {
   // found by `make fuzz` (LeakSanitizer): urdfdom links a joint's parent and child before it looks
   // for the root, so these made a cycle of shared pointers that was never freed, and a vague error
   auto urdf = [](const std::string& joints) {

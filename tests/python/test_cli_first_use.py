@@ -1,4 +1,5 @@
-"""Issue #12: what a new user hit in the first hour, each as the exact command given there."""
+"""The command line as a new user meets it in the first hour: each test is a command exactly as the
+docs write it."""
 import argparse
 import json
 import os
@@ -15,6 +16,31 @@ from elmcal.cli import build_parser
 
 def run(*args, **kw):
     return subprocess.run([sys.executable, "-m", "elmcal", *map(str, args)], capture_output=True, text=True, **kw)
+
+
+def on_terminal(args, stdout=None):
+    """Run elmcal with stderr (and stdout, unless given) on a pseudo-terminal; returns the
+    CompletedProcess and the bytes the terminal received."""
+    master, slave = pty.openpty()
+    chunks = []
+
+    def drain():  # read while it runs (a full pty buffer would block the writer)
+        while True:
+            try:
+                c = os.read(master, 65536)
+            except OSError:
+                return
+            if not c:
+                return
+            chunks.append(c)
+    reader = threading.Thread(target=drain)
+    reader.start()
+    t = subprocess.run([sys.executable, "-m", "elmcal", *args], stdout=slave if stdout is None else stdout,
+                       stderr=slave, text=stdout is not None)
+    os.close(slave)
+    reader.join(timeout=10)
+    os.close(master)
+    return t, b"".join(chunks)
 
 
 @pytest.fixture(scope="module")
@@ -135,29 +161,21 @@ def test_progress_plain_lines_off_a_terminal_bar_on_one_and_quiet(ipa_cal, tmp_p
         show("a", 0.5)
     assert "job: a:  50%|" in s.getvalue()
     # on a terminal: a tqdm bar (percentage and bar) on stderr
-    master, slave = pty.openpty()
-    chunks = []
-
-    def drain():  # read while it runs (a full pty buffer would block the writer)
-        while True:
-            try:
-                c = os.read(master, 65536)
-            except OSError:
-                return
-            if not c:
-                return
-            chunks.append(c)
-    reader = threading.Thread(target=drain)
-    reader.start()
-    t = subprocess.run([sys.executable, "-m", "elmcal", "thesis", "--seeds", "6"], stdout=subprocess.PIPE,
-                       stderr=slave, text=True)
-    os.close(slave)
-    reader.join(timeout=10)
-    os.close(master)
-    err = b"".join(chunks)
+    t, err = on_terminal(["thesis", "--seeds", "6"], stdout=subprocess.PIPE)
     assert t.returncode == 0
-    assert b"thesis study: seed" in err and b"%|" in err, err[-500:]
+    assert b"thesis study: seed 1/6" in err and b"%|" in err, err[-500:]  # counts from 1
     assert "%|" not in t.stdout
+
+
+def test_the_result_starts_on_a_clean_line_after_the_bar():
+    """stdout and stderr on one terminal: the bar is wiped before the result is printed."""
+    t, raw = on_terminal(["thesis", "--seeds", "3"])
+    out = raw.decode(errors="replace")
+    assert t.returncode == 0
+    head, sep, _ = out.partition("== Thesis study")
+    assert sep, out[-300:]
+    last = head.rsplit("\r", 2)  # [..., the last bar, its blanking, ""]: the cursor at column 0, the line blank
+    assert head.endswith("\r") and "%|" in head and last[-2].strip() == "", repr(head[-200:])
 
 
 # --- files --------------------------------------------------------------------------------------

@@ -1,0 +1,131 @@
+"""Measurements that cannot be right, refused (or, for single gross outliers, named and dropped)
+before any work: joints in radians labelled degrees, joints beyond the robot's limits, points at the
+wrong scale or in no frame the robot has, degenerate sets. Every message names what it found and
+what it probably is; `--force` (force=True) takes the data as they are."""
+from __future__ import annotations
+
+import numpy as np
+
+from .core import InputError
+
+#: A nominal robot registered on real measurements misses by a few mm at most; beyond this mean it
+#: is not this robot, tool or frame.
+MAX_REGISTERED_NOMINAL_MM = 50.0
+#: Joint values this far beyond a limit are not a robot's [deg] (encoders overshoot a little).
+LIMIT_TOLERANCE_DEG = 1.0
+#: A pose this far from the registered nominal's median miss is a gross outlier [mm].
+GROSS_OUTLIER_MM = 10.0
+
+
+def check_joints(robot, joints_deg, path, force=False) -> None:
+    """Joints in radians labelled _deg, or beyond the robot's limits: refused, the pose and joint named."""
+    Q = np.asarray(joints_deg, float)
+    if force or Q.size == 0:
+        return
+    lo, hi = np.degrees(robot.lower_limits), np.degrees(robot.upper_limits)
+    wide = np.isfinite(hi - lo) & (hi - lo > 20.0) | ~np.isfinite(hi - lo)
+    if len(Q) >= 12 and wide.any() and np.abs(Q).max() <= np.pi + 0.01 and np.ptp(Q, axis=0).max() > 0.05:
+        raise InputError(f"{path}: every joint value lies within +-{np.abs(Q).max():.3g}: these look like radians "
+                         "in columns labelled _deg (multiply by 57.2958, or convert with --columns j1_deg=q1:rad); "
+                         "--force takes them as degrees")
+    tol = LIMIT_TOLERANCE_DEG
+    bad = (Q < lo - tol) | (Q > hi + tol)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        name = robot.joint_names[j]
+        raise InputError(f"{path}: pose {i + 1}: j{j + 1}_deg = {Q[i, j]:.6g} is outside joint {j + 1}'s limits "
+                         f"({name}: {lo[j]:.6g} .. {hi[j]:.6g} deg), like {int(bad.sum())} value(s) in all: another robot, "
+                         "or not degrees? --force takes them as they are")
+
+
+def check_distinct(joints_deg, path, need=12, what="calibration") -> None:
+    """A set with fewer than `need` distinct poses cannot determine a registration, let alone more."""
+    Q = np.round(np.asarray(joints_deg, float), 6)
+    n = len(np.unique(Q, axis=0)) if len(Q) else 0
+    if n < need:
+        raise InputError(f"{path}: {len(Q)} rows but only {n} distinct pose(s): {what} needs at least {need} "
+                         "different poses")
+
+
+def gross_outliers(residual_mm) -> np.ndarray:
+    """Mask of poses whose miss lies beyond the median by max(8 robust sigmas, GROSS_OUTLIER_MM)."""
+    r = np.asarray(residual_mm, float)
+    med = np.median(r)
+    sig = 1.4826 * np.median(np.abs(r - med))
+    return r > med + max(8.0 * sig, GROSS_OUTLIER_MM)
+
+
+def screen_registration(robot, Q_rad, P_mm, tool_start_mm, path, force=False):
+    """The nominal robot registered on the poses (robustly): gross outliers named and dropped, then a
+    mean miss or a scale that no robot has refused with what it probably is. Returns the mask of the
+    poses kept and a list of warnings."""
+    from . import calibration as C
+
+    Q, P = np.asarray(Q_rad, float), np.asarray(P_mm, float)
+    keep = np.ones(len(Q), bool)
+    warnings = []
+    reg = C.register(robot, Q, P, tool_start_mm, robust=True)
+    pred = C.points_base(robot, Q, np.asarray(reg.p_tip)) @ reg.T_meas_base[:3, :3].T + reg.T_meas_base[:3, 3]
+    miss = np.linalg.norm(P - pred * 1000.0, axis=1)
+    out = gross_outliers(miss)
+    if out.any() and out.sum() <= max(1, len(Q) // 20):  # a few gross outliers: named and dropped
+        rows = np.flatnonzero(out)
+        warnings.append(f"{path}: {len(rows)} gross outlier pose(s) dropped (miss {miss[rows].min():.4g} .. "
+                        f"{miss[rows].max():.4g} mm, the others' median {np.median(miss[~out]):.3g} mm): pose "
+                        + ", ".join(str(i + 1) for i in rows[:20]) + (" ..." if len(rows) > 20 else ""))
+        keep = ~out
+        reg = C.register(robot, Q[keep], P[keep], tool_start_mm, robust=True)
+        pred = C.points_base(robot, Q[keep], np.asarray(reg.p_tip)) @ reg.T_meas_base[:3, :3].T + reg.T_meas_base[:3, 3]
+        miss = np.linalg.norm(P[keep] - pred * 1000.0, axis=1)
+    if force:
+        return keep, warnings
+    mean = float(miss.mean())
+    if mean > MAX_REGISTERED_NOMINAL_MM:
+        a, b = pred * 1000.0, P[keep]
+        scale = float(np.sqrt(((b - b.mean(0)) ** 2).sum() / max(((a - a.mean(0)) ** 2).sum(), 1e-300)))
+        if not 0.67 < scale < 1.5:
+            hint = (f"the measured points spread {scale:.3g} times as far as the robot's: "
+                    + ("metres read as mm, or micrometres? " if scale > 100 or scale < 0.01 else "another robot? ")
+                    + "(measurement files are in mm)")
+        else:
+            hint = "another robot or tool (--robot, --tool-start), joints of other poses, or not degrees?"
+        raise InputError(f"{path}: the nominal robot registered on the data misses by {mean:.4g} mm on average "
+                         f"(more than {MAX_REGISTERED_NOMINAL_MM:g} mm: no robot is that far off): {hint}; "
+                         "--force takes the data as they are")
+    return keep, warnings
+
+
+def screen_calibration(robot, data: dict, path, tool_start_mm=(0.0, 0.0, 0.0), force=False):
+    """What calibrate checks before any work: joints in degrees and within the robot's limits, enough
+    distinct poses, a nominal registration no robot would miss by more than 50 mm (scale named),
+    gross outliers named and dropped. Returns (the measurement dict of the poses kept, notes)."""
+    from . import measurements as M
+
+    Q = M.require(data, "joints_deg", path, "calibration")
+    P = M.require(data, "measured_mm", path, "calibration")
+    check_joints(robot, Q, path, force)
+    check_distinct(Q, path)
+    keep, notes = screen_registration(robot, np.radians(Q), P, tool_start_mm, path, force)
+    return (data if keep.all() else M.select_rows(data, keep)), notes
+
+
+def screen_errors(E_mm, path, force=False):
+    """What fit checks before any work on errors e = measured - commanded [mm]: a mean beyond 50 mm
+    is no robot's error (another frame, or metres?); gross outliers named and dropped. Returns
+    (mask of the poses kept, notes)."""
+    E = np.linalg.norm(np.asarray(E_mm, float), axis=1)
+    keep = np.ones(len(E), bool)
+    notes = []
+    out = gross_outliers(E)
+    if out.any() and out.sum() <= max(1, len(E) // 20):
+        rows = np.flatnonzero(out)
+        notes.append(f"{path}: {len(rows)} gross outlier pose(s) dropped (error {E[rows].min():.4g} .. "
+                     f"{E[rows].max():.4g} mm, the others' median {np.median(E[~out]):.3g} mm): pose "
+                     + ", ".join(str(i + 1) for i in rows[:20]) + (" ..." if len(rows) > 20 else ""))
+        keep = ~out
+    if not force and len(E) and E[keep].mean() > MAX_REGISTERED_NOMINAL_MM:
+        raise InputError(f"{path}: the errors (measured - commanded) are {E[keep].mean():.4g} mm on average (more "
+                         f"than {MAX_REGISTERED_NOMINAL_MM:g} mm: no robot is that far off): the measured points in "
+                         "another frame (tracker-frame data need elmcal calibrate), or metres? --force takes them "
+                         "as they are")
+    return keep, notes
