@@ -5,6 +5,7 @@
 
 #include <elmcal/calibration/calibrate.hpp>
 #include <elmcal/calibration/identification.hpp>
+#include <elmcal/calibration/planning.hpp>
 #include <elmcal/compensation/compensator.hpp>
 
 #include <pybind11/functional.h>
@@ -95,6 +96,66 @@ void bind_identification(py::module_& m) {
           return identify(nominal, Q, P, to_transform(T0), p0, o);
         }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("p_tip0"),
         py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"));
+
+  // --- measurement planning ---------------------------------------------------------------
+  py::enum_<PlanCriterion>(m, "PlanCriterion")
+      .value("i_optimal", PlanCriterion::IOptimal)
+      .value("d_optimal", PlanCriterion::DOptimal);
+  py::class_<PlanOptions>(m, "PlanOptions")
+      .def(py::init([](int poses, double target_m, int max_poses, double noise_m, int harmonics, double coverage_share,
+                       int exchange_passes, PlanCriterion criterion, const IdentificationOptions& identification) {
+             PlanOptions o;
+             o.poses = poses;
+             o.target_m = target_m;
+             o.max_poses = max_poses;
+             o.noise_m = noise_m;
+             o.harmonics = harmonics;
+             o.coverage_share = coverage_share;
+             o.exchange_passes = exchange_passes;
+             o.criterion = criterion;
+             o.identification = identification;
+             return o;
+           }),
+           py::arg("poses") = PlanOptions{}.poses, py::arg("target_m") = PlanOptions{}.target_m,
+           py::arg("max_poses") = PlanOptions{}.max_poses, py::arg("noise_m") = PlanOptions{}.noise_m,
+           py::arg("harmonics") = PlanOptions{}.harmonics, py::arg("coverage_share") = PlanOptions{}.coverage_share,
+           py::arg("exchange_passes") = PlanOptions{}.exchange_passes,
+           py::arg("criterion") = PlanOptions{}.criterion,
+           py::arg_v("identification", IdentificationOptions(), "IdentificationOptions()"))
+      .def_readwrite("poses", &PlanOptions::poses)
+      .def_readwrite("target_m", &PlanOptions::target_m)
+      .def_readwrite("max_poses", &PlanOptions::max_poses)
+      .def_readwrite("noise_m", &PlanOptions::noise_m)
+      .def_readwrite("harmonics", &PlanOptions::harmonics)
+      .def_readwrite("coverage_share", &PlanOptions::coverage_share)
+      .def_readwrite("exchange_passes", &PlanOptions::exchange_passes)
+      .def_readwrite("criterion", &PlanOptions::criterion)
+      .def_readwrite("identification", &PlanOptions::identification);
+  py::class_<PlanCoverage>(m, "PlanCoverage")
+      .def_readonly("joint", &PlanCoverage::joint)
+      .def_readonly("cells", &PlanCoverage::cells)
+      .def_readonly("covered", &PlanCoverage::covered)
+      .def_readonly("max_gap_rad", &PlanCoverage::max_gap_rad);
+  py::class_<PlanResult>(m, "PlanResult")
+      .def_property_readonly("selected", [](const PlanResult& r) {
+        return std::vector<long long>(r.selected.begin(), r.selected.end());
+      })
+      .def_readonly("params", &PlanResult::params)
+      .def_readonly("rank", &PlanResult::rank)
+      .def_readonly("observability_index", &PlanResult::observability_index)
+      .def_readonly("condition_number", &PlanResult::condition_number)
+      .def_readonly("predicted_rms_m", &PlanResult::predicted_rms_m)
+      .def_readonly("predicted_measured_rms_m", &PlanResult::predicted_measured_rms_m)
+      .def_readonly("predicted_rms_by_n_m", &PlanResult::predicted_rms_by_n_m)
+      .def_readonly("coverage", &PlanResult::coverage)
+      .def_readonly("travel_rad", &PlanResult::travel_rad)
+      .def_readonly("time_s", &PlanResult::time_s);
+  m.def("plan_poses", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Matrix4d& T,
+                         const Vector3& p_tip, const PlanOptions& o) {
+          py::gil_scoped_release r;
+          return plan_poses(nominal, Q, to_transform(T), p_tip, o);
+        }, py::arg("nominal"), py::arg("Q"), py::arg("T_meas_base"), py::arg("p_tip"),
+        py::arg_v("options", PlanOptions(), "PlanOptions()"));
 }
 
 // the validity domain and the per-joint error series

@@ -7,6 +7,7 @@ add_executable(elmcal_tests
   test_elm_kernels.cpp
   test_compensator.cpp
   test_identification.cpp
+  test_planning.cpp
   test_calibration.cpp
   test_bad_input.cpp)
 # test_elm_kernels.cpp reaches the internal kernels header.

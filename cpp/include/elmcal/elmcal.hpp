@@ -19,6 +19,7 @@
 #include <elmcal/elm/model_file.hpp>
 #include <elmcal/calibration/domain.hpp>
 #include <elmcal/calibration/identification.hpp>
+#include <elmcal/calibration/planning.hpp>
 #include <elmcal/calibration/joint_errors.hpp>
 #include <elmcal/calibration/calibration.hpp>
 #include <elmcal/calibration/calibrate.hpp>

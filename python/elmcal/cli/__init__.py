@@ -1,5 +1,5 @@
 """The ``elmcal`` command line: the parser and the dispatch. Each command is a thin adapter
-(parse -> call a service -> print) in kinematics.py, elm.py, workflow.py or calibration.py;
+(parse -> call a service -> print) in kinematics.py, elm.py, workflow.py, calibration.py or planning.py;
 files, arguments and reports use mm and degrees."""
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import re
 import signal
 
 from .. import Error
-from . import calibration, elm, kinematics, workflow
+from . import calibration, elm, kinematics, planning, workflow
 from ._args import check_paths
 
 EPILOG = ("Files, options and reports use mm and degrees. Exit codes: 0 done, 2 bad input (the message names "
@@ -26,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     elm.register(sub)
     workflow.register(sub)
     calibration.register(sub)
+    planning.register(sub)
     return ap
 
 

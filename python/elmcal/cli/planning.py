@@ -1,0 +1,140 @@
+"""`plan`: which poses to measure for a calibration, and what they promise."""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import InputError, core
+from ._args import _add_cell_args, _cell, _triple, add_output_flags, add_seed, emit, int_in, positive, progress
+
+
+def register(sub) -> None:
+    d = core.PlanOptions()  # the C++ defaults
+    p = sub.add_parser("plan", help="choose the poses to measure: observable parameters, covered joint ranges, "
+                                    "short travel; the accuracy they promise",
+                       description="Choose N poses from a pool (a file of joint configurations, or configurations "
+                                   "sampled within the joint limits and --box) that make the kinematic parameters "
+                                   "observable (D-optimal on the identification Jacobian) and cover each joint's "
+                                   "range for the joint-error series; ordered for short travel. Prints each "
+                                   "parameter's predicted standard error and the expected position error for "
+                                   "the given tracker noise. Writes the poses as a measurement CSV (measure them, "
+                                   "add mx_mm,my_mm,mz_mm, calibrate) and optionally a PDL2 program.")
+    _add_cell_args(p, twin=False, box=True)
+    n = p.add_mutually_exclusive_group(required=True)
+    n.add_argument("--poses", type=int_in(1, 10**6, "--poses"), help="how many poses to plan")
+    n.add_argument("--target-mm", type=positive("--target-mm"), metavar="MM",
+                   help="plan the fewest poses whose expected position error (RMS, model) reaches this [mm]")
+    p.add_argument("--pool", metavar="CSV", help="candidate poses: a measurement CSV with j*_deg (e.g. poses "
+                   "already programmed or measured) (default: sampled)")
+    p.add_argument("--pool-size", type=int_in(1, 10**6, "--pool-size"), default=5000,
+                   help="sampled candidates without --pool (default 5000)")
+    p.add_argument("--tool-start", type=_triple("--tool-start", 1e4, "x,y,z [mm]"), default=(0.0, 0.0, 0.0),
+                   metavar="X,Y,Z", help="the measured point (reflector) in the flange frame [mm] (default 0,0,0)")
+    p.add_argument("--noise-mm", type=positive("--noise-mm"), default=d.noise_m * 1e3,
+                   help=f"standard deviation of a measured coordinate [mm] (default {d.noise_m * 1e3:g}: a laser "
+                        "tracker; add what the kinematic model leaves unexplained to predict a measured error)")
+    p.add_argument("--harmonics", type=int_in(0, 1024, "--harmonics"), default=d.harmonics, metavar="K",
+                   help=f"cover each joint's range for a joint-error series of order K (default {d.harmonics}; "
+                        "0: observability alone)")
+    p.add_argument("--tracker", type=_triple("--tracker", 1e6, "x,y,z [mm]"), metavar="X,Y,Z",
+                   help="tracker position in the user frame [mm]: keep the poses whose reflector sees it")
+    p.add_argument("--cone", type=positive("--cone"), default=30.0, metavar="DEG",
+                   help="with --tracker: the reflector's acceptance half-angle about the flange normal [deg] "
+                        "(default 30)")
+    p.add_argument("-o", "--output", required=True, metavar="CSV", help="the planned poses (measurement CSV "
+                   "without measured columns)")
+    p.add_argument("--pdl", metavar="FILE", help="also write a PDL2 program that visits the poses (Comau C5G)")
+    add_seed(p, "sampled pool")
+    add_output_flags(p, quiet=True)
+    p.set_defaults(func=cmd_plan)
+
+
+def _pool(args, cell, show):
+    from .. import measurements as M
+    from .. import planning
+
+    if args.pool:
+        d = M.read(args.pool)
+        M.require(d, "joints_deg", args.pool, "the pool's joint configurations")
+        Q = np.radians(d["joints_deg"])
+        if Q.shape[1] != cell.robot.dof:
+            raise InputError(f"{args.pool}: {Q.shape[1]} joint columns, but '{cell.robot.name}' has "
+                             f"{cell.robot.dof} joints")
+        return Q, np.asarray(d["pose"])
+    show("sampling the pool", 0.0)
+    Q = planning.sample_pool(cell, args.pool_size, args.box, seed=args.seed)
+    return Q, np.arange(1, len(Q) + 1)
+
+
+def cmd_plan(args) -> int:
+    from .. import planning
+
+    if args.pool and args.box is not None:
+        raise InputError("--box selects the sampled pool: with --pool the file's poses are the candidates")
+    if args.pdl and args.output and args.pdl == args.output:
+        raise InputError(f"--pdl '{args.pdl}' is the --output file")
+    from .. import cell as C
+
+    if args.pool or (args.box is None and C.cell_defaults(args.robot)["box"] is None):
+        args.box = "unused"
+    cell = _cell(args)  # sets args.box: the one given, the robot's default volume, or None (the joint space)
+    o = core.PlanOptions(poses=args.poses or 0, target_m=(args.target_mm or 0.0) / 1e3, noise_m=args.noise_mm / 1e3,
+                         harmonics=args.harmonics)
+    with progress(args, "plan") as show:
+        Q, ids = _pool(args, cell, show)
+        n_pool = len(Q)
+        if args.tracker is not None:
+            keep = planning.visible(cell, Q, args.tool_start, args.tracker, args.cone)
+            if not keep.any():
+                raise InputError(f"plan: none of the {n_pool} candidate poses is visible from the tracker at "
+                                 f"{','.join(f'{v:g}' for v in args.tracker)} mm (cone {args.cone:g} deg)")
+            Q, ids = Q[keep], ids[keep]
+        show(f"planning {args.poses or 'for ' + format(args.target_mm, 'g') + ' mm'} of {len(Q)} poses", 0.3)
+        r = planning.plan(cell, Q, args.tool_start, o)
+    sel = np.asarray(r.selected, int)
+    T, E = planning.write(args.output, cell, Q[sel], ids[sel], r,
+                          comments=[f"elmcal plan: robot {args.robot}, {len(sel)} of {len(Q)} candidate poses, "
+                                    f"noise {args.noise_mm:g} mm, harmonics {args.harmonics}"])
+    if args.pdl:
+        planning.write_pdl(args.pdl, "elmcal_plan", cell, Q[sel], T, E)
+    summary = _summary(args, r, n_pool, len(Q))
+    if args.json:
+        emit(summary)
+    else:
+        _print(summary, r)
+    return 0
+
+
+def _summary(args, r, n_pool, n_visible) -> dict:
+    ident = [p for p in r.params if p.identified]
+    return {
+        "poses": len(r.selected), "pool": n_pool, "visible": n_visible, "identified": r.rank,
+        "parameters": len(r.params), "observability_index": r.observability_index,
+        "condition_number": r.condition_number, "noise_mm": args.noise_mm,
+        "predicted_rms_mm": r.predicted_rms_m * 1e3, "predicted_measured_rms_mm": r.predicted_measured_rms_m * 1e3,
+        "coverage": [{"joint": c.joint, "cells": c.cells, "covered": c.covered,
+                      "max_gap_deg": float(np.degrees(c.max_gap_rad))} for c in r.coverage],
+        "travel_deg": float(np.degrees(r.travel_rad)), "time_s": r.time_s,
+        "std": {p.name: (p.std * 1e3 if p.unit == "m" else float(np.degrees(p.std))) for p in ident},
+        "output": args.output, "pdl": args.pdl,
+    }
+
+
+def _print(s, r) -> None:
+    print(f"planned {s['poses']} of {s['visible']} candidate poses"
+          + (f" ({s['pool'] - s['visible']} not visible from the tracker)" if s['visible'] < s['pool'] else "")
+          + f" in {s['time_s']:.2f} s: {s['identified']} of {s['parameters']} parameters identifiable, "
+          f"observability index {s['observability_index']:.3g}, condition {s['condition_number']:.3g}")
+    print(f"  predicted position error after calibration (tracker noise {s['noise_mm']:g} mm): rms "
+          f"{s['predicted_rms_mm']:.4f} mm (model), {s['predicted_measured_rms_mm']:.4f} mm as measured")
+    by_n = r.predicted_rms_by_n_m
+    marks = sorted({m for m in (r.rank, 2 * r.rank, len(by_n) // 2, len(by_n)) if 1 <= m <= len(by_n)})
+    print("  greedy sequence: " + ", ".join(f"N={m} {by_n[m - 1] * 1e3:.4f} mm" for m in marks))
+    for c in s["coverage"]:
+        print(f"  {c['joint']:<22} {c['covered']}/{c['cells']} cells of the pool's range, largest gap "
+              f"{c['max_gap_deg']:.1f} deg")
+    worst = sorted((p for p in r.params if p.identified), key=lambda p: -(p.std / (1e-4 if p.unit == 'm' else 1.7e-5)))
+    print("  largest predicted standard errors: " + ", ".join(
+        f"{p.name} {p.std * 1e3:.4f} mm" if p.unit == "m" else f"{p.name} {np.degrees(p.std) * 3600:.2f}\""
+        for p in worst[:3]))
+    print(f"  travel {s['travel_deg']:.0f} deg (sum of the largest joint move between poses)")
+    print(f"wrote {s['output']}" + (f" and {s['pdl']}" if s["pdl"] else ""))

@@ -1,0 +1,121 @@
+"""Measurement planning: which poses to measure, and what accuracy they promise.
+
+The choice itself is the C++ core's ``plan_poses`` (D-optimal on the identification Jacobian,
+joint-range coverage for the joint-error series, an order for short travel). This module makes
+the candidate pool (a file of joint configurations, or configurations sampled within the joint
+limits and the measurement volume), keeps the poses a tracker can see, and writes the plan."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import AnalyticIK, InputError, KinematicsError, comau, core
+from .cell import Cell
+
+#: Configurations sampled at most for a pool before the volume is declared out of reach (or too small).
+_MAX_TRIES = 2_000_000
+
+
+def sample_pool(cell: Cell, n: int, box_mm=None, seed: int = 0) -> np.ndarray:
+    """n joint configurations [rad], uniform within the joint limits (revolute joints within one
+    turn, -180..180 deg, where the limits allow more), whose TCP lies in `box_mm` (user frame,
+    x0,x1,y0,y1,z0,z1) when given. Raises InputError when the box holds none of them."""
+    robot = cell.robot
+    lo, hi = np.array(robot.lower_limits, float), np.array(robot.upper_limits, float)
+    turn = np.where(cell.revolute, np.pi, np.inf)
+    lo, hi = np.maximum(lo, -turn), np.minimum(hi, turn)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        bad = robot.joint(int(np.argmax(~(np.isfinite(lo) & np.isfinite(hi))))).joint_name
+        raise InputError(f"plan: joint '{bad}' has no limits to sample within: give a pool file (--pool)")
+    rng = np.random.default_rng(seed)
+    b = None if box_mm is None else np.asarray(box_mm, float)
+    if b is not None and (b.shape != (6,) or np.any(b[1::2] <= b[0::2])):
+        raise InputError(f"box: expected x0,x1,y0,y1,z0,z1 with each max > min, got {list(b)}")
+    out, got, tried = [], 0, 0
+    while got < n:
+        if tried >= _MAX_TRIES:
+            where = ",".join(f"{v:g}" for v in b)
+            if got == 0:
+                raise InputError(f"plan: the box {where} mm lies outside the reach of '{robot.name}': none of "
+                                 f"{tried} configurations sampled within the joint limits puts the TCP inside")
+            raise InputError(f"plan: the box {where} mm holds only {got} of {tried} sampled configurations of "
+                             f"'{robot.name}': give a smaller --pool-size or a larger box")
+        Q = rng.uniform(lo, hi, size=(50000, robot.dof))
+        tried += len(Q)
+        if b is not None:
+            p = tcp_mm(cell, Q)
+            Q = Q[np.all((p >= b[0::2]) & (p <= b[1::2]), axis=1)]
+        out.append(Q)
+        got += len(Q)
+    return np.vstack(out)[:n]
+
+
+def tcp_poses(cell: Cell, Q) -> np.ndarray:
+    """(N, 4, 4) TCP poses [m] in the user frame."""
+    T = np.asarray(cell.robot.fk(np.ascontiguousarray(np.atleast_2d(Q), float))).reshape(-1, 4, 4)
+    return np.linalg.inv(cell.uframe)[None] @ T
+
+
+def tcp_mm(cell: Cell, Q) -> np.ndarray:
+    return tcp_poses(cell, Q)[:, :3, 3] * 1000.0
+
+
+def visible(cell: Cell, Q, p_tip_mm, tracker_mm, cone_deg: float, axis=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Mask of the poses whose reflector sees the tracker: the angle between the reflector's axis
+    (`axis` in the tip frame, the flange normal by default) and the line to the tracker (a point in
+    the user frame [mm]) is within `cone_deg`. Occlusion by the arm's own links is not checked."""
+    Q = np.atleast_2d(Q)
+    a = np.asarray(axis, float)
+    if not np.isfinite(cone_deg) or not 0 < cone_deg <= 180:
+        raise InputError(f"--cone: {cone_deg:g} deg is not an angle in (0, 180]")
+    Tw = np.asarray(cell.robot.fk_chain(np.ascontiguousarray(Q, float))).reshape(-1, 4, 4)  # base -> tip
+    Tu = np.linalg.inv(cell.uframe) @ cell.robot.T_world_base  # user frame <- base
+    T = Tu[None] @ Tw
+    p = (T[:, :3, :3] @ (np.asarray(p_tip_mm, float) / 1000.0) + T[:, :3, 3]) * 1000.0
+    d = np.asarray(tracker_mm, float)[None] - p
+    n = T[:, :3, :3] @ (a / np.linalg.norm(a))
+    cos = np.einsum("ij,ij->i", d, n) / np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+    return cos >= np.cos(np.radians(cone_deg))
+
+
+def plan(cell: Cell, Q, p_tip_mm=(0.0, 0.0, 0.0), options=None):
+    """Choose poses from the pool Q [rad] (core.plan_poses): the measured point `p_tip_mm` in the tip
+    frame, measured in the cell's user frame. Returns core.PlanResult (rows of Q in visiting order)."""
+    Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, float)))
+    if Q.size == 0:
+        raise InputError("plan: the pool of candidate poses is empty")
+    T_meas_base = np.linalg.inv(cell.uframe) @ cell.robot.T_world_base
+    return core.plan_poses(cell.robot, Q, T_meas_base, np.asarray(p_tip_mm, float) / 1000.0,
+                           options if options is not None else core.PlanOptions())
+
+
+def cnfg_strings(cell: Cell, Q) -> list:
+    """The PDL2 configuration string of each pose: the closed-form solver's flags, '' for arms without one."""
+    try:
+        ik = AnalyticIK(cell.robot)
+    except KinematicsError:
+        return [""] * len(Q)
+    return [comau.format_cnfg(ik.config_of(q)) for q in Q]
+
+
+def write(path, cell: Cell, Q, pose, result, comments=()):
+    """The plan as a measurement CSV without measured columns: pose (the pool's ids), j*_deg, the
+    commanded TCP pose in the user frame (x_mm..z_mm, ZYZ e1_deg..e3_deg). Measure each row and
+    add mx_mm, my_mm, mz_mm to calibrate."""
+    from . import measurements as M
+
+    T = tcp_poses(cell, Q)
+    E = np.degrees([comau.matrix_to_zyz(t[:3, :3]) for t in T])
+    M.write(path, joints_deg=np.degrees(Q), xyz_mm=T[:, :3, 3] * 1000.0, orientation_deg=E, pose=pose,
+            comments=list(comments) + [f"predicted position error after calibration: rms "
+                                       f"{result.predicted_rms_m * 1e3:.4f} mm (model), "
+                                       f"{result.predicted_measured_rms_m * 1e3:.4f} mm (as measured)"])
+    return T, E
+
+
+def write_pdl(path, name, cell: Cell, Q, T, E):
+    """A PDL2 program that visits the planned poses (JNTP, with the POS for reference)."""
+    from .pdl2 import export_pdl
+
+    cn = cnfg_strings(cell, Q)
+    export_pdl(path, name, T[:, :3, 3] * 1000.0, np.degrees(Q), E, cn, comau.transform_to_pos(cell.uframe)[:6],
+               what="planned measurement poses")
