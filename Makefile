@@ -99,8 +99,11 @@ endef
 $(STAMPS)/deb:
 	$(call install_debs,$(DEB_PKGS))
 
+# clang's sanitizer and libFuzzer runtimes are a separate package (a Recommends, which
+# --no-install-recommends leaves out); Debian 12's clang is 14.
+CLANG_RT ?= libclang-rt-14-dev
 $(STAMPS)/deb-clang: $(STAMPS)/deb
-	$(call install_debs,clang)
+	$(call install_debs,clang $(CLANG_RT))
 
 # The report test opens the HTML in a real headless browser.
 $(STAMPS)/deb-test: $(STAMPS)/deb

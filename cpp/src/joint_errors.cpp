@@ -776,7 +776,9 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
   for (std::size_t fi = 0; fi < folds.size(); ++fi) parts_of[folds[fi].partition].push_back(fi);
   std::vector<std::vector<Solution>> fold_solutions(folds.size(), std::vector<Solution>(cells.size()));
   std::vector<std::vector<double>> fold_sse(folds.size(), std::vector<double>(cells.size(), 0.0));
-  for (const auto& [part, members] : parts_of) {
+  for (const auto& pm : parts_of) {  // no structured binding: C++17 lambdas cannot capture one (clang refuses)
+    const int part = pm.first;
+    const std::vector<std::size_t>& members = pm.second;
     std::vector<Eigen::Index> u = folds[members[0]].train;
     u.insert(u.end(), folds[members[0]].test.begin(), folds[members[0]].test.end());
     std::sort(u.begin(), u.end());

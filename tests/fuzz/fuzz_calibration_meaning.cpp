@@ -117,6 +117,13 @@ json hostile(unsigned pick, const json& was) {
 
 }  // namespace
 
+// The base calibration is fitted before the first input (seconds under the sanitizers: not an
+// input's time, which libFuzzer's -timeout bounds).
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  base_file();
+  return 0;
+}
+
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace elmcal;
   Bytes in{data, size};

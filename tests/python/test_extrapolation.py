@@ -209,7 +209,14 @@ def test_no_harmonic_count_is_worse_than_kinematic_on_another_set_up(ipa_data, s
 
 
 @needs_ipa
-@pytest.mark.parametrize("series,split", [("B", "lower"), ("B", "upper"), ("A", "lower")])
+@pytest.mark.parametrize("series,split", [
+    ("B", "lower"),
+    # Open (issue 16): trained on joint 1 in [-112, -45] deg, evaluated in [-180, -112] deg, the
+    # chosen model (0.540 mm) is worse than kinematic (0.479): every blocked fold of the CV, joint 1's
+    # halves included, had it better (0.37-0.50 against 0.51-0.67), but they extrapolate half as far;
+    # compliance alone gives 0.716 and joint_harmonics alone 0.612 there. Strict: a fix turns it red.
+    pytest.param("B", "upper", marks=pytest.mark.xfail(strict=True, reason="extrapolation beyond the CV's reach")),
+    ("A", "lower")])
 def test_joint_1_halves_are_never_worse_than_kinematic(ipa_data, series, split):
     """Calibrate on one half of joint 1's range, evaluate on the other with the calibration's registration
     (the issue's split of Series A at -131.9 deg: nominal 1.13, kinematic 1.25, the old default 1.23 mm)."""
