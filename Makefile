@@ -169,7 +169,7 @@ sanitize: python
 # partly current, more from scratch): the library and
 # the parsers' fuzz drivers under ASan + UBSan, each over its corpus and 3000 mutants.
 sanitize-ci:
-	$(MAKE) sanitize SANITIZE_PYTEST=0 SAN_TARGETS="--target fuzz_calibration_json --target fuzz_urdf --target fuzz_targets" \
+	$(MAKE) sanitize SANITIZE_PYTEST=0 SAN_TARGETS="--target fuzz_calibration_json --target fuzz_calibration_meaning --target fuzz_urdf --target fuzz_targets" \
 	  SAN_CTEST="-R ^fuzz_"
 
 # Coverage-guided fuzzing of the C++ parsers (model/calibration JSON, URDF, controller targets):

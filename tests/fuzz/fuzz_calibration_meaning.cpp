@@ -147,6 +147,19 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     return 0;  // refused, named
   }
   const int dof = cal->dof();
+  if (cal->robot_free()) {  // an error model without a robot (an edit can make one): errors, not points
+    for (int cols : {3, dof}) {
+      try {
+        MatrixX X(4, cols);
+        for (Eigen::Index r = 0; r < X.rows(); ++r)
+          for (Eigen::Index c = 0; c < X.cols(); ++c) X(r, c) = -2000.0 + 4000.0 * (in.u8() / 255.0);
+        const MatrixX E = cal->predict_error(X);
+        if (!E.allFinite() || (E.size() && E.cwiseAbs().maxCoeff() > 100.0)) finding(edits, "a robot-free error beyond 100 m");
+      } catch (const Error&) {
+      }
+    }
+    return 0;
+  }
   std::vector<double> q(static_cast<std::size_t>(dof));
   const VectorX lo = cal->nominal().lower_limits(), hi = cal->nominal().upper_limits();
   for (int k = 0; k < 4; ++k) {
