@@ -132,7 +132,9 @@ def _print(s, r) -> None:
     for c in s["coverage"]:
         print(f"  {c['joint']:<22} {c['covered']}/{c['cells']} cells of the pool's range, largest gap "
               f"{c['max_gap_deg']:.1f} deg")
-    worst = sorted((p for p in r.params if p.identified), key=lambda p: -(p.std / (1e-4 if p.unit == 'm' else 1.7e-5)))
+    io = core.IdentificationOptions()  # identify()'s bounds: the largest standard errors relative to them
+    worst = sorted((p for p in r.params if p.identified),
+                   key=lambda p: -(p.std / (io.max_std_m if p.unit == "m" else io.max_std_rad)))
     print("  largest predicted standard errors: " + ", ".join(
         f"{p.name} {p.std * 1e3:.4f} mm" if p.unit == "m" else f"{p.name} {np.degrees(p.std) * 3600:.2f}\""
         for p in worst[:3]))
