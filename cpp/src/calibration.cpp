@@ -37,17 +37,41 @@ Calibration::Calibration(Parts p) : p_(std::move(p)) {}
 
 namespace {
 
-// The parameters with `delta` taken off (joint parameters) and the measured point's change (tool.*).
-std::vector<ParamEstimate> without(std::vector<ParamEstimate> params, const std::vector<ParamDelta>& delta, Vector3& p_tip) {
+// The parameters with `delta` taken off (joint parameters), the measured point's change (tool.*)
+// taken off p_tip, and the registration's (base.*) taken off as a base-frame shift: the
+// calibration without it would have T_meas_base E_total E_delta^-1, so its point in this
+// calibration's base frame is E_delta^-1 p (E as detail::corrected() builds it).
+std::vector<ParamEstimate> without(std::vector<ParamEstimate> params, const std::vector<ParamDelta>& delta, Vector3& p_tip,
+                                   Transform& shift) {
+  Vector3 dt = Vector3::Zero(), dr = Vector3::Zero();
   for (const ParamDelta& d : delta) {
     if (d.name.rfind("tool.", 0) == 0) {
       p_tip[d.name.back() - 'x'] -= d.value;
       continue;
     }
+    if (d.name.rfind("base.r", 0) == 0) {
+      dr[d.name.back() - 'x'] += d.value;
+      continue;
+    }
+    if (d.name.rfind("base.", 0) == 0) {
+      dt[d.name.back() - 'x'] += d.value;
+      continue;
+    }
     for (auto& p : params)
       if (p.name == d.name) p.value -= d.value;
   }
+  if (dr.norm() > 0 || dt.norm() > 0) {
+    Transform E = Transform::Identity();
+    if (dr.norm() > 0) E.linear() = Eigen::AngleAxisd(dr.norm(), dr.normalized()).toRotationMatrix();
+    E.translation() = dt;
+    shift = E.inverse() * shift;
+  }
   return params;
+}
+
+bool is_registration_name(const std::string& n) {
+  static const char* const names[] = {"base.x", "base.y", "base.z", "base.rx", "base.ry", "base.rz"};
+  return std::any_of(std::begin(names), std::end(names), [&](const char* m) { return n == m; });
 }
 
 }  // namespace
@@ -96,9 +120,9 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
       const bool tool = d.name == "tool.x" || d.name == "tool.y" || d.name == "tool.z";
       const bool known = std::any_of(parts.parameters.begin(), parts.parameters.end(),
                                      [&](const ParamEstimate& p) { return p.name == d.name && p.identified; });
-      if (!tool && (!known || d.name.rfind("base.", 0) == 0))
+      if (!tool && !is_registration_name(d.name) && (!known || d.name.rfind("base.", 0) == 0))
         throw InputError("calibration: the correction of joint " + std::to_string(j + 1) + "'s series names '" + d.name +
-                         "', which is no identified joint parameter or tool.x|y|z");
+                         "', which is no identified joint parameter, tool.x|y|z or base.x|y|z|rx|ry|rz");
     }
     switching.push_back(j);
   }
@@ -134,15 +158,17 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   c.variants_.resize(nv);
   for (std::size_t v = 0; v < nv; ++v) {  // bit k set: switching_[k]'s series applies
     Vector3 tip = c.p_.T_tip_tool.translation();
+    Transform shift = Transform::Identity();
     if (v + 1 == nv) {
-      c.variants_[v] = {c.chain_, tip};
+      c.variants_[v] = {c.chain_, tip, shift};
       continue;
     }
     std::vector<ParamEstimate> params = c.p_.parameters;
     for (std::size_t k = 0; k < c.switching_.size(); ++k)
       if (!(v & (std::size_t{1} << k)))
-        params = without(std::move(params), c.p_.joint_errors.joints()[static_cast<std::size_t>(c.switching_[k])].correction, tip);
-    c.variants_[v] = {std::make_shared<const RobotModel>(calibrated_chain(*c.nominal_, params)), tip};
+        params = without(std::move(params), c.p_.joint_errors.joints()[static_cast<std::size_t>(c.switching_[k])].correction,
+                         tip, shift);
+    c.variants_[v] = {std::make_shared<const RobotModel>(calibrated_chain(*c.nominal_, params)), tip, shift};
   }
   const MatrixX& R = c.p_.reference_joints;
   if (R.size() && (R.cols() != c.dof_ || !R.allFinite()))
@@ -245,9 +271,10 @@ std::size_t Calibration::variant_of(std::uint32_t uncovered) const noexcept {
   return v;
 }
 
-const RobotModel& Calibration::chain_without(std::uint32_t uncovered, Vector3* p_tip) const noexcept {
+const RobotModel& Calibration::chain_without(std::uint32_t uncovered, Vector3* p_tip, Transform* shift) const noexcept {
   const Variant& v = variants_[variant_of(uncovered)];
   if (p_tip) *p_tip = v.p_tip;
+  if (shift) *shift = v.shift;
   return *v.chain;
 }
 
@@ -293,7 +320,7 @@ Vector3 Calibration::predict_impl(const double* q, DomainPolicy policy, Predicti
     for (int j = 0; j < n; ++j) qe[j] += dq[j];
   }
   const Variant& var = variants_[variant_of(fl.uncovered)];
-  Vector3 p = var.chain->fk_chain(qe) * var.p_tip;
+  Vector3 p = var.shift * (var.chain->fk_chain(qe) * var.p_tip);
   p += tilt.cross(p);  // the mount's tilt about the base origin (first order: micro-radians)
   if (p_.residual) {
     double qd[kMaxJoints];

@@ -266,7 +266,8 @@ VectorX solve_cell(const MatrixX& G, const VectorX& b, const Columns& cols, cons
 }
 
 // A solution split into what it means: per modelled joint its series and the first-stage change it
-// owns (registration changes are never owned: they stay in c0), the compliance, and c0.
+// owns (joint parameters, the measured point and the registration: taken off with the series where
+// it does not apply), the compliance, and c0 (the rest of the first-stage change).
 struct Solution {
   std::vector<VectorX> series;   // per modelled joint: 1 + 2K
   std::vector<VectorX> owned;    // per modelled joint: p (first-stage change it owns)
@@ -275,8 +276,7 @@ struct Solution {
   VectorX total;                 // p: every first-stage change
 };
 
-Solution split(const Design& d, const MatrixX& Gtr, const Columns& cols, const Cell& cell, const VectorX& w,
-               const std::vector<bool>& is_base) {
+Solution split(const Design& d, const MatrixX& Gtr, const Columns& cols, const Cell& cell, const VectorX& w) {
   Solution s;
   const int n = has(cell.parts, JointErrorParts::Harmonics) ? 1 + 2 * cell.K : 0;
   s.compliance = VectorX::Zero(d.nc());
@@ -300,8 +300,6 @@ Solution split(const Design& d, const MatrixX& Gtr, const Columns& cols, const C
     if (d.p) {
       const Eigen::Index x0 = d.nh() + d.nc();
       cj = -ldlt.solve(Gtr.block(x0, d.hcol(jj, 0), d.p, n) * wj);
-      for (Eigen::Index k = 0; k < d.p; ++k)
-        if (is_base[static_cast<std::size_t>(k)]) cj[k] = 0.0;
     }
     s.c0 -= cj;
     s.owned.push_back(cj);
@@ -719,12 +717,10 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
                      std::to_string(robot.dof()));
   build(d, robot, gravity_chain ? *gravity_chain : robot, Q, o, want_c);
   std::vector<std::string> names;
-  std::vector<bool> is_base;
   if (first_stage && first_stage->cols() > 0) {
     d.X = first_stage;
     d.p = first_stage->cols();
     names = *first_stage_names;
-    for (const auto& n : names) is_base.push_back(n.rfind("base.", 0) == 0);
   }
   std::vector<int> grid;  // K with at most max_features_per_equation x 3N features
   if (want_h)
@@ -816,7 +812,7 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
         } else {
           const Columns cols = columns_of(d, c, live_c);
           const VectorX w = solve_cell(sub(Gtr, cols.idx), sub(btr, cols.idx), cols, c, o.order_penalty);
-          s = split(d, Gtr, cols, c, w, is_base);
+          s = split(d, Gtr, cols, c, w);
         }
         const int K = has(c.parts, JointErrorParts::Harmonics) ? c.K : 0;
         auto it = cov.find(K);
@@ -879,7 +875,7 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
       s.c0 = s.total = VectorX::Zero(d.p);
     } else {
       const Columns cols = columns_of(d, c, live_c);
-      s = split(d, Gall, cols, c, solve_cell(sub(Gall, cols.idx), sub(ball, cols.idx), cols, c, o.order_penalty), is_base);
+      s = split(d, Gall, cols, c, solve_cell(sub(Gall, cols.idx), sub(ball, cols.idx), cols, c, o.order_penalty));
     }
     const int K = fit.harmonics;
     fit.model = model_of(d, s, K, Q, all, o, names);

@@ -11,6 +11,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <random>
 
 using namespace elmcal;
@@ -264,4 +265,60 @@ TEST(Calibration, JointsOutsideTheFittedRangeAreReportedNotExtrapolated) {
   CompensatorOutput out;
   EXPECT_EQ(comp.update(in, out), CompStatus::OutsideDomain);
   EXPECT_FALSE(out.in_domain);
+}
+
+// A series that owns a change of the registration (base.*) takes it off where it does not apply:
+// there the calibration predicts what the same calibration without the series, with the
+// registration T_meas_base E^-1, predicts; inside its coverage the series and its correction apply.
+TEST(Calibration, ASeriesOwningARegistrationChangeTakesItOffOutsideItsCoverage) {
+  const RobotModel ur10 = RobotModel::preset("ur10");
+  Calibration::Parts parts;
+  parts.kind = "joint_harmonics";
+  parts.nominal_urdf = ur10.urdf();
+  parts.T_meas_base.translation() = Vector3(1.5, -0.4, 0.2);
+  parts.T_meas_base.linear() = Eigen::AngleAxisd(0.3, Vector3::UnitZ()).toRotationMatrix();
+  std::vector<JointHarmonics> hs(6);
+  hs[0].harmonics = 1;
+  hs[0].offset_rad = 2e-4;
+  hs[0].sin_rad = VectorX::Constant(1, 1e-4);
+  hs[0].cos_rad = VectorX::Constant(1, -5e-5);
+  hs[0].lower_rad = -0.5;
+  hs[0].upper_rad = 0.5;
+  hs[0].coverage_rad = {{-0.5, 0.5}};
+  hs[0].correction = {{"base.x", 3e-4}, {"base.rz", -2e-4}, {"base.ry", 1e-4}, {"tool.z", 1e-4}};
+  parts.T_tip_tool.translation() = Vector3(0, 0, 0.1);
+  parts.joint_errors = JointErrorModel(hs, 0.0);
+  const auto cal = Calibration::create(parts);
+  // the same calibration without the series: registration T E^-1, tool.z taken off
+  Calibration::Parts bare = parts;
+  std::vector<JointHarmonics> none(6);
+  bare.joint_errors = JointErrorModel(none, 0.0);
+  Transform E = Transform::Identity();
+  const Vector3 dr(0, 1e-4, -2e-4);
+  E.linear() = Eigen::AngleAxisd(dr.norm(), dr.normalized()).toRotationMatrix();
+  E.translation() = Vector3(3e-4, 0, 0);
+  bare.T_meas_base = parts.T_meas_base * E.inverse();
+  bare.T_tip_tool.translation().z() -= 1e-4;
+  const auto without = Calibration::create(bare);
+  MatrixX Q(2, 6);
+  Q << 1.2, -1.1, 1.3, -1.6, -1.5, 0.3,  // joint 1 outside [-0.5, 0.5]
+      0.2, -1.1, 1.3, -1.6, -1.5, 0.3;   // inside
+  const MatrixX a = cal->predict(Q), b = without->predict(Q);
+  EXPECT_LT((a.row(0) - b.row(0)).norm(), 1e-12) << "outside: the calibration without the series";
+  // inside: the full correction (a base shift of 0.3 mm is there, and the series' dq)
+  EXPECT_GT((a.row(1) - b.row(1)).norm(), 1e-4);
+  // a correction must name a registration axis that exists, and be finite
+  Calibration::Parts bad = parts;
+  std::vector<JointHarmonics> hb = hs;
+  hb[0].correction = {{"base.q", 1e-4}};
+  bad.joint_errors = JointErrorModel(hb, 0.0);
+  try {
+    Calibration::create(bad);
+    ADD_FAILURE() << "accepted a correction of base.q";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("'base.q', which is no identified joint parameter, tool.x|y|z or base.x|y|z|rx|ry|rz"),
+              std::string::npos) << e.what();
+  }
+  hb[0].correction = {{"base.x", std::numeric_limits<double>::quiet_NaN()}};
+  EXPECT_THROW(JointErrorModel(hb, 0.0), InputError);
 }

@@ -20,6 +20,17 @@ from conftest import IPA
 needs_ipa = pytest.mark.skipif(not IPA.exists(), reason=f"IPA data not found at {IPA}")
 
 
+def rotation(v):
+    """The rotation matrix of rotation vector v (Rodrigues)."""
+    v = np.asarray(v, float)
+    a = np.linalg.norm(v)
+    if a == 0:
+        return np.eye(3)
+    k = v / a
+    Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(a) * Kx + (1 - np.cos(a)) * Kx @ Kx
+
+
 def mean_mm(E):
     return float(np.linalg.norm(E, axis=1).mean())
 
@@ -100,6 +111,12 @@ def test_a_series_outside_its_coverage_leaves_exactly_the_calibration_without_it
     for k, axis in (("tool.x", 0), ("tool.y", 1), ("tool.z", 2)):
         tool[axis, 3] -= corr.get(k, 0.0)
     d["registration"]["T_tip_tool_m"] = tool.tolist()
+    # the registration's change it owns: T_meas_base E^-1 (E: rotation vector base.r*, translation base.*)
+    assert any(k.startswith("base.") for k in corr), "joint 1's series trades against the mount's rotation"
+    E = np.eye(4)
+    E[:3, :3] = rotation([corr.get(f"base.r{a}", 0.0) for a in "xyz"])
+    E[:3, 3] = [corr.get(f"base.{a}", 0.0) for a in "xyz"]
+    d["registration"]["T_meas_base_m"] = (np.array(d["registration"]["T_meas_base_m"]) @ np.linalg.inv(E)).tolist()
     d["joint_errors"]["joints"][0] = {"joint": d["joint_errors"]["joints"][0]["joint"], "harmonics": -1}
     without = core.Calibration.from_json(json.dumps(d))
     np.testing.assert_allclose(cal.predict(Q[outside]), without.predict(Q[outside]), atol=1e-9)
@@ -209,14 +226,7 @@ def test_no_harmonic_count_is_worse_than_kinematic_on_another_set_up(ipa_data, s
 
 
 @needs_ipa
-@pytest.mark.parametrize("series,split", [
-    ("B", "lower"),
-    # Open (issue 16): trained on joint 1 in [-112, -45] deg, evaluated in [-180, -112] deg, the
-    # chosen model (0.540 mm) is worse than kinematic (0.479): every blocked fold of the CV, joint 1's
-    # halves included, had it better (0.37-0.50 against 0.51-0.67), but they extrapolate half as far;
-    # compliance alone gives 0.716 and joint_harmonics alone 0.612 there. Strict: a fix turns it red.
-    pytest.param("B", "upper", marks=pytest.mark.xfail(strict=True, reason="extrapolation beyond the CV's reach")),
-    ("A", "lower")])
+@pytest.mark.parametrize("series,split", [("B", "lower"), ("B", "upper"), ("A", "lower")])
 def test_joint_1_halves_are_never_worse_than_kinematic(ipa_data, series, split):
     """Calibrate on one half of joint 1's range, evaluate on the other with the calibration's registration
     (the issue's split of Series A at -131.9 deg: nominal 1.13, kinematic 1.25, the old default 1.23 mm)."""

@@ -166,8 +166,11 @@ class Calibration {
   //! included), no base or tool transform. \throws InputError for a robot-free error model.
   const RobotModel& chain() const;
   //! The chain and measured point [m] that apply when the series of the joints in `uncovered`
-  //! (bit j: joint j) are left out: their corrections taken off the parameters.
-  const RobotModel& chain_without(std::uint32_t uncovered, Vector3* p_tip = nullptr) const noexcept;
+  //! (bit j: joint j) are left out: their corrections taken off the parameters, and `shift`, the
+  //! registration changes they owned taken off (a base-frame transform applied to the chain's
+  //! point: shift * (chain.fk(q) * p_tip)).
+  const RobotModel& chain_without(std::uint32_t uncovered, Vector3* p_tip = nullptr,
+                                  Transform* shift = nullptr) const noexcept;
   const std::string& nominal_urdf_digest() const noexcept { return digest_; }
   const std::vector<ParamEstimate>& parameters() const noexcept { return p_.parameters; }
   const Transform& T_meas_base() const noexcept { return p_.T_meas_base; }
@@ -196,6 +199,7 @@ class Calibration {
   struct Variant {
     std::shared_ptr<const RobotModel> chain;
     Vector3 p_tip = Vector3::Zero();
+    Transform shift = Transform::Identity();  // base frame: the registration changes left out
   };
   std::vector<int> switching_;
   MatrixX reference_points_, reference_axes_;  // nominal TCP points and tip z axes of the references (base frame)
