@@ -11,6 +11,7 @@ every candidate fitted on its own (fit_candidate) plus the one calibrate chooses
 Mean error of the measured point [mm]; "worse" marks a chosen model worse than the kinematic stage.
 
     .venv/bin/python benchmarks/bench_transfer.py [--data ../shared/data/ipa_ur10_landgraf2021] [--json]
+    .venv/bin/python benchmarks/bench_transfer.py --sweep-k   # A -> B and B -> A with K forced
 """
 import argparse
 import json
@@ -53,17 +54,48 @@ def row(ms, err):
     return r
 
 
+def sweep_k(robot, data):
+    """A -> B and B -> A (re-registered on 31) with the harmonic count forced to each K of the grid,
+    candidates kinematic and joint_harmonics(+compliance), as test_extrapolation's sweep (half of A)."""
+    from elmcal import core
+
+    grid = list(core.JointErrorOptions().harmonics_grid)
+    print("Harmonic count forced: mean error [mm] on the other set-up, re-registered on 31 poses")
+    print(f"  {'case':<40}{'kinematic':>10}" + "".join(f"{'K=' + str(K):>8}" for K in grid))
+    for src, dst in (("A", "B"), ("B", "A")):
+        Q, P = data[src]
+        if src == "A":
+            Q, P = Q[::2], P[::2]
+        Qd, Pd = data[dst]
+        kin = rereg(C.fit_candidate(robot, Q, P, "kinematic", TOOL), Qd, Pd)
+        for kind in ("joint_harmonics", "joint_harmonics+compliance"):
+            errs = []
+            for K in grid:
+                o = C.options(("kinematic", kind), tool_start_mm=TOOL)
+                je = o.joint_errors
+                je.harmonics_grid = [K]
+                o.joint_errors = je
+                errs.append(rereg(core.calibrate(robot, Q, P / 1000.0, o).calibration, Qd, Pd))
+            name = f"{src}{' (half)' if src == 'A' else ''} -> {dst}, {kind}"
+            print(f"  {name:<40}{kin:10.3f}" + "".join(f"{e:8.3f}" for e in errs)
+                  + ("  WORSE than kinematic" if max(errs) > kin * 1.001 else ""))
+
+
 def main():
     here = os.path.dirname(os.path.abspath(__file__))
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=os.path.join(here, "..", "..", "shared", "data", "ipa_ur10_landgraf2021"))
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--sweep-k", action="store_true", help="only the harmonic-count sweep across set-ups")
     a = ap.parse_args()
     robot = elmcal.load_robot("ur10")
     data = {}
     for s, f in ipa.SERIES.items():
         d = ipa.load(os.path.join(a.data, f))
         data[s] = (np.radians(d["joints_deg"]), d["measured_mm"])
+    if a.sweep_k:
+        sweep_k(robot, data)
+        return
     t0 = time.perf_counter()
     rows, chosen, cal_time, fitted = {}, {}, {}, {}
     for s, (Q, P) in data.items():

@@ -301,7 +301,9 @@ void stage2(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen:
 }
 
 // Eligibility (no worse than the base on random and blocked folds, base eligible) and the choice:
-// the smallest mean of the random- and blocked-fold means; near-ties (0.5 %) to the simpler.
+// the smallest geometric mean of the random- and blocked-fold means (a 10 % gain in interpolation
+// counts as much as one in extrapolation, whatever their sizes: blocked errors are several times the
+// random ones and would otherwise decide alone); near-ties (0.5 %) to the simpler.
 std::size_t choose(CalibrateReport& rep, const std::vector<std::string>& ks, const std::vector<std::string>& asked,
                    bool blocked) {
   std::map<std::string, std::size_t> at;
@@ -320,7 +322,7 @@ std::size_t choose(CalibrateReport& rep, const std::vector<std::string>& ks, con
     s.note = why.str();
     s.eligible = s.note.empty();
   }
-  auto score = [&](const CandidateScore& s) { return blocked ? 0.5 * (s.mean_m + s.blocked_mean_m) : s.mean_m; };
+  auto score = [&](const CandidateScore& s) { return blocked ? std::sqrt(s.mean_m * s.blocked_mean_m) : s.mean_m; };
   std::size_t best = at.at("nominal");
   for (std::size_t c = 0; c < ks.size(); ++c)
     if (rep.cv[c].eligible && uses(asked, ks[c]) && (!uses(asked, ks[best]) || score(rep.cv[c]) < score(rep.cv[best]) * 0.995))
@@ -339,7 +341,7 @@ std::string reason_of(const CalibrateReport& rep, std::size_t best, bool blocked
   os.precision(4);
   const CandidateScore& b = rep.cv[best];
   if (blocked)
-    os << "smallest mean of the random-fold (" << b.mean_m * 1e3 << " mm) and blocked-fold (" << b.blocked_mean_m * 1e3
+    os << "smallest geometric mean of the random-fold (" << b.mean_m * 1e3 << " mm) and blocked-fold (" << b.blocked_mean_m * 1e3
        << " mm) mean errors among the candidates no worse than the stage they build on";
   else
     os << "smallest mean out-of-fold error (" << b.mean_m * 1e3 << " mm) among the candidates no worse than the stage "

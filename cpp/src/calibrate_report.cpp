@@ -19,14 +19,6 @@ using json = nlohmann::json;
 
 namespace {
 
-json parameter_json(const ParamEstimate& p) {
-  const bool m = p.unit == "m";
-  const double f = m ? 1000.0 : 180.0 / M_PI;
-  const std::string u = m ? "mm" : "deg";
-  return {{"name", p.name}, {"value_" + u, p.value * f}, {"std_" + u, p.std * f}, {"identified", p.identified},
-          {"reason", p.reason}};
-}
-
 // The pairs of identified parameters correlated beyond |r| >= 0.5, strongest first (at most 12).
 json correlations_json(const IdentificationResult& id) {
   std::vector<std::tuple<double, int, int>> pairs;

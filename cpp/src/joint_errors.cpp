@@ -838,13 +838,13 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
     fit.cv_rms_m = r0;
     fit.blocked_rms_m = b0;
     std::size_t best = 0;
-    double best_score = n_b > 0 ? 0.5 * (r0 + b0) : r0;
+    double best_score = n_b > 0 ? std::sqrt(r0 * b0) : r0;
     for (const Cell& c : vcells[vi]) {
       const std::size_t ci = cell_index(c);
       JointErrorCvRow row{c.parts, has(c.parts, JointErrorParts::Harmonics) ? c.K : -1, c.alpha, c.alpha_c,
                           rms(sse_r[ci], n_r), rms(sse_b[ci], n_b), false};
       row.eligible = row.cv_rms_m <= r0 && (n_b == 0 || row.blocked_rms_m <= b0);
-      const double score = n_b > 0 ? 0.5 * (row.cv_rms_m + row.blocked_rms_m) : row.cv_rms_m;
+      const double score = n_b > 0 ? std::sqrt(row.cv_rms_m * row.blocked_rms_m) : row.cv_rms_m;
       if (row.eligible && score < best_score * 0.995) {  // near-ties (0.5 %) go to the simpler cell
         best_score = score;
         best = ci;
@@ -860,7 +860,7 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
     } else {
       fit.cv_rms_m = rms(sse_r[best], n_r);
       fit.blocked_rms_m = rms(sse_b[best], n_b);
-      why << "smallest mean of random-fold (" << fit.cv_rms_m * 1e3 << " mm RMS) and blocked-fold (" << fit.blocked_rms_m * 1e3
+      why << "smallest geometric mean of random-fold (" << fit.cv_rms_m * 1e3 << " mm RMS) and blocked-fold (" << fit.blocked_rms_m * 1e3
           << " mm) CV among the cells no worse than the first stage alone (" << r0 * 1e3 << " / " << b0 * 1e3 << " mm)";
     }
     fit.reason = why.str();

@@ -8,7 +8,7 @@
 //! ones (a joint's range half, a workspace cluster: extrapolation), each fold
 //! refitting every stage on its training rows. A candidate is eligible only when
 //! it is no worse than the stage it builds on, on both kinds of fold, down to the
-//! nominal; the eligible one with the smallest mean of its random- and blocked-fold
+//! nominal; the eligible one with the smallest geometric mean of its random- and blocked-fold
 //! mean errors is fitted on all the data. Units: SI in, SI out.
 
 #include <elmcal/calibration/calibration.hpp>

@@ -196,7 +196,7 @@ struct JointErrorFit {
 //! The compliance's body frames come from `gravity_chain` (the nominal chain, as Calibration
 //! evaluates them: its axes are the designed ones, so a vertical joint 1 sees no torque), else `robot`.
 //! Cells no better than the first stage alone on the random or the blocked folds are not
-//! eligible; among the eligible, the smallest mean of the random and blocked RMS wins (ties
+//! eligible; among the eligible, the smallest geometric mean of the random and blocked RMS wins (ties
 //! go to the simpler). None eligible: nothing is modelled (parts None).
 //! \throws InputError on mismatched shapes, non-finite values or bad folds.
 JointErrorFit fit_joint_errors(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q,
