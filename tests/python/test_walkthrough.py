@@ -100,6 +100,13 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     assert rep["holdout"][rep["chosen"]]["rms_mm"] < rep["holdout"]["nominal"]["rms_mm"]
     assert elmcal.RobotModel.from_urdf_file(str(tmp_path / "my_arm_calibrated.urdf")).dof == 6
     assert (tmp_path / "report" / "report.html").is_file()
+    # it says which joint ranges were measured, each as a share of what the joint can do
+    ranges = out["calibrate"].stdout.split("measured joint ranges [deg]")[1].split("\n", 1)[1].strip()
+    calq = meas["joints_deg"]
+    first = re.match(r"(\S+) (-?\d+)\.\.(-?\d+) \((\d+) %\)", ranges)
+    assert first.group(1) == robot.joint_names[0]
+    assert (int(first.group(2)), int(first.group(3))) == (round(calq[:, 0].min()), round(calq[:, 0].max()))
+    assert int(first.group(4)) == round(100 * min(np.ptp(calq[:, 0]) / 360.0, 1.0))
     # evaluate on the later poses, re-registered: after below before
     text = out["evaluate"].stdout
     before = float(re.search(r"before.*?rms ([\d.]+)", text, re.S).group(1))

@@ -117,6 +117,7 @@ def cmd_calibrate(args) -> int:
         emit(rep)
         return 0
     print(_calibration_text(robot.name, rep, args, cal))
+    print(_ranges_text(robot, data["joints_deg"]))
     print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else "")
           + (f"; report {rep['report']}" if args.report else ""))
     return 0
@@ -159,6 +160,24 @@ def cmd_report(args) -> int:
     print(f"wrote {r.html} and {len(r.figures)} figures: {r.summary['n']} validation poses, mean error "
           f"{r.summary['before']['mean_mm']:.4f} mm before, {r.summary['after']['mean_mm']:.4f} mm after")
     return 0
+
+
+def _ranges_text(robot, joints_deg) -> str:
+    """The joint ranges the poses measured, each against what the joint can do (its limits, at most
+    one turn): a calibration is validated where it was measured, and carried beyond only as far as
+    its blocked folds say (joint-series coverage is in the file and in evaluate)."""
+    import numpy as np
+
+    Q = np.asarray(joints_deg, float)
+    lo, hi = np.degrees(robot.lower_limits), np.degrees(robot.upper_limits)
+    parts = []
+    for j, name in enumerate(robot.joint_names):
+        span = float(Q[:, j].max() - Q[:, j].min())
+        can = float(min(hi[j] - lo[j], 360.0)) if np.isfinite(hi[j] - lo[j]) else 360.0
+        parts.append(f"{name} {Q[:, j].min():.0f}..{Q[:, j].max():.0f} ({100.0 * min(span / can, 1.0):.0f} %)")
+    rows = ["    " + "   ".join(f"{p:<34}" for p in parts[i:i + 3]).rstrip() for i in range(0, len(parts), 3)]
+    return "\n".join(["  measured joint ranges [deg] (share of each joint's range, at most a turn); beyond them the "
+                      "calibration extrapolates (evaluate on poses measured there):"] + rows)
 
 
 def _calibration_text(robot_name, rep, args, cal) -> str:
