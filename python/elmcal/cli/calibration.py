@@ -173,7 +173,8 @@ def _ranges_text(robot, joints_deg) -> str:
     parts = []
     for j, name in enumerate(robot.joint_names):
         span = float(Q[:, j].max() - Q[:, j].min())
-        can = float(min(hi[j] - lo[j], 360.0)) if np.isfinite(hi[j] - lo[j]) else 360.0
+        turn = 360.0 if robot.joint(j).type != core.JointType.prismatic else np.inf
+        can = float(min(hi[j] - lo[j], turn)) if np.isfinite(hi[j] - lo[j]) else turn
         parts.append(f"{name} {Q[:, j].min():.0f}..{Q[:, j].max():.0f} ({100.0 * min(span / can, 1.0):.0f} %)")
     rows = ["    " + "   ".join(f"{p:<34}" for p in parts[i:i + 3]).rstrip() for i in range(0, len(parts), 3)]
     return "\n".join(["  measured joint ranges [deg] (share of each joint's range, at most a turn); beyond them the "
