@@ -1,4 +1,5 @@
 #include <elmcal/calibration/calibration.hpp>
+#include <elmcal/calibration/identification.hpp>
 #include <elmcal/core/error.hpp>
 
 #include <algorithm>
@@ -40,7 +41,7 @@ namespace {
 // The parameters with `delta` taken off (joint parameters), the measured point's change (tool.*)
 // taken off p_tip, and the registration's (base.*) taken off as a base-frame shift: the
 // calibration without it would have T_meas_base E_total E_delta^-1, so its point in this
-// calibration's base frame is E_delta^-1 p (E as detail::corrected() builds it).
+// calibration's base frame is E_delta^-1 p (E: registration_change, as the fit applied it).
 std::vector<ParamEstimate> without(std::vector<ParamEstimate> params, const std::vector<ParamDelta>& delta, Vector3& p_tip,
                                    Transform& shift) {
   Vector3 dt = Vector3::Zero(), dr = Vector3::Zero();
@@ -60,12 +61,7 @@ std::vector<ParamEstimate> without(std::vector<ParamEstimate> params, const std:
     for (auto& p : params)
       if (p.name == d.name) p.value -= d.value;
   }
-  if (dr.norm() > 0 || dt.norm() > 0) {
-    Transform E = Transform::Identity();
-    if (dr.norm() > 0) E.linear() = Eigen::AngleAxisd(dr.norm(), dr.normalized()).toRotationMatrix();
-    E.translation() = dt;
-    shift = E.inverse() * shift;
-  }
+  if (dr.norm() > 0 || dt.norm() > 0) shift = registration_change(dr, dt).inverse() * shift;
   return params;
 }
 

@@ -1,5 +1,7 @@
 #include "calibration_stages.hpp"
 
+#include <elmcal/calibration/identification.hpp>
+
 #include <Eigen/Geometry>
 
 namespace elmcal::detail {
@@ -104,10 +106,7 @@ Stage corrected(const Stage& s, const FirstStage& fs, const VectorX& c) {
       if (!p.reason.empty()) p.reason = "corrected by the joint-error fit: " + p.reason;
     }
   }
-  Transform E = Transform::Identity();
-  if (dr.norm() > 0) E.linear() = Eigen::AngleAxisd(dr.norm(), dr.normalized()).toRotationMatrix();
-  E.translation() = dt;
-  out.T_meas_base = s.T_meas_base * E;  // E^-1 p = p - dt - dr x p to first order
+  out.T_meas_base = s.T_meas_base * registration_change(dr, dt);  // E^-1 p = p - dt - dr x p to first order
   return out;
 }
 

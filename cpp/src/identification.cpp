@@ -51,10 +51,7 @@ struct Model {
       }
     }
     robot = nominal.perturbed(g);
-    Transform D = Transform::Identity();
-    if (br.norm() > 0) D.linear() = Eigen::AngleAxisd(br.norm(), br.normalized()).toRotationMatrix();
-    D.translation() = bt;
-    T_mb = T_mb0 * D;
+    T_mb = T_mb0 * registration_change(br, bt);
   }
 
   void points(const Eigen::VectorXd& th, const Eigen::Ref<const MatrixX>& Q, MatrixX& out) const {
@@ -321,6 +318,13 @@ IdentificationJacobian identification_jacobian(const RobotModel& nominal, const 
   res.J = start_jacobian(model, Q);
   res.identified = identifiable(res.J, params, o, res);
   return res;
+}
+
+Transform registration_change(const Vector3& rotation_rad, const Vector3& translation_m) {
+  Transform D = Transform::Identity();
+  if (rotation_rad.norm() > 0) D.linear() = Eigen::AngleAxisd(rotation_rad.norm(), rotation_rad.normalized()).toRotationMatrix();
+  D.translation() = translation_m;
+  return D;
 }
 
 IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,

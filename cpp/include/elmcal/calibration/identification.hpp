@@ -83,6 +83,11 @@ IdentificationJacobian identification_jacobian(const RobotModel& nominal, const 
                                               const Transform& T_meas_base, const Vector3& p_tip,
                                               const IdentificationOptions& options = {});
 
+//! The change of the registration by parameters base.x|y|z (`translation_m`) and base.rx|ry|rz
+//! (`rotation_rad`, a rotation vector): the registration becomes T_meas_base * registration_change(..).
+//! One construction for identification, the joint-error fit's correction and a series left out.
+Transform registration_change(const Vector3& rotation_rad, const Vector3& translation_m);
+
 //! Identify from joints Q (N x dof) [rad] and measured points P (N x 3) [m] in
 //! the measurement frame, starting from T_meas_base0 and p_tip0.
 //! \throws InputError for mismatched shapes, non-finite values or too few poses.
