@@ -71,10 +71,7 @@ def sweep_k(robot, data):
         for kind in ("joint_harmonics", "joint_harmonics+compliance"):
             errs = []
             for K in grid:
-                o = C.options(("kinematic", kind), tool_start_mm=TOOL)
-                je = o.joint_errors
-                je.harmonics_grid = [K]
-                o.joint_errors = je
+                o = C.options(("kinematic", kind), tool_start_mm=TOOL, harmonics_grid=[K])
                 errs.append(rereg(core.calibrate(robot, Q, P / 1000.0, o).calibration, Qd, Pd))
             name = f"{src}{' (half)' if src == 'A' else ''} -> {dst}, {kind}"
             print(f"  {name:<40}{kin:10.3f}" + "".join(f"{e:8.3f}" for e in errs)

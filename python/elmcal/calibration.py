@@ -70,8 +70,9 @@ def identify(robot, Q, P_mm, start, robust=False):
     return core.identify(robot, Q, P / 1000.0, start.T_meas_base, np.asarray(start.p_tip), opts)
 
 
-def options(kinds=CANDIDATES, k=5, robust=False, seed=0, tool_start_mm=(0, 0, 0), progress=None):
-    """The C++ CalibrateOptions (its defaults) with the arguments a script gives."""
+def options(kinds=CANDIDATES, k=5, robust=False, seed=0, tool_start_mm=(0, 0, 0), progress=None, harmonics_grid=None):
+    """The C++ CalibrateOptions (its defaults) with the arguments a script gives; `harmonics_grid`
+    (e.g. [16]): the harmonic counts K the joint-error CV may choose from (default: the core's grid)."""
     o = core.CalibrateOptions()
     bad = [kd for kd in kinds if kd not in CANDIDATES]
     if bad:
@@ -81,6 +82,10 @@ def options(kinds=CANDIDATES, k=5, robust=False, seed=0, tool_start_mm=(0, 0, 0)
     o.tool_start_m = np.asarray(tool_start_mm, float) / 1000.0
     if progress is not None:
         o.progress = progress
+    if harmonics_grid is not None:
+        je = o.joint_errors  # a copy: pybind11 returns the nested struct by value
+        je.harmonics_grid = [int(K) for K in harmonics_grid]
+        o.joint_errors = je
     return o
 
 

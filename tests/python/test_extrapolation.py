@@ -84,11 +84,8 @@ def ur10_half():
     robot = elmcal.load_robot("ur10")
     Q, P, _ = simulate(robot, "ur10", 1500, 4)
     lower = Q[:, 0] < np.median(Q[:, 0])
-    o = C.options(("joint_harmonics",))
+    o = C.options(("joint_harmonics",), harmonics_grid=[8])
     o.blocked_cv = False
-    je = o.joint_errors
-    je.harmonics_grid = [8]
-    o.joint_errors = je
     cal = core.fit_candidate(robot, Q[lower], P[lower] / 1000.0, "joint_harmonics", o)
     return robot, Q, P, lower, cal, None
 
@@ -216,10 +213,7 @@ def test_no_harmonic_count_is_worse_than_kinematic_on_another_set_up(ipa_data, s
     Qd, Pd = ipa_data[dst]
     kin = rereg_mean(C.fit_candidate(robot, Q, P, "kinematic", (0, 0, 109)), Qd, Pd)
     for K in (0, 4, 8, 16, 32, 64, 128):
-        o = C.options(("kinematic", "joint_harmonics+compliance"), tool_start_mm=(0, 0, 109))
-        je = o.joint_errors
-        je.harmonics_grid = [K]
-        o.joint_errors = je
+        o = C.options(("kinematic", "joint_harmonics+compliance"), tool_start_mm=(0, 0, 109), harmonics_grid=[K])
         r = core.calibrate(robot, Q, P / 1000.0, o)
         e = rereg_mean(r.calibration, Qd, Pd)
         assert e <= kin * 1.001, f"K = {K}: {src} -> {dst} {e:.3f} mm, kinematic {kin:.3f} mm ({r.report.reason})"
