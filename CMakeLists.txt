@@ -49,6 +49,7 @@ add_library(elmcal
   cpp/src/model_file.cpp
   cpp/src/compensator.cpp
   cpp/src/identification.cpp
+  cpp/src/parameter_jacobian.cpp
   cpp/src/planning.cpp
   cpp/src/joint_error_model.cpp
   cpp/src/joint_errors.cpp

@@ -71,9 +71,12 @@ void bind_identification(py::module_& m) {
       .def_readwrite("max_iterations", &IdentificationOptions::max_iterations)
       .def_readwrite("huber_m", &IdentificationOptions::huber_m)
       .def_readwrite("outlier_sigmas", &IdentificationOptions::outlier_sigmas)
-      .def_readwrite("max_std_m", &IdentificationOptions::max_std_m)
-      .def_readwrite("max_std_rad", &IdentificationOptions::max_std_rad)
-      .def_readwrite("max_abs_correlation", &IdentificationOptions::max_abs_correlation);
+      .def_readwrite("max_abs_correlation", &IdentificationOptions::max_abs_correlation)
+      .def_readwrite("min_t_ratio", &IdentificationOptions::min_t_ratio)
+      .def_readwrite("max_abs_length_m", &IdentificationOptions::max_abs_length_m)
+      .def_readwrite("max_abs_angle_rad", &IdentificationOptions::max_abs_angle_rad)
+      .def_readwrite("prior_length_m", &IdentificationOptions::prior_length_m)
+      .def_readwrite("prior_angle_rad", &IdentificationOptions::prior_angle_rad);
   py::class_<IdentificationResult>(m, "IdentificationResult")
       .def_readonly("calibrated", &IdentificationResult::calibrated)
       .def_property_readonly("T_meas_base", [](const IdentificationResult& r) -> Eigen::Matrix4d { return r.T_meas_base.matrix(); })

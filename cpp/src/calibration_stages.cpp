@@ -2,7 +2,13 @@
 
 #include <elmcal/calibration/identification.hpp>
 
+#include "parameter_jacobian.hpp"
+
+#include <elmcal/core/error.hpp>
+
 #include <Eigen/Geometry>
+
+#include <map>
 
 namespace elmcal::detail {
 
@@ -35,13 +41,10 @@ MatrixX to_base(const Transform& T_meas_base, const Eigen::Ref<const MatrixX>& P
 }
 
 
-// Derivatives of the base-frame residual model by the first stage's parameters, per pose
-// (rows 3i..3i+2): identified joint parameters (central differences through the chain), the
-// measured point on the tip (3) and the registration (3 translations, 3 rotations).
-
-// Column of identified parameter `name` for pose i, by kind: a joint parameter (central
-// differences through the chain, filled by the caller), the measured point on the tip
-// ("tool.x": R_base_tip e_x), the registration ("base.x": e_x; "base.rx": -[p]x e_x).
+// Derivatives of the base-frame residual model by the first stage's identified parameters, per
+// pose (rows 3i..3i+2): joint parameters and the measured point on the tip through the chain
+// (parameter_jacobian.hpp, at the stage's values), the registration ("base.x": e_x; "base.rx":
+// -[p]x e_x with p the measured point in the base frame).
 FirstStage first_stage_columns(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                                const Eigen::Ref<const MatrixX>& P_base, const Stage& s) {
   FirstStage fs;
@@ -50,22 +53,41 @@ FirstStage first_stage_columns(const RobotModel& nominal, const Eigen::Ref<const
   const Eigen::Index N = Q.rows(), np = static_cast<Eigen::Index>(fs.params.size());
   fs.X.resize(3 * N, np);
   const RobotModel chain = calibrated_chain(nominal, s.params);
-  const double h = 1e-7;
+  ParamJacobian pj(chain, Transform::Identity(), Matrix3::Identity(), Vector3::Zero());
+  std::vector<Eigen::Index> through_chain, base_cols;  // columns of pj, and of the registration
+  std::map<int, Vector3> rpy;  // per segment: the origin rotation the stage carries
+  for (const ParamEstimate& p : s.params) {
+    ParamKind kind;
+    int seg;
+    if (p.identified && parse_param(chain, p.name, kind, seg) && kind >= ParamKind::ORX && kind <= ParamKind::ORZ)
+      rpy.emplace(seg, Vector3::Zero()).first->second[static_cast<int>(kind) - static_cast<int>(ParamKind::ORX)] = p.value;
+  }
   for (Eigen::Index c = 0; c < np; ++c) {
     const std::string& n = s.params[fs.params[static_cast<std::size_t>(c)]].name;
-    const int axis = n.back() - 'x';
-    if (n.rfind("tool.", 0) == 0) {
-      for (Eigen::Index i = 0; i < N; ++i) fs.X.block<3, 1>(3 * i, c) = chain.fk_chain(Q.row(i).transpose()).linear().col(axis);
-    } else if (n.rfind("base.r", 0) == 0) {
-      for (Eigen::Index i = 0; i < N; ++i) fs.X.block<3, 1>(3 * i, c) = -Vector3(P_base.row(i).transpose()).cross(Vector3::Unit(axis));
-    } else if (n.rfind("base.", 0) == 0) {
-      for (Eigen::Index i = 0; i < N; ++i) fs.X.block<3, 1>(3 * i, c) = Vector3::Unit(axis);
-    } else {
-      std::vector<ParamEstimate> a = s.params, b = s.params;
-      a[fs.params[static_cast<std::size_t>(c)]].value += h;
-      b[fs.params[static_cast<std::size_t>(c)]].value -= h;
-      const MatrixX d = (points_base(calibrated_chain(nominal, a), Q, s.p_tip) - points_base(calibrated_chain(nominal, b), Q, s.p_tip)) / (2 * h);
-      for (Eigen::Index i = 0; i < N; ++i) fs.X.block<3, 1>(3 * i, c) = d.row(i).transpose();
+    ParamKind kind;
+    int seg;
+    if (!parse_param(chain, n, kind, seg))
+      throw InputError("first stage: parameter '" + n + "' names no joint of '" + nominal.name() + "'");
+    if (is_base_kind(kind)) {
+      base_cols.push_back(c);
+      continue;
+    }
+    ParamColumn col{kind, seg, Vector3::Zero()};
+    if (const auto it = rpy.find(seg); seg >= 0 && it != rpy.end()) col.rpy = it->second;
+    pj.columns.push_back(col);
+    through_chain.push_back(c);
+  }
+  Eigen::Matrix<double, 3, Eigen::Dynamic> Ji(3, static_cast<Eigen::Index>(pj.columns.size()));
+  Vector3 p;
+  for (Eigen::Index i = 0; i < N; ++i) {
+    const VectorX q = Q.row(i).transpose();
+    pj.pose(q.data(), s.p_tip, p, Ji);
+    for (std::size_t k = 0; k < through_chain.size(); ++k) fs.X.block<3, 1>(3 * i, through_chain[k]) = Ji.col(static_cast<Eigen::Index>(k));
+    for (Eigen::Index c : base_cols) {
+      const std::string& n = s.params[fs.params[static_cast<std::size_t>(c)]].name;
+      const int axis = n.back() - 'x';
+      fs.X.block<3, 1>(3 * i, c) = n.rfind("base.r", 0) == 0 ? Vector3(-Vector3(P_base.row(i).transpose()).cross(Vector3::Unit(axis)))
+                                                             : Vector3::Unit(axis);
     }
   }
   // Keep the columns the data see: a parameter whose effect is below 1e-4 of the strongest

@@ -1,25 +1,29 @@
 #include <elmcal/core/error.hpp>
 #include <elmcal/calibration/identification.hpp>
 
+#include "parameter_jacobian.hpp"
+
 #include <Eigen/QR>
 #include <Eigen/SVD>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <sstream>
 
 namespace elmcal {
 
 namespace {
 
-enum Kind { OX, OY, OZ, ORX, ORY, ORZ, ZERO, BX, BY, BZ, BRX, BRY, BRZ, TX, TY, TZ };
+using detail::ParamKind;
 
 struct Param {
   std::string name;
-  Kind kind;
+  ParamKind kind;
   std::string joint;
   const char* unit = "m";  // of value and std: "m" or "rad"
+  int segment = -1;        // the joint's chain segment (joint kinds)
 };
 
 struct Model {
@@ -36,18 +40,19 @@ struct Model {
     for (std::size_t k = 0; k < params.size(); ++k) {
       const Param& pr = params[k];
       const double v = th[static_cast<Eigen::Index>(k)];
-      if (pr.kind <= ORZ) {
+      const int kd = static_cast<int>(pr.kind);
+      if (pr.kind <= ParamKind::ORZ) {
         auto& jp = g.joints[pr.joint];
-        if (pr.kind <= OZ) jp.origin_xyz_m[pr.kind - OX] += v;
-        else jp.origin_rpy_rad[pr.kind - ORX] += v;
-      } else if (pr.kind == ZERO) {
+        if (pr.kind <= ParamKind::OZ) jp.origin_xyz_m[kd - static_cast<int>(ParamKind::OX)] += v;
+        else jp.origin_rpy_rad[kd - static_cast<int>(ParamKind::ORX)] += v;
+      } else if (pr.kind == ParamKind::Zero) {
         g.joints[pr.joint].zero_offset += v;
-      } else if (pr.kind <= BZ) {
-        bt[pr.kind - BX] = v;
-      } else if (pr.kind <= BRZ) {
-        br[pr.kind - BRX] = v;
+      } else if (pr.kind <= ParamKind::BZ) {
+        bt[kd - static_cast<int>(ParamKind::BX)] = v;
+      } else if (pr.kind <= ParamKind::BRZ) {
+        br[kd - static_cast<int>(ParamKind::BRX)] = v;
       } else {
-        p[pr.kind - TX] += v;
+        p[kd - static_cast<int>(ParamKind::TX)] += v;
       }
     }
     robot = nominal.perturbed(g);
@@ -65,41 +70,66 @@ struct Model {
   }
 };
 
+ParamKind kind_at(ParamKind first, int a) { return static_cast<ParamKind>(static_cast<int>(first) + a); }
+
 std::vector<Param> make_params(const RobotModel& m, const IdentificationOptions& o) {
   std::vector<Param> ps;
   const char* ax[3] = {"x", "y", "z"};
   for (int i = 0; i < m.dof(); ++i) {
     const std::string j = m.joint(i).joint_name;
+    int seg = 0;
+    while (m.segments()[static_cast<std::size_t>(seg)].q_index != i) ++seg;
     if (o.joint_origins) {
-      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_" + ax[a], static_cast<Kind>(OX + a), j, "m"});
-      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_r" + ax[a], static_cast<Kind>(ORX + a), j, "rad"});
+      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_" + ax[a], kind_at(ParamKind::OX, a), j, "m", seg});
+      for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_r" + ax[a], kind_at(ParamKind::ORX, a), j, "rad", seg});
     }
-    if (o.zero_offsets) ps.push_back({j + ".zero", ZERO, j, m.joint(i).type == JointType::Prismatic ? "m" : "rad"});
+    if (o.zero_offsets)
+      ps.push_back({j + ".zero", ParamKind::Zero, j, m.joint(i).type == JointType::Prismatic ? "m" : "rad", seg});
   }
   if (o.base) {
-    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.") + ax[a], static_cast<Kind>(BX + a), "", "m"});
-    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.r") + ax[a], static_cast<Kind>(BRX + a), "", "rad"});
+    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.") + ax[a], kind_at(ParamKind::BX, a), "", "m"});
+    for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.r") + ax[a], kind_at(ParamKind::BRX, a), "", "rad"});
   }
   if (o.tool_point)
-    for (int a = 0; a < 3; ++a) ps.push_back({std::string("tool.") + ax[a], static_cast<Kind>(TX + a), "", "m"});
+    for (int a = 0; a < 3; ++a) ps.push_back({std::string("tool.") + ax[a], kind_at(ParamKind::TX, a), "", "m"});
   return ps;
 }
 
-// Central-difference Jacobian of the stacked points (3N x P).
+// Analytic Jacobian of the stacked points (3N x cols) at th (parameter_jacobian.hpp).
 void jacobian(const Model& m, const Eigen::VectorXd& th, const Eigen::Ref<const MatrixX>& Q,
               const std::vector<int>& cols, MatrixX& J) {
   const Eigen::Index N = Q.rows();
   J.resize(3 * N, static_cast<Eigen::Index>(cols.size()));
-  MatrixX a, b;
-  const double h = 1e-6;
-  for (std::size_t c = 0; c < cols.size(); ++c) {
-    Eigen::VectorXd tp = th, tm = th;
-    tp[cols[c]] += h;
-    tm[cols[c]] -= h;
-    m.points(tp, Q, a);
-    m.points(tm, Q, b);
-    const MatrixX d = (a - b) / (2 * h);
-    for (Eigen::Index i = 0; i < N; ++i) J.block<3, 1>(3 * i, static_cast<Eigen::Index>(c)) = d.row(i).transpose();
+  RobotModel robot = m.nominal;
+  Transform T_mb;
+  Vector3 p_tip;
+  m.build(th, robot, T_mb, p_tip);
+  Vector3 br = Vector3::Zero();
+  std::map<int, Vector3> rpy;  // per segment: the origin rotation th carries
+  for (std::size_t k = 0; k < m.params.size(); ++k) {
+    const Param& pr = m.params[k];
+    const int a = static_cast<int>(pr.kind);
+    if (pr.kind >= ParamKind::ORX && pr.kind <= ParamKind::ORZ)
+      rpy.emplace(pr.segment, Vector3::Zero()).first->second[a - static_cast<int>(ParamKind::ORX)] = th[static_cast<Eigen::Index>(k)];
+    else if (pr.kind >= ParamKind::BRX && pr.kind <= ParamKind::BRZ)
+      br[a - static_cast<int>(ParamKind::BRX)] = th[static_cast<Eigen::Index>(k)];
+  }
+  detail::ParamJacobian pj(robot, T_mb, m.T_mb0.linear(), br);
+  for (int c : cols) {
+    const Param& pr = m.params[static_cast<std::size_t>(c)];
+    detail::ParamColumn col{pr.kind, pr.segment, Vector3::Zero()};
+    if (pr.kind >= ParamKind::ORX && pr.kind <= ParamKind::ORZ) {
+      const auto it = rpy.find(pr.segment);
+      if (it != rpy.end()) col.rpy = it->second;
+    }
+    pj.columns.push_back(col);
+  }
+  Eigen::Matrix<double, 3, Eigen::Dynamic> Ji(3, static_cast<Eigen::Index>(cols.size()));
+  Vector3 p;
+  for (Eigen::Index i = 0; i < N; ++i) {
+    const VectorX q = Q.row(i).transpose();
+    pj.pose(q.data(), p_tip, p, Ji);
+    J.middleRows<3>(3 * i) = Ji;
   }
 }
 
@@ -158,7 +188,18 @@ std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params
     }
   }
   MatrixX Js(J.rows(), static_cast<Eigen::Index>(live.size()));
-  for (std::size_t c = 0; c < live.size(); ++c) Js.col(static_cast<Eigen::Index>(c)) = J.col(live[c]) / scale[live[c]];
+  // Among parameters that move the point the same way (a vertical joint 1's zero and the mount's
+  // rotation about z; a wrist's zero and the next origin's rotation about the same axis), the QR's
+  // pivot takes the larger column: a preference of a few 1e-6 (far below rank_tol) makes it the
+  // registration and the measured point first (they change with every set-up), then zero offsets
+  // (a joint's mastering), then origin translations, then origin rotations.
+  auto preference = [&](int k) {
+    const ParamKind kd = params[static_cast<std::size_t>(k)].kind;
+    return 1.0 + 1e-6 * (detail::is_base_kind(kd) || detail::is_tool_kind(kd) ? 3 : kd == ParamKind::Zero ? 2
+                         : kd <= ParamKind::OZ ? 1 : 0);
+  };
+  for (std::size_t c = 0; c < live.size(); ++c)
+    Js.col(static_cast<Eigen::Index>(c)) = J.col(live[c]) * (preference(live[c]) / scale[live[c]]);
   Eigen::ColPivHouseholderQR<MatrixX> qr(Js);
   const MatrixX R = qr.matrixR().template triangularView<Eigen::Upper>();
   const double r00 = std::abs(R(0, 0));
@@ -301,6 +342,81 @@ void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX
     if (rn[i] > med + o.outlier_sigmas * std::max(sig, 1e-9)) res.outliers.push_back(static_cast<int>(i));
 }
 
+// The identified parameter to drop next, -1 when none; `why` says why. In this order:
+// * a correlation with another identified one of |r| > max_abs_correlation: the fit cannot tell the
+//   two apart (the one with the smaller t-ratio goes);
+// * a joint parameter beyond its physical range (max_abs_length_m, max_abs_angle_rad): no
+//   calibration corrects a URDF by that much, the estimate is the fit's, not the robot's;
+// * a joint parameter whose t-ratio |value| / std is below min_t_ratio: it does not lower the
+//   predicted error. Leaving out a parameter of true value b and standard error s changes the
+//   expected squared error of a prediction by b^2 - s^2 along its direction; E[t^2] = (b/s)^2 + 1,
+//   so t^2 < 2 says b^2 < s^2 (Mallows' Cp). The smallest t goes first.
+// The registration (base.*) and the measured point (tool.*) are always kept: their values are
+// relative to an arbitrary start.
+int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>& params, const std::vector<int>& ident,
+                      const IdentificationOptions& o, std::string& why) {
+  auto t_ratio = [&](int k) {
+    const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
+    return std::abs(pe.value) / std::max(pe.std, 1e-300);
+  };
+  auto joint_param = [&](int k) { return detail::is_joint_kind(params[static_cast<std::size_t>(k)].kind); };
+  std::ostringstream os;
+  os.precision(6);
+  int worst = -1;
+  double top = o.max_abs_correlation;
+  for (Eigen::Index a = 0; a < res.correlation.rows(); ++a)
+    for (Eigen::Index b = a + 1; b < res.correlation.cols(); ++b) {
+      const int ka = ident[static_cast<std::size_t>(a)], kb = ident[static_cast<std::size_t>(b)];
+      if (std::abs(res.correlation(a, b)) <= top || (!joint_param(ka) && !joint_param(kb))) continue;
+      top = std::abs(res.correlation(a, b));
+      // a joint parameter goes before the registration; of two joint parameters, the smaller t
+      const bool drop_a = !joint_param(kb) || (joint_param(ka) && t_ratio(ka) <= t_ratio(kb));
+      worst = drop_a ? ka : kb;
+      os.str("");
+      os << "not identifiable from these poses: correlated " << res.correlation(a, b) << " with "
+         << res.params[static_cast<std::size_t>(drop_a ? kb : ka)].name << " (the fit cannot tell them apart)";
+    }
+  if (worst >= 0) {
+    why = os.str();
+    return worst;
+  }
+  double beyond = 1.0;
+  for (int k : ident) {
+    if (!joint_param(k)) continue;
+    const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
+    const bool rad = pe.unit == "rad";
+    const double r = std::abs(pe.value) / (rad ? o.max_abs_angle_rad : o.max_abs_length_m);
+    if (r > beyond) {
+      beyond = r;
+      worst = k;
+      os.str("");
+      os.precision(4);
+      os << "beyond its physical range: " << (rad ? pe.value * 180.0 / M_PI : pe.value * 1e3) << (rad ? " deg" : " mm")
+         << " where a calibration corrects at most " << (rad ? o.max_abs_angle_rad * 180.0 / M_PI : o.max_abs_length_m * 1e3)
+         << (rad ? " deg" : " mm") << " (the fit took another error for it)";
+    }
+  }
+  if (worst >= 0) {
+    why = os.str();
+    return worst;
+  }
+  double smallest = o.min_t_ratio;
+  for (int k : ident) {
+    if (!joint_param(k) || t_ratio(k) >= smallest) continue;
+    smallest = t_ratio(k);
+    worst = k;
+    const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
+    const bool rad = pe.unit == "rad";
+    os.str("");
+    os.precision(3);
+    os << "does not lower the predicted error: " << (rad ? pe.value * 180.0 / M_PI : pe.value * 1e3) << " +- "
+       << (rad ? pe.std * 180.0 / M_PI : pe.std * 1e3) << (rad ? " deg" : " mm") << " (t = " << smallest
+       << " < " << o.min_t_ratio << ")";
+  }
+  if (worst >= 0) why = os.str();
+  return worst;
+}
+
 }  // namespace
 
 IdentificationJacobian identification_jacobian(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
@@ -347,59 +463,24 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
   Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
 
   std::vector<int> ident = identifiable(start_jacobian(model, Q), params, o, res);
-  // Fit; drop the identified parameter that most exceeds the bounds (standard error, correlation),
-  // fit again without it, until every identified one is within them.
-  for (int round = 0;; ++round) {
-    th.setZero();
+  // Fit; then drop the identified joint parameter that does not pay, fit again (from where the last
+  // fit ended) without it, until every one pays (select_parameters).
+  double rms_start = -1;
+  for (std::size_t round = 0; round <= params.size(); ++round) {
     res.outliers.clear();
     const Eigen::VectorXd rn = levenberg_marquardt(model, Q, P, ident, o, th, res);
+    if (rms_start < 0) rms_start = res.rms_start_m;
     uncertainty_and_outliers(model, Q, ident, o, th, rn, res);
-    if (round >= 12) break;
-    int worst = -1;
-    double worst_ratio = 1.0;
     std::string why;
-    for (std::size_t c = 0; c < ident.size(); ++c) {
-      const ParamEstimate& pe = res.params[static_cast<std::size_t>(ident[c])];
-      const double bound = pe.unit == "rad" ? o.max_std_rad : o.max_std_m;
-      const double ratio = pe.std / bound;
-      if (ratio > worst_ratio) {
-        worst_ratio = ratio;
-        worst = ident[c];
-        std::ostringstream os;
-        os.precision(3);
-        os << "not identifiable from these poses: standard error " << (pe.unit == "rad" ? pe.std * 180.0 / M_PI : pe.std * 1e3)
-           << (pe.unit == "rad" ? " deg" : " mm") << " exceeds the bound of "
-           << (pe.unit == "rad" ? bound * 180.0 / M_PI : bound * 1e3) << (pe.unit == "rad" ? " deg" : " mm")
-           << " (the fit cannot determine it)";
-        why = os.str();
-      }
-    }
-    if (worst < 0) {  // correlations: drop the one of the pair with the larger relative standard error
-      double top = o.max_abs_correlation;
-      for (Eigen::Index a = 0; a < res.correlation.rows(); ++a)
-        for (Eigen::Index b = a + 1; b < res.correlation.cols(); ++b)
-          if (std::abs(res.correlation(a, b)) > top) {
-            top = std::abs(res.correlation(a, b));
-            const auto& pa = res.params[static_cast<std::size_t>(ident[static_cast<std::size_t>(a)])];
-            const auto& pb = res.params[static_cast<std::size_t>(ident[static_cast<std::size_t>(b)])];
-            const double ra = pa.std / (pa.unit == "rad" ? o.max_std_rad : o.max_std_m);
-            const double rb = pb.std / (pb.unit == "rad" ? o.max_std_rad : o.max_std_m);
-            const auto& drop = ra >= rb ? pa : pb;
-            const auto& keep = ra >= rb ? pb : pa;
-            worst = ident[static_cast<std::size_t>(ra >= rb ? a : b)];
-            std::ostringstream os;
-            os.precision(6);
-            os << "not identifiable from these poses: correlated " << res.correlation(a, b) << " with " << keep.name
-               << " (the fit cannot tell them apart)";
-            why = os.str();
-            (void)drop;
-          }
-    }
+    const int worst = parameter_to_drop(res, params, ident, o, why);
     if (worst < 0) break;
     res.params[static_cast<std::size_t>(worst)].identified = false;
     res.params[static_cast<std::size_t>(worst)].reason = why;
+    res.params[static_cast<std::size_t>(worst)].std = 0;
     ident.erase(std::find(ident.begin(), ident.end(), worst));
+    th[worst] = 0;
   }
+  res.rms_start_m = rms_start;
   res.rank = static_cast<int>(ident.size());
   // angles wrapped to (-pi, pi]: a zero offset of -8293.7 rad is the same joint as one of 0.24 rad
   for (std::size_t k = 0; k < params.size(); ++k)

@@ -8,6 +8,12 @@
 
 namespace elmcal {
 
+namespace {
+// The largest first-stage change [m or rad] and compliance coefficient [rad/m or rad] a file may hold:
+// beyond it the prediction is meaningless (and a sum of such terms overflows).
+constexpr double kMaxCorrection = 10.0;
+}  // namespace
+
 JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad, GravityCompliance compliance)
     : joints_(std::move(joints)), margin_rad_(margin_rad), compliance_(std::move(compliance)) {
   if (!(margin_rad_ >= 0) || !std::isfinite(margin_rad_))
@@ -22,6 +28,10 @@ JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double marg
                        " sine and " + std::to_string(h.cos_rad.size()) + " cosine coefficients");
     if (!std::isfinite(h.offset_rad) || !h.sin_rad.allFinite() || !h.cos_rad.allFinite())
       throw InputError(w + "non-finite coefficient");
+    // a transmission error of more than half a turn is no error of a joint (a damaged or edited file)
+    if (std::abs(h.offset_rad) > M_PI || (h.harmonics > 0 && (h.sin_rad.cwiseAbs().maxCoeff() > M_PI ||
+                                                               h.cos_rad.cwiseAbs().maxCoeff() > M_PI)))
+      throw InputError(w + "a coefficient beyond +-pi rad");
     if (!(h.lower_rad <= h.upper_rad) || !std::isfinite(h.lower_rad) || !std::isfinite(h.upper_rad))
       throw InputError(w + "fitted range must be finite with lower <= upper");
     if (h.coverage_rad.empty()) h.coverage_rad.push_back({h.lower_rad - margin_rad_, h.upper_rad + margin_rad_});
@@ -32,8 +42,12 @@ JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double marg
         throw InputError(w + "coverage interval " + std::to_string(k + 1) +
                          " must be finite, lower <= upper, and after the one before it");
     }
-    for (const auto& d : h.correction)
+    for (const auto& d : h.correction) {
       if (!std::isfinite(d.value)) throw InputError(w + "correction of '" + d.name + "' is not finite");
+      if (std::abs(d.value) > kMaxCorrection)
+        throw InputError(w + "correction of '" + d.name + "' is " + std::to_string(d.value) + ": beyond +-" +
+                         std::to_string(static_cast<int>(kMaxCorrection)) + " (m or rad; no first-stage change is that large)");
+    }
   }
   const double g = compliance_.gravity_base.norm();
   if (!compliance_.empty() && !(std::abs(g - 1.0) < 1e-6))
@@ -46,6 +60,10 @@ JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double marg
                        " (or joint " + std::to_string(n + 1) + ".." + std::to_string(n + 2) + ": the base tilt)");
     if (!std::isfinite(t.mass_rad_per_m) || !t.moment_rad.allFinite())
       throw InputError("joint errors: non-finite compliance coefficient");
+    if (std::abs(t.mass_rad_per_m) > kMaxCorrection || t.moment_rad.cwiseAbs().maxCoeff() > kMaxCorrection)
+      throw InputError("joint errors: compliance term of joint " + std::to_string(t.joint + 1) + " and body " +
+                       std::to_string(t.body + 1) + ": a coefficient beyond +-" +
+                       std::to_string(static_cast<int>(kMaxCorrection)) + " (rad/m or rad)");
   }
 }
 

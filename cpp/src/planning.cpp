@@ -278,9 +278,10 @@ MatrixX scaled_columns(const IdentificationJacobian& ij, Eigen::VectorXd& scale)
   return Js;
 }
 
-// identify()'s bounds before measuring: a parameter whose standard error from n poses like the pool's
-// would exceed max_std_m / max_std_rad, or whose correlation with another exceeds max_abs_correlation,
-// is left out of the plan (named, with the reason), the worst first; identify() would drop it too.
+// identify()'s rule before measuring: a parameter is kept when it would lower the predicted error, its
+// t-ratio above min_t_ratio, with a typical deviation (prior_length_m, prior_angle_rad) for its value
+// and the standard error predicted from n poses like the pool's; one whose correlation with another
+// exceeds max_abs_correlation is left out too (named, with the reason), the worst first.
 void screen_by_bounds(IdentificationJacobian& ij, const PlanOptions& o, int n) {
   const IdentificationOptions& io = o.identification;
   const Eigen::Index M = ij.J.rows() / 3;
@@ -294,7 +295,7 @@ void screen_by_bounds(IdentificationJacobian& ij, const PlanOptions& o, int n) {
     auto ratio = [&](Eigen::Index c, double& std_si) {
       const ParamEstimate& pe = ij.params[static_cast<std::size_t>(ij.identified[static_cast<std::size_t>(c)])];
       std_si = o.noise_m * std::sqrt(std::max(0.0, Winv(c, c)) / n) / scale[c];
-      return std_si / (pe.unit == "rad" ? io.max_std_rad : io.max_std_m);
+      return std_si * io.min_t_ratio / (pe.unit == "rad" ? io.prior_angle_rad : io.prior_length_m);
     };
     Eigen::Index worst = -1;
     double worst_ratio = 1.0, std_si = 0;
@@ -307,9 +308,10 @@ void screen_by_bounds(IdentificationJacobian& ij, const PlanOptions& o, int n) {
     }
     if (worst >= 0) {
       const bool rad = ij.params[static_cast<std::size_t>(ij.identified[static_cast<std::size_t>(worst)])].unit == "rad";
-      why << "not identifiable from " << n << " such poses: predicted standard error "
-          << (rad ? std_si * 180.0 / M_PI : std_si * 1e3) << (rad ? " deg" : " mm") << " exceeds the bound of "
-          << (rad ? io.max_std_rad * 180.0 / M_PI : io.max_std_m * 1e3) << (rad ? " deg" : " mm");
+      why << "would not lower the predicted error from " << n << " such poses: predicted standard error "
+          << (rad ? std_si * 180.0 / M_PI : std_si * 1e3) << (rad ? " deg" : " mm") << " against a typical deviation of "
+          << (rad ? io.prior_angle_rad * 180.0 / M_PI : io.prior_length_m * 1e3) << (rad ? " deg" : " mm")
+          << " (t = " << io.min_t_ratio / worst_ratio << " < " << io.min_t_ratio << ")";
     } else {
       double top = io.max_abs_correlation;
       for (Eigen::Index a = 0; a < r; ++a)

@@ -81,7 +81,9 @@ def screen_registration(robot, Q_rad, P_mm, tool_start_mm, path, force=False):
         return keep, warnings
     mean = float(miss.mean())
     if mean > MAX_REGISTERED_NOMINAL_MM:
-        a, b = pred * 1000.0, P[keep]
+        # the spread against the nominal robot's at the start point (a registration on points at the wrong
+        # scale moves its measured point metres away, and its prediction spreads with it)
+        a, b = C.points_base(robot, Q[keep], np.asarray(tool_start_mm, float) / 1000.0) * 1000.0, P[keep]
         scale = float(np.sqrt(((b - b.mean(0)) ** 2).sum() / max(((a - a.mean(0)) ** 2).sum(), 1e-300)))
         if not 0.67 < scale < 1.5:
             hint = (f"the measured points spread {scale:.3g} times as far as the robot's: "

@@ -76,10 +76,13 @@ struct HarmonicTwin {
   }
 };
 
+// The twin's series have 3 harmonics: the default grid up to 16 shows the CV choosing K >= 3 (and not more
+// than the data carry) at a fraction of the default grid's cost (K = 128: 1285 columns).
 CalibrateOptions harmonic_options() {
   CalibrateOptions o;
   o.candidates = {"kinematic", "joint_harmonics"};
   o.tool_start_m = Vector3(0, 0, 0.1);
+  o.joint_errors.harmonics_grid = {0, 4, 8, 16};
   return o;
 }
 
@@ -117,7 +120,9 @@ TEST(JointErrors, CvChoosesNoHarmonicsWithoutThem) {
   const HarmonicTwin twin(false);
   MatrixX Q, P;
   twin.sample(1500, 3, Q, P);
-  const CalibrateResult r = calibrate(twin.nominal, Q, P, harmonic_options());
+  CalibrateOptions o = harmonic_options();
+  o.joint_errors.harmonics_grid = JointErrorOptions().harmonics_grid;  // the whole default grid: none may be chosen
+  const CalibrateResult r = calibrate(twin.nominal, Q, P, o);
   ASSERT_TRUE(r.report.joint_errors);
   // Nothing to find: no series at all (K = -1) or the offsets alone (K = 0), and the candidate is
   // then no worse than the kinematic stage it builds on, on the random and the blocked folds.

@@ -60,7 +60,8 @@ def test_unidentifiable_parameters_are_named_with_reasons(ur10):
     ident = C.identify(ur10, Q, P, C.register(ur10, Q, P, (0, 0, 100)))
     dropped = {p.name: p.reason for p in ident.params if not p.identified}
     assert "base.z" in dropped or "shoulder_pan_joint.origin_z" in dropped
-    assert all("not identifiable" in r or "no effect" in r for r in dropped.values())
+    assert all(("not identifiable" in r or "no effect" in r or "does not lower the predicted error" in r)
+               for r in dropped.values()), dropped
     assert ident.rank == sum(p.identified for p in ident.params) and 20 < ident.rank < len(ident.params)
     assert ident.observability_index > 0
 

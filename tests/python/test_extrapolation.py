@@ -168,21 +168,27 @@ def test_on_a_small_set_the_chosen_model_is_never_worse_than_kinematic():
 
 # --- identification that cannot hide nonsense ---------------------------------------------------
 
-def test_no_parameter_is_identified_beyond_its_bound_on_the_demo_twin():
+def test_every_identified_parameter_pays_on_the_demo_twin():
+    """identify() keeps a joint parameter only where it lowers the predicted error (t = |value| / std above
+    sqrt(2), Mallows' Cp), within its physical range; the ones it drops say why."""
     robot = elmcal.load_robot("ur10")
     Q, P, _ = simulate(robot, "ur10", 2000, 1)
     cal, rep = C.calibrate_mm(robot, Q, P, kinds=("nominal", "kinematic"))
     params = C.report_parameters(cal)
-    for p in params:
+    o = core.IdentificationOptions()
+    assert o.min_t_ratio == pytest.approx(np.sqrt(2))
+    joint = [p for p in params if not p["name"].startswith(("base.", "tool."))]
+    for p in joint:
+        value, std = (p["value_mm"], p["std_mm"]) if "value_mm" in p else (p["value_deg"], p["std_deg"])
         if p["identified"]:
-            assert p.get("std_mm", 0.0) <= 0.5 and p.get("std_deg", 0.0) <= 0.1, p
+            assert abs(value) >= o.min_t_ratio * std * (1 - 1e-9), p
+            assert abs(value) <= (o.max_abs_length_m * 1e3 if "value_mm" in p else np.degrees(o.max_abs_angle_rad)), p
         if "value_deg" in p:
             assert abs(p["value_deg"]) <= 180.0, p
-    o = core.IdentificationOptions()
-    assert o.max_std_m == 0.5e-3 and o.max_std_rad == pytest.approx(np.radians(0.1))
-    dropped = [p for p in params if not p["identified"] and "standard error" in p["reason"]]
+    dropped = [p for p in joint if not p["identified"] and "predicted error" in p["reason"]]
+    assert dropped, "the twin's ideal joints give some parameters nothing to correct"
     for p in dropped:
-        assert "exceeds the bound" in p["reason"]
+        assert "t = " in p["reason"] and "< 1.41" in p["reason"], p["reason"]
 
 
 # --- across set-ups and blocked splits on the IPA data --------------------------------------------

@@ -132,9 +132,9 @@ def _print(s, r) -> None:
     for c in s["coverage"]:
         print(f"  {c['joint']:<22} {c['covered']}/{c['cells']} cells of the pool's range, largest gap "
               f"{c['max_gap_deg']:.1f} deg")
-    io = core.IdentificationOptions()  # identify()'s bounds: the largest standard errors relative to them
+    io = core.IdentificationOptions()  # the planner's typical deviations: the largest standard errors relative to them
     worst = sorted((p for p in r.params if p.identified),
-                   key=lambda p: -(p.std / (io.max_std_m if p.unit == "m" else io.max_std_rad)))
+                   key=lambda p: -(p.std / (io.prior_length_m if p.unit == "m" else io.prior_angle_rad)))
     print("  largest predicted standard errors: " + ", ".join(
         f"{p.name} {p.std * 1e3:.4f} mm" if p.unit == "m" else f"{p.name} {np.degrees(p.std) * 3600:.2f}\""
         for p in worst[:3]))

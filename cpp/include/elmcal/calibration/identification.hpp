@@ -26,12 +26,19 @@ struct IdentificationOptions {
   //! wrist-3 / tool combinations with standard errors of metres (condition 1e7-2e7 -> 30-130) and leaves
   //! every held-out and cross-set error unchanged to 0.1 um.
   double rank_tol = 1e-3;
-  //! After the fit, a parameter whose standard error exceeds a physical bound, or whose correlation
-  //! with another identified one is this close to +-1, is not identified (named with the reason) and
-  //! the fit is repeated without it: such an estimate is noise, whatever the rank test said.
-  double max_std_m = 0.5e-3;           //!< bound on a length's standard error [m]
-  double max_std_rad = 0.1 * M_PI / 180.0;  //!< bound on an angle's standard error [rad]
+  //! After the fit, a joint parameter is kept only when it pays: it is dropped (named with the
+  //! reason) and the fit repeated without it when its correlation with another identified one is
+  //! this close to +-1, when it lies beyond its physical range, or when its t-ratio |value| / std
+  //! is below min_t_ratio (it does not lower the predicted error: Mallows' Cp). The registration
+  //! and the measured point are always kept.
   double max_abs_correlation = 0.999;  //!< bound on |correlation| between two identified parameters
+  double min_t_ratio = 1.4142135623730951;  //!< sqrt(2): kept when (value / std)^2 > 2
+  double max_abs_length_m = 0.05;      //!< physical range of a joint origin's change [m]
+  double max_abs_angle_rad = 10.0 * M_PI / 180.0;  //!< ... of an origin rotation or a zero offset [rad]
+  //! What the planner assumes of a parameter it cannot measure yet: a typical deviation of this size
+  //! (a length, an angle); with the predicted standard error, the same t-ratio rule (planning.hpp).
+  double prior_length_m = 0.5e-3;
+  double prior_angle_rad = 0.05 * M_PI / 180.0;
   int max_iterations = 30;
   double huber_m = 0.0;        //!< Huber threshold [m] on a pose's residual; 0: plain least squares
   double outlier_sigmas = 6.0; //!< poses beyond this many robust sigmas are reported as outliers
