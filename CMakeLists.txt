@@ -53,6 +53,8 @@ add_library(elmcal
   cpp/src/planning.cpp
   cpp/src/joint_error_model.cpp
   cpp/src/joint_errors.cpp
+  cpp/src/joint_error_design.cpp
+  cpp/src/folds.cpp
   cpp/src/calibration.cpp
   cpp/src/calibration_file.cpp
   cpp/src/domain.cpp

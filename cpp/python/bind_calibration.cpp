@@ -186,7 +186,13 @@ void bind_joint_errors(py::module_& m) {
       .def_readonly("lower_rad", &JointHarmonics::lower_rad)
       .def_readonly("upper_rad", &JointHarmonics::upper_rad)
       .def_readonly("coverage_rad", &JointHarmonics::coverage_rad)
+      .def_readonly("fade_rad", &JointHarmonics::fade_rad)
       .def_readonly("correction", &JointHarmonics::correction);
+  py::class_<ComplianceRange>(m, "ComplianceRange")
+      .def_readonly("joint", &ComplianceRange::joint)
+      .def_readonly("lower_rad", &ComplianceRange::lower_rad)
+      .def_readonly("upper_rad", &ComplianceRange::upper_rad)
+      .def_readonly("fade_rad", &ComplianceRange::fade_rad);
   py::class_<ComplianceTerm>(m, "ComplianceTerm")
       .def_readonly("joint", &ComplianceTerm::joint)
       .def_readonly("body", &ComplianceTerm::body)
@@ -195,11 +201,14 @@ void bind_joint_errors(py::module_& m) {
   py::class_<GravityCompliance>(m, "GravityCompliance")
       .def_readonly("gravity_base", &GravityCompliance::gravity_base)
       .def_readonly("terms", &GravityCompliance::terms)
+      .def_readonly("ranges", &GravityCompliance::ranges)
+      .def_readonly("bound_m", &GravityCompliance::bound_m)
       .def_property_readonly("empty", &GravityCompliance::empty);
   py::class_<JointErrorModel>(m, "JointErrorModel")
       .def_property_readonly("joints", &JointErrorModel::joints)
       .def_property_readonly("margin_rad", &JointErrorModel::margin_rad)
       .def_property_readonly("compliance", &JointErrorModel::compliance)
+      .def_property_readonly("correction", &JointErrorModel::correction)
       .def_property_readonly("empty", &JointErrorModel::empty)
       .def_property_readonly("has_series", &JointErrorModel::has_series)
       .def("covers", [](const JointErrorModel& jm, int j, const Array& x) {
@@ -235,7 +244,14 @@ void bind_joint_errors(py::module_& m) {
       .def_readwrite("min_lever_ratio", &JointErrorOptions::min_lever_ratio)
       .def_readwrite("max_features_per_equation", &JointErrorOptions::max_features_per_equation)
       .def_readwrite("margin_deg", &JointErrorOptions::margin_deg)
-      .def_readwrite("coverage_periods", &JointErrorOptions::coverage_periods);
+      .def_readwrite("coverage_periods", &JointErrorOptions::coverage_periods)
+      .def_readwrite("compliance_fade", &JointErrorOptions::compliance_fade)
+      .def_readwrite("compliance_max_deflection_per_reach", &JointErrorOptions::compliance_max_deflection_per_reach)
+      .def_readwrite("compliance_max_extrapolation", &JointErrorOptions::compliance_max_extrapolation)
+      .def_readwrite("max_series_amplitude_rad", &JointErrorOptions::max_series_amplitude_rad)
+      .def_readwrite("fold_noise_sigmas", &JointErrorOptions::fold_noise_sigmas)
+      .def_readwrite("fold_noise_share", &JointErrorOptions::fold_noise_share)
+      .def_readwrite("threads", &JointErrorOptions::threads);
   py::enum_<JointErrorParts>(m, "JointErrorParts")
       .value("none", JointErrorParts::None).value("harmonics", JointErrorParts::Harmonics)
       .value("compliance", JointErrorParts::Compliance).value("both", JointErrorParts::Both);
@@ -247,7 +263,10 @@ void bind_joint_errors(py::module_& m) {
       .def_readwrite("blocked", &CvFold::blocked)
       .def_readwrite("name", &CvFold::name);
   m.def("random_folds", &random_folds, py::arg("N"), py::arg("k"), py::arg("seed") = 0);
-  m.def("blocked_folds", &blocked_folds, py::arg("Q"), py::arg("P"), py::arg("min_range_rad") = 20.0 * M_PI / 180.0,
+  m.def("blocked_folds", [](const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P, double min_range_rad,
+                            int clusters, int max_rows, int first_partition) {
+          return blocked_folds(Q, P, min_range_rad, clusters, max_rows, first_partition);
+        }, py::arg("Q"), py::arg("P"), py::arg("min_range_rad") = 20.0 * M_PI / 180.0,
         py::arg("clusters") = 4, py::arg("max_rows") = 3000, py::arg("first_partition") = 1);
   py::class_<JointErrorCvRow>(m, "JointErrorCvRow")
       .def_property_readonly("parts", [](const JointErrorCvRow& r) { return std::string(to_string(r.parts)); })
@@ -256,7 +275,8 @@ void bind_joint_errors(py::module_& m) {
       .def_readonly("compliance_alpha", &JointErrorCvRow::compliance_alpha)
       .def_readonly("cv_rms_m", &JointErrorCvRow::cv_rms_m)
       .def_readonly("blocked_rms_m", &JointErrorCvRow::blocked_rms_m)
-      .def_readonly("eligible", &JointErrorCvRow::eligible);
+      .def_readonly("eligible", &JointErrorCvRow::eligible)
+      .def_readonly("note", &JointErrorCvRow::note);
   py::class_<JointErrorFit>(m, "JointErrorFit")
       .def_readonly("model", &JointErrorFit::model)
       .def_property_readonly("parts", [](const JointErrorFit& f) { return std::string(to_string(f.parts)); })
@@ -270,6 +290,8 @@ void bind_joint_errors(py::module_& m) {
       .def_readonly("reason", &JointErrorFit::reason)
       .def_readonly("joints", &JointErrorFit::joints)
       .def_readonly("table", &JointErrorFit::table)
+      .def_readonly("compliance_bound_m", &JointErrorFit::compliance_bound_m)
+      .def_readonly("series_amplitude_rad", &JointErrorFit::series_amplitude_rad)
       .def_readonly("time_s", &JointErrorFit::time_s);
   m.def("fit_joint_errors", [](const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& R,
                                const std::vector<CvFold>& folds, JointErrorParts parts, const JointErrorOptions& o) {
@@ -323,6 +345,11 @@ void bind_calibration_model(py::module_& m) {
            })
       .def("to_json", &Calibration::to_json)
       .def("save", [](const Calibration& c, const py::object& p) { c.save(path_of(p)); }, py::arg("path"))
+      .def("reregistered", [](const Calibration& c, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P) {
+             return hold(c.reregistered(Q, P));
+           }, py::arg("Q"), py::arg("P"),
+           "Registered anew on points P [m] (another set-up) at joints Q [rad]: the poses where the joint-error term "
+           "applies register it, the others the calibration without it.")
       .def("with_registration", [](const Calibration& c, const Eigen::Matrix4d& T) { return hold(c.with_registration(to_transform(T))); },
            py::arg("T_meas_base"))
       .def("with_cell", [](const Calibration& c, const CalibrationCell& cell) { return hold(c.with_cell(cell)); }, py::arg("cell"))

@@ -1,4 +1,6 @@
 #include "calibration_stages.hpp"
+#include "joint_error_design.hpp"
+#include "parallel.hpp"
 
 #include <elmcal/calibration/calibrate.hpp>
 #include <elmcal/kinematics/comau.hpp>
@@ -7,9 +9,12 @@
 #include <Eigen/SVD>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <limits>
 #include <cmath>
 #include <map>
+#include <mutex>
 #include <numeric>
 #include <sstream>
 
@@ -38,7 +43,7 @@ Transform kabsch(const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const Matr
 
 namespace {
 
-using namespace detail;  // calibration_stages.hpp: Stage, FirstStage, points_base, ...
+using namespace detail;  // calibration_stages.hpp: Stage, FirstStage, points_base, ...; parallel_for
 
 // What each candidate is made of.
 struct Recipe {
@@ -54,7 +59,7 @@ Recipe recipe(const std::string& k) {
   if (k == "kinematic") return {true, JointErrorParts::None, false, ResidualInputs::Joints, "nominal"};
   if (k == "compliance") return {true, JointErrorParts::Compliance, false, ResidualInputs::Joints, "kinematic"};
   if (k == "joint_harmonics") return {true, JointErrorParts::Harmonics, false, ResidualInputs::Joints, "kinematic"};
-  if (k == "joint_harmonics+compliance") return {true, JointErrorParts::Both, false, ResidualInputs::Joints, "kinematic"};
+  if (k == "joint_harmonics+compliance") return {true, JointErrorParts::Both, false, ResidualInputs::Joints, "joint_harmonics"};
   if (k == "learned") return {false, JointErrorParts::None, true, ResidualInputs::Joints, "nominal"};
   if (k == "hybrid") return {true, JointErrorParts::None, true, ResidualInputs::Joints, "kinematic"};
   if (k == "hybrid_xyz") return {true, JointErrorParts::None, true, ResidualInputs::Point, "kinematic"};
@@ -257,18 +262,23 @@ Stages stage1(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eige
     st.kin_all = r.first;
     rep.identification = std::move(r.second);
   }
-  for (std::size_t f = 0; f < folds.size(); ++f) {
+  st.reg_f.resize(folds.size());
+  st.kin_f.resize(folds.size());
+  std::vector<double> tr(folds.size()), tk(folds.size());
+  std::atomic<std::size_t> done{0};
+  parallel_for(folds.size(), o.joint_errors.threads, [&](std::size_t f) {
     progress("fold " + std::to_string(f + 1) + "/" + std::to_string(folds.size()) + " (" + folds[f].name +
-                 "): identification", static_cast<double>(f) / static_cast<double>(folds.size()));
+                 "): identification", static_cast<double>(done++) / static_cast<double>(folds.size()));
     const auto sub = evenly(folds[f].train, folds[f].blocked ? o.max_blocked_identification_poses : o.max_identification_poses);
     const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);
     auto t = std::chrono::steady_clock::now();
-    st.reg_f.push_back(pl.registered(Qs, Ps));
-    t_reg += seconds_since(t);
+    st.reg_f[f] = pl.registered(Qs, Ps);
+    tr[f] = seconds_since(t);
     t = std::chrono::steady_clock::now();
-    st.kin_f.push_back(need_kin ? pl.identified(Qs, Ps, st.reg_f.back()).first : st.reg_f.back());
-    t_kin += seconds_since(t);
-  }
+    st.kin_f[f] = need_kin ? pl.identified(Qs, Ps, st.reg_f[f]).first : st.reg_f[f];
+    tk[f] = seconds_since(t);
+  });
+  for (std::size_t f = 0; f < folds.size(); ++f) t_reg += tr[f], t_kin += tk[f];
   return st;
 }
 
@@ -300,12 +310,40 @@ void stage2(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen:
   }
 }
 
-// Eligibility (no worse than the base on random and blocked folds, base eligible) and the choice:
+// Eligibility (no worse than the base on random and blocked folds and on each blocked fold within its
+// noise, base eligible) and the choice:
 // the smallest geometric mean of the random- and blocked-fold means (a 10 % gain in interpolation
 // counts as much as one in extrapolation, whatever their sizes: blocked errors are several times the
 // random ones and would otherwise decide alone); near-ties (0.5 %) to the simpler.
+// Per candidate, per fold, the error of each test pose [m].
+using PoseErrors = std::vector<std::vector<std::vector<double>>>;
+
+// The blocked fold on which candidate c is worst against its base b: the excess of its mean error (paired
+// per pose) in standard errors of the difference, the excess [m] and the fold; fold = -1 when none is worse.
+// Only excesses beyond the fold's noise count (JointErrorOptions::fold_noise_sigmas, fold_noise_share).
+int worst_blocked_fold(const PoseErrors& e, std::size_t c, std::size_t b, const std::vector<CvFold>& folds,
+                       const JointErrorOptions& o, double& z, double& excess) {
+  int at = -1;
+  z = -std::numeric_limits<double>::infinity();
+  for (std::size_t f = 0; f < folds.size(); ++f) {
+    if (!folds[f].blocked || e[c][f].empty()) continue;
+    const double n = static_cast<double>(e[c][f].size());
+    double s = 0, s2 = 0, base = 0;
+    for (std::size_t i = 0; i < e[c][f].size(); ++i) {
+      const double d = e[c][f][i] - e[b][f][i];
+      s += d;
+      s2 += d * d;
+      base += e[b][f][i];
+    }
+    const double mean = s / n, var = n > 1 ? std::max(0.0, (s2 - s * s / n) / (n - 1)) : 0.0;
+    const double zf = mean / std::max(std::sqrt(var / n), 1e-15);
+    if (zf > o.fold_noise_sigmas && mean > o.fold_noise_share * base / n && zf > z) z = zf, excess = mean, at = static_cast<int>(f);
+  }
+  return at;
+}
+
 std::size_t choose(CalibrateReport& rep, const std::vector<std::string>& ks, const std::vector<std::string>& asked,
-                   bool blocked) {
+                   bool blocked, const PoseErrors& errors, const std::vector<CvFold>& folds, const JointErrorOptions& jo) {
   std::map<std::string, std::size_t> at;
   for (std::size_t c = 0; c < ks.size(); ++c) at[ks[c]] = c;
   for (std::size_t c = 0; c < ks.size(); ++c) {  // in order: a base comes before what builds on it
@@ -319,6 +357,13 @@ std::size_t choose(CalibrateReport& rep, const std::vector<std::string>& ks, con
     else if (s.mean_m > b.mean_m) why << "worse than '" << s.base << "' on the random folds (" << s.mean_m * 1e3 << " > " << b.mean_m * 1e3 << " mm)";
     else if (blocked && s.blocked_mean_m > b.blocked_mean_m)
       why << "worse than '" << s.base << "' on the blocked folds (" << s.blocked_mean_m * 1e3 << " > " << b.blocked_mean_m * 1e3 << " mm)";
+    else if (blocked && ks[c] != "kinematic") {  // the kinematic stage is the reference the others must not fall below
+      double z = 0, excess = 0;
+      const int f = worst_blocked_fold(errors, c, at.at(s.base), folds, jo, z, excess);
+      if (f >= 0)
+        why << "worse than '" << s.base << "' on '" << folds[static_cast<std::size_t>(f)].name << "' by " << excess * 1e3
+            << " mm (" << z << " standard errors)";
+    }
     s.note = why.str();
     s.eligible = s.note.empty();
   }
@@ -374,11 +419,16 @@ namespace {
 
 // The CV folds; a fold whose training rows cannot identify the kinematic stage (3 equations per pose
 // for the parameters and 3 spare, e.g. a small workspace cluster's complement of a small data set) is left out.
-std::vector<CvFold> make_folds(const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
-                               const CalibrateOptions& o) {
+std::vector<CvFold> make_folds(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                               const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& o) {
   std::vector<CvFold> folds = random_folds(Q.rows(), o.folds, o.seed);
   if (o.blocked_cv) {
-    const auto b = blocked_folds(Q, P, o.blocked_min_range_deg * M_PI / 180.0, o.workspace_clusters, o.max_blocked_rows, 1);
+    // the gravity loads the poses carry (halves of each large joint torque): a compliance carries only
+    // inside the loads it saw, and these folds score it beyond them
+    const PoseLoads loads =
+        gravity_loads(nominal, Q, o.joint_errors.gravity_base, o.joint_errors.compliance_min_lever_ratio);
+    const auto b = blocked_folds(Q, P, o.blocked_min_range_deg * M_PI / 180.0, o.workspace_clusters, o.max_blocked_rows, 1,
+                                 &loads);
     folds.insert(folds.end(), b.begin(), b.end());
   }
   const IdentificationOptions& io = o.identification;
@@ -431,7 +481,9 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
                                const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   check(nominal, Q, P, o);
+  std::mutex progress_lock;  // the folds report from their threads, one at a time
   const std::function<void(const std::string&, double)> progress = [&](const std::string& stage, double f) {
+    std::lock_guard<std::mutex> g(progress_lock);
     if (o.progress) o.progress(stage, f);
   };
   const std::vector<std::string> ks = with_bases(o.candidates);  // what was asked for and what it builds on
@@ -440,7 +492,7 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
   for (const auto& k : ks) need_kin = need_kin || recipe(k).kinematic;
   const Eigen::Index N = Q.rows();
   const Pipeline pl{nominal, o};
-  const std::vector<CvFold> folds = make_folds(Q, P, o);
+  const std::vector<CvFold> folds = make_folds(nominal, Q, P, o);
   bool blocked = false;
   CalibrateResult out;
   CalibrateReport& rep = out.report;
@@ -468,12 +520,15 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
     for (const auto& k : ks)
       if (recipe(k).joint_errors != JointErrorParts::None && !recipe(k).learned) charge(k, dt);
   }
-  // Every candidate, fold by fold: fit on the fold's training rows, score on its test rows.
+  // Every candidate, fold by fold (folds in parallel): fit on the fold's training rows, score on its test rows.
   std::vector<std::vector<double>> d_random(ks.size()), d_blocked(ks.size());
+  PoseErrors per_pose(ks.size(), std::vector<std::vector<double>>(folds.size()));
   std::vector<std::vector<double>> fold_means(ks.size(), std::vector<double>(folds.size(), 0.0));
-  for (std::size_t f = 0; f < folds.size(); ++f) {
+  std::vector<std::vector<double>> fold_time(ks.size(), std::vector<double>(folds.size(), 0.0));
+  std::atomic<std::size_t> done{0};
+  parallel_for(folds.size(), o.joint_errors.threads, [&](std::size_t f) {
     progress("fold " + std::to_string(f + 1) + "/" + std::to_string(folds.size()) + " (" + folds[f].name + "): candidates",
-             static_cast<double>(f) / static_cast<double>(folds.size()));
+             static_cast<double>(done++) / static_cast<double>(folds.size()));
     const MatrixX Qt = rows_of(Q, folds[f].test), Pt = rows_of(P, folds[f].test);
     for (std::size_t c = 0; c < ks.size(); ++c) {
       const auto t = std::chrono::steady_clock::now();
@@ -483,13 +538,19 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
       double sum = 0;
       for (Eigen::Index r = 0; r < Qt.rows(); ++r) {
         const double e = (Pt.row(r) - pred.row(r)).norm();
-        (folds[f].blocked ? d_blocked : d_random)[c].push_back(e);
+        per_pose[c][f].push_back(e);
         sum += e;
       }
       fold_means[c][f] = sum / static_cast<double>(Qt.rows());
-      time_of[c] += seconds_since(t);
+      fold_time[c][f] = seconds_since(t);
     }
-  }
+  });
+  for (std::size_t f = 0; f < folds.size(); ++f)
+    for (std::size_t c = 0; c < ks.size(); ++c) {
+      auto& d = folds[f].blocked ? d_blocked[c] : d_random[c];
+      d.insert(d.end(), per_pose[c][f].begin(), per_pose[c][f].end());
+      time_of[c] += fold_time[c][f];
+    }
   for (std::size_t c = 0; c < ks.size(); ++c) {
     const Errors e = stats(d_random[c]);
     CandidateScore s;
@@ -506,7 +567,7 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
   for (const auto& [parts, fit] : st.je)
     for (const auto& k : ks)
       if (recipe(k).joint_errors == parts && !recipe(k).learned) rep.joint_error_fits.push_back({k, fit});
-  const std::size_t best = choose(rep, ks, o.candidates, blocked);
+  const std::size_t best = choose(rep, ks, o.candidates, blocked, per_pose, folds, o.joint_errors);
   rep.chosen = ks[best];
   const JointErrorParts chosen_parts = recipe(rep.chosen).joint_errors;
   if (chosen_parts != JointErrorParts::None) rep.joint_errors = st.je.at(chosen_parts);
@@ -578,7 +639,7 @@ std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, cons
   st.reg_all = pl.registered(Qm, Pm);
   st.kin_all = r.kinematic ? pl.identified(Qm, Pm, st.reg_all).first : st.reg_all;
   if (r.joint_errors != JointErrorParts::None) {
-    const std::vector<CvFold> folds = make_folds(Q, P, o);
+    const std::vector<CvFold> folds = make_folds(nominal, Q, P, o);
     for (const auto& f : folds) {  // stage 1 per fold: the joint errors' CV refits both stages
       const auto sub = evenly(f.train, f.blocked ? o.max_blocked_identification_poses : o.max_identification_poses);
       const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);

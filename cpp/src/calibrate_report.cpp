@@ -45,13 +45,14 @@ json joint_errors_json(const JointErrorFit& f) {
   for (const auto& r : f.table)
     table.push_back({{"parts", to_string(r.parts)}, {"harmonics", r.harmonics}, {"alpha", r.alpha},
                      {"compliance_alpha", r.compliance_alpha}, {"cv_rms_mm", r.cv_rms_m * 1e3},
-                     {"blocked_rms_mm", r.blocked_rms_m * 1e3}, {"eligible", r.eligible}});
+                     {"blocked_rms_mm", r.blocked_rms_m * 1e3}, {"eligible", r.eligible}, {"note", r.note}});
   std::vector<int> joints;
   for (int j : f.joints) joints.push_back(j + 1);
   return {{"parts", to_string(f.parts)}, {"harmonics", f.harmonics}, {"alpha", f.alpha},
           {"compliance_alpha", f.compliance_alpha}, {"joints", joints}, {"cv_rms_mm", f.cv_rms_m * 1e3},
           {"blocked_rms_mm", f.blocked_rms_m * 1e3}, {"cv_rms_none_mm", f.cv_rms_none_m * 1e3},
           {"blocked_rms_none_mm", f.blocked_rms_none_m * 1e3}, {"reason", f.reason}, {"time_s", f.time_s},
+          {"compliance_bound_mm", f.compliance_bound_m * 1e3}, {"series_amplitude_deg", f.series_amplitude_rad * 180.0 / M_PI},
           {"table", table}};
 }
 

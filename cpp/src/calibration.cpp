@@ -1,4 +1,5 @@
 #include <elmcal/calibration/calibration.hpp>
+#include <elmcal/calibration/calibrate.hpp>
 #include <elmcal/calibration/identification.hpp>
 #include <elmcal/core/error.hpp>
 
@@ -107,23 +108,19 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
                      std::to_string(nominal->dof()));
   if (!parts.joint_errors.compliance().empty() && parts.joint_errors.dof() != nominal->dof())
     throw InputError("calibration: gravity compliance needs the joint errors of all " + std::to_string(nominal->dof()) + " joints");
-  // corrections owned by series: joint parameters the file has (identified) or the measured point
-  std::vector<int> switching;
-  for (int j = 0; j < parts.joint_errors.dof(); ++j) {
-    const JointHarmonics& h = parts.joint_errors.joints()[static_cast<std::size_t>(j)];
-    if (h.harmonics < 0 || h.correction.empty()) continue;
-    for (const ParamDelta& d : h.correction) {
-      const bool tool = d.name == "tool.x" || d.name == "tool.y" || d.name == "tool.z";
-      const bool known = std::any_of(parts.parameters.begin(), parts.parameters.end(),
-                                     [&](const ParamEstimate& p) { return p.name == d.name && p.identified; });
-      if (!tool && !is_registration_name(d.name) && (!known || d.name.rfind("base.", 0) == 0))
-        throw InputError("calibration: the correction of joint " + std::to_string(j + 1) + "'s series names '" + d.name +
-                         "', which is no identified joint parameter, tool.x|y|z or base.x|y|z|rx|ry|rz");
-    }
-    switching.push_back(j);
+  // The joint-error term's correction (with those of files of elmcal 0.4 and before, per series): joint
+  // parameters the file has (identified), the measured point, the registration.
+  std::vector<ParamDelta> term_correction = parts.joint_errors.correction();
+  for (const JointHarmonics& h : parts.joint_errors.joints())
+    if (h.harmonics >= 0) term_correction.insert(term_correction.end(), h.correction.begin(), h.correction.end());
+  for (const ParamDelta& d : term_correction) {
+    const bool tool = d.name == "tool.x" || d.name == "tool.y" || d.name == "tool.z";
+    const bool known = std::any_of(parts.parameters.begin(), parts.parameters.end(),
+                                   [&](const ParamEstimate& p) { return p.name == d.name && p.identified; });
+    if (!tool && !is_registration_name(d.name) && (!known || d.name.rfind("base.", 0) == 0))
+      throw InputError("calibration: the joint errors' correction names '" + d.name +
+                       "', which is no identified joint parameter, tool.x|y|z or base.x|y|z|rx|ry|rz");
   }
-  if (switching.size() > 10)
-    throw InputError("calibration: " + std::to_string(switching.size()) + " series own corrections, at most 10");
   if (parts.residual) {
     const LearnedResidual& r = *parts.residual;
     for (int j : r.input_joints)
@@ -149,22 +146,13 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   c.dof_ = c.nominal_->dof();
   c.chain_ = std::move(chain);
   c.digest_ = c.nominal_->urdf_digest();
-  c.switching_ = std::move(switching);
-  const std::size_t nv = std::size_t{1} << c.switching_.size();
-  c.variants_.resize(nv);
-  for (std::size_t v = 0; v < nv; ++v) {  // bit k set: switching_[k]'s series applies
+  {  // the chain without the joint-error term: its correction taken off (where the term does not apply)
     Vector3 tip = c.p_.T_tip_tool.translation();
     Transform shift = Transform::Identity();
-    if (v + 1 == nv) {
-      c.variants_[v] = {c.chain_, tip, shift};
-      continue;
-    }
-    std::vector<ParamEstimate> params = c.p_.parameters;
-    for (std::size_t k = 0; k < c.switching_.size(); ++k)
-      if (!(v & (std::size_t{1} << k)))
-        params = without(std::move(params), c.p_.joint_errors.joints()[static_cast<std::size_t>(c.switching_[k])].correction,
-                         tip, shift);
-    c.variants_[v] = {std::make_shared<const RobotModel>(calibrated_chain(*c.nominal_, params)), tip, shift};
+    const std::vector<ParamEstimate> params = without(c.p_.parameters, term_correction, tip, shift);
+    c.bare_ = {term_correction.empty() ? c.chain_ : std::make_shared<const RobotModel>(calibrated_chain(*c.nominal_, params)),
+               tip, shift};
+    c.full_ = {c.chain_, c.p_.T_tip_tool.translation(), Transform::Identity()};
   }
   const MatrixX& R = c.p_.reference_joints;
   if (R.size() && (R.cols() != c.dof_ || !R.allFinite()))
@@ -260,15 +248,8 @@ bool Calibration::nearest_reference(const Transform& T, JointVector& q) const no
   return true;
 }
 
-std::size_t Calibration::variant_of(std::uint32_t uncovered) const noexcept {
-  std::size_t v = variants_.size() - 1;
-  for (std::size_t k = 0; k < switching_.size(); ++k)
-    if (uncovered & (1u << switching_[k])) v &= ~(std::size_t{1} << k);
-  return v;
-}
-
 const RobotModel& Calibration::chain_without(std::uint32_t uncovered, Vector3* p_tip, Transform* shift) const noexcept {
-  const Variant& v = variants_[variant_of(uncovered)];
+  const Variant& v = uncovered ? bare_ : full_;
   if (p_tip) *p_tip = v.p_tip;
   if (shift) *shift = v.shift;
   return *v.chain;
@@ -278,6 +259,78 @@ std::shared_ptr<const Calibration> Calibration::with_registration(const Transfor
   require_robot("a registration");
   Parts p = p_;
   p.T_meas_base = T;
+  return create(std::move(p));
+}
+
+std::shared_ptr<const Calibration> Calibration::reregistered(const Eigen::Ref<const MatrixX>& Q,
+                                                            const Eigen::Ref<const MatrixX>& P) const {
+  require_robot("a registration");
+  if (Q.cols() != dof() || P.cols() != 3 || P.rows() != Q.rows())
+    throw InputError("reregistered: expected joints N x " + std::to_string(dof()) + " and points N x 3 with the same N");
+  if (Q.rows() < 3) throw InputError("reregistered: " + std::to_string(Q.rows()) + " poses, need at least 3");
+  if (!Q.allFinite() || !P.allFinite()) throw InputError("reregistered: non-finite joints or points");
+  const int n = dof();
+  // per pose: where the term applies, the full model's point (base frame); else the bare chain's own
+  std::vector<Eigen::Index> full, bare;
+  MatrixX Pf(Q.rows(), 3), Pb(Q.rows(), 3);
+  for (Eigen::Index i = 0; i < Q.rows(); ++i) {
+    JointVector q = Q.row(i).transpose(), qe = q;
+    double dq[kMaxJoints] = {0}, w = 1.0;
+    Vector3 tilt = Vector3::Zero();
+    PredictionFlags fl;
+    if (!p_.joint_errors.empty()) w = term_at(q.data(), dq, DomainPolicy::Skip, fl, &tilt);
+    for (int j = 0; j < n; ++j) qe[j] += dq[j];
+    Vector3 pf = full_.shift * (full_.chain->fk_chain(qe) * full_.p_tip);
+    pf += tilt.cross(pf);
+    Pf.row(i) = pf.transpose();
+    Pb.row(i) = (bare_.chain->fk_chain(q) * bare_.p_tip).transpose();  // in the bare chain's own frame
+    (w >= 0.5 ? full : bare).push_back(i);
+  }
+  auto fit = [&](const MatrixX& X, const std::vector<Eigen::Index>& rows) {
+    MatrixX A(static_cast<Eigen::Index>(rows.size()), 3), B(static_cast<Eigen::Index>(rows.size()), 3);
+    for (std::size_t k = 0; k < rows.size(); ++k) {
+      A.row(static_cast<Eigen::Index>(k)) = X.row(rows[k]);
+      B.row(static_cast<Eigen::Index>(k)) = P.row(rows[k]);
+    }
+    return kabsch(A, B);
+  };
+  constexpr std::size_t kMinPoses = 6;
+  const bool has_term = !p_.joint_errors.empty();
+  if (!has_term || (full.size() < kMinPoses && bare.size() < kMinPoses)) {  // one fit on what each pose predicts
+    MatrixX X(Q.rows(), 3);
+    for (Eigen::Index i = 0; i < Q.rows(); ++i) X.row(i) = predict_base(Q.row(i).transpose().eval().data()).transpose();
+    std::vector<Eigen::Index> all(static_cast<std::size_t>(Q.rows()));
+    for (Eigen::Index i = 0; i < Q.rows(); ++i) all[static_cast<std::size_t>(i)] = i;
+    return with_registration(fit(X, all));
+  }
+  // T_bare = T_full * shift: the measured point of the bare chain's point p is T_full (shift p)
+  Transform T_full, T_bare;
+  if (full.size() >= kMinPoses) T_full = fit(Pf, full);
+  if (bare.size() >= kMinPoses) T_bare = fit(Pb, bare);
+  if (full.size() < kMinPoses) T_full = T_bare * bare_.shift.inverse();
+  if (bare.size() < kMinPoses) T_bare = T_full * bare_.shift;
+  // the term's registration change E (bare shift = E^-1): E = T_bare^-1 T_full
+  const Transform E = T_bare.inverse() * T_full;
+  const Eigen::AngleAxisd aa(E.linear());
+  const Vector3 rv = aa.angle() * aa.axis(), t = E.translation();
+  Parts p = p_;
+  std::vector<ParamDelta> corr;
+  for (const ParamDelta& d : p.joint_errors.correction())
+    if (d.name.rfind("base.", 0) != 0) corr.push_back(d);
+  const char* axes[3] = {"x", "y", "z"};
+  for (int a = 0; a < 3; ++a) {
+    corr.push_back({std::string("base.") + axes[a], t[a]});
+    corr.push_back({std::string("base.r") + axes[a], rv[a]});
+  }
+  std::vector<JointHarmonics> hs = p.joint_errors.joints();
+  for (JointHarmonics& h : hs) {  // files of elmcal 0.4: per series; their registration part is now the term's
+    std::vector<ParamDelta> keep;
+    for (const ParamDelta& d : h.correction)
+      if (d.name.rfind("base.", 0) != 0) keep.push_back(d);
+    h.correction = keep;
+  }
+  p.joint_errors = JointErrorModel(hs, p.joint_errors.margin_rad(), p.joint_errors.compliance(), corr);
+  p.T_meas_base = T_full;
   return create(std::move(p));
 }
 
@@ -310,14 +363,22 @@ Vector3 Calibration::predict_impl(const double* q, DomainPolicy policy, Predicti
   PredictionFlags fl;
   for (int j = 0; j < n; ++j) qe[j] = q[j];
   Vector3 tilt = Vector3::Zero();
+  double w = 1.0;  // the share of the joint-error term that applies
   if (!p_.joint_errors.empty()) {
     double dq[kMaxJoints] = {0};
-    fl.joints_in_range = joint_errors_at(q, dq, policy, &fl.uncovered, &tilt);
+    w = term_at(q, dq, policy, fl, &tilt);
     for (int j = 0; j < n; ++j) qe[j] += dq[j];
   }
-  const Variant& var = variants_[variant_of(fl.uncovered)];
-  Vector3 p = var.shift * (var.chain->fk_chain(qe) * var.p_tip);
-  p += tilt.cross(p);  // the mount's tilt about the base origin (first order: micro-radians)
+  Vector3 p = Vector3::Zero();
+  if (w > 0) {
+    p = full_.shift * (full_.chain->fk_chain(qe) * full_.p_tip);
+    p += tilt.cross(p);  // the mount's tilt about the base origin (first order: micro-radians)
+  }
+  if (w < 1) {  // fading: the calibration without the term, continuously
+    JointVector q0(n);
+    for (int j = 0; j < n; ++j) q0[j] = q[j];
+    p = w * p + (1.0 - w) * (bare_.shift * (bare_.chain->fk_chain(q0) * bare_.p_tip));
+  }
   if (p_.residual) {
     double qd[kMaxJoints];
     for (int j = 0; j < n; ++j) qd[j] = q[j] * (180.0 / M_PI);
@@ -356,21 +417,36 @@ Vector3 Calibration::residual_at(const Vector3& p, const double* qd, DomainPolic
 
 bool Calibration::joint_errors_at(const double* q, double* dq, DomainPolicy policy, std::uint32_t* uncovered,
                                   Vector3* base_tilt) const noexcept {
-  const JointErrorModel& je = p_.joint_errors;
+  PredictionFlags fl;
   for (int j = 0; j < dof_; ++j) dq[j] = 0.0;
-  if (uncovered) *uncovered = 0;
   if (base_tilt) base_tilt->setZero();
-  if (je.empty() || !nominal_) return true;
-  const bool inside = je.delta(q, dq, policy, uncovered);
+  if (!p_.joint_errors.empty() && nominal_) term_at(q, dq, policy, fl, base_tilt);
+  if (uncovered) *uncovered = fl.uncovered;
+  return fl.joints_in_range;
+}
+
+double Calibration::term_at(const double* q, double* dq, DomainPolicy policy, PredictionFlags& fl,
+                            Vector3* base_tilt) const noexcept {
+  const JointErrorModel& je = p_.joint_errors;
+  double w = 1.0;
+  if (policy == DomainPolicy::Clamp) {
+    fl.joints_in_range = je.delta(q, dq, policy, &fl.uncovered);
+  } else {
+    je.series_at(q, dq, w, &fl.uncovered);
+    fl.joints_in_range = fl.uncovered == 0;
+  }
   if (!je.compliance().empty()) {
     Transform F[kMaxJoints + 2];
     Vector3 ax[kMaxJoints + 2];
     nominal_->body_frames(q, F, ax);  // the designed axes: what the fit used
     with_base_tilt(F, ax, dof_, je.compliance().gravity_base);
-    const Vector3 tilt = je.add_compliance(F, ax, dq);
+    double wc = 1.0;
+    const Vector3 tilt = je.add_compliance(F, ax, dq, &wc, policy);
     if (base_tilt) *base_tilt = tilt;
+    fl.compliance_in_domain = wc == 1.0;
+    w = std::min(w, wc);
   }
-  return inside;
+  return w;
 }
 
 Vector3 Calibration::predict_from_point(const Vector3& p_nominal, DomainPolicy policy, PredictionFlags* flags,

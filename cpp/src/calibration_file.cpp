@@ -139,9 +139,12 @@ std::string Calibration::to_json() const {
       json corr = json::object();
       for (const auto& d : h.correction) corr[d.name] = d.value;
       e["correction"] = corr;
+      e["fade_rad"] = h.fade_rad;
     }
     joints.push_back(e);
   }
+  json term_correction = json::object();
+  for (const auto& d : p_.joint_errors.correction()) term_correction[d.name] = d.value;
   const GravityCompliance& gc = p_.joint_errors.compliance();
   json compliance = nullptr;
   if (!gc.empty()) {
@@ -152,7 +155,10 @@ std::string Calibration::to_json() const {
     for (const auto& t : gc.terms)
       terms.push_back({{"joint", joint_name(t.joint)}, {"body", names[static_cast<std::size_t>(t.body)]},
                        {"mass_rad_per_m", t.mass_rad_per_m}, {"moment_rad", vec_json(t.moment_rad)}});
-    compliance = {{"gravity_base", vec_json(gc.gravity_base)}, {"terms", terms}};
+    json ranges = json::array();
+    for (const auto& r : gc.ranges)
+      ranges.push_back({{"joint", joint_name(r.joint)}, {"deflection_rad", {r.lower_rad, r.upper_rad}}, {"fade_rad", r.fade_rad}});
+    compliance = {{"gravity_base", vec_json(gc.gravity_base)}, {"terms", terms}, {"ranges", ranges}, {"bound_m", gc.bound_m}};
   }
   json residual = nullptr;
   if (p_.residual) {
@@ -184,7 +190,8 @@ std::string Calibration::to_json() const {
             {"kinematics", {{"parameters", params}}},
             {"registration", {{"T_meas_base_m", transform_json(p_.T_meas_base)},
                               {"T_tip_tool_m", transform_json(p_.T_tip_tool)}}},
-            {"joint_errors", {{"margin_rad", p_.joint_errors.margin_rad()}, {"joints", joints}, {"compliance", compliance}}},
+            {"joint_errors", {{"margin_rad", p_.joint_errors.margin_rad()}, {"joints", joints}, {"compliance", compliance},
+                              {"correction", term_correction}}},
             {"residual", residual},
             {"cell", {{"targets_frame", c.targets_in_measurement_frame ? "measurement" : "user"},
                       {"T_base_uframe_m", transform_json(c.T_base_uframe)},
@@ -442,6 +449,14 @@ std::shared_ptr<const Calibration> from_v1(const Reader& r, const json& j) {
   return Calibration::create(std::move(p));
 }
 
+// A correction: an object of kinematic parameter name: change [m or rad].
+std::vector<ParamDelta> read_correction(const Reader& r, const json& corr, const std::string& where) {
+  if (!corr.is_object()) r.fail(where, "expected an object of parameter name: value");
+  std::vector<ParamDelta> out;
+  for (auto it = corr.begin(); it != corr.end(); ++it) out.push_back({it.key(), r.num(it.value(), where + "." + it.key())});
+  return out;
+}
+
 // kinematics.parameters[]: value_m / std_m or value_rad / std_rad; files of elmcal 0.2.0 and
 // before: "value" and "std" with a "unit" field (or none: m).
 std::vector<ParamEstimate> read_parameters(const Reader& r, const json& params) {
@@ -514,8 +529,16 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
     if (!jj.is_array() || (!jj.empty() && static_cast<int>(jj.size()) != dof))
       r.fail("joint_errors.joints", "expected " + std::to_string(dof) + " entries (one per joint) or none");
     std::vector<JointHarmonics> hs;
+    const auto joint_names = nominal.joint_names();
     for (std::size_t i = 0; i < jj.size(); ++i) {
       const std::string w = "joint_errors.joints[" + std::to_string(i) + "]";
+      // entry i is joint i's: matched by its name (an entry moved by hand would apply to another joint)
+      if (jj[i].is_object() && jj[i].contains("joint")) {
+        const std::string nm = r.str(jj[i]["joint"], w + ".joint");
+        if (nm != joint_names[i])
+          r.fail(w + ".joint", "'" + nm + "' where joint " + std::to_string(i + 1) + " of the robot is '" + joint_names[i] +
+                                   "': the entries must follow the robot's joint order");
+      }
       JointHarmonics h;
       h.harmonics = r.integer(r.at(jj[i], "harmonics", w), w + ".harmonics", -1, 4096);
       if (h.harmonics >= 0) {
@@ -533,12 +556,8 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
             h.coverage_rad.push_back({c[0], c[1]});
           }
         }
-        if (jj[i].contains("correction")) {
-          const json& corr = jj[i]["correction"];
-          if (!corr.is_object()) r.fail(w + ".correction", "expected an object of parameter name: value");
-          for (auto it = corr.begin(); it != corr.end(); ++it)
-            h.correction.push_back({it.key(), r.num(it.value(), w + ".correction." + it.key())});
-        }
+        if (jj[i].contains("correction")) h.correction = read_correction(r, jj[i]["correction"], w + ".correction");
+        if (jj[i].contains("fade_rad")) h.fade_rad = r.num(jj[i]["fade_rad"], w + ".fade_rad");
       }
       hs.push_back(h);
     }
@@ -568,9 +587,27 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
         t.moment_rad = r.vec(r.at(terms[k], "moment_rad", tw), tw + ".moment_rad", 3);
         gc.terms.push_back(t);
       }
+      if (c.contains("ranges")) {  // elmcal 0.4 and before: none (the compliance applies everywhere)
+        const json& rs = c["ranges"];
+        if (!rs.is_array() || rs.size() > static_cast<std::size_t>(dof + 2))
+          r.fail(w + ".ranges", "expected an array of at most " + std::to_string(dof + 2) + " ranges");
+        for (std::size_t k = 0; k < rs.size(); ++k) {
+          const std::string rw = w + ".ranges[" + std::to_string(k) + "]";
+          ComplianceRange cr;
+          cr.joint = joint_index(r.at(rs[k], "joint", rw), rw + ".joint", true);
+          const VectorX d = r.vec(r.at(rs[k], "deflection_rad", rw), rw + ".deflection_rad", 2);
+          cr.lower_rad = d[0];
+          cr.upper_rad = d[1];
+          cr.fade_rad = r.num(r.at(rs[k], "fade_rad", rw), rw + ".fade_rad");
+          gc.ranges.push_back(cr);
+        }
+      }
+      if (c.contains("bound_m")) gc.bound_m = r.num(c["bound_m"], w + ".bound_m");
     }
+    std::vector<ParamDelta> term_correction;  // elmcal 0.4 and before: per series (joints[i].correction)
+    if (je.contains("correction")) term_correction = read_correction(r, je["correction"], "joint_errors.correction");
     p.joint_errors = JointErrorModel(std::move(hs), r.num(r.at(je, "margin_rad", "joint_errors"), "joint_errors.margin_rad"),
-                                     std::move(gc));
+                                     std::move(gc), std::move(term_correction));
     const json& res = r.at(j, "residual", "");
     if (!res.is_null()) p.residual = read_residual(r, res, dof, "residual");
     const json& c = r.at(j, "cell", "");

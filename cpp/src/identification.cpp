@@ -165,9 +165,12 @@ MatrixX start_jacobian(const Model& model, const Eigen::Ref<const MatrixX>& Q) {
 }
 
 // J: the start Jacobian (start_jacobian) of the N poses.
+// `registration_like` (optional, one flag per parameter): set for the identified joint parameters that
+// stand for a registration direction the poses cannot tell from them (a vertical joint 1's zero for the
+// mount's rotation about z): their values are relative to the registration's arbitrary start.
 template <typename Result>
 std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params, const IdentificationOptions& o,
-                              Result& res) {
+                              Result& res, std::vector<bool>* registration_like = nullptr) {
   const Eigen::Index N = J.rows() / 3, n_par = static_cast<Eigen::Index>(params.size());
   Eigen::VectorXd scale = J.colwise().norm().transpose();
   res.params.resize(static_cast<std::size_t>(n_par));
@@ -191,12 +194,13 @@ std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params
   // Among parameters that move the point the same way (a vertical joint 1's zero and the mount's
   // rotation about z; a wrist's zero and the next origin's rotation about the same axis), the QR's
   // pivot takes the larger column: a preference of a few 1e-6 (far below rank_tol) makes it the
-  // registration and the measured point first (they change with every set-up), then zero offsets
-  // (a joint's mastering), then origin translations, then origin rotations.
+  // measured point first, then zero offsets (a joint's mastering), origin translations, origin
+  // rotations, and the registration last: what the robot does belongs to the robot's parameters,
+  // which the joint-error fit may correct, not to the set-up, which it may not (calibration_stages.cpp).
   auto preference = [&](int k) {
     const ParamKind kd = params[static_cast<std::size_t>(k)].kind;
-    return 1.0 + 1e-6 * (detail::is_base_kind(kd) || detail::is_tool_kind(kd) ? 3 : kd == ParamKind::Zero ? 2
-                         : kd <= ParamKind::OZ ? 1 : 0);
+    return 1.0 + 1e-6 * (detail::is_tool_kind(kd) ? 4 : kd == ParamKind::Zero ? 3 : kd <= ParamKind::OZ ? 2
+                         : detail::is_joint_kind(kd) ? 1 : 0);
   };
   for (std::size_t c = 0; c < live.size(); ++c)
     Js.col(static_cast<Eigen::Index>(c)) = J.col(live[c]) * (preference(live[c]) / scale[live[c]]);
@@ -229,6 +233,9 @@ std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params
            << params[static_cast<std::size_t>(ident[static_cast<std::size_t>(big[t].second)])].name;
     os << " (residual " << (Ji * coef - col).norm() << " of 1)";
     res.params[static_cast<std::size_t>(k)].reason = os.str();
+    if (registration_like && detail::is_base_kind(params[static_cast<std::size_t>(k)].kind) && (Ji * coef - col).norm() < 0.05)
+      for (Eigen::Index j = 0; j < coef.size(); ++j)
+        if (std::abs(coef[j]) > 0.05) (*registration_like)[static_cast<std::size_t>(ident[static_cast<std::size_t>(j)])] = true;
   }
   for (int k : ident) res.params[static_cast<std::size_t>(k)].identified = true;
   res.rank = static_cast<int>(ident.size());
@@ -351,10 +358,10 @@ void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX
 //   predicted error. Leaving out a parameter of true value b and standard error s changes the
 //   expected squared error of a prediction by b^2 - s^2 along its direction; E[t^2] = (b/s)^2 + 1,
 //   so t^2 < 2 says b^2 < s^2 (Mallows' Cp). The smallest t goes first.
-// The registration (base.*) and the measured point (tool.*) are always kept: their values are
-// relative to an arbitrary start.
+// The registration (base.*), the measured point (tool.*) and the joint parameters that stand for a
+// registration direction are always kept: their values are relative to an arbitrary start.
 int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>& params, const std::vector<int>& ident,
-                      const IdentificationOptions& o, std::string& why) {
+                      const std::vector<bool>& registration_like, const IdentificationOptions& o, std::string& why) {
   auto t_ratio = [&](int k) {
     const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
     return std::abs(pe.value) / std::max(pe.std, 1e-300);
@@ -402,7 +409,7 @@ int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>&
   }
   double smallest = o.min_t_ratio;
   for (int k : ident) {
-    if (!joint_param(k) || t_ratio(k) >= smallest) continue;
+    if (!joint_param(k) || registration_like[static_cast<std::size_t>(k)] || t_ratio(k) >= smallest) continue;
     smallest = t_ratio(k);
     worst = k;
     const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
@@ -462,7 +469,8 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
   IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, {}, {}, 0, 0, 0, 0, 0, 0, {}, 0};
   Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
 
-  std::vector<int> ident = identifiable(start_jacobian(model, Q), params, o, res);
+  std::vector<bool> registration_like(params.size(), false);
+  std::vector<int> ident = identifiable(start_jacobian(model, Q), params, o, res, &registration_like);
   // Fit; then drop the identified joint parameter that does not pay, fit again (from where the last
   // fit ended) without it, until every one pays (select_parameters).
   double rms_start = -1;
@@ -472,7 +480,7 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
     if (rms_start < 0) rms_start = res.rms_start_m;
     uncertainty_and_outliers(model, Q, ident, o, th, rn, res);
     std::string why;
-    const int worst = parameter_to_drop(res, params, ident, o, why);
+    const int worst = parameter_to_drop(res, params, ident, registration_like, o, why);
     if (worst < 0) break;
     res.params[static_cast<std::size_t>(worst)].identified = false;
     res.params[static_cast<std::size_t>(worst)].reason = why;

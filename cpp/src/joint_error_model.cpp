@@ -14,8 +14,9 @@ namespace {
 constexpr double kMaxCorrection = 10.0;
 }  // namespace
 
-JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad, GravityCompliance compliance)
-    : joints_(std::move(joints)), margin_rad_(margin_rad), compliance_(std::move(compliance)) {
+JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad, GravityCompliance compliance,
+                                 std::vector<ParamDelta> correction)
+    : joints_(std::move(joints)), margin_rad_(margin_rad), compliance_(std::move(compliance)), correction_(std::move(correction)) {
   if (!(margin_rad_ >= 0) || !std::isfinite(margin_rad_))
     throw InputError("joint errors: the margin must be finite and >= 0, got " + std::to_string(margin_rad_));
   for (std::size_t j = 0; j < joints_.size(); ++j) {
@@ -42,6 +43,8 @@ JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double marg
         throw InputError(w + "coverage interval " + std::to_string(k + 1) +
                          " must be finite, lower <= upper, and after the one before it");
     }
+    if (!(h.fade_rad >= 0) || !std::isfinite(h.fade_rad) || h.fade_rad > 2 * M_PI)
+      throw InputError(w + "fade width must be within 0..2 pi rad");
     for (const auto& d : h.correction) {
       if (!std::isfinite(d.value)) throw InputError(w + "correction of '" + d.name + "' is not finite");
       if (std::abs(d.value) > kMaxCorrection)
@@ -53,6 +56,9 @@ JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double marg
   if (!compliance_.empty() && !(std::abs(g - 1.0) < 1e-6))
     throw InputError("joint errors: the gravity direction must be a unit vector");
   const int n = dof();
+  if (!compliance_.empty() && n > kMaxJoints)
+    throw InputError("joint errors: gravity compliance for " + std::to_string(n) + " joints (at most " +
+                     std::to_string(kMaxJoints) + ")");
   for (const auto& t : compliance_.terms) {
     if (t.joint < 0 || t.joint > n + 1 || t.body < 0 || t.body >= n || (t.joint < n && t.body < t.joint))
       throw InputError("joint errors: compliance term of joint " + std::to_string(t.joint + 1) + " and body " +
@@ -65,6 +71,22 @@ JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double marg
                        std::to_string(t.body + 1) + ": a coefficient beyond +-" +
                        std::to_string(static_cast<int>(kMaxCorrection)) + " (rad/m or rad)");
   }
+  for (const auto& r : compliance_.ranges) {
+    if (r.joint < 0 || r.joint > n + 1)
+      throw InputError("joint errors: a compliance range names joint " + std::to_string(r.joint + 1) + " of " + std::to_string(n));
+    if (!std::isfinite(r.lower_rad) || !std::isfinite(r.upper_rad) || !(r.lower_rad <= r.upper_rad) ||
+        !(r.fade_rad >= 0) || !std::isfinite(r.fade_rad) || std::abs(r.lower_rad) > kMaxCorrection ||
+        std::abs(r.upper_rad) > kMaxCorrection || r.fade_rad > kMaxCorrection)
+      throw InputError("joint errors: the compliance range of joint " + std::to_string(r.joint + 1) +
+                       " must be finite, lower <= upper, within +-" + std::to_string(static_cast<int>(kMaxCorrection)) +
+                       " rad, with a fade >= 0");
+  }
+  for (const auto& d : correction_)
+    if (!std::isfinite(d.value) || std::abs(d.value) > kMaxCorrection)
+      throw InputError("joint errors: the correction of '" + d.name + "' must be finite and within +-" +
+                       std::to_string(static_cast<int>(kMaxCorrection)) + " (m or rad)");
+  if (!(compliance_.bound_m >= 0) || !std::isfinite(compliance_.bound_m))
+    throw InputError("joint errors: the compliance's bound must be finite and >= 0");
 }
 
 bool JointErrorModel::empty() const noexcept { return !has_series() && compliance_.empty(); }
@@ -176,19 +198,43 @@ bool JointErrorModel::delta(const double* q, double* dq, DomainPolicy policy, st
     const JointHarmonics& h = joints_[j];
     dq[j] = 0.0;
     if (h.harmonics < 0) continue;
-    double x = q[j];
+    double x = q[j], w = 1.0;
     if (!covers(static_cast<int>(j), x)) {
       inside = false;
       if (policy == DomainPolicy::Skip || !std::isfinite(x)) {
         out |= 1u << j;
-        continue;
+        w = std::isfinite(x) ? fade_weight(std::abs(nearest_covered(h, x) - x), h.fade_rad) : 0.0;
+        if (w == 0.0) continue;
+      } else {
+        x = nearest_covered(h, x);
       }
-      x = nearest_covered(h, x);
+    }
+    dq[j] = w * (h.offset_rad + sum_series<false>(h, x));
+  }
+  if (uncovered) *uncovered = out;
+  return inside;
+}
+
+void JointErrorModel::series_at(const double* q, double* dq, double& weight, std::uint32_t* uncovered) const noexcept {
+  std::uint32_t out = 0;
+  weight = 1.0;
+  for (std::size_t j = 0; j < joints_.size(); ++j) {
+    const JointHarmonics& h = joints_[j];
+    dq[j] = 0.0;
+    if (h.harmonics < 0) continue;
+    const double x = q[j];
+    if (!std::isfinite(x)) {
+      out |= 1u << j;
+      weight = 0.0;
+      continue;
+    }
+    if (!covers(static_cast<int>(j), x)) {
+      out |= 1u << j;
+      weight = std::min(weight, fade_weight(std::abs(nearest_covered(h, x) - x), h.fade_rad));
     }
     dq[j] = h.offset_rad + sum_series<false>(h, x);
   }
   if (uncovered) *uncovered = out;
-  return inside;
 }
 
 void compliance_features(const Transform* F, const Vector3* axes, int /*dof*/, const Vector3& g, int j, int i,
@@ -209,17 +255,25 @@ void with_base_tilt(Transform* F, Vector3* axes, int dof, const Vector3& g) noex
   base_tilt_axes(g, axes[dof], axes[dof + 1]);
 }
 
-Vector3 JointErrorModel::add_compliance(const Transform* F, const Vector3* axes, double* dq) const noexcept {
-  Vector3 tilt = Vector3::Zero();
+Vector3 JointErrorModel::add_compliance(const Transform* F, const Vector3* axes, double* dq, double* weight,
+                                        DomainPolicy policy) const noexcept {
   const int n = dof();
+  double u[kMaxJoints + 2] = {0};  // each joint's (and tilt axis') deflection
   for (const ComplianceTerm& t : compliance_.terms) {
     double f[4];
     compliance_features(F, axes, n, compliance_.gravity_base, t.joint, t.body, f);
-    const double v = t.mass_rad_per_m * f[0] + t.moment_rad[0] * f[1] + t.moment_rad[1] * f[2] + t.moment_rad[2] * f[3];
-    if (t.joint < n) dq[t.joint] += v;
-    else tilt += axes[t.joint] * v;
+    u[t.joint] += t.mass_rad_per_m * f[0] + t.moment_rad[0] * f[1] + t.moment_rad[1] * f[2] + t.moment_rad[2] * f[3];
   }
-  return tilt;
+  double w = 1.0;
+  for (const ComplianceRange& r : compliance_.ranges) {
+    const double x = u[r.joint], d = x < r.lower_rad ? r.lower_rad - x : x > r.upper_rad ? x - r.upper_rad : 0.0;
+    if (d <= 0) continue;
+    if (policy == DomainPolicy::Clamp) u[r.joint] = std::min(std::max(x, r.lower_rad), r.upper_rad);
+    else w = std::min(w, fade_weight(d, r.fade_rad));
+  }
+  if (weight) *weight = w;
+  for (int j = 0; j < n; ++j) dq[j] += u[j];
+  return axes[n] * u[n] + axes[n + 1] * u[n + 1];
 }
 
 }  // namespace elmcal

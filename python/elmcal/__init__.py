@@ -10,7 +10,6 @@ CLI and reports.
 from __future__ import annotations
 
 import os
-from importlib import resources
 
 from .core import (
     CalibrateOptions,
@@ -39,7 +38,6 @@ from .core import (
     rpy_to_matrix,
 )
 from . import comau
-from .elm import ELMClassifier, ELMRegressor
 
 from .core import __version__  # the VERSION file, through the C++ core
 
@@ -53,17 +51,30 @@ __all__ = [
 ]
 
 
+#: The shipped robot URDFs (package data; a folder beside this file: no importlib.resources, 50 ms at start).
+_ROBOTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "robots")
+
+
+def __getattr__(name):
+    """The ELM estimators load on first use: they import scikit-learn (1-4 s), which no command needs
+    until it makes one (PEP 562)."""
+    if name in ("ELMClassifier", "ELMRegressor"):
+        from . import elm
+
+        return getattr(elm, name)
+    raise AttributeError(f"module 'elmcal' has no attribute '{name}'")
+
+
 def preset_names() -> list[str]:
     """Names of the robot URDFs shipped as package data (e.g. ``"ns12-185"``)."""
-    folder = resources.files(__name__) / "robots"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".urdf"))
+    return sorted(n[:-5] for n in os.listdir(_ROBOTS) if n.endswith(".urdf"))
 
 
 def preset_path(name: str) -> str:
     """File path of a shipped robot URDF. Raises InputError for an unknown name."""
     if name not in preset_names():
         raise InputError(f"unknown robot preset '{name}' (known: {', '.join(preset_names())})")
-    return str(resources.files(__name__) / "robots" / f"{name}.urdf")
+    return os.path.join(_ROBOTS, f"{name}.urdf")
 
 
 def load_robot(robot: str, base_link: str = "", tip_link: str = "") -> RobotModel:

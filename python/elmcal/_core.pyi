@@ -8,7 +8,7 @@ import numpy
 import numpy.typing
 import typing
 from . import comau
-__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'ComplianceTerm', 'CvFold', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'GravityCompliance', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointErrorParts', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamDelta', 'ParamEstimate', 'PlanCoverage', 'PlanCriterion', 'PlanOptions', 'PlanResult', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionGrid', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'blocked_folds', 'calibrate', 'calibrated_urdf', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'detect_format', 'executable', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'name_of', 'parse_activation', 'plan_poses', 'random_folds', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level', 'write_file_atomic']
+__all__: list[str] = ['Activation', 'AnalyticIK', 'CalibrateOptions', 'CalibrateReport', 'CalibrateResult', 'Calibration', 'CalibrationCell', 'CandidateScore', 'CompStatus', 'Compensator', 'CompensatorOptions', 'CompensatorOutput', 'ComplianceRange', 'ComplianceTerm', 'CvFold', 'Domain', 'DomainPolicy', 'Elm', 'ElmOptions', 'Error', 'FitReport', 'GeometricPerturbation', 'GravityCompliance', 'IdentificationOptions', 'IdentificationResult', 'IkSolution', 'IkStatus', 'Init', 'InputError', 'JointErrorCvRow', 'JointErrorFit', 'JointErrorModel', 'JointErrorOptions', 'JointErrorParts', 'JointHarmonics', 'JointPerturbation', 'JointType', 'KinematicsError', 'MODEL_FORMAT_VERSION', 'ModelMeta', 'NumericIK', 'NumericIkResult', 'OrthoParallelParams', 'ParamDelta', 'ParamEstimate', 'PlanCoverage', 'PlanCriterion', 'PlanOptions', 'PlanResult', 'Reachability', 'ResidualInputs', 'RobotModel', 'Segment', 'Selection', 'SelectionGrid', 'SelectionRow', 'Solver', 'Task', 'UrdfError', 'blocked_folds', 'calibrate', 'calibrated_urdf', 'calibration_candidates', 'check_reachability', 'comau', 'comp_status_name', 'detect_format', 'executable', 'fit_candidate', 'fit_joint_errors', 'identify', 'kabsch', 'kfold_rmse', 'load_model', 'loo_residuals', 'model_to_json', 'name_of', 'parse_activation', 'plan_poses', 'random_folds', 'register_frame', 'rpy_to_matrix', 'save_model', 'select_by_loo', 'simd_level', 'write_file_atomic']
 class Error(RuntimeError):
     pass
 class UrdfError(Error):
@@ -789,10 +789,22 @@ class IdentificationOptions:
     def huber_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
+    def max_abs_angle_rad(self) -> float:
+        ...
+    @max_abs_angle_rad.setter
+    def max_abs_angle_rad(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
     def max_abs_correlation(self) -> float:
         ...
     @max_abs_correlation.setter
     def max_abs_correlation(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_abs_length_m(self) -> float:
+        ...
+    @max_abs_length_m.setter
+    def max_abs_length_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def max_iterations(self) -> int:
@@ -801,22 +813,28 @@ class IdentificationOptions:
     def max_iterations(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
         ...
     @property
-    def max_std_m(self) -> float:
+    def min_t_ratio(self) -> float:
         ...
-    @max_std_m.setter
-    def max_std_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        ...
-    @property
-    def max_std_rad(self) -> float:
-        ...
-    @max_std_rad.setter
-    def max_std_rad(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+    @min_t_ratio.setter
+    def min_t_ratio(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def outlier_sigmas(self) -> float:
         ...
     @outlier_sigmas.setter
     def outlier_sigmas(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def prior_angle_rad(self) -> float:
+        ...
+    @prior_angle_rad.setter
+    def prior_angle_rad(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def prior_length_m(self) -> float:
+        ...
+    @prior_length_m.setter
+    def prior_length_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def rank_tol(self) -> float:
@@ -1103,6 +1121,9 @@ class JointHarmonics:
     def coverage_rad(self) -> list[typing.Annotated[list[float], "FixedSize(2)"]]:
         ...
     @property
+    def fade_rad(self) -> float:
+        ...
+    @property
     def harmonics(self) -> int:
         ...
     @property
@@ -1113,6 +1134,19 @@ class JointHarmonics:
         ...
     @property
     def sin_rad(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def upper_rad(self) -> float:
+        ...
+class ComplianceRange:
+    @property
+    def fade_rad(self) -> float:
+        ...
+    @property
+    def joint(self) -> int:
+        ...
+    @property
+    def lower_rad(self) -> float:
         ...
     @property
     def upper_rad(self) -> float:
@@ -1132,10 +1166,16 @@ class ComplianceTerm:
         ...
 class GravityCompliance:
     @property
+    def bound_m(self) -> float:
+        ...
+    @property
     def empty(self) -> bool:
         ...
     @property
     def gravity_base(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+        ...
+    @property
+    def ranges(self) -> list[ComplianceRange]:
         ...
     @property
     def terms(self) -> list[ComplianceTerm]:
@@ -1151,6 +1191,9 @@ class JointErrorModel:
         """
     @property
     def compliance(self) -> GravityCompliance:
+        ...
+    @property
+    def correction(self) -> list[ParamDelta]:
         ...
     @property
     def empty(self) -> bool:
@@ -1180,6 +1223,24 @@ class JointErrorOptions:
     def compliance_alpha_grid(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
         ...
     @property
+    def compliance_fade(self) -> float:
+        ...
+    @compliance_fade.setter
+    def compliance_fade(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def compliance_max_deflection_per_reach(self) -> float:
+        ...
+    @compliance_max_deflection_per_reach.setter
+    def compliance_max_deflection_per_reach(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def compliance_max_extrapolation(self) -> float:
+        ...
+    @compliance_max_extrapolation.setter
+    def compliance_max_extrapolation(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
     def compliance_min_lever_ratio(self) -> float:
         ...
     @compliance_min_lever_ratio.setter
@@ -1190,6 +1251,18 @@ class JointErrorOptions:
         ...
     @coverage_periods.setter
     def coverage_periods(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def fold_noise_share(self) -> float:
+        ...
+    @fold_noise_share.setter
+    def fold_noise_share(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def fold_noise_sigmas(self) -> float:
+        ...
+    @fold_noise_sigmas.setter
+    def fold_noise_sigmas(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def gravity_base(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
@@ -1216,6 +1289,12 @@ class JointErrorOptions:
     def max_features_per_equation(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
+    def max_series_amplitude_rad(self) -> float:
+        ...
+    @max_series_amplitude_rad.setter
+    def max_series_amplitude_rad(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
     def min_lever_ratio(self) -> float:
         ...
     @min_lever_ratio.setter
@@ -1226,6 +1305,12 @@ class JointErrorOptions:
         ...
     @order_penalty.setter
     def order_penalty(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def threads(self) -> int:
+        ...
+    @threads.setter
+    def threads(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
         ...
 class JointErrorParts:
     """
@@ -1321,6 +1406,9 @@ class JointErrorCvRow:
     def harmonics(self) -> int:
         ...
     @property
+    def note(self) -> str:
+        ...
+    @property
     def parts(self) -> str:
         ...
 class JointErrorFit:
@@ -1335,6 +1423,9 @@ class JointErrorFit:
         ...
     @property
     def compliance_alpha(self) -> float:
+        ...
+    @property
+    def compliance_bound_m(self) -> float:
         ...
     @property
     def cv_rms_m(self) -> float:
@@ -1356,6 +1447,9 @@ class JointErrorFit:
         ...
     @property
     def reason(self) -> str:
+        ...
+    @property
+    def series_amplitude_rad(self) -> float:
         ...
     @property
     def table(self) -> list[JointErrorCvRow]:
@@ -1466,6 +1560,10 @@ class Calibration:
     def predict_error(self, X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], policy: DomainPolicy = ...) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], list[bool]]:
         """
         A robot-free error model's (error (N, 3) [m], inside its domain per row) at inputs X in its units (mm or deg).
+        """
+    def reregistered(self, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"]) -> Calibration:
+        """
+        Registered anew on points P [m] (another set-up) at joints Q [rad]: the poses where the joint-error term applies register it, the others the calibration without it.
         """
     def save(self, path: typing.Any) -> None:
         ...

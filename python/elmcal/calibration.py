@@ -131,9 +131,9 @@ def report_parameters(cal) -> list:
 
 
 def reregistered(cal, Q, P_mm):
-    """The calibration seen from a new tracker set-up, registered on a few poses (Kabsch)."""
-    R, t = kabsch(cal.predict_base(np.asarray(Q, float)), np.asarray(P_mm, float) / 1000.0)
-    return cal.with_registration(_T(R, t))
+    """The calibration seen from a new tracker set-up, registered on a few poses (Calibration.reregistered:
+    where its joint-error term applies it registers the calibration, elsewhere the calibration without it)."""
+    return cal.reregistered(np.asarray(Q, float), np.asarray(P_mm, float) / 1000.0)
 
 
 def registered_nominal_mm(nominal, Q_fit, P_fit, Q_eval, p0_mm):

@@ -8,7 +8,6 @@ import numpy as np
 from . import InputError, core
 from . import measurements as M
 from .cell import Cell, calibration_cell
-from .elm import ELMRegressor
 from .progress import notify
 
 
@@ -58,6 +57,8 @@ def fit(data: dict, inputs="xyz", hidden="auto", solver="ridge", seed=0, path="d
     E = errors_mm(data, path)
     if len(X) < 10:
         raise InputError(f"{path}: {len(X)} poses are too few to fit an error model (need at least 10)")
+    from .elm import ELMRegressor  # scikit-learn: loaded where an estimator is made
+
     est = ELMRegressor(n_hidden=hidden, init="standardized", solver=solver, random_state=seed)
     if hidden == "auto":
         n_sel = min(len(X), core.SelectionGrid().max_rows)

@@ -62,7 +62,8 @@ def test_unidentifiable_parameters_are_named_with_reasons(ur10):
     assert "base.z" in dropped or "shoulder_pan_joint.origin_z" in dropped
     assert all(("not identifiable" in r or "no effect" in r or "does not lower the predicted error" in r)
                for r in dropped.values()), dropped
-    assert ident.rank == sum(p.identified for p in ident.params) and 20 < ident.rank < len(ident.params)
+    # a noiseless twin: the parameters its perturbation leaves at zero have t-ratios of rounding, and go
+    assert ident.rank == sum(p.identified for p in ident.params) and 12 < ident.rank < len(ident.params)
     assert ident.observability_index > 0
 
 

@@ -48,7 +48,7 @@ def simulate(robot, twin_cfg, n, seed, tool=None, home=None, box=None, orientati
 
 COMPLIANT = {
     "geometry": {"joint3": {"length_mm": 0.8, "zero_offset_deg": 0.01}, "joint5": {"zero_offset_deg": -0.02}},
-    "compliance": {"stiffness_Nm_per_rad": [4.0e6, 2.5e5, 1.5e5, 3.0e4, 2.5e4, 1.5e4], "payload_kg": 12.0,
+    "compliance": {"stiffness_Nm_per_rad": [1.0e7, 6.25e5, 3.75e5, 7.5e4, 6.25e4, 3.75e4], "payload_kg": 12.0,
                    "payload_com_mm": [0.0, 0.0, 100.0],
                    "link_mass_kg": {"link2": 45.0, "link3": 30.0, "link4": 20.0, "link5": 6.0, "link6": 1.5},
                    "link_com_mm": {"link2": [0.0, 0.0, 350.0], "link3": [-90.0, 0.0, 60.0], "link4": [0.0, 0.0, 420.0],
@@ -90,16 +90,22 @@ def ur10_half():
     return robot, Q, P, lower, cal, None
 
 
-def test_a_series_outside_its_coverage_leaves_exactly_the_calibration_without_it(ur10_half):
+def test_the_term_outside_its_domain_leaves_exactly_the_calibration_without_it(ur10_half):
+    """Beyond a series' coverage (and its fade) the joint-error term is off: the calibration predicts what
+    the same calibration without the term predicts, its whole correction of the kinematic stage taken off
+    (joint parameters, measured point, registration); inside it applies; across the fade it is continuous."""
     robot, Q, P, lower, cal, rep = ur10_half
     assert cal.kind == "joint_harmonics" and cal.joint_errors.joints[0].harmonics >= 0
     h0 = cal.joint_errors.joints[0]
-    outside = ~cal.joint_errors.covers(0, Q[:, 0])
-    assert outside.sum() > 100 and not outside[lower].any()
-    # the same calibration with joint 1's series and its correction taken out, by hand
+    fade = h0.fade_rad
+    assert fade > 0
+    beyond = np.array([min(abs(x - c) for iv in h0.coverage_rad for c in iv) > fade or False for x in Q[:, 0]])
+    beyond &= ~cal.joint_errors.covers(0, Q[:, 0])
+    assert beyond.sum() > 100 and not beyond[lower].any()
+    # the same calibration with the term taken out, by hand
     d = json.loads(cal.to_json())
-    corr = {c.name: c.value for c in h0.correction}
-    assert corr, "the series of joint 1 owns part of the kinematic stage"
+    corr = dict(d["joint_errors"]["correction"])
+    assert corr, "the term owns part of the kinematic stage"
     for p in d["kinematics"]["parameters"]:
         for unit in ("m", "rad"):
             if p["name"] in corr and f"value_{unit}" in p:
@@ -108,18 +114,26 @@ def test_a_series_outside_its_coverage_leaves_exactly_the_calibration_without_it
     for k, axis in (("tool.x", 0), ("tool.y", 1), ("tool.z", 2)):
         tool[axis, 3] -= corr.get(k, 0.0)
     d["registration"]["T_tip_tool_m"] = tool.tolist()
-    # the registration's change it owns: T_meas_base E^-1 (E: rotation vector base.r*, translation base.*)
-    assert any(k.startswith("base.") for k in corr), "joint 1's series trades against the mount's rotation"
+    # a registration change it owns (files of elmcal 0.4: base.*; the fit now corrects the joint parameters
+    # that stand for the mount instead): T_meas_base E^-1 (E: rotation vector base.r*, translation base.*)
+    assert any(k.startswith("shoulder_pan_joint.") for k in corr), "the joint errors trade against the mount"
     E = np.eye(4)
     E[:3, :3] = rotation([corr.get(f"base.r{a}", 0.0) for a in "xyz"])
     E[:3, 3] = [corr.get(f"base.{a}", 0.0) for a in "xyz"]
     d["registration"]["T_meas_base_m"] = (np.array(d["registration"]["T_meas_base_m"]) @ np.linalg.inv(E)).tolist()
-    d["joint_errors"]["joints"][0] = {"joint": d["joint_errors"]["joints"][0]["joint"], "harmonics": -1}
+    d["joint_errors"] = {"margin_rad": d["joint_errors"]["margin_rad"], "joints": [], "compliance": None}
     without = core.Calibration.from_json(json.dumps(d))
-    np.testing.assert_allclose(cal.predict(Q[outside]), without.predict(Q[outside]), atol=1e-9)
-    # inside the coverage the series applies
+    np.testing.assert_allclose(cal.predict(Q[beyond]), without.predict(Q[beyond]), atol=1e-9)
+    # inside the coverage the term applies
     inside = lower & cal.joint_errors.covers(0, Q[:, 0])
     assert np.abs(cal.predict(Q[inside]) - without.predict(Q[inside])).max() > 1e-6
+    # continuous across the fade: from the edge of the coverage to the end of the fade, no jump
+    edge = max(iv[1] for iv in h0.coverage_rad)
+    q = np.tile(Q[lower][np.argmax(Q[lower, 0])], (401, 1))
+    q[:, 0] = np.linspace(edge - 0.5 * fade, edge + 1.5 * fade, 401)
+    p = cal.predict(q)
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1).max()
+    assert step < 20 * np.linalg.norm(np.diff(without.predict(q), axis=0), axis=1).max() + 1e-7, step
 
 
 def test_coverage_is_reported_per_joint(ur10_half):

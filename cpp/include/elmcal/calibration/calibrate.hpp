@@ -43,7 +43,9 @@ struct CalibrateOptions {
   Vector3 tool_start_m = Vector3::Zero(); //!< start of the measured point on the tip link [m]
   IdentificationOptions identification;  //!< the kinematic stage (its huber_m is huber_m above)
   JointErrorOptions joint_errors;
-  std::vector<int> hidden_grid = {10, 20, 40, 80, 160, 320};  //!< learned residual: hidden sizes (capped at N/2)
+  //! Learned residual: hidden sizes (capped at N/2). 320 is left out: on IPA Series A it gave the same
+  //! out-of-fold error as 160 (0.0633 against 0.0636 mm) at three times the cost.
+  std::vector<int> hidden_grid = {10, 20, 40, 80, 160};
   std::vector<double> alpha_grid = {1e-8, 1e-6, 1e-4, 1e-2, 1.0};  //!< learned residual: ridge alphas
   double domain_margin = 0.05;            //!< learned residual's domain: range margin (fraction)
   double domain_distance_factor = 2.0;    //!< ... and nearest-sample distance factor

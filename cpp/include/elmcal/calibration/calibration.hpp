@@ -9,7 +9,9 @@
 //! the Compensator, the controller, the bindings.
 //!
 //! Prediction (SI): p_base(q) = T_base_tip(q + dq(q)) * p_tip + R_base_res * r(x(q)),
-//! dq from the joint harmonics, r the learned residual [mm -> m]; p_meas = T_meas_base * p_base.
+//! dq from the joint harmonics and the gravity compliance, r the learned residual [mm -> m];
+//! p_meas = T_meas_base * p_base. A term outside its domain fades to the calibration without it
+//! (its correction of the kinematic stage taken off with it): continuously, over its fade width.
 //!
 //! The file (`elmcal-calibration`, version 2, JSON, mm and degrees, names carry
 //! units) is described in the README; version-1 files still load.
@@ -57,10 +59,11 @@ struct LearnedResidual {
 
 //! Status bits of one prediction.
 struct PredictionFlags {
-  bool joints_in_range = true;     //!< every harmonic series inside its coverage
-  bool residual_in_domain = true;  //!< the learned residual inside its domain
-  std::uint32_t uncovered = 0;     //!< bit j: joint j's series (and its correction) was left out (Skip)
-  bool ok() const noexcept { return joints_in_range && residual_in_domain; }
+  bool joints_in_range = true;       //!< every harmonic series inside its coverage
+  bool residual_in_domain = true;    //!< the learned residual inside its domain
+  bool compliance_in_domain = true;  //!< the gravity compliance inside the loads it was fitted on
+  std::uint32_t uncovered = 0;       //!< bit j: joint j's series (and its correction) faded or left out (Skip)
+  bool ok() const noexcept { return joints_in_range && residual_in_domain && compliance_in_domain; }
 };
 
 class Calibration {
@@ -120,6 +123,14 @@ class Calibration {
 
   //! The same calibration seen from another tracker set-up.
   std::shared_ptr<const Calibration> with_registration(const Transform& T_meas_base) const;
+  //! The same calibration registered anew on measured points P (N x 3, the new measurement frame)
+  //! [m] at joints Q (N x dof) [rad], as a calibration carried to another set-up is: the poses where
+  //! its joint-error term applies (at least half) register it, the others register the calibration
+  //! without the term (as its kinematic stage re-registered on them would be: the two need not sit in
+  //! the same frame outside the poses the term was fitted on). A group of fewer than 6 poses takes the
+  //! other's registration and the relation of the two this calibration has. Without a joint-error term:
+  //! one rigid fit (Kabsch) on all. \throws InputError for fewer than 3 poses or wrong shapes.
+  std::shared_ptr<const Calibration> reregistered(const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P) const;
   //! The same with another cell.
   std::shared_ptr<const Calibration> with_cell(const CalibrationCell& cell) const;
 
@@ -128,9 +139,10 @@ class Calibration {
   //! NaN for a robot-free error model (it has no kinematics).
   Vector3 predict_base(const double* q, DomainPolicy policy = DomainPolicy::Skip,
                        PredictionFlags* flags = nullptr) const noexcept;
-  //! The joint errors at q [rad]: dq (dof() entries) = harmonic series (where covered) + gravity
-  //! compliance, as predict_base applies them (q + dq through the chain). Returns false when a
-  //! series was outside its coverage (its bit set in `uncovered`). noexcept, allocation-free.
+  //! The joint errors at q [rad]: dq (dof() entries) = harmonic series + gravity compliance, in full
+  //! (predict_base applies them, q + dq through the chain, where the term applies and blends with the
+  //! calibration without them where it fades). Returns false when a series was outside its coverage
+  //! (its bit set in `uncovered`). noexcept, allocation-free.
   //! `base_tilt` (optional): the compliance's tilt of the whole arm about the base origin [rad].
   bool joint_errors_at(const double* q, double* dq, DomainPolicy policy = DomainPolicy::Skip,
                        std::uint32_t* uncovered = nullptr, Vector3* base_tilt = nullptr) const noexcept;
@@ -165,10 +177,10 @@ class Calibration {
   //! The calibrated chain (nominal + identified joint parameters, every series' correction
   //! included), no base or tool transform. \throws InputError for a robot-free error model.
   const RobotModel& chain() const;
-  //! The chain and measured point [m] that apply when the series of the joints in `uncovered`
-  //! (bit j: joint j) are left out: their corrections taken off the parameters, and `shift`, the
-  //! registration changes they owned taken off (a base-frame transform applied to the chain's
-  //! point: shift * (chain.fk(q) * p_tip)).
+  //! The chain and measured point [m] that apply where the joint-error term does not (`uncovered`
+  //! non-zero: a joint outside its series' coverage): its correction taken off the parameters, and
+  //! `shift`, the registration change it owned taken off (a base-frame transform applied to the
+  //! chain's point: shift * (chain.fk(q) * p_tip)); with `uncovered` 0, the calibrated chain.
   const RobotModel& chain_without(std::uint32_t uncovered, Vector3* p_tip = nullptr,
                                   Transform* shift = nullptr) const noexcept;
   const std::string& nominal_urdf_digest() const noexcept { return digest_; }
@@ -194,17 +206,18 @@ class Calibration {
   Vector3 predict_impl(const double* q, DomainPolicy policy, PredictionFlags* flags, const PredictionFlags* known) const noexcept;
   Parts p_;
   std::shared_ptr<const RobotModel> nominal_, chain_;
-  // The chain without the corrections of series left out: one per subset of the joints whose series
-  // owns a correction (bit k of the index: switching_[k] applies).
+  // The chain with the joint-error term's correction (full_) and without it (bare_: where the term
+  // does not apply; the registration change it owned taken off as a base-frame shift).
   struct Variant {
     std::shared_ptr<const RobotModel> chain;
     Vector3 p_tip = Vector3::Zero();
-    Transform shift = Transform::Identity();  // base frame: the registration changes left out
+    Transform shift = Transform::Identity();
   };
-  std::vector<int> switching_;
+  Variant full_, bare_;
   MatrixX reference_points_, reference_axes_;  // nominal TCP points and tip z axes of the references (base frame)
-  std::vector<Variant> variants_;
-  std::size_t variant_of(std::uint32_t uncovered) const noexcept;
+  // The joint-error term at q: dq (its series and compliance in full, held at their edges with Clamp)
+  // and the share of it that applies (Skip: 1 inside its domain, fading to 0 beyond); flags filled.
+  double term_at(const double* q, double* dq, DomainPolicy policy, PredictionFlags& fl, Vector3* base_tilt) const noexcept;
   std::string digest_;
   bool point_only_ = false;
   int dof_ = 0;

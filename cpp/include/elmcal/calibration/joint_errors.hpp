@@ -32,9 +32,11 @@
 //! ridge alphas chosen by cross-validation on random *and* blocked folds (extrapolation).
 
 #include <elmcal/calibration/domain.hpp>
+#include <elmcal/calibration/folds.hpp>
 #include <elmcal/kinematics/robot_model.hpp>
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <utility>
@@ -57,8 +59,12 @@ struct JointHarmonics {
   //! Where the series applies: sorted, disjoint intervals [lo, hi] of the joint angle [rad].
   //! Empty: [lower - margin, upper + margin] (files of elmcal 0.3 and before).
   std::vector<std::array<double, 2>> coverage_rad;
-  //! The kinematic-stage parameter changes fitted together with this series: left out with it.
+  //! Files of elmcal 0.4 and before: the kinematic-stage changes fitted with this series (now the
+  //! term's, JointErrorModel::correction).
   std::vector<ParamDelta> correction;
+  //! Beyond its coverage the joint-error term fades to nothing over this width [rad] (0: a hard
+  //! edge, files of elmcal 0.4 and before).
+  double fade_rad = 0;
 };
 
 //! One lumped gravity-compliance term of joint `joint` from body `body` (body >= joint,
@@ -70,19 +76,44 @@ struct ComplianceTerm {
   Vector3 moment_rad = Vector3::Zero();     //!< s_ij, in body i's frame
 };
 
+//! The deflections a joint's compliance was fitted on: outside them the compliance fades.
+struct ComplianceRange {
+  int joint = 0;                        //!< 0-based joint, or dof, dof + 1: the base tilt's axes
+  double lower_rad = 0, upper_rad = 0;  //!< the joint's compliance deflection over the training poses [rad]
+  double fade_rad = 0;                  //!< beyond them it fades linearly to nothing over this width [rad]
+};
+
 //! Gravity compliance of an arm; empty when it has no term.
 struct GravityCompliance {
   Vector3 gravity_base = Vector3(0, 0, -1);  //!< unit gravity direction in the base frame
   std::vector<ComplianceTerm> terms;
+  //! Its domain, in its own input (the deflections, i.e. the gravity loads, it saw): inside every
+  //! range it applies, beyond any it fades with the smallest of the joints' weights. Empty: it
+  //! applies everywhere (files of elmcal 0.4 and before).
+  std::vector<ComplianceRange> ranges;
+  //! The largest deflection of the measured point it can cause anywhere in the joint space [m]: a
+  //! bound (every lumped mass at its largest lever at once), not a sample. 0: not known.
+  double bound_m = 0;
   bool empty() const noexcept { return terms.empty(); }
 };
 
+//! The share of a term that applies at `distance` [rad] beyond its domain: 1 at the edge, falling
+//! linearly to 0 at `fade` (0 beyond; a fade of 0 is a hard edge).
+inline double fade_weight(double distance, double fade) noexcept {
+  return distance <= 0 ? 1.0 : fade > 0 && distance < fade ? 1.0 - distance / fade : 0.0;
+}
+
 //! Per-joint errors of an arm: harmonic series and gravity compliance; empty when it has neither.
+//! One term: it applies where every series lies inside its coverage and the compliance inside
+//! the loads it saw; beyond, it fades (over the fade width of whatever lies outside) to the
+//! calibration without it, its correction of the kinematic stage taken off with it.
 class JointErrorModel {
  public:
   JointErrorModel() = default;
+  //! `correction`: the kinematic-stage parameter changes fitted together with the term.
   //! \throws InputError for inconsistent sizes, non-finite values, unordered coverage or a negative margin.
-  JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad, GravityCompliance compliance = {});
+  JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad, GravityCompliance compliance = {},
+                  std::vector<ParamDelta> correction = {});
 
   bool empty() const noexcept;
   bool has_series() const noexcept;
@@ -90,16 +121,26 @@ class JointErrorModel {
   const std::vector<JointHarmonics>& joints() const noexcept { return joints_; }
   double margin_rad() const noexcept { return margin_rad_; }
   const GravityCompliance& compliance() const noexcept { return compliance_; }
+  //! The kinematic-stage changes the term owns (with those of files of elmcal 0.4 and before, per series).
+  const std::vector<ParamDelta>& correction() const noexcept { return correction_; }
   //! True when joint j's series applies at angle x (it has one and x lies in its coverage).
   bool covers(int j, double x) const noexcept;
   //! Harmonic dq (size dof) at q. Returns false when a joint with a series lies outside its
-  //! coverage: with Skip that joint's dq is 0 (and its bit is set in `uncovered`), with Clamp
-  //! the series is evaluated at the nearest covered angle. noexcept, allocation-free.
+  //! coverage. With Skip a series outside its coverage fades over its fade width (dq = w x series,
+  //! w from 1 at the edge to 0; its bit is set in `uncovered` while w < 1); with Clamp it is
+  //! evaluated at the nearest covered angle in full. noexcept, allocation-free.
   bool delta(const double* q, double* dq, DomainPolicy policy, std::uint32_t* uncovered = nullptr) const noexcept;
+  //! The series at q itself, in full (dq, dof entries), and the share of the term they allow
+  //! (`weight`: the smallest of the series' fade weights; 1 inside every coverage). Bit j of
+  //! `uncovered`: joint j outside its coverage. noexcept, allocation-free.
+  void series_at(const double* q, double* dq, double& weight, std::uint32_t* uncovered = nullptr) const noexcept;
   //! Adds the compliance deflection to dq and returns the base tilt (a rotation vector [rad] about
   //! the chain's root), from the body frames and joint axes of the chain at q (RobotModel::body_frames),
-  //! extended by two entries (with_base_tilt). noexcept, allocation-free.
-  Vector3 add_compliance(const Transform* body_frames, const Vector3* axes, double* dq) const noexcept;
+  //! extended by two entries (with_base_tilt). `weight` (optional): the share of the term its ranges
+  //! allow (1 inside them, falling to 0 across their fades); with Clamp each joint's deflection is
+  //! held at its range instead (weight 1). noexcept, allocation-free.
+  Vector3 add_compliance(const Transform* body_frames, const Vector3* axes, double* dq, double* weight = nullptr,
+                         DomainPolicy policy = DomainPolicy::Skip) const noexcept;
   //! d(dq_j)/dq_j of the series at q (0 outside coverage or without a series). noexcept.
   void derivative(const double* q, double* d) const noexcept;
 
@@ -107,6 +148,7 @@ class JointErrorModel {
   std::vector<JointHarmonics> joints_;
   double margin_rad_ = 0;
   GravityCompliance compliance_;
+  std::vector<ParamDelta> correction_;
 };
 
 //! Features of the compliance model at one pose: for joint j and body i >= j,
@@ -133,8 +175,31 @@ struct JointErrorOptions {
   double min_lever_ratio = 0.05;  //!< joints whose RMS lever arm is below this x the largest get no series
   double max_features_per_equation = 0.25;  //!< K is capped so that features <= this x 3N
   double margin_deg = 2.0;        //!< coverage: at least this far beyond a sample [deg]
-  //! Coverage at K: within max(margin, coverage_periods x 360/K deg) of a sample (gaps count).
+  //! Coverage at K: within max(margin, coverage_periods x 360/K deg) of a sample (gaps count);
+  //! beyond it the series fades to nothing over the same width.
   double coverage_periods = 0.25;
+  //! The compliance's domain: each joint's deflections over the training poses; beyond them it fades
+  //! to nothing over this share of their range.
+  double compliance_fade = 0.25;
+  //! Physics: a compliance whose largest deflection of the measured point anywhere in the joint space
+  //! (a bound) exceeds this x the arm's reach (the sum of its link lengths) is not eligible. 2e-3: 3.6 mm
+  //! for a UR10 (which sags well under 1 mm), 5 mm for the NS 12-1.85 (its compliant twin in the tests,
+  //! joint 2 at 6e5 Nm/rad with a 12 kg payload, sags up to 3.4 mm at the flange).
+  double compliance_max_deflection_per_reach = 2e-3;
+  //! Physics: ... and whose bound exceeds this x its largest deflection on the training poses: lumped
+  //! masses that are large yet do little where they were fitted are dormant there and add up elsewhere
+  //! (non-negative masses cannot cancel, but levers that vanish in the data can hide them).
+  double compliance_max_extrapolation = 3.0;
+  //! Physics: a series whose amplitude over its domain exceeds this is not eligible [rad]: from the
+  //! second harmonic on (the offset and the first harmonic trade with the kinematic stage's zero offset
+  //! and axis, whose physical range bounds them). 0.5 deg: many times a reducer's transmission error
+  //! (the IPA UR10's fitted series: 0.02-0.06 deg RMS, 0.05-0.3 deg at most).
+  double max_series_amplitude_rad = 0.5 * M_PI / 180.0;
+  //! A cell (and a candidate) is eligible only when, on every blocked fold, its mean error exceeds
+  //! the first stage's (its base's) by no more than the fold's noise: at most this many standard
+  //! errors of the paired difference, or at most fold_noise_share of the base's mean error there.
+  double fold_noise_sigmas = 2.0;
+  double fold_noise_share = 0.01;
   int threads = 0;  //!< worker threads of the CV (0: the hardware's, at most 4); results do not depend on it
 };
 
@@ -149,15 +214,6 @@ const char* to_string(JointErrorParts p) noexcept;
 inline bool has_compliance(JointErrorParts p) noexcept { return p == JointErrorParts::Compliance || p == JointErrorParts::Both; }
 inline bool has_harmonics(JointErrorParts p) noexcept { return p == JointErrorParts::Harmonics || p == JointErrorParts::Both; }
 
-//! One CV fold: rows to fit on and rows to score; blocked folds test extrapolation (a joint's
-//! range half, a workspace cluster), random folds interpolation.
-struct CvFold {
-  std::vector<Eigen::Index> train, test;
-  int partition = 0;     //!< folds of one partition have disjoint test sets
-  bool blocked = false;
-  std::string name;      //!< e.g. "random 2/5", "joint 1 upper half", "workspace cluster 3/4"
-};
-
 //! One cell of the CV grid.
 struct JointErrorCvRow {
   JointErrorParts parts = JointErrorParts::None;
@@ -166,7 +222,10 @@ struct JointErrorCvRow {
   double compliance_alpha = 0;  //!< relative alpha of the compliance
   double cv_rms_m = 0;          //!< RMS of the out-of-fold point residual norms, random folds [m]
   double blocked_rms_m = 0;     //!< the same over the blocked folds [m] (0 without blocked folds)
-  bool eligible = false;        //!< no worse than the first stage alone on random and blocked folds
+  //! No worse than the first stage alone on the random folds, the blocked folds and each blocked
+  //! fold (within its noise); for the chosen cell, within the physical bounds too.
+  bool eligible = false;
+  std::string note;             //!< why not eligible
 };
 
 struct JointErrorFit {
@@ -182,6 +241,8 @@ struct JointErrorFit {
   std::vector<JointErrorModel> fold_models;  //!< the chosen cell fitted on each fold's training rows
   VectorX first_stage_correction;            //!< c_0: the corrections no series owns (all rows)
   std::vector<VectorX> fold_first_stage_corrections;  //!< ... per fold
+  double compliance_bound_m = 0;     //!< the chosen compliance's largest deflection anywhere (a bound) [m]
+  double series_amplitude_rad = 0;   //!< the chosen series' largest amplitude from the second harmonic on [rad]
   double time_s = 0;
 };
 
@@ -216,15 +277,5 @@ std::vector<JointErrorFit> fit_joint_errors_variants(const RobotModel& robot, co
                                                      const MatrixX* first_stage = nullptr,
                                                      const std::vector<std::string>* first_stage_names = nullptr,
                                                      const RobotModel* gravity_chain = nullptr);
-
-//! Random k-fold partition of N rows (seeded) as CvFolds of partition 0.
-std::vector<CvFold> random_folds(Eigen::Index N, int k, std::uint64_t seed);
-//! Blocked folds: for each joint with a range of at least `min_range_rad`, its lower and upper
-//! half (at the median); the workspace's halves along each principal axis of the points P (N x 3);
-//! `clusters` workspace clusters (k-means of the points) and as many
-//! joint-space clusters (k-means of the joints: configurations never measured together).
-//! Rows limited to `max_rows` evenly spaced ones. Partitions numbered from `first_partition`.
-std::vector<CvFold> blocked_folds(const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
-                                  double min_range_rad, int clusters, int max_rows, int first_partition = 1);
 
 }  // namespace elmcal
