@@ -3,6 +3,8 @@
 #   make test   the same set-up, then ctest (C++) and pytest (Python)
 # Second runs are incremental: nothing is reinstalled unless its inputs changed.
 
+SHELL    := /bin/bash
+.SHELLFLAGS := -o pipefail -c
 PYTHON   ?= python3
 VENV     := .venv
 VPY      := $(VENV)/bin/python
@@ -13,7 +15,11 @@ DEB_PKGS := g++ make python3-venv python3-dev libeigen3-dev liborocos-kdl-dev li
 PY_TOOLS := pip scikit-build-core pybind11 cmake ninja
 SOURCES  := VERSION $(shell find cpp python data tests/cpp benchmarks/cpp examples cmake -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.pyi' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' -o -name '*.cmake' -o -name '*.toml' \) 2>/dev/null) CMakeLists.txt pyproject.toml
 
-.PHONY: demo test bench deps python cpp clean stubs fuzz sanitize sanitize-ci
+.PHONY: demo test bench deps python cpp cpp-all clean stubs fuzz sanitize sanitize-ci
+
+# A line per stage, so that a long build is seen to be working: $(call say,what)
+comma := ,
+say = @printf '\n== make %s: %s\n' "$@" "$(1)"
 .DEFAULT_GOAL := demo
 
 DEMO_OUT ?= demo-out
@@ -25,9 +31,9 @@ CTL := $(CPP_BUILD)/cpp/tools/elmcal-controller
 # The whole story: kinematics check -> thesis study -> simulate -> fit -> evaluate
 # -> Krypton validation (closed loop) -> ISO 9283 -> controller loop.
 demo: python cpp
+	$(call say,the demo: elmcal on the built-in robots and twins (outputs in $(DEMO_OUT)/))
 	@mkdir -p $(DEMO_OUT)
 	$(EL) demo
-	$(CPP_BUILD)/benchmarks/cpp/elmcal-bench-kinematics --quick
 	$(EL) thesis --seeds 20 --plots $(DEMO_OUT)/thesis
 	$(EL) simulate --twin realistic --poses 150 --dropout 0.25 --seed 1 -o $(DEMO_OUT)/identification.csv
 	$(EL) fit $(DEMO_OUT)/identification.csv -o $(DEMO_OUT)/model.json --robot ns12-185
@@ -54,14 +60,18 @@ demo: python cpp
 	  $(EL) evaluate $(DEMO_OUT)/ur10_calibration_B.json $(DEMO_OUT)/ipa_A.csv --reregister 31 && \
 	  $(EL) report $(DEMO_OUT)/ur10_calibration_B.json $(DEMO_OUT)/ipa_A.csv --reregister 31 -o $(DEMO_OUT)/report-ipa-B-on-A; \
 	else echo "(IPA UR10 data not found at $(IPA): real-data calibration skipped)"; fi
-	@echo "demo outputs (plots, model, measurements, PDL2 program, controller commands, UR10 twin and IPA calibrations,"
-	@echo "  calibration reports $(DEMO_OUT)/report-*/report.html): $(DEMO_OUT)/"
+	@echo "demo outputs in $(DEMO_OUT)/: plots, model, measurements, PDL2 program, controller commands, the UR10 twin's"
+	@echo "  calibration$$([ -d $(IPA) ] && echo ' and the IPA calibration of Series B') and the calibration reports"
+	@echo "  ($$(ls -d $(DEMO_OUT)/report-*/ | tr '\n' ' ')). Next: calibrate your own robot (README, 'Calibrate your own robot'),"
+	@echo "  or 'make test' for the tests."
 
-test: python cpp $(STAMPS)/deb-test
+test: cpp-all $(STAMPS)/deb-test $(STAMPS)/test-extras
+	$(call say,the C++ tests (ctest$(comma) both cores))
 	cd $(CPP_BUILD) && ctest --output-on-failure -j$(JOBS)
-	ELMCAL_TEST_ARTEFACTS=$(abspath build/test-artefacts) $(VPY) -m pytest -q
+	$(call say,the Python tests (pytest$(comma) both cores))
+	ELMCAL_TEST_ARTEFACTS=$(abspath build/test-artefacts) $(VPY) -m pytest -q -n $(JOBS)
 
-bench: python cpp
+bench: cpp-all
 	$(CPP_BUILD)/benchmarks/cpp/elmcal-bench-kinematics
 	$(VPY) benchmarks/bench_kinematics.py
 	$(CPP_BUILD)/benchmarks/cpp/elmcal-bench-elm
@@ -97,6 +107,7 @@ define install_debs
 endef
 
 $(STAMPS)/deb:
+	$(call say,Debian packages (installed only where missing))
 	$(call install_debs,$(DEB_PKGS))
 
 # clang's sanitizer and libFuzzer runtimes are a separate package (a Recommends, which
@@ -107,28 +118,48 @@ $(STAMPS)/deb-clang: $(STAMPS)/deb
 
 # The report test opens the HTML in a real headless browser.
 $(STAMPS)/deb-test: $(STAMPS)/deb
+	$(call say,chromium for the report's browser test)
 	$(call install_debs,chromium)
 
 $(STAMPS)/venv: $(STAMPS)/deb
+	$(call say,the Python environment $(VENV))
 	@mkdir -p $(STAMPS)
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install -q --upgrade $(PY_TOOLS)
 	@touch $@
 
-# One build of the C++ core for everything: pip (scikit-build-core) configures and builds
-# build/cpp with the tests, tools, benchmarks and examples on, installs the Python package
-# from it, and ctest runs in the same tree. Incremental: rebuilt only when a source changed.
-PY_BUILD_OPTS := -C build-dir=$(CPP_BUILD) -C cmake.define.ELMCAL_BUILD_TESTS=ON \
-  -C cmake.define.ELMCAL_BUILD_TOOLS=ON -C cmake.define.ELMCAL_BUILD_BENCHMARKS=ON \
-  -C cmake.define.ELMCAL_BUILD_EXAMPLES=ON -C build.verbose=false
+# The test extra of pyproject.toml (one list, there), for make test only.
+$(STAMPS)/test-extras: $(STAMPS)/venv pyproject.toml
+	$(call say,the test tools (pyproject.toml's test extra))
+	$(VPY) -m pip install -q $$($(VPY) -c "import tomllib; print(' '.join(repr(r) for r in tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['test']))" | tr -d "'")
+	@touch $@
+
+# One build of the C++ core for everything, build/cpp: pip (scikit-build-core) configures and builds
+# the library, the bindings and the controller (what the demo runs) and installs the Python package
+# from them; make test adds the tests, benchmarks and examples to the same tree (cpp-all), and ctest
+# runs in it. The build's progress ([n/N]) is shown, its whole log kept in $(BUILD_LOG). Incremental:
+# rebuilt only when a source changed.
+BUILD_LOG := build/pip-install.log
+PY_BUILD_OPTS := -C build-dir=$(CPP_BUILD) -C cmake.define.ELMCAL_BUILD_TOOLS=ON -C build.verbose=false
 $(STAMPS)/python: $(STAMPS)/venv $(SOURCES)
-	$(VPY) -m pip install -q --no-build-isolation $(PY_BUILD_OPTS) ".[test]"
+	$(call say,the C++ core$(comma) the Python bindings and the controller (build/cpp; the whole log in $(BUILD_LOG)))
+	@mkdir -p build
+	@$(VPY) -m pip install -v --no-build-isolation $(PY_BUILD_OPTS) . 2>&1 | tee $(BUILD_LOG) \
+	  | { grep --line-buffered -E '^ *\[[0-9]+/[0-9]+\]|error:' || true; } \
+	  || { echo "the build failed: see $(BUILD_LOG)"; exit 1; }
 	@touch $@
 
 python: $(STAMPS)/python
 
-# The C++ library, tests, tools and benchmarks: built by the step above; ninja checks it is current.
+# The library, bindings and controller: built by the step above; ninja checks it is current.
 cpp: $(STAMPS)/python
+	$(VENV)/bin/cmake --build $(CPP_BUILD) -j$(JOBS)
+
+# ... and the C++ tests, fuzz drivers, benchmarks and examples, in the same tree.
+cpp-all: $(STAMPS)/python
+	$(call say,the C++ tests$(comma) fuzz drivers$(comma) benchmarks and examples (build/cpp))
+	@$(VENV)/bin/cmake -S . -B $(CPP_BUILD) -DELMCAL_BUILD_TESTS=ON -DELMCAL_BUILD_FUZZERS=ON \
+	  -DELMCAL_BUILD_BENCHMARKS=ON -DELMCAL_BUILD_EXAMPLES=ON > /dev/null
 	$(VENV)/bin/cmake --build $(CPP_BUILD) -j$(JOBS)
 
 # Type stubs of the compiled module (committed; tests check they name every binding).

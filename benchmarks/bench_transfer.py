@@ -4,11 +4,13 @@ On the IPA UR10 data (Landgraf et al., IEEE CASE 2021): calibrate on Series A an
 4th pose held out), then evaluate
   - within each series on its held-out poses;
   - across set-ups, A -> B and B -> A, re-registered on 31 poses spread over the other series;
-  - blocked splits within each series: calibrate on one half of joint 1's range (or of the
-    workspace, along the principal axis of the measured points) and evaluate on the other half
-    with the calibration's own registration;
+  - blocked splits within each series: calibrate on one half of joint 1's range, of the workspace
+    (along the principal axis of the measured points), of the gravity load on the forearm (joint 2 +
+    joint 3) and on the wrist (joints 2 + 3 + 4), and evaluate on the other half with the
+    calibration's own registration;
 every candidate fitted on its own (fit_candidate) plus the one calibrate chooses, and the nominal.
 Mean error of the measured point [mm]; "worse" marks a chosen model worse than the kinematic stage.
+Also the time calibrate spends per candidate on Series A (CPU seconds over its folds).
 
     .venv/bin/python benchmarks/bench_transfer.py [--data ../shared/data/ipa_ur10_landgraf2021] [--json]
     .venv/bin/python benchmarks/bench_transfer.py --sweep-k   # A -> B and B -> A with K forced
@@ -25,7 +27,7 @@ from elmcal import calibration as C
 from elmcal import ipa
 
 TOOL = (0, 0, 109)
-KINDS = ("nominal", "kinematic", "compliance", "joint_harmonics", "joint_harmonics+compliance")
+KINDS = tuple(C.CANDIDATES)  # every candidate
 
 
 def mean_mm(E):
@@ -41,7 +43,7 @@ def rereg(cal, Q, P, n=31):
 def models(robot, Q, P):
     """The chosen calibration and each candidate of KINDS fitted on its own."""
     t = time.perf_counter()
-    cal, rep = C.calibrate_mm(robot, Q, P, TOOL)
+    cal, rep = C.calibrate_mm(robot, Q, P)  # no tool start: the registration finds it
     dt = time.perf_counter() - t
     out = {k: C.fit_candidate(robot, Q, P, k, TOOL) for k in KINDS}
     out["chosen"] = cal
@@ -94,11 +96,12 @@ def main():
         sweep_k(robot, data)
         return
     t0 = time.perf_counter()
-    rows, chosen, cal_time, fitted = {}, {}, {}, {}
+    rows, chosen, cal_time, fitted, per_candidate = {}, {}, {}, {}, {}
     for s, (Q, P) in data.items():
         test = np.arange(len(Q)) % 4 == 3
         ms, rep, dt = models(robot, Q[~test], P[~test])
         fitted[s], cal_time[s] = ms, dt
+        per_candidate[s] = {k: v["time_s"] for k, v in rep["cv"].items()}
         rows[f"within {s} (held-out every 4th)"] = row(ms, lambda c: mean_mm(P[test] - C.predict_mm(c, Q[test])))
         chosen[f"within {s} (held-out every 4th)"] = rep["chosen"]
     for src, dst in (("A", "B"), ("B", "A")):
@@ -109,24 +112,30 @@ def main():
     for s, (Q, P) in data.items():
         Pc = P - P.mean(axis=0)
         axis = np.linalg.eigh(Pc.T @ Pc)[1][:, -1]
-        for what, key in (("joint 1", Q[:, 0]), ("workspace", Pc @ axis)):
+        for what, key in (("joint 1", Q[:, 0]), ("workspace", Pc @ axis), ("gravity on joints 2+3", Q[:, 1] + Q[:, 2]),
+                          ("gravity on joints 2+3+4", Q[:, 1] + Q[:, 2] + Q[:, 3])):
             for half in ("lower", "upper"):
                 train = key < np.median(key) if half == "lower" else key >= np.median(key)
                 ms, rep, _ = models(robot, Q[train], P[train])
                 name = f"{s}: {what} {half} half -> other half"
                 rows[name] = row(ms, lambda c: mean_mm(P[~train] - C.predict_mm(c, Q[~train])))
                 chosen[name] = rep["chosen"]
-    res = {"rows": rows, "chosen": chosen, "calibrate_s": cal_time, "elapsed_s": time.perf_counter() - t0}
+    res = {"rows": rows, "chosen": chosen, "calibrate_s": cal_time, "candidate_cpu_s": per_candidate,
+           "elapsed_s": time.perf_counter() - t0}
     if a.json:
         print(json.dumps(res))
         return
     cols = list(KINDS) + ["chosen"]
+    short = {"joint_harmonics": "harm", "joint_harmonics+compliance": "harm+comp", "joint_harmonics+learned": "harm+lrn",
+             "compliance": "comp", "kinematic": "kin", "nominal": "nom", "hybrid_xyz": "hyb_xyz"}
     print("IPA UR10 (Landgraf et al. 2021): mean error of the measured point [mm]")
-    print(f"  {'case':<42}" + "".join(f"{c[:15]:>16}" for c in cols) + "  chosen model")
+    print(f"  {'case':<48}" + "".join(f"{short.get(c, c):>10}" for c in cols) + "  chosen model")
     for case, r in rows.items():
-        print(f"  {case:<42}" + "".join(f"{r[c]:16.3f}" for c in cols) + f"  {chosen[case]}"
+        print(f"  {case:<48}" + "".join(f"{r[c]:10.3f}" for c in cols) + f"  {chosen[case]}"
               + ("  WORSE than kinematic" if r["worse"] else ""))
-    print(f"  calibrate (all candidates): A {cal_time['A']:.1f} s, B {cal_time['B']:.1f} s; total {res['elapsed_s']:.0f} s")
+    print(f"  calibrate (all candidates, wall): A {cal_time['A']:.1f} s, B {cal_time['B']:.1f} s; total {res['elapsed_s']:.0f} s")
+    for s, t in per_candidate.items():
+        print(f"  Series {s}, CPU per candidate over its folds [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in t.items()))
 
 
 if __name__ == "__main__":

@@ -73,6 +73,9 @@ void bind_identification(py::module_& m) {
       .def_readwrite("outlier_sigmas", &IdentificationOptions::outlier_sigmas)
       .def_readwrite("max_abs_correlation", &IdentificationOptions::max_abs_correlation)
       .def_readwrite("min_t_ratio", &IdentificationOptions::min_t_ratio)
+      .def_readwrite("ridge", &IdentificationOptions::ridge)
+      .def_readwrite("max_std_m", &IdentificationOptions::max_std_m)
+      .def_readwrite("max_std_rad", &IdentificationOptions::max_std_rad)
       .def_readwrite("max_abs_length_m", &IdentificationOptions::max_abs_length_m)
       .def_readwrite("max_abs_angle_rad", &IdentificationOptions::max_abs_angle_rad)
       .def_readwrite("prior_length_m", &IdentificationOptions::prior_length_m)
@@ -90,6 +93,7 @@ void bind_identification(py::module_& m) {
       .def_readonly("rms_start_m", &IdentificationResult::rms_start_m)
       .def_readonly("rms_final_m", &IdentificationResult::rms_final_m)
       .def_readonly("iterations", &IdentificationResult::iterations)
+      .def_readonly("ridge", &IdentificationResult::ridge)
       .def_readonly("outliers", &IdentificationResult::outliers)
       .def_readonly("time_s", &IdentificationResult::time_s)
       .def("predict", [](const IdentificationResult& r, const Eigen::Ref<const MatrixX>& Q) -> RowMat { return r.predict(Q); }, py::arg("Q"));
@@ -471,10 +475,13 @@ void bind_calibrate(py::module_& m) {
       .def_readonly("time_s", &CalibrateReport::time_s);
   py::class_<CalibrateResult>(m, "CalibrateResult")
       .def_property_readonly("calibration", [](const CalibrateResult& r) { return hold(r.calibration); })
+      .def_property_readonly("kinematic", [](const CalibrateResult& r) -> py::object {
+        return r.kinematic ? py::cast(hold(r.kinematic)) : py::none();
+      }, "The kinematic candidate identified alone on the same poses (None without it among the candidates)")
       .def_readonly("report", &CalibrateResult::report);
   m.def("calibration_candidates", &calibration_candidates);
-  m.def("calibrated_urdf", &calibrated_urdf, py::arg("calibration"),
-        "The nominal URDF with the calibration's identified joint origins and zero offsets, as text");
+  m.def("calibrated_urdf", &calibrated_urdf, py::arg("calibration"), py::arg("note") = "",
+        "The nominal URDF with the calibration's identified joint origins and zero offsets, as text; `note` as a comment");
   m.def("write_file_atomic", [](const py::object& path, const py::bytes& data, const std::string& what) {
           const std::string bytes = data;
           const std::string p = path_of(path);

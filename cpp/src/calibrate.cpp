@@ -16,6 +16,7 @@
 #include <map>
 #include <mutex>
 #include <numeric>
+#include <optional>
 #include <sstream>
 
 namespace elmcal {
@@ -66,12 +67,24 @@ Recipe recipe(const std::string& k) {
   return {true, JointErrorParts::Harmonics, true, ResidualInputs::Joints, "joint_harmonics"};  // joint_harmonics+learned
 }
 
+// Measurement frame -> base and the measured point, by least squares from one start of the point.
+IdentificationResult register_from(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                   const Eigen::Ref<const MatrixX>& P, const Vector3& p0, double huber_m) {
+  const Transform T0 = kabsch(points_base(nominal, Q, p0), P);
+  IdentificationOptions io;
+  io.joint_origins = io.zero_offsets = false;
+  io.base = io.tool_point = true;
+  io.huber_m = huber_m;
+  return identify(nominal, Q, P, T0, p0, io);
+}
+
 struct Pipeline {
   const RobotModel& nominal;
   const CalibrateOptions& o;
+  Vector3 tool_m = Vector3::Zero();  // the measured point the registration on all the data found: each fold's start
 
   Stage registered(const MatrixX& Q, const MatrixX& P) const {
-    const IdentificationResult r = register_frame(nominal, Q, P, o.tool_start_m, o.huber_m);
+    const IdentificationResult r = register_from(nominal, Q, P, tool_m, o.huber_m);
     return {{}, r.T_meas_base, r.p_tip, r.rms_final_m};
   }
   std::pair<Stage, IdentificationResult> identified(const MatrixX& Q, const MatrixX& P, const Stage& reg) const {
@@ -246,15 +259,20 @@ struct Stages {
 };
 
 // Stage 1 (registration, identification) on all the data and on each fold's training rows.
-Stages stage1(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+Stages stage1(Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
               const std::vector<CvFold>& folds, bool need_kin, CalibrateReport& rep,
               const std::function<void(const std::string&, double)>& progress, double& t_reg, double& t_kin) {
   const CalibrateOptions& o = pl.o;
   Stages st;
   progress("registration", 0.0);
   const MatrixX Qm = Q, Pm = P;
-  st.reg_all = pl.registered(Qm, Pm);
+  const IdentificationResult reg = register_frame(pl.nominal, Qm, Pm, o.tool_start_m, o.huber_m);
+  st.reg_all = {{}, reg.T_meas_base, reg.p_tip, reg.rms_final_m};
+  pl.tool_m = reg.p_tip;
   rep.registration_rms_m = st.reg_all.rms_m;
+  rep.tool_point_m = reg.p_tip;
+  for (const ParamEstimate& pe : reg.params)
+    if (pe.name.rfind("tool.", 0) == 0) rep.tool_point_std_m[pe.name.back() - 'x'] = pe.std;
   st.kin_all = st.reg_all;
   if (need_kin) {
     progress("identification", 0.0);
@@ -403,16 +421,57 @@ std::string reason_of(const CalibrateReport& rep, std::size_t best, bool blocked
 
 }  // namespace
 
+Vector3 tool_point_linear(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P) {
+  // P_i = R (R_i p + o_i) + t: with w_al = R[:, a] p_l, P_i = sum_a o_ia R[:, a] + t + sum_al (R_i)_al w_al is
+  // linear in (R, t, w), one least-squares problem per coordinate on the features [o_i, 1, vec(R_i)].
+  const Eigen::Index N = Q.rows();
+  MatrixX Phi(N, 13);
+  for (Eigen::Index i = 0; i < N; ++i) {
+    const Transform F = nominal.fk_chain(Q.row(i).transpose());
+    Phi.block<1, 3>(i, 0) = F.translation().transpose();
+    Phi(i, 3) = 1.0;
+    for (int a = 0; a < 3; ++a)
+      for (int l = 0; l < 3; ++l) Phi(i, 4 + 3 * a + l) = F.linear()(a, l);
+  }
+  const MatrixX B = Phi.completeOrthogonalDecomposition().solve(MatrixX(P));  // 13 x 3
+  const Matrix3 R_lin = B.topRows<3>().transpose();
+  Eigen::JacobiSVD<Matrix3> svd(R_lin, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Matrix3 D = Matrix3::Identity();
+  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
+  const Matrix3 R = svd.matrixU() * D * svd.matrixV().transpose();
+  Vector3 p = Vector3::Zero();
+  for (int l = 0; l < 3; ++l) {
+    double sum = 0;
+    for (int a = 0; a < 3; ++a) sum += (R.transpose() * B.row(4 + 3 * a + l).transpose())[a];
+    p[l] = sum / 3.0;
+  }
+  return p;
+}
+
 IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
-                                    const Eigen::Ref<const MatrixX>& P, const Vector3& tool_start_m, double huber_m) {
+                                    const Eigen::Ref<const MatrixX>& P, const Vector3& tool_hint_m, double huber_m) {
   if (Q.rows() < 12) throw InputError("registration: " + std::to_string(Q.rows()) + " poses are too few (need at least 12)");
-  if (!tool_start_m.allFinite()) throw InputError("registration: the measured point's start is not finite");
-  const Transform T0 = kabsch(points_base(nominal, Q, tool_start_m), P);
-  IdentificationOptions io;
-  io.joint_origins = io.zero_offsets = false;
-  io.base = io.tool_point = true;
-  io.huber_m = huber_m;
-  return identify(nominal, Q, P, T0, tool_start_m, io);
+  if (!tool_hint_m.allFinite()) throw InputError("registration: the measured point's start is not finite");
+  if (Q.cols() != nominal.dof() || P.cols() != 3 || P.rows() != Q.rows())
+    throw InputError("registration: expected joints N x " + std::to_string(nominal.dof()) + " and points N x 3");
+  // Starts of the measured point: the hint, the linear estimate, the flange, and 100 mm out along each
+  // of its axes; each fitted (on at most 600 evenly spaced poses), the best refined on all of them.
+  std::vector<Vector3> starts{tool_hint_m, Vector3::Zero()};
+  const Vector3 lin = tool_point_linear(nominal, Q, P);
+  if (lin.allFinite() && lin.norm() < 2.0) starts.push_back(lin);
+  for (int a = 0; a < 3; ++a)
+    for (const double s : {-0.1, 0.1}) starts.push_back(Vector3::Unit(a) * s);
+  std::vector<Eigen::Index> all(static_cast<std::size_t>(Q.rows()));
+  std::iota(all.begin(), all.end(), 0);
+  const auto sub = evenly(all, 600);
+  const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);
+  std::vector<std::optional<IdentificationResult>> fits(starts.size());
+  parallel_for(starts.size(), 0, [&](std::size_t k) { fits[k] = register_from(nominal, Qs, Ps, starts[k], huber_m); });
+  std::size_t best = 0;
+  for (std::size_t k = 1; k < fits.size(); ++k)
+    if (fits[k]->rms_final_m < fits[best]->rms_final_m * (1 - 1e-9)) best = k;
+  if (sub.size() == all.size()) return std::move(*fits[best]);
+  return register_from(nominal, Q, P, fits[best]->p_tip, huber_m);
 }
 
 namespace {
@@ -491,7 +550,7 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
   bool need_kin = false;
   for (const auto& k : ks) need_kin = need_kin || recipe(k).kinematic;
   const Eigen::Index N = Q.rows();
-  const Pipeline pl{nominal, o};
+  Pipeline pl{nominal, o};
   const std::vector<CvFold> folds = make_folds(nominal, Q, P, o);
   bool blocked = false;
   CalibrateResult out;
@@ -599,11 +658,14 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
     (o.holdout_every >= 2 && i % o.holdout_every == o.holdout_every - 1 ? test : train).push_back(i);
   if (train.size() == static_cast<std::size_t>(Q.rows()) || P.rows() != Q.rows()) {
     CalibrateResult r = calibrate_rows(nominal, Q, P, o);
+    if (uses(with_bases(o.candidates), "kinematic") && r.report.chosen != "kinematic")
+      r.kinematic = fit_candidate(nominal, Q, P, "kinematic", o);
     r.report.data_name = o.data_name;
     r.report.time_s = seconds_since(t0);
     Calibration::Parts parts = r.calibration->parts();
     parts.report_json = r.report.to_json();
     r.calibration = Calibration::create(std::move(parts));
+    if (!r.kinematic && r.report.chosen == "kinematic") r.kinematic = r.calibration;
     if (o.progress) o.progress("done", 1.0);
     return r;
   }
@@ -612,8 +674,11 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   CalibrateReport& rep = r.report;
   if (o.progress) o.progress("held-out poses", 0.99);
   for (const std::string k : {"nominal", "kinematic"})
-    if (uses(with_bases(o.candidates), k) && k != rep.chosen)
-      rep.holdout.push_back(holdout_score(k, *fit_candidate(nominal, Qtr, Ptr, k, o), Qte, Pte));
+    if (uses(with_bases(o.candidates), k) && k != rep.chosen) {
+      const auto c = fit_candidate(nominal, Qtr, Ptr, k, o);
+      rep.holdout.push_back(holdout_score(k, *c, Qte, Pte));
+      if (k == "kinematic") r.kinematic = c;
+    }
   rep.holdout.push_back(holdout_score(rep.chosen, *r.calibration, Qte, Pte));
   rep.n_holdout = static_cast<int>(test.size());
   rep.holdout_every = o.holdout_every;
@@ -622,6 +687,7 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   Calibration::Parts parts = r.calibration->parts();
   parts.report_json = rep.to_json();
   r.calibration = Calibration::create(std::move(parts));
+  if (!r.kinematic && rep.chosen == "kinematic") r.kinematic = r.calibration;
   if (o.progress) o.progress("done", 1.0);
   return r;
 }
@@ -632,11 +698,13 @@ std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, cons
   CalibrateOptions one = o;
   one.candidates = {kind};
   check(nominal, Q, P, one);
-  const Pipeline pl{nominal, o};
+  Pipeline pl{nominal, o};
   const MatrixX Qm = Q, Pm = P;
   const Recipe r = recipe(kind);
   Stages st;
-  st.reg_all = pl.registered(Qm, Pm);
+  const IdentificationResult reg = register_frame(nominal, Qm, Pm, o.tool_start_m, o.huber_m);
+  st.reg_all = {{}, reg.T_meas_base, reg.p_tip, reg.rms_final_m};
+  pl.tool_m = reg.p_tip;
   st.kin_all = r.kinematic ? pl.identified(Qm, Pm, st.reg_all).first : st.reg_all;
   if (r.joint_errors != JointErrorParts::None) {
     const std::vector<CvFold> folds = make_folds(nominal, Q, P, o);

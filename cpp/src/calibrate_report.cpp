@@ -71,7 +71,9 @@ std::string CalibrateReport::to_json() const {
   for (std::size_t f = 0; f < fold_names.size(); ++f)
     folds_j.push_back({{"name", fold_names[f]}, {"blocked", f < fold_blocked.size() && fold_blocked[f]}});
   json j = {{"cv", cvj}, {"chosen", chosen}, {"reason", reason}, {"n", n}, {"k", folds}, {"time_s", time_s},
-            {"folds", folds_j}, {"registration_rms_mm", registration_rms_m * 1e3}};
+            {"folds", folds_j}, {"registration_rms_mm", registration_rms_m * 1e3},
+            {"tool_point_mm", {tool_point_m.x() * 1e3, tool_point_m.y() * 1e3, tool_point_m.z() * 1e3}},
+            {"tool_point_std_mm", {tool_point_std_m.x() * 1e3, tool_point_std_m.y() * 1e3, tool_point_std_m.z() * 1e3}}};
   if (identification) {
     const auto& id = *identification;
     j["identification"] = {{"rank", id.rank}, {"observability_index", id.observability_index},
@@ -138,7 +140,7 @@ std::string set_origin(std::string urdf, const std::string& joint, const Transfo
 
 }  // namespace
 
-std::string calibrated_urdf(const Calibration& cal) {
+std::string calibrated_urdf(const Calibration& cal, const std::string& note) {
   std::string urdf = cal.nominal().urdf();
   const auto& nominal = cal.nominal().segments();
   const auto& calibrated = cal.chain().segments();
@@ -152,6 +154,13 @@ std::string calibrated_urdf(const Calibration& cal) {
     }
     if (T.isApprox(n.T_parent_joint, 0.0) && n.zero_offset == 0.0) continue;  // unchanged
     urdf = set_origin(std::move(urdf), s.joint_name, T);
+  }
+  if (!note.empty()) {  // after the XML declaration, if any; "--" may not appear in a comment
+    std::string text = note;
+    for (std::size_t at; (at = text.find("--")) != std::string::npos;) text.replace(at, 2, "- -");
+    std::size_t pos = 0;
+    if (urdf.compare(0, 5, "<?xml") == 0) pos = urdf.find("?>") == std::string::npos ? 0 : urdf.find("?>") + 2;
+    urdf.insert(pos, (pos ? "\n" : "") + std::string("<!-- ") + text + " -->" + (pos ? "" : "\n"));
   }
   return urdf;
 }

@@ -251,9 +251,11 @@ std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params
 
 // Levenberg-Marquardt on the identified parameters, Huber-weighted per pose. Updates th and
 // returns the final residual norms per pose; fills the RMS before/after and the iterations.
+// `penalty` (optional, one per identified parameter): a ridge toward the start, cost + sum_k penalty_k th_k^2.
 Eigen::VectorXd levenberg_marquardt(const Model& model, const Eigen::Ref<const MatrixX>& Q,
                                     const Eigen::Ref<const MatrixX>& P, const std::vector<int>& ident,
-                                    const IdentificationOptions& o, Eigen::VectorXd& th, IdentificationResult& res) {
+                                    const IdentificationOptions& o, Eigen::VectorXd& th, IdentificationResult& res,
+                                    const Eigen::VectorXd* penalty = nullptr) {
   const Eigen::Index N = Q.rows();
   MatrixX pred;
   model.points(th, Q, pred);
@@ -264,8 +266,13 @@ Eigen::VectorXd levenberg_marquardt(const Model& model, const Eigen::Ref<const M
       for (Eigen::Index i = 0; i < N; ++i) w[i] = rn[i] <= o.huber_m ? 1.0 : o.huber_m / rn[i];
     return w;
   };
-  auto cost = [&](const Eigen::VectorXd& rn, const Eigen::VectorXd& w) {
+  auto ridge = [&](const Eigen::VectorXd& t) {
     double c = 0;
+    for (std::size_t k = 0; penalty && k < ident.size(); ++k) c += (*penalty)[static_cast<Eigen::Index>(k)] * t[ident[k]] * t[ident[k]];
+    return c;
+  };
+  auto cost_at = [&](const Eigen::VectorXd& rn, const Eigen::VectorXd& w, const Eigen::VectorXd& t) {
+    double c = ridge(t);
     for (Eigen::Index i = 0; i < N; ++i) c += w[i] * rn[i] * rn[i];
     return c;
   };
@@ -283,9 +290,15 @@ Eigen::VectorXd levenberg_marquardt(const Model& model, const Eigen::Ref<const M
       r.segment<3>(3 * i) *= sw;
       Jk.middleRows<3>(3 * i) *= sw;
     }
-    const MatrixX A = Jk.transpose() * Jk;
-    const Eigen::VectorXd g = Jk.transpose() * r;
-    const double c0 = cost(rn, w);
+    MatrixX A = Jk.transpose() * Jk;
+    Eigen::VectorXd g = Jk.transpose() * r;
+    if (penalty)
+      for (std::size_t k = 0; k < ident.size(); ++k) {
+        const Eigen::Index c = static_cast<Eigen::Index>(k);
+        A(c, c) += (*penalty)[c];
+        g[c] -= (*penalty)[c] * th[ident[k]];
+      }
+    const double c0 = cost_at(rn, w, th);
     bool improved = false;
     for (int tries = 0; tries < 10 && !improved; ++tries) {
       MatrixX Ad = A;
@@ -296,9 +309,10 @@ Eigen::VectorXd levenberg_marquardt(const Model& model, const Eigen::Ref<const M
       MatrixX pn;
       model.points(tn, Q, pn);
       const Eigen::VectorXd rnn = residual_norms(pn);
-      if (cost(rnn, w) < c0) {
+      const double c1 = cost_at(rnn, w, tn);
+      if (c1 < c0) {
         improved = true;
-        const double rel = (c0 - cost(rnn, w)) / std::max(c0, 1e-300);
+        const double rel = (c0 - c1) / std::max(c0, 1e-300);
         th = tn;
         pred = pn;
         rn = rnn;
@@ -318,7 +332,7 @@ Eigen::VectorXd levenberg_marquardt(const Model& model, const Eigen::Ref<const M
 // Standard deviations of the identified parameters and the outlier poses.
 void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX>& Q, const std::vector<int>& ident,
                               const IdentificationOptions& o, const Eigen::VectorXd& th, const Eigen::VectorXd& rn,
-                              IdentificationResult& res) {
+                              IdentificationResult& res, const Eigen::VectorXd* penalty = nullptr) {
   const Eigen::Index N = Q.rows(), n_par = th.size();
   MatrixX Jk;
   jacobian(model, th, Q, ident, Jk);
@@ -330,8 +344,17 @@ void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX
   for (Eigen::Index i = 0; i < N; ++i) Jk.middleRows<3>(3 * i) *= std::sqrt(w[i]);
   const double dof = std::max<double>(1.0, 3.0 * w.sum() - static_cast<double>(ident.size()));
   const double s2 = w.dot(rn.cwiseAbs2()) / dof;
-  const MatrixX cov = (Jk.transpose() * Jk).ldlt().solve(MatrixX::Identity(static_cast<Eigen::Index>(ident.size()),
-                                                                           static_cast<Eigen::Index>(ident.size()))) * s2;
+  const Eigen::Index ni = static_cast<Eigen::Index>(ident.size());
+  const MatrixX JtJ = Jk.transpose() * Jk;
+  MatrixX cov;
+  if (penalty) {  // a ridge estimate's covariance: (A + L)^-1 A (A + L)^-1 s2
+    MatrixX AL = JtJ;
+    AL.diagonal() += *penalty;
+    const MatrixX Ai = AL.ldlt().solve(MatrixX::Identity(ni, ni));
+    cov = Ai * JtJ * Ai * s2;
+  } else {
+    cov = JtJ.ldlt().solve(MatrixX::Identity(ni, ni)) * s2;
+  }
   for (std::size_t c = 0; c < ident.size(); ++c)
     res.params[static_cast<std::size_t>(ident[c])].std = std::sqrt(std::max(0.0, cov(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(c))));
   res.identified = ident;
@@ -407,6 +430,25 @@ int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>&
     why = os.str();
     return worst;
   }
+  double over = 1.0;  // the absolute bounds, where given
+  for (int k : ident) {
+    if (!joint_param(k) || registration_like[static_cast<std::size_t>(k)]) continue;
+    const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
+    const bool rad = pe.unit == "rad";
+    const double bound = rad ? o.max_std_rad : o.max_std_m;
+    if (pe.std > over * bound) {
+      over = pe.std / bound;
+      worst = k;
+      os.str("");
+      os.precision(3);
+      os << "standard error " << (rad ? pe.std * 180.0 / M_PI : pe.std * 1e3) << (rad ? " deg" : " mm")
+         << " beyond the bound of " << (rad ? bound * 180.0 / M_PI : bound * 1e3) << (rad ? " deg" : " mm");
+    }
+  }
+  if (worst >= 0) {
+    why = os.str();
+    return worst;
+  }
   double smallest = o.min_t_ratio;
   for (int k : ident) {
     if (!joint_param(k) || registration_like[static_cast<std::size_t>(k)] || t_ratio(k) >= smallest) continue;
@@ -422,6 +464,53 @@ int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>&
   }
   if (worst >= 0) why = os.str();
   return worst;
+}
+
+// A ridge toward the nominal chain on the joint parameters (not the registration, the measured point or the
+// joint parameters standing for the registration), its strength chosen by generalized cross-validation on
+// the fit linearized at the unpenalized solution: with lambda_k = lambda |J_k|^2 (relative to the column),
+// the penalized step is d = -(A + L)^-1 L th, its residual |r|^2 + |J d|^2 (r is orthogonal to J there), its
+// degrees of freedom tr((A + L)^-1 A); GCV = n rss / (n - df)^2. On a large set it chooses ~0 (every
+// determined parameter at its least-squares value); on a small noisy one it shrinks what the poses hardly see.
+void ridge_toward_nominal(const Model& model, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                          const std::vector<int>& ident, const std::vector<bool>& registration_like,
+                          const IdentificationOptions& o, Eigen::VectorXd& th, IdentificationResult& res) {
+  const Eigen::Index N = Q.rows(), ni = static_cast<Eigen::Index>(ident.size());
+  MatrixX pred;
+  model.points(th, Q, pred);
+  const Eigen::VectorXd rn = (P - pred).rowwise().norm();
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(N);
+  if (o.huber_m > 0)
+    for (Eigen::Index i = 0; i < N; ++i) w[i] = rn[i] <= o.huber_m ? 1.0 : o.huber_m / rn[i];
+  MatrixX J;
+  jacobian(model, th, Q, ident, J);
+  for (Eigen::Index i = 0; i < N; ++i) J.middleRows<3>(3 * i) *= std::sqrt(w[i]);
+  const MatrixX A = J.transpose() * J;
+  Eigen::VectorXd scale = Eigen::VectorXd::Zero(ni), t(ni);
+  for (Eigen::Index c = 0; c < ni; ++c) {
+    const int k = ident[static_cast<std::size_t>(c)];
+    t[c] = th[k];
+    if (detail::is_joint_kind(model.params[static_cast<std::size_t>(k)].kind) && !registration_like[static_cast<std::size_t>(k)])
+      scale[c] = A(c, c);
+  }
+  if (!(scale.array() > 0).any()) return;
+  const double rss0 = w.dot(rn.cwiseAbs2()), n = 3.0 * w.sum();
+  double best_gcv = std::numeric_limits<double>::infinity(), best = 0;
+  for (const double lambda : {0.0, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0}) {
+    MatrixX M = A;
+    M.diagonal() += lambda * scale;
+    const Eigen::LDLT<MatrixX> ldlt(M);
+    const Eigen::VectorXd d = -ldlt.solve(Eigen::VectorXd(lambda * scale.cwiseProduct(t)));
+    const double rss = rss0 + (J * d).squaredNorm(), df = ldlt.solve(A).trace();
+    const double gcv = n * rss / std::max((n - df) * (n - df), 1e-300);
+    if (gcv < best_gcv * (1 - 1e-9)) best_gcv = gcv, best = lambda;
+  }
+  res.ridge = best;
+  if (best == 0) return;
+  const Eigen::VectorXd penalty = best * scale;
+  res.outliers.clear();
+  const Eigen::VectorXd rf = levenberg_marquardt(model, Q, P, ident, o, th, res, &penalty);
+  uncertainty_and_outliers(model, Q, ident, o, th, rf, res, &penalty);
 }
 
 }  // namespace
@@ -466,7 +555,7 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
     throw InputError("identify: " + std::to_string(N) + " poses give " + std::to_string(3 * N) + " equations for " +
                      std::to_string(n_par) + " parameters; measure more poses");
   const Model model{nominal, params, T_meas_base0, p_tip0};
-  IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, {}, {}, 0, 0, 0, 0, 0, 0, {}, 0};
+  IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, {}, {}, 0, 0, 0, 0, 0, 0, 0, {}, 0};
   Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
 
   std::vector<bool> registration_like(params.size(), false);
@@ -488,6 +577,7 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
     ident.erase(std::find(ident.begin(), ident.end(), worst));
     th[worst] = 0;
   }
+  if (o.ridge && !ident.empty()) ridge_toward_nominal(model, Q, P, ident, registration_like, o, th, res);
   res.rms_start_m = rms_start;
   res.rank = static_cast<int>(ident.size());
   // angles wrapped to (-pi, pi]: a zero offset of -8293.7 rad is the same joint as one of 0.24 rad

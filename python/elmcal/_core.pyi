@@ -778,6 +778,7 @@ class ParamEstimate:
 class IdentificationOptions:
     base: bool
     joint_origins: bool
+    ridge: bool
     tool_point: bool
     zero_offsets: bool
     def __init__(self, joint_origins: bool = True, zero_offsets: bool = True, base: bool = True, tool_point: bool = True, rank_tol: typing.SupportsFloat | typing.SupportsIndex = 0.001, max_iterations: typing.SupportsInt | typing.SupportsIndex = 30, huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, outlier_sigmas: typing.SupportsFloat | typing.SupportsIndex = 6.0) -> None:
@@ -811,6 +812,18 @@ class IdentificationOptions:
         ...
     @max_iterations.setter
     def max_iterations(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_std_m(self) -> float:
+        ...
+    @max_std_m.setter
+    def max_std_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_std_rad(self) -> float:
+        ...
+    @max_std_rad.setter
+    def max_std_rad(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def min_t_ratio(self) -> float:
@@ -877,6 +890,9 @@ class IdentificationResult:
         ...
     @property
     def rank(self) -> int:
+        ...
+    @property
+    def ridge(self) -> float:
         ...
     @property
     def rms_final_m(self) -> float:
@@ -1815,6 +1831,11 @@ class CalibrateResult:
     def calibration(self) -> Calibration:
         ...
     @property
+    def kinematic(self) -> typing.Any:
+        """
+        The kinematic candidate identified alone on the same poses (None without it among the candidates)
+        """
+    @property
     def report(self) -> CalibrateReport:
         ...
 class CompStatus:
@@ -1960,9 +1981,9 @@ def blocked_folds(Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 
     ...
 def calibrate(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], options: CalibrateOptions = ...) -> CalibrateResult:
     ...
-def calibrated_urdf(calibration: Calibration) -> str:
+def calibrated_urdf(calibration: Calibration, note: str = '') -> str:
     """
-    The nominal URDF with the calibration's identified joint origins and zero offsets, as text
+    The nominal URDF with the calibration's identified joint origins and zero offsets, as text; `note` as a comment
     """
 def calibration_candidates() -> list[str]:
     ...

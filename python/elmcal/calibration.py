@@ -101,15 +101,16 @@ def predict_mm(cal, Q):
 
 
 def calibrate_mm(nominal, Q, P_mm, tool_start_mm=(0, 0, 0), kinds=CANDIDATES, k=5, robust=False, seed=0, progress=None,
-                 holdout_every=0, data_name=""):
+                 holdout_every=0, data_name="", result=False):
     """elmcal::calibrate with the measured points in mm: every candidate scored on random and blocked
     folds, the chosen one fitted on all the (training) data; with holdout_every = N every Nth pose is
-    held out and scored. Returns (Calibration, its report as a dict: the JSON the core wrote into it)."""
+    held out and scored. Returns (Calibration, its report as a dict: the JSON the core wrote into it),
+    with result=True (Calibration, report, the core's CalibrateResult: its kinematic candidate)."""
     Q, P_mm = check_inputs(Q, P_mm)
     o = options(kinds, k, robust, seed, tool_start_mm, progress)
     o.holdout_every, o.data_name = int(holdout_every), str(data_name)
     res = core.calibrate(nominal, Q, P_mm / 1000.0, o)
-    return res.calibration, report_of(res.calibration)
+    return (res.calibration, report_of(res.calibration)) + ((res,) if result else ())
 
 
 def report_of(cal) -> dict:
@@ -159,8 +160,11 @@ def calibrate_data(robot, data: dict, data_path="data", holdout_every=4, tool_st
                    k=None, robust=False, seed=0, progress=None, force=False):
     """`elmcal calibrate`: a measurement dict screened (elmcal.plausibility: joints, distinct poses,
     the nominal registration; gross outliers dropped; force=True takes the data as they are) and
-    calibrated, every `holdout_every`-th kept pose held out for the report (0: none). Returns
-    (Calibration with its report inside, the report as a dict with "screening", the poses kept)."""
+    calibrated, every `holdout_every`-th kept pose held out for the report (0: none). A chosen model
+    worse than the nominal robot registered on the data, on the held-out poses, is refused (the data,
+    the robot or the tool are off) unless force=True. Returns (Calibration with its report inside, the
+    report as a dict with "screening", the poses kept, the kinematic candidate identified alone or None:
+    what a URDF can hold)."""
     from . import measurements as M
     from . import plausibility
 
@@ -173,6 +177,13 @@ def calibrate_data(robot, data: dict, data_path="data", holdout_every=4, tool_st
     kept, notes = plausibility.screen_calibration(robot, data, data_path, tool_start_mm, force)
     Q, P = np.radians(kept["joints_deg"]), kept["measured_mm"]
     k = core.CalibrateOptions().folds if k is None else k
-    cal, rep = calibrate_mm(robot, Q, P, tool_start_mm, kinds, k, robust, seed, progress, holdout_every, data_path)
+    cal, rep, res = calibrate_mm(robot, Q, P, tool_start_mm, kinds, k, robust, seed, progress, holdout_every, data_path,
+                                 result=True)
     rep["screening"] = {"poses": int(len(data["joints_deg"])), "kept": int(len(Q)), "notes": notes}
-    return cal, rep, kept
+    held = rep.get("holdout") or {}
+    if not force and "nominal" in held and rep["chosen"] in held and held[rep["chosen"]]["mean_mm"] > held["nominal"]["mean_mm"]:
+        raise InputError(f"{data_path}: the chosen model '{rep['chosen']}' is worse on the held-out poses than the nominal "
+                         f"robot registered on the data ({held[rep['chosen']]['mean_mm']:.4f} against "
+                         f"{held['nominal']['mean_mm']:.4f} mm mean): the data, the robot or the tool are off (check "
+                         "--robot and the measurement file); --force writes it anyway")
+    return cal, rep, kept, res.kinematic

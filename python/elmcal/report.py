@@ -148,6 +148,7 @@ def gather(model, data: dict, data_path="data", reregister=0, mask=None, force=F
                    "robot": "no robot (relative to the file's nominal points)" if cal.robot_free else cal.nominal.name,
                    "urdf_digest": cal.nominal_urdf_digest, "kind": cal.kind,
                    "tool_mm": [float(v) for v in cal.T_tip_tool[:3, 3] * 1000.0],
+                   "tool_found_mm": rep.get("tool_point_mm"), "tool_std_mm": rep.get("tool_point_std_mm"),
                    "calibration_data": rep.get("data"), "created": fj.get("created"),
                    "software": f"elmcal {__version__}",
                    "report_created": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")},

@@ -125,23 +125,19 @@ def test_damaged_and_old_files(twin_data, tmp_path):
 
 
 @needs_ipa
-def test_ipa_within_and_across_series(ipa_series):
+def test_ipa_within_and_across_series(ipa_series, ipa_calibrated):
     """The issue's figures: held-out every 4th pose within A <= 0.12 mm, within B <= 0.16 mm;
     across set-ups (--reregister 31) never worse than kinematic identification alone."""
     d, s = ipa_series
     rep, after = {}, {}
     for k in ("A", "B"):
-        for cand, name in ((None, "cal"), ("kinematic", "kin")):
-            extra = ["--candidates", cand] if cand else []
-            p = run("calibrate", s[k], "--robot", "ur10", "--tool-start", "0,0,109", "-o", d / f"{name}{k}.json",
-                    "--json", *extra)
-            assert p.returncode == 0, p.stderr
-            rep[name + k] = json.loads(p.stdout)
+        for name in ("cal", "kin"):
+            rep[name + k] = json.loads(ipa_calibrated[(k, name)][1].stdout)
     assert rep["calA"]["holdout"][rep["calA"]["chosen"]]["mean_mm"] <= 0.12
     assert rep["calB"]["holdout"][rep["calB"]["chosen"]]["mean_mm"] <= 0.16
     for cal, other in (("A", "B"), ("B", "A")):
         for name in ("cal", "kin"):
-            p = run("evaluate", d / f"{name}{cal}.json", s[other], "--reregister", "31", "--json")
+            p = run("evaluate", ipa_calibrated[(cal, name)][0], s[other], "--reregister", "31", "--json")
             assert p.returncode == 0, p.stderr
             after[name + cal] = json.loads(p.stdout)["after"]["mean_mm"]
         assert after["cal" + cal] <= after["kin" + cal], after

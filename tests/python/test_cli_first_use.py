@@ -6,6 +6,7 @@ import os
 import pty
 import stat
 import subprocess
+from pathlib import Path
 import sys
 import threading
 
@@ -44,13 +45,12 @@ def on_terminal(args, stdout=None):
 
 
 @pytest.fixture(scope="module")
-def ipa_cal(ipa_series, tmp_path_factory):
-    """A (kinematic) calibration of Series B; Series A was measured in another tracker set-up."""
+def ipa_cal(ipa_series, ipa_calibrated):
+    """The calibration of Series B (the session's, as `calibrate --json` made it); Series A was measured
+    in another tracker set-up."""
     _, files = ipa_series
-    out = tmp_path_factory.mktemp("cal") / "calB.json"
-    p = run("calibrate", files["B"], "--robot", "ur10", "--tool-start", "0,0,109", "--json", "-o", out)
-    assert p.returncode == 0, p.stderr
-    return out, files, p
+    out, p = ipa_calibrated[("B", "cal")]
+    return Path(out), files, p
 
 
 # --- guards -------------------------------------------------------------------------------------

@@ -45,13 +45,13 @@ def in_base_frame(cal):
 
 
 @pytest.fixture(scope="module")
-def series_a(ipa_series, tmp_path_factory):
-    """Series A calibrated (every 3rd pose: the test's time), targets in the robot's base frame, and
-    every 50th commanded pose of A as a robot program would give them."""
+def series_a(ipa_series, ipa_calibrated, tmp_path_factory):
+    """Series A calibrated (the session's calibration), targets in the robot's base frame, and every
+    50th commanded pose of A as a robot program would give them."""
     _, files = ipa_series
     d = M.read(files["A"])
     Q = np.radians(d["joints_deg"])
-    cal, _ = C.calibrate_mm(elmcal.load_robot("ur10"), Q[::3], d["measured_mm"][::3], (0, 0, 109))
+    cal = core.Calibration.load(ipa_calibrated[("A", "cal")][0])
     path = tmp_path_factory.mktemp("a") / "calA.json"
     in_base_frame(cal).save(str(path))
     idx = np.arange(0, len(Q), 50)
@@ -147,7 +147,8 @@ def wam(tmp_path_factory):
     cell = cells.Cell(robot.with_tool(T), defaults["uframe"], "", defaults["orientation"], defaults["home_deg"])
     twin = Twin.from_preset("wam7", robot.with_tool(T), seed=1)
     s = simulation.simulate(cell, twin, 1500, defaults["box"], seed=1)
-    cal, rep = C.calibrate_mm(robot, np.radians(s["joints_deg"]), s["measured_mm"], (120, 0, 80))
+    cal, rep = C.calibrate_mm(robot, np.radians(s["joints_deg"]), s["measured_mm"], (120, 0, 80),
+                              kinds=("nominal", "kinematic", "joint_harmonics"))  # what lands at the noise
     cal.save(str(d / "cal.json"))  # targets in the measurement frame (the twin's world, registered)
     v = simulation.simulate(cell, twin, 120, defaults["box"], seed=7)
     M.write(d / "targets.csv", xyz_mm=v["measured_mm"], orientation_deg=v["orientation_deg"], joints_deg=v["joints_deg"])

@@ -223,20 +223,32 @@ def rereg_mean(cal, Q, P, n=31):
     return mean_mm(P[ev] - C.predict_mm(C.reregistered(cal, Q[fit], P[fit]), Q[ev]))
 
 
-@needs_ipa
-@pytest.mark.parametrize("src,dst", [("B", "A"), ("A", "B")])
-def test_no_harmonic_count_is_worse_than_kinematic_on_another_set_up(ipa_data, src, dst):
+@pytest.fixture(scope="module")
+def kinematic_across(ipa_data):
+    """Per direction: the source's poses (a third of A: the tests' time), and the kinematic stage's error on
+    the other set-up, re-registered on 31 poses."""
     robot = elmcal.load_robot("ur10")
-    Q, P = ipa_data[src]
-    if src == "A":
-        Q, P = Q[::2], P[::2]  # half of A: the test's time
+    out = {}
+    for src, dst in (("B", "A"), ("A", "B")):
+        Q, P = ipa_data[src]
+        if src == "A":
+            Q, P = Q[::3], P[::3]
+        Qd, Pd = ipa_data[dst]
+        out[src] = (Q, P, rereg_mean(C.fit_candidate(robot, Q, P, "kinematic", (0, 0, 109)), Qd, Pd))
+    return out
+
+
+@needs_ipa
+@pytest.mark.parametrize("K", [0, 4, 8, 16, 32, 64, 128])
+@pytest.mark.parametrize("src,dst", [("B", "A"), ("A", "B")])
+def test_no_harmonic_count_is_worse_than_kinematic_on_another_set_up(ipa_data, kinematic_across, src, dst, K):
+    robot = elmcal.load_robot("ur10")
+    Q, P, kin = kinematic_across[src]
     Qd, Pd = ipa_data[dst]
-    kin = rereg_mean(C.fit_candidate(robot, Q, P, "kinematic", (0, 0, 109)), Qd, Pd)
-    for K in (0, 4, 8, 16, 32, 64, 128):
-        o = C.options(("kinematic", "joint_harmonics+compliance"), tool_start_mm=(0, 0, 109), harmonics_grid=[K])
-        r = core.calibrate(robot, Q, P / 1000.0, o)
-        e = rereg_mean(r.calibration, Qd, Pd)
-        assert e <= kin * 1.001, f"K = {K}: {src} -> {dst} {e:.3f} mm, kinematic {kin:.3f} mm ({r.report.reason})"
+    o = C.options(("kinematic", "joint_harmonics+compliance"), tool_start_mm=(0, 0, 109), harmonics_grid=[K])
+    r = core.calibrate(robot, Q, P / 1000.0, o)
+    e = rereg_mean(r.calibration, Qd, Pd)
+    assert e <= kin * 1.001, f"K = {K}: {src} -> {dst} {e:.3f} mm, kinematic {kin:.3f} mm ({r.report.reason})"
 
 
 @needs_ipa
@@ -247,11 +259,17 @@ def test_joint_1_halves_are_never_worse_than_kinematic(ipa_data, series, split):
     robot = elmcal.load_robot("ur10")
     Q, P = ipa_data[series]
     if series == "A":
-        Q, P = Q[::2], P[::2]  # half of A: the test's time
-    key = Q[:, 0]
-    train = key < np.median(key) if split == "lower" else key >= np.median(key)
-    cal, rep = C.calibrate_mm(robot, Q[train], P[train], (0, 0, 109))
-    kin = C.fit_candidate(robot, Q[train], P[train], "kinematic", (0, 0, 109))
+        Q, P = Q[::3], P[::3]  # a third of A: the test's time
+    assert_no_worse_on_the_other_half(robot, Q, P, Q[:, 0], split, (0, 0, 109))
+
+
+def assert_no_worse_on_the_other_half(robot, Q, P, key, half, tool_mm):
+    """Calibrated on the poses whose `key` lies in one half of its range and evaluated on the other with the
+    calibration's own registration, the chosen model is no worse than its kinematic stage. Returns the report."""
+    train = key < np.median(key) if half == "lower" else key >= np.median(key)
+    cal, rep = C.calibrate_mm(robot, Q[train], P[train], tool_mm)
+    kin = C.fit_candidate(robot, Q[train], P[train], "kinematic", tool_mm)
     e_cal = mean_mm(P[~train] - C.predict_mm(cal, Q[~train]))
     e_kin = mean_mm(P[~train] - C.predict_mm(kin, Q[~train]))
-    assert e_cal <= e_kin * 1.001, f"{split}: chosen '{rep['chosen']}' {e_cal:.3f} mm, kinematic {e_kin:.3f} mm"
+    assert e_cal <= e_kin * 1.001, f"{half}: chosen '{rep['chosen']}' {e_cal:.4f} mm, kinematic {e_kin:.4f} mm"
+    return rep

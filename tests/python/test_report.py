@@ -38,20 +38,23 @@ def _check_page(html_path: Path, summary: dict, n_figures: int):
 
 
 @pytest.fixture(scope="module")
-def ipa_report(ipa_series, tmp_path_factory):
-    """calibrate Series B with --report: the report of the chosen model on B's held-out poses."""
+def ipa_report(ipa_series, ipa_calibrated, tmp_path_factory):
+    """calibrate Series B with --report: the report of the chosen model on B's held-out poses (the
+    session's calibration, copied: the tests write beside it)."""
+    import shutil
+
     _, files = ipa_series
+    path, p = ipa_calibrated[("B", "cal")]
     d = tmp_path_factory.mktemp("ipa_report")
-    p = run("calibrate", files["B"], "--robot", "ur10", "--tool-start", "0,0,109", "-o", d / "calB.json",
-            "--report", d / "report", "--quiet", "--json")
-    assert p.returncode == 0, p.stderr
+    shutil.copy(path, d / "calB.json")
+    shutil.copytree(Path(path).parent / "reportB", d / "report")
     return d, json.loads(p.stdout), files
 
 
 def test_report_of_the_ipa_series_b_calibration(ipa_report):
     d, rep, files = ipa_report
     page = d / "report" / "report.html"
-    assert rep["report"] == str(page)
+    assert Path(rep["report"]).name == "report.html" and Path(rep["report"]).parent.name == "reportB"  # where calibrate wrote it
     figs = sorted(x.name for x in (d / "report").glob("*.png"))
     assert figs == ["domain_coverage.png", "errors_histogram.png", "errors_per_axis.png", "errors_per_pose.png",
                     "errors_workspace.png", "joint_errors.png"]

@@ -38,7 +38,8 @@ def register(sub) -> None:
     p.add_argument("data", help="measurement CSV with j*_deg and mx_mm,my_mm,mz_mm (the tracker frame is fine)")
     p.add_argument("--robot", required=True, help="preset name (ns12-185, ur10) or URDF path of the nominal robot")
     p.add_argument("-o", "--output", required=True, metavar="CALIBRATION.json", help="the calibration file to write")
-    p.add_argument("--urdf", metavar="FILE", help="also write the calibrated URDF (identified geometry) here")
+    p.add_argument("--urdf", metavar="FILE", help="also write the calibrated URDF here: the kinematic candidate "
+                   "identified alone (the best a URDF can hold; its held-out error is printed beside the chosen model's)")
     p.add_argument("--holdout-every", type=int_in(0, 10**6, "--holdout-every"), default=4, metavar="N",
                    help="hold out every Nth pose for the report, fitted on none (default 4; 0: none)")
     folds = core.CalibrateOptions().folds  # the C++ default
@@ -47,7 +48,9 @@ def register(sub) -> None:
     p.add_argument("--candidates", help="comma-separated subset of " + ",".join(core.calibration_candidates())
                    + " (default: all)")
     p.add_argument("--tool-start", type=_triple("--tool-start", 1e4, "x,y,z [mm]"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
-                   help="start value of the measured point (reflector) in the flange frame [mm] (default 0,0,0)")
+                   help="a hint of where the measured point (reflector) sits in the flange frame [mm]: the "
+                        "registration also starts from the flange, a linear estimate and 100 mm out along each "
+                        "flange axis, and keeps the best (default 0,0,0)")
     p.add_argument("--robust", action="store_true", help="Huber loss (0.3 mm) against outliers (default: least "
                    "squares)")
     add_seed(p, "CV folds and learned residuals")
@@ -104,23 +107,38 @@ def cmd_calibrate(args) -> int:
         _report_dir(args.report)  # before the work: a bad folder is refused first
     kinds = tuple(args.candidates.split(",")) if args.candidates else C.CANDIDATES
     with progress(args, "calibrate") as show:
-        cal, rep, data = C.calibrate_data(robot, M.read(args.data), args.data, args.holdout_every, args.tool_start,
-                                          kinds, args.cv, args.robust, args.seed, progress=show, force=args.force)
+        cal, rep, data, kin = C.calibrate_data(robot, M.read(args.data), args.data, args.holdout_every, args.tool_start,
+                                               kinds, args.cv, args.robust, args.seed, progress=show, force=args.force)
     for note in rep["screening"]["notes"]:
         print(f"warning: {note}", file=sys.stderr)
     if args.report:  # from the calibration in memory: nothing written is read back
         rep["report"] = _write_report(args, data, cal)
     cal.save(args.output)  # the core writes the whole file, its report included
     if args.urdf:
-        write_text_atomic(args.urdf, core.calibrated_urdf(cal))
+        write_text_atomic(args.urdf, core.calibrated_urdf(kin or cal, _urdf_note(rep, args, kin)))
     if args.json:
         emit(rep)
         return 0
     print(_calibration_text(robot.name, rep, args, cal))
     print(_ranges_text(robot, data["joints_deg"]))
+    if args.urdf:
+        print(f"  the URDF: {_urdf_note(rep, args, kin).split(': ', 1)[1]}")
     print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else "")
           + (f"; report {rep['report']}" if args.report else ""))
     return 0
+
+
+def _urdf_note(rep, args, kin) -> str:
+    """What the calibrated URDF is, for its comment and the terminal."""
+    held = rep.get("holdout") or {}
+    fig = lambda k: f"{held[k]['mean_mm']:.4f} mm" if k in held else "not measured"
+    what = "kinematic" if kin is not None else rep["chosen"]
+    note = (f"elmcal {core.__version__}: the '{what}' calibration of {args.data} (identified alone: the best a URDF "
+            f"can hold); held-out mean error {fig(what)}")
+    if what != rep["chosen"]:
+        note += (f"; the chosen model '{rep['chosen']}' ({fig(rep['chosen'])}) is in {args.output} (a URDF cannot hold "
+                 "its joint errors)")
+    return note
 
 
 def _report_dir(path) -> None:
@@ -193,6 +211,10 @@ def _calibration_text(robot_name, rep, args, cal) -> str:
         lines.append(f"  {kd:<28} {st['mean_mm']:8.4f} {st.get('blocked_mean_mm', 0.0):8.4f} {st['p95_mm']:8.4f} "
                      f"{st['max_mm']:8.4f} {st['time_s']:8.2f}{mark}")
     lines.append(f"  chosen '{rep['chosen']}': {rep['reason']}")
+    if "tool_point_mm" in rep:
+        t, sd = rep["tool_point_mm"], rep["tool_point_std_mm"]
+        lines.append(f"  registration: RMS {rep['registration_rms_mm']:.4f} mm; the measured point found on the tip link "
+                     f"({t[0]:.3f}, {t[1]:.3f}, {t[2]:.3f}) mm, standard error ({sd[0]:.3f}, {sd[1]:.3f}, {sd[2]:.3f}) mm")
     ident = rep.get("identification")
     if ident:
         dropped = [p.name for p in cal.parameters if not p.identified]

@@ -40,7 +40,9 @@ struct CalibrateOptions {
   int max_residual_poses = 3000;          //!< training rows of a learned residual, evenly spaced
   double huber_m = 0.0;                   //!< robust loss threshold [m] (0: least squares)
   std::uint64_t seed = 0;                 //!< folds and ELM weights
-  Vector3 tool_start_m = Vector3::Zero(); //!< start of the measured point on the tip link [m]
+  //! A hint of the measured point on the tip link [m]: the registration starts from it and from
+  //! others of its own (register_frame), so a wrong hint costs nothing.
+  Vector3 tool_start_m = Vector3::Zero();
   IdentificationOptions identification;  //!< the kinematic stage (its huber_m is huber_m above)
   JointErrorOptions joint_errors;
   //! Learned residual: hidden sizes (capped at N/2). 320 is left out: on IPA Series A it gave the same
@@ -79,6 +81,8 @@ struct CalibrateReport {
   std::vector<std::string> fold_names;  //!< every fold, random then blocked
   std::vector<bool> fold_blocked;
   double registration_rms_m = 0;
+  Vector3 tool_point_m = Vector3::Zero();      //!< the measured point on the tip link the registration found [m]
+  Vector3 tool_point_std_m = Vector3::Zero();  //!< ... its standard error per axis [m]
   std::optional<IdentificationResult> identification;  //!< kinematic stage on all the data (when a candidate used it)
   //! The joint-error fit of the chosen candidate (or of joint_harmonics) on all the data, when one used it.
   std::optional<JointErrorFit> joint_errors;
@@ -94,6 +98,10 @@ struct CalibrateReport {
 struct CalibrateResult {
   std::shared_ptr<const Calibration> calibration;
   CalibrateReport report;
+  //! The kinematic candidate identified alone on the same (training) poses, when the candidates include
+  //! it and it is not the choice (else the same as `calibration`): the best a URDF can express (the
+  //! chosen model's kinematic stage was fitted together with terms a URDF does not carry).
+  std::shared_ptr<const Calibration> kinematic;
 };
 
 //! Calibrate `nominal` from joints Q (N x dof) [rad] and measured points P (N x 3) [m]
@@ -109,8 +117,9 @@ std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, cons
                                                  const CalibrateOptions& options = {});
 
 //! The nominal URDF with the calibration's identified joint origin changes and zero offsets (a
-//! zero offset folded into the origin rotation about the joint axis), as text.
-std::string calibrated_urdf(const Calibration& calibration);
+//! zero offset folded into the origin rotation about the joint axis), as text; `note` (optional)
+//! as an XML comment at its top (what it is, what it was measured to do).
+std::string calibrated_urdf(const Calibration& calibration, const std::string& note = "");
 
 //! What a file is, from its text: "elmcal-calibration", "elmcal-model" or "" (neither).
 std::string detect_format(const std::string& text);
@@ -118,10 +127,18 @@ std::string detect_format(const std::string& text);
 //! Rigid transform (R, t) minimising sum |R a_i + t - b_i|^2 (Kabsch, no scale); rows are points.
 Transform kabsch(const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const MatrixX>& B);
 
-//! Measurement frame -> base and the measured point on the tip link: Kabsch from
-//! `tool_start_m`, then least squares through the chain (base and tool point only).
+//! Measurement frame -> base and the measured point on the tip link, found without a guess: least
+//! squares through the chain (base and tool point) from several starts of the point (the hint
+//! `tool_hint_m`, the flange, tool_point_linear, 100 mm out along each flange axis), each after a
+//! Kabsch fit; the best of them (on at most 600 evenly spaced poses) refined on all.
 IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
-                                    const Eigen::Ref<const MatrixX>& P, const Vector3& tool_start_m,
+                                    const Eigen::Ref<const MatrixX>& P, const Vector3& tool_hint_m,
                                     double huber_m = 0.0);
+
+//! A linear estimate of the measured point on the tip link [m]: P_i = R (R_i p + o_i) + t with
+//! w_al = R[:, a] p_l is linear in R, t and w (one least-squares problem per coordinate), R projected
+//! on the rotations and p read off w. Rough (the nominal chain, and p is poorly determined when the
+//! tip's orientation hardly varies), but no start is needed.
+Vector3 tool_point_linear(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P);
 
 }  // namespace elmcal

@@ -10,6 +10,7 @@
 #include <elmcal/kinematics/robot_model.hpp>
 
 #include <cmath>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -32,9 +33,20 @@ struct IdentificationOptions {
   //! is below min_t_ratio (it does not lower the predicted error: Mallows' Cp). The registration
   //! and the measured point are always kept.
   double max_abs_correlation = 0.999;  //!< bound on |correlation| between two identified parameters
-  double min_t_ratio = 1.4142135623730951;  //!< sqrt(2): kept when (value / std)^2 > 2
+  //! Kept when |value| / std > this: sqrt(2) (Mallows' Cp; 0: off). Then the ridge below on what is
+  //! kept. On a camera-measured 7-joint twin (90 poses, 0.7 mm noise, errors of 1.5 mm / 0.15 deg) the
+  //! kinematic stage's held-out error against the truth: 0.40 mm (both), 0.41 (the t-ratio), 0.46 (the
+  //! ridge), 0.51 (every determined parameter), 0.82 (elmcal 0.4's absolute bounds).
+  double min_t_ratio = 1.4142135623730951;
+  //! A ridge toward the nominal chain on the joint parameters, its strength chosen by generalized
+  //! cross-validation: a parameter the poses hardly see is shrunk rather than dropped or kept whole.
+  bool ridge = true;
   double max_abs_length_m = 0.05;      //!< physical range of a joint origin's change [m]
   double max_abs_angle_rad = 10.0 * M_PI / 180.0;  //!< ... of an origin rotation or a zero offset [rad]
+  //! Absolute bounds on a joint parameter's standard error (elmcal 0.4's rule, off by default: on
+  //! small or noisy sets they drop parameters that lower the predicted error).
+  double max_std_m = std::numeric_limits<double>::infinity();
+  double max_std_rad = std::numeric_limits<double>::infinity();
   //! What the planner assumes of a parameter it cannot measure yet: a typical deviation of this size
   //! (a length, an angle); with the predicted standard error, the same t-ratio rule (planning.hpp).
   double prior_length_m = 0.5e-3;
@@ -66,6 +78,7 @@ struct IdentificationResult {
   double condition_number = 0;    //!< s1 / sr of the scaled Jacobian
   double rms_start_m = 0, rms_final_m = 0;  //!< RMS of the point residual norms
   int iterations = 0;
+  double ridge = 0;               //!< the ridge GCV chose (relative to each joint parameter's column); 0: none
   std::vector<int> outliers;      //!< pose indices beyond outlier_sigmas robust sigmas
   double time_s = 0;
   //! Predicted measured points (N x 3) [m] in the measurement frame for joints Q (N x dof).

@@ -197,9 +197,10 @@ struct JointErrorOptions {
   double max_series_amplitude_rad = 0.5 * M_PI / 180.0;
   //! A cell (and a candidate) is eligible only when, on every blocked fold, its mean error exceeds
   //! the first stage's (its base's) by no more than the fold's noise: at most this many standard
-  //! errors of the paired difference, or at most fold_noise_share of the base's mean error there.
+  //! errors of the paired difference, or at most fold_noise_share of the base's mean error there
+  //! (2 %: 10 um on a fold at 0.5 mm, below a laser tracker's noise).
   double fold_noise_sigmas = 2.0;
-  double fold_noise_share = 0.01;
+  double fold_noise_share = 0.02;
   int threads = 0;  //!< worker threads of the CV (0: the hardware's, at most 4); results do not depend on it
 };
 
