@@ -54,7 +54,9 @@ def points_base(robot: RobotModel, Q, p_tip_m):
 
 
 def _huber(robust):
-    return 0.0003 if robust else 0.0  # 0.3 mm: a few times a good tracker's noise
+    from .plausibility import ROBUST_HUBER_M
+
+    return ROBUST_HUBER_M if robust else 0.0
 
 
 def register(robot, Q, P_mm, tool_start_mm=(0, 0, 0), robust=False):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import core
 from .core import InputError
 
 #: A nominal robot registered on real measurements misses by a few mm at most; beyond this mean it
@@ -15,6 +16,9 @@ MAX_REGISTERED_NOMINAL_MM = 50.0
 LIMIT_TOLERANCE_DEG = 1.0
 #: A pose this far from the registered nominal's median miss is a gross outlier [mm].
 GROSS_OUTLIER_MM = 10.0
+#: The screening's registration is robust (Huber at 0.3 mm: a few times a good tracker's noise), as
+#: calibrate --robust's (elmcal.calibration uses this value).
+ROBUST_HUBER_M = 0.0003
 
 
 def check_joints(robot, joints_deg, path, force=False) -> None:
@@ -59,13 +63,13 @@ def screen_registration(robot, Q_rad, P_mm, tool_start_mm, path, force=False):
     """The nominal robot registered on the poses (robustly): gross outliers named and dropped, then a
     mean miss or a scale that no robot has refused with what it probably is. Returns the mask of the
     poses kept and a list of warnings."""
-    from . import calibration as C
-
     Q, P = np.asarray(Q_rad, float), np.asarray(P_mm, float)
     keep = np.ones(len(Q), bool)
     warnings = []
-    reg = C.register(robot, Q, P, tool_start_mm, robust=True)
-    pred = C.points_base(robot, Q, np.asarray(reg.p_tip)) @ reg.T_meas_base[:3, :3].T + reg.T_meas_base[:3, 3]
+    tool_m = np.asarray(tool_start_mm, float) / 1000.0
+    register = lambda rows: core.register_frame(robot, Q[rows], P[rows] / 1000.0, tool_m, ROBUST_HUBER_M)
+    reg = register(keep)
+    pred = reg.predict(Q)
     miss = np.linalg.norm(P - pred * 1000.0, axis=1)
     out = gross_outliers(miss)
     if out.any() and out.sum() <= max(1, len(Q) // 20):  # a few gross outliers: named and dropped
@@ -74,8 +78,8 @@ def screen_registration(robot, Q_rad, P_mm, tool_start_mm, path, force=False):
                         f"{miss[rows].max():.4g} mm, the others' median {np.median(miss[~out]):.3g} mm): pose "
                         + ", ".join(str(i + 1) for i in rows[:20]) + (" ..." if len(rows) > 20 else ""))
         keep = ~out
-        reg = C.register(robot, Q[keep], P[keep], tool_start_mm, robust=True)
-        pred = C.points_base(robot, Q[keep], np.asarray(reg.p_tip)) @ reg.T_meas_base[:3, :3].T + reg.T_meas_base[:3, 3]
+        reg = register(keep)
+        pred = reg.predict(Q[keep])
         miss = np.linalg.norm(P[keep] - pred * 1000.0, axis=1)
     if force:
         return keep, warnings
@@ -83,7 +87,8 @@ def screen_registration(robot, Q_rad, P_mm, tool_start_mm, path, force=False):
     if mean > MAX_REGISTERED_NOMINAL_MM:
         # the spread against the nominal robot's at the start point (a registration on points at the wrong
         # scale moves its measured point metres away, and its prediction spreads with it)
-        a, b = C.points_base(robot, Q[keep], np.asarray(tool_start_mm, float) / 1000.0) * 1000.0, P[keep]
+        F = robot.fk_chain(Q[keep])
+        a, b = (np.einsum("nij,j->ni", F[:, :3, :3], tool_m) + F[:, :3, 3]) * 1000.0, P[keep]
         scale = float(np.sqrt(((b - b.mean(0)) ** 2).sum() / max(((a - a.mean(0)) ** 2).sum(), 1e-300)))
         if not 0.67 < scale < 1.5:
             hint = (f"the measured points spread {scale:.3g} times as far as the robot's: "

@@ -70,3 +70,61 @@ def test_elm_defaults_are_the_cpp_option_struct():
     # the binding's keyword defaults are the struct's too
     o = core.ElmOptions(hidden=d.hidden)
     assert (o.alpha, o.seed, o.chunk_rows, o.init, o.solver) == (d.alpha, d.seed, d.chunk_rows, d.init, d.solver)
+
+
+def _module_imports():
+    """Every module of the package and the package modules it imports, at its top or inside a function."""
+    mods = {}
+    for f in sorted(PKG.rglob("*.py")):
+        rel = f.relative_to(PKG.parent).with_suffix("")
+        name = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+        mods[name] = f
+    graph = {}
+    for name, f in mods.items():
+        pkg = name if f.name == "__init__.py" else name.rsplit(".", 1)[0]
+        deps = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = ".".join(pkg.split(".")[:len(pkg.split(".")) - node.level + 1] if node.level else [])
+                base = ".".join(x for x in (base, node.module or "") if x) if node.level else (node.module or "")
+                for a in node.names:
+                    deps.add(f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base)
+            elif isinstance(node, ast.Import):
+                deps |= {a.name for a in node.names}
+        graph[name] = {d for d in deps if d in mods and d != name}
+    return graph
+
+
+def test_no_two_modules_import_each_other():
+    """The package's modules import downwards only: no cycle, counting the imports made inside functions
+    (calibration and plausibility imported each other)."""
+    graph = _module_imports()
+
+    def reaches(a, b):
+        seen, todo = set(), [a]
+        while todo:
+            for m in graph[todo.pop()] - seen:
+                if m == b:
+                    return True
+                seen.add(m)
+                todo.append(m)
+        return False
+
+    cycles = sorted({tuple(sorted((a, b))) for a in graph for b in graph[a] if reaches(b, a)})
+    assert cycles == [], cycles
+
+
+def test_the_command_line_starts_without_the_heavy_libraries():
+    """`import elmcal.cli` (every command's start) loads no scikit-learn, SciPy, matplotlib, Jinja2 or
+    tqdm: each loads where a command needs it (scikit-learn with the first estimator: `elmcal --help`
+    took 1.5 s with it, 0.25 s without, most of that NumPy)."""
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-X", "importtime", "-c", "import elmcal.cli"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    loaded = {line.split("|")[-1].strip() for line in p.stderr.splitlines() if line.startswith("import time:")}
+    heavy = {m for m in loaded if m.split(".")[0] in {"sklearn", "scipy", "matplotlib", "jinja2", "tqdm", "pandas"}}
+    assert heavy == set(), sorted(heavy)[:10]
+    assert "elmcal.cli" in loaded
+    assert elmcal.ELMRegressor.__name__ == "ELMRegressor"  # the estimators still load on first use
