@@ -53,10 +53,14 @@ add_library(elmcal
   cpp/src/planning.cpp
   cpp/src/joint_error_model.cpp
   cpp/src/joint_errors.cpp
+  cpp/src/joint_error_solve.cpp
+  cpp/src/joint_error_domain.cpp
   cpp/src/joint_error_design.cpp
   cpp/src/folds.cpp
   cpp/src/calibration.cpp
-  cpp/src/calibration_file.cpp
+  cpp/src/calibration_file_write.cpp
+  cpp/src/calibration_file_read.cpp
+  cpp/src/calibration_file_check.cpp
   cpp/src/domain.cpp
   cpp/src/calibrate.cpp
   cpp/src/calibrate_report.cpp
@@ -106,7 +110,8 @@ if(ELMCAL_BUILD_PYTHON)
   find_package(Python 3.8 REQUIRED COMPONENTS Interpreter Development.Module)
   find_package(pybind11 CONFIG REQUIRED)
   pybind11_add_module(_core MODULE cpp/python/bindings.cpp cpp/python/bind_kinematics.cpp cpp/python/bind_elm.cpp
-  cpp/python/bind_calibration.cpp)
+  cpp/python/bind_calibration.cpp cpp/python/bind_identification.cpp cpp/python/bind_joint_errors.cpp
+  cpp/python/bind_compensation.cpp)
   target_link_libraries(_core PRIVATE elmcal::elmcal)
   install(TARGETS _core LIBRARY DESTINATION elmcal COMPONENT python)
   install(DIRECTORY data/robots data/twins data/thesis DESTINATION elmcal COMPONENT python)

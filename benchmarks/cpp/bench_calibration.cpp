@@ -3,7 +3,8 @@
 // Joints are the calibration's measured configurations when the file has them, else uniform inside
 // the harmonic ranges. Prints median, p99 and worst [us] of predict_base (joint errors, learned
 // residual, domain check), of the whole Compensator::update (fixed point or Newton + IK) seeded
-// near the answer, of CompensationStream::next without seeds, and of the hard inputs, each re-timed.
+// near the answer, of CompensationStream::next without seeds and seeded on nominal targets (as
+// elmcal-controller runs it), and of the hard inputs, each re-timed.
 #include <elmcal/compensation/compensator.hpp>
 #include <elmcal/core/error.hpp>
 
@@ -208,6 +209,26 @@ int main(int argc, char** argv) {
     }
     report("CompensationStream::next, no seeds", t);
     std::printf("  status ok %d of %d without seeds\n", stream.counts()[0], n);
+    // As elmcal-controller runs it: the target where the nominal robot puts joints q (a commanded
+    // pose: the step does the whole correction), seeded by q, with the pose's orientation or
+    // without (the orientation rule: the nominal's at the seed).
+    for (const bool orient : {true, false}) {
+      CompensationStream s2(comp);
+      iters = 0;
+      for (int i = 0; i < n; ++i) {
+        const JointVector& q = qs[static_cast<std::size_t>(i)];
+        StreamTarget st;
+        st.T_frame_target = comp.T_base_targets().inverse() * comp.robot().fk(q);
+        st.T_frame_target.translation() = cal->T_base_targets().inverse() * (comp.robot().fk_chain(q) * cal->T_tip_tool().translation());
+        st.has_orientation = orient;
+        st.q_seed = q;
+        CompensatorOutput out;
+        t[static_cast<std::size_t>(i)] = time_us([&] { s2.next(st, out); });
+        iters += out.iterations;
+      }
+      report(orient ? "CompensationStream::next, seeded, nominal targets" : "  ... without orientation (the rule)", t);
+      std::printf("  status ok %d of %d, %.2f iterations per step\n", s2.counts()[0], n, static_cast<double>(iters) / n);
+    }
     hard_inputs(comp, qs);
   } catch (const Error& e) {
     std::fprintf(stderr, "elmcal-bench-calibration: error: %s\n", e.what());

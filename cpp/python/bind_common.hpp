@@ -3,6 +3,7 @@
 #include <elmcal/kinematics/comau.hpp>
 #include <elmcal/core/error.hpp>
 #include <elmcal/core/types.hpp>
+#include <elmcal/calibration/calibration.hpp>
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
@@ -93,8 +94,28 @@ inline Vector6 vec6(const Array& q, const char* what) {
 
 using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+//! pybind11 holders cannot be shared_ptr<const T>: Python holds shared_ptr<Calibration> to the
+//! same immutable object (no method of it mutates; the const is cast away only for the holder).
+using CalPtr = std::shared_ptr<Calibration>;
+inline CalPtr hold(std::shared_ptr<const Calibration> c) { return std::const_pointer_cast<Calibration>(std::move(c)); }
+
+inline MatrixX joints_matrix(const Array& Q, int dof, const char* what) {
+  const py::ssize_t N = check_joint_array(Q, dof, what);
+  const py::ssize_t rows = N == 0 ? 1 : N;
+  return Eigen::Map<const RowMat>(Q.data(), rows, dof);
+}
+
+//! str or os.PathLike -> path text
+inline std::string path_of(const py::object& p) { return py::module_::import("os").attr("fspath")(p).cast<std::string>(); }
+
 void bind_kinematics(py::module_& m);
 void bind_elm(py::module_& m);
-void bind_calibration(py::module_& m);
+void bind_calibration(py::module_& m);  // bind_calibration.cpp: registers the four below, then its own
+void bind_identification(py::module_& m);  // bind_identification.cpp
+void bind_planning(py::module_& m);
+void bind_joint_error_model(py::module_& m);  // bind_joint_errors.cpp
+void bind_joint_error_fit(py::module_& m);
+void bind_compensator_types(py::module_& m);  // bind_compensation.cpp
+void bind_compensator(py::module_& m);
 
 }  // namespace elmcal::py_bind

@@ -536,6 +536,58 @@ std::vector<JointErrorParts> variants_of(const std::vector<std::string>& ks) {
 
 namespace {
 
+// Every candidate, fold by fold (folds in parallel): fit on the fold's training rows, score on its
+// test rows; rep.cv gets each candidate's scores (time_of: its time so far, the folds' added).
+PoseErrors score_candidates(const Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                            const std::vector<CvFold>& folds, const std::vector<std::string>& ks, const Stages& st,
+                            const CalibrateOptions& o, const std::function<void(const std::string&, double)>& progress,
+                            const std::vector<double>& time_of, CalibrateReport& rep) {
+  std::vector<std::vector<double>> d_random(ks.size()), d_blocked(ks.size());
+  PoseErrors per_pose(ks.size(), std::vector<std::vector<double>>(folds.size()));
+  std::vector<std::vector<double>> fold_means(ks.size(), std::vector<double>(folds.size(), 0.0));
+  std::vector<std::vector<double>> fold_time(ks.size(), std::vector<double>(folds.size(), 0.0));
+  std::atomic<std::size_t> done{0};
+  parallel_for(folds.size(), o.joint_errors.threads, [&](std::size_t f) {
+    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(folds.size()) + " (" + folds[f].name + "): candidates",
+             static_cast<double>(done++) / static_cast<double>(folds.size()));
+    const MatrixX Qt = rows_of(Q, folds[f].test), Pt = rows_of(P, folds[f].test);
+    for (std::size_t c = 0; c < ks.size(); ++c) {
+      const auto t = std::chrono::steady_clock::now();
+      const int fi = static_cast<int>(f);
+      const auto cal = pl.fit(ks[c], Q, P, folds[f].train, st.of(ks[c], fi), st.model_of(ks[c], fi));
+      const MatrixX pred = cal->predict(Qt);
+      double sum = 0;
+      for (Eigen::Index r = 0; r < Qt.rows(); ++r) {
+        const double e = (Pt.row(r) - pred.row(r)).norm();
+        per_pose[c][f].push_back(e);
+        sum += e;
+      }
+      fold_means[c][f] = sum / static_cast<double>(Qt.rows());
+      fold_time[c][f] = seconds_since(t);
+    }
+  });
+  for (std::size_t f = 0; f < folds.size(); ++f)
+    for (std::size_t c = 0; c < ks.size(); ++c) {
+      auto& d = folds[f].blocked ? d_blocked[c] : d_random[c];
+      d.insert(d.end(), per_pose[c][f].begin(), per_pose[c][f].end());
+    }
+  for (std::size_t c = 0; c < ks.size(); ++c) {
+    const Errors e = stats(d_random[c]);
+    CandidateScore s;
+    s.kind = ks[c];
+    s.mean_m = e.mean;
+    s.rms_m = e.rms;
+    s.p95_m = e.p95;
+    s.max_m = e.max;
+    s.blocked_mean_m = stats(d_blocked[c]).mean;
+    s.fold_mean_m = fold_means[c];
+    s.time_s = time_of[c];
+    for (double t : fold_time[c]) s.time_s += t;
+    rep.cv.push_back(std::move(s));
+  }
+  return per_pose;
+}
+
 CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                                const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -579,50 +631,7 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
     for (const auto& k : ks)
       if (recipe(k).joint_errors != JointErrorParts::None && !recipe(k).learned) charge(k, dt);
   }
-  // Every candidate, fold by fold (folds in parallel): fit on the fold's training rows, score on its test rows.
-  std::vector<std::vector<double>> d_random(ks.size()), d_blocked(ks.size());
-  PoseErrors per_pose(ks.size(), std::vector<std::vector<double>>(folds.size()));
-  std::vector<std::vector<double>> fold_means(ks.size(), std::vector<double>(folds.size(), 0.0));
-  std::vector<std::vector<double>> fold_time(ks.size(), std::vector<double>(folds.size(), 0.0));
-  std::atomic<std::size_t> done{0};
-  parallel_for(folds.size(), o.joint_errors.threads, [&](std::size_t f) {
-    progress("fold " + std::to_string(f + 1) + "/" + std::to_string(folds.size()) + " (" + folds[f].name + "): candidates",
-             static_cast<double>(done++) / static_cast<double>(folds.size()));
-    const MatrixX Qt = rows_of(Q, folds[f].test), Pt = rows_of(P, folds[f].test);
-    for (std::size_t c = 0; c < ks.size(); ++c) {
-      const auto t = std::chrono::steady_clock::now();
-      const int fi = static_cast<int>(f);
-      const auto cal = pl.fit(ks[c], Q, P, folds[f].train, st.of(ks[c], fi), st.model_of(ks[c], fi));
-      const MatrixX pred = cal->predict(Qt);
-      double sum = 0;
-      for (Eigen::Index r = 0; r < Qt.rows(); ++r) {
-        const double e = (Pt.row(r) - pred.row(r)).norm();
-        per_pose[c][f].push_back(e);
-        sum += e;
-      }
-      fold_means[c][f] = sum / static_cast<double>(Qt.rows());
-      fold_time[c][f] = seconds_since(t);
-    }
-  });
-  for (std::size_t f = 0; f < folds.size(); ++f)
-    for (std::size_t c = 0; c < ks.size(); ++c) {
-      auto& d = folds[f].blocked ? d_blocked[c] : d_random[c];
-      d.insert(d.end(), per_pose[c][f].begin(), per_pose[c][f].end());
-      time_of[c] += fold_time[c][f];
-    }
-  for (std::size_t c = 0; c < ks.size(); ++c) {
-    const Errors e = stats(d_random[c]);
-    CandidateScore s;
-    s.kind = ks[c];
-    s.mean_m = e.mean;
-    s.rms_m = e.rms;
-    s.p95_m = e.p95;
-    s.max_m = e.max;
-    s.blocked_mean_m = stats(d_blocked[c]).mean;
-    s.fold_mean_m = fold_means[c];
-    s.time_s = time_of[c];
-    rep.cv.push_back(std::move(s));
-  }
+  const PoseErrors per_pose = score_candidates(pl, Q, P, folds, ks, st, o, progress, time_of, rep);
   for (const auto& [parts, fit] : st.je)
     for (const auto& k : ks)
       if (recipe(k).joint_errors == parts && !recipe(k).learned) rep.joint_error_fits.push_back({k, fit});

@@ -71,23 +71,64 @@ bool is_registration_name(const std::string& n) {
   return std::any_of(std::begin(names), std::end(names), [&](const char* m) { return n == m; });
 }
 
+// A robot-free error model: a fitted ELM with 3 outputs (3 inputs on points), its domain over its
+// own inputs, and nothing else.
+void check_robot_free(const Calibration::Parts& parts) {
+  if (!parts.residual) throw InputError("calibration: a file without a robot must hold an error model (residual)");
+  if (!parts.parameters.empty() || !parts.joint_errors.empty())
+    throw InputError("calibration: an error model without a robot has no kinematic parameters or joint errors");
+  const LearnedResidual& r = *parts.residual;
+  if (!r.elm.is_fitted() || r.elm.n_outputs() != 3 || (r.inputs == ResidualInputs::Point && r.elm.n_inputs() != 3))
+    throw InputError("calibration: an error model must be a fitted ELM with 3 outputs (and 3 inputs on points)");
+  if (r.domain_inputs != r.inputs || !r.input_joints.empty())
+    throw InputError("calibration: a robot-free error model's domain must be over its own inputs");
+  if (!r.domain.empty() && (r.domain.lower.size() != r.elm.n_inputs() ||
+                            (r.domain.samples.rows() && r.domain.samples.cols() != r.elm.n_inputs())))
+    throw InputError("calibration: the error model's domain must have " + std::to_string(r.elm.n_inputs()) + " inputs");
+  if (r.inputs == ResidualInputs::Joints && r.elm.n_inputs() > kMaxJoints)
+    throw InputError("calibration: at most " + std::to_string(kMaxJoints) + " joint inputs");
+}
+
+// The joint-error term's correction (with those of files of elmcal 0.4 and before, per series): joint
+// parameters the file has (identified), the measured point, the registration.
+std::vector<ParamDelta> term_correction_of(const Calibration::Parts& parts) {
+  std::vector<ParamDelta> term_correction = parts.joint_errors.correction();
+  for (const JointHarmonics& h : parts.joint_errors.joints())
+    if (h.harmonics >= 0) term_correction.insert(term_correction.end(), h.correction.begin(), h.correction.end());
+  for (const ParamDelta& d : term_correction) {
+    const bool tool = d.name == "tool.x" || d.name == "tool.y" || d.name == "tool.z";
+    const bool known = std::any_of(parts.parameters.begin(), parts.parameters.end(),
+                                   [&](const ParamEstimate& p) { return p.name == d.name && p.identified; });
+    if (!tool && !is_registration_name(d.name) && (!known || d.name.rfind("base.", 0) == 0))
+      throw InputError("calibration: the joint errors' correction names '" + d.name +
+                       "', which is no identified joint parameter, tool.x|y|z or base.x|y|z|rx|ry|rz");
+  }
+  return term_correction;
+}
+
+// The learned residual of a robot with dof joints: its inputs, outputs and domain.
+void check_residual(const LearnedResidual& r, int dof) {
+  for (int j : r.input_joints)
+    if (j < 0 || j >= dof)
+      throw InputError("calibration: the learned residual's input joint " + std::to_string(j + 1) + " is not a joint");
+  const int n_in = r.inputs == ResidualInputs::Joints
+                       ? (r.input_joints.empty() ? dof : static_cast<int>(r.input_joints.size()))
+                       : 3;
+  if (!r.elm.is_fitted() || r.elm.n_outputs() != 3 || r.elm.n_inputs() != n_in)
+    throw InputError("calibration: the learned residual must be a fitted ELM with " + std::to_string(n_in) +
+                     " inputs and 3 outputs");
+  const Eigen::Index n_dom = r.domain_inputs == ResidualInputs::Joints ? dof : 3;
+  if (!r.domain.empty() && (r.domain.lower.size() != n_dom || r.domain.upper.size() != n_dom ||
+                            (r.domain.samples.rows() && r.domain.samples.cols() != n_dom)))
+    throw InputError("calibration: the residual's domain must have " + std::to_string(n_dom) + " inputs (" +
+                     residual_inputs_name(r.domain_inputs) + ")");
+}
+
 }  // namespace
 
 std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   if (parts.nominal_urdf.empty()) {  // a robot-free error model: a learned residual and nothing else
-    if (!parts.residual) throw InputError("calibration: a file without a robot must hold an error model (residual)");
-    if (!parts.parameters.empty() || !parts.joint_errors.empty())
-      throw InputError("calibration: an error model without a robot has no kinematic parameters or joint errors");
-    const LearnedResidual& r = *parts.residual;
-    if (!r.elm.is_fitted() || r.elm.n_outputs() != 3 || (r.inputs == ResidualInputs::Point && r.elm.n_inputs() != 3))
-      throw InputError("calibration: an error model must be a fitted ELM with 3 outputs (and 3 inputs on points)");
-    if (r.domain_inputs != r.inputs || !r.input_joints.empty())
-      throw InputError("calibration: a robot-free error model's domain must be over its own inputs");
-    if (!r.domain.empty() && (r.domain.lower.size() != r.elm.n_inputs() ||
-                              (r.domain.samples.rows() && r.domain.samples.cols() != r.elm.n_inputs())))
-      throw InputError("calibration: the error model's domain must have " + std::to_string(r.elm.n_inputs()) + " inputs");
-    if (r.inputs == ResidualInputs::Joints && r.elm.n_inputs() > kMaxJoints)
-      throw InputError("calibration: at most " + std::to_string(kMaxJoints) + " joint inputs");
+    check_robot_free(parts);
     parts.residual->domain.sort_samples();
     parts.T_meas_base = parts.T_tip_tool = Transform::Identity();
     parts.residual->T_base_frame = Transform::Identity();
@@ -108,36 +149,8 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
                      std::to_string(nominal->dof()));
   if (!parts.joint_errors.compliance().empty() && parts.joint_errors.dof() != nominal->dof())
     throw InputError("calibration: gravity compliance needs the joint errors of all " + std::to_string(nominal->dof()) + " joints");
-  // The joint-error term's correction (with those of files of elmcal 0.4 and before, per series): joint
-  // parameters the file has (identified), the measured point, the registration.
-  std::vector<ParamDelta> term_correction = parts.joint_errors.correction();
-  for (const JointHarmonics& h : parts.joint_errors.joints())
-    if (h.harmonics >= 0) term_correction.insert(term_correction.end(), h.correction.begin(), h.correction.end());
-  for (const ParamDelta& d : term_correction) {
-    const bool tool = d.name == "tool.x" || d.name == "tool.y" || d.name == "tool.z";
-    const bool known = std::any_of(parts.parameters.begin(), parts.parameters.end(),
-                                   [&](const ParamEstimate& p) { return p.name == d.name && p.identified; });
-    if (!tool && !is_registration_name(d.name) && (!known || d.name.rfind("base.", 0) == 0))
-      throw InputError("calibration: the joint errors' correction names '" + d.name +
-                       "', which is no identified joint parameter, tool.x|y|z or base.x|y|z|rx|ry|rz");
-  }
-  if (parts.residual) {
-    const LearnedResidual& r = *parts.residual;
-    for (int j : r.input_joints)
-      if (j < 0 || j >= nominal->dof())
-        throw InputError("calibration: the learned residual's input joint " + std::to_string(j + 1) + " is not a joint");
-    const int n_in = r.inputs == ResidualInputs::Joints
-                         ? (r.input_joints.empty() ? nominal->dof() : static_cast<int>(r.input_joints.size()))
-                         : 3;
-    if (!r.elm.is_fitted() || r.elm.n_outputs() != 3 || r.elm.n_inputs() != n_in)
-      throw InputError("calibration: the learned residual must be a fitted ELM with " + std::to_string(n_in) +
-                       " inputs and 3 outputs");
-    const Eigen::Index n_dom = r.domain_inputs == ResidualInputs::Joints ? nominal->dof() : 3;
-    if (!r.domain.empty() && (r.domain.lower.size() != n_dom || r.domain.upper.size() != n_dom ||
-                              (r.domain.samples.rows() && r.domain.samples.cols() != n_dom)))
-      throw InputError("calibration: the residual's domain must have " + std::to_string(n_dom) + " inputs (" +
-                       residual_inputs_name(r.domain_inputs) + ")");
-  }
+  const std::vector<ParamDelta> term_correction = term_correction_of(parts);
+  if (parts.residual) check_residual(*parts.residual, nominal->dof());
   if (!parts.T_meas_base.matrix().allFinite() || !parts.T_tip_tool.matrix().allFinite())
     throw InputError("calibration: non-finite registration or tool");
   if (parts.residual) parts.residual->domain.sort_samples();  // contains() searches them in this order

@@ -72,11 +72,61 @@ std::vector<CvFold> random_folds(Eigen::Index N, int k, std::uint64_t seed) {
   return out;
 }
 
+namespace {
+
+// The two sides of the median of v (one value per row): "<what> lower half" and "upper half", one
+// partition, when each side has min_block rows.
+void add_halves(const std::vector<Eigen::Index>& rows, const std::vector<double>& v, std::size_t min_block,
+                const std::string& what, int& part, std::vector<CvFold>& out) {
+  const std::size_t n = rows.size();
+  std::vector<double> s = v;
+  std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(n / 2), s.end());
+  const double med = s[n / 2];
+  CvFold lo, hi;
+  for (std::size_t k = 0; k < n; ++k) {
+    (v[k] < med ? lo.test : hi.test).push_back(rows[k]);
+    (v[k] < med ? hi.train : lo.train).push_back(rows[k]);
+  }
+  if (lo.test.size() < min_block || hi.test.size() < min_block) return;
+  lo.name = what + " lower half";
+  hi.name = what + " upper half";
+  for (CvFold* f : {&lo, &hi}) {
+    f->partition = part;
+    f->blocked = true;
+    out.push_back(std::move(*f));
+  }
+  ++part;
+}
+
+// Leave one cluster out (k-means of X's rows): one partition, the clusters of min_block rows.
+void add_clusters(const MatrixX& X, const std::vector<Eigen::Index>& rows, int clusters, std::size_t min_block,
+                  const std::string& what, int& part, std::vector<CvFold>& out) {
+  const std::vector<int> lab = kmeans(X, rows, clusters);
+  std::vector<CvFold> cf(static_cast<std::size_t>(clusters));
+  for (std::size_t k = 0; k < rows.size(); ++k)
+    for (int q = 0; q < clusters; ++q) (lab[k] == q ? cf[static_cast<std::size_t>(q)].test : cf[static_cast<std::size_t>(q)].train).push_back(rows[k]);
+  bool any = false;
+  for (int q = 0; q < clusters; ++q) {
+    CvFold& f = cf[static_cast<std::size_t>(q)];
+    if (f.test.size() < min_block || f.train.size() < min_block) continue;
+    f.name = what + " cluster " + std::to_string(q + 1) + "/" + std::to_string(clusters);
+    f.partition = part;
+    f.blocked = true;
+    out.push_back(std::move(f));
+    any = true;
+  }
+  if (any) ++part;
+}
+
+}  // namespace
+
 std::vector<CvFold> blocked_folds(const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
                                   double min_range_rad, int clusters, int max_rows, int first_partition,
                                   const PoseLoads* loads) {
   const Eigen::Index N = Q.rows();
   if (P.rows() != N || P.cols() != 3) throw InputError("blocked folds: points must be N x 3");
+  if (loads && (loads->values.rows() != N || loads->names.size() != static_cast<std::size_t>(loads->values.cols())))
+    throw InputError("blocked folds: the gravity loads must have one row per pose and one name per column");
   std::vector<Eigen::Index> rows(static_cast<std::size_t>(N));
   std::iota(rows.begin(), rows.end(), 0);
   if (max_rows > 1 && N > max_rows) {
@@ -88,103 +138,36 @@ std::vector<CvFold> blocked_folds(const Eigen::Ref<const MatrixX>& Q, const Eige
   std::vector<CvFold> out;
   int part = first_partition;
   const std::size_t min_block = std::max<std::size_t>(12, n / 10);
-  for (Eigen::Index j = 0; j < Q.cols(); ++j) {
+  auto column = [&](const auto& M, Eigen::Index c) {
     std::vector<double> v;
-    for (Eigen::Index i : rows) v.push_back(Q(i, j));
-    std::vector<double> s = v;
-    std::sort(s.begin(), s.end());
-    if (s.back() - s.front() < min_range_rad) continue;
-    const double med = s[s.size() / 2];
-    CvFold lo, hi;
-    for (std::size_t k = 0; k < n; ++k) {
-      (v[k] < med ? lo.test : hi.test).push_back(rows[k]);
-      (v[k] < med ? hi.train : lo.train).push_back(rows[k]);
-    }
-    if (lo.test.size() < min_block || hi.test.size() < min_block) continue;
-    lo.name = "joint " + std::to_string(j + 1) + " lower half";
-    hi.name = "joint " + std::to_string(j + 1) + " upper half";
-    for (CvFold* f : {&lo, &hi}) {
-      f->partition = part;
-      f->blocked = true;
-      out.push_back(std::move(*f));
-    }
-    ++part;
+    for (Eigen::Index i : rows) v.push_back(M(i, c));
+    return v;
+  };
+  // Joint halves: each joint that moves by min_range_rad, the two sides of its median.
+  for (Eigen::Index j = 0; j < Q.cols(); ++j) {
+    const std::vector<double> v = column(Q, j);
+    const auto mm = std::minmax_element(v.begin(), v.end());
+    if (*mm.second - *mm.first >= min_range_rad) add_halves(rows, v, min_block, "joint " + std::to_string(j + 1), part, out);
   }
   // Gravity-load halves: each column of `loads` (a joint's gravity torque lever over the poses), the
   // two sides of its median: the loads a compliance was fitted on, and the others.
-  if (loads) {
-    if (loads->values.rows() != N || loads->names.size() != static_cast<std::size_t>(loads->values.cols()))
-      throw InputError("blocked folds: the gravity loads must have one row per pose and one name per column");
-    for (Eigen::Index c = 0; c < loads->values.cols(); ++c) {
-      std::vector<double> v;
-      for (Eigen::Index i : rows) v.push_back(loads->values(i, c));
-      std::vector<double> s = v;
-      std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(n / 2), s.end());
-      const double med = s[n / 2];
-      CvFold lo, hi;
-      for (std::size_t k = 0; k < n; ++k) {
-        (v[k] < med ? lo.test : hi.test).push_back(rows[k]);
-        (v[k] < med ? hi.train : lo.train).push_back(rows[k]);
-      }
-      if (lo.test.size() < min_block || hi.test.size() < min_block) continue;
-      const std::string& what = loads->names[static_cast<std::size_t>(c)];
-      lo.name = "gravity load on " + what + " lower half";
-      hi.name = "gravity load on " + what + " upper half";
-      for (CvFold* f : {&lo, &hi}) {
-        f->partition = part;
-        f->blocked = true;
-        out.push_back(std::move(*f));
-      }
-      ++part;
-    }
-  }
+  if (loads)
+    for (Eigen::Index c = 0; c < loads->values.cols(); ++c)
+      add_halves(rows, column(loads->values, c), min_block, "gravity load on " + loads->names[static_cast<std::size_t>(c)], part, out);
   // Workspace halves: along each principal axis of the points, the two sides of the median.
-  {
-    MatrixX X(static_cast<Eigen::Index>(n), 3);
-    for (std::size_t k = 0; k < n; ++k) X.row(static_cast<Eigen::Index>(k)) = P.row(rows[k]);
-    const MatrixX Xc = X.rowwise() - X.colwise().mean();
-    Eigen::SelfAdjointEigenSolver<Matrix3> es(Matrix3(Xc.transpose() * Xc));
-    for (int a = 2; a >= 0; --a) {  // the largest spread first
-      const VectorX v = Xc * es.eigenvectors().col(a);
-      std::vector<double> sv(v.data(), v.data() + v.size());
-      std::nth_element(sv.begin(), sv.begin() + static_cast<std::ptrdiff_t>(n / 2), sv.end());
-      const double med = sv[n / 2];
-      CvFold lo, hi;
-      for (std::size_t k = 0; k < n; ++k) {
-        (v[static_cast<Eigen::Index>(k)] < med ? lo.test : hi.test).push_back(rows[k]);
-        (v[static_cast<Eigen::Index>(k)] < med ? hi.train : lo.train).push_back(rows[k]);
-      }
-      if (lo.test.size() < min_block || hi.test.size() < min_block) continue;
-      lo.name = "workspace axis " + std::to_string(3 - a) + " lower half";
-      hi.name = "workspace axis " + std::to_string(3 - a) + " upper half";
-      for (CvFold* f : {&lo, &hi}) {
-        f->partition = part;
-        f->blocked = true;
-        out.push_back(std::move(*f));
-      }
-      ++part;
-    }
+  MatrixX X(static_cast<Eigen::Index>(n), 3);
+  for (std::size_t k = 0; k < n; ++k) X.row(static_cast<Eigen::Index>(k)) = P.row(rows[k]);
+  const MatrixX Xc = X.rowwise() - X.colwise().mean();
+  Eigen::SelfAdjointEigenSolver<Matrix3> es(Matrix3(Xc.transpose() * Xc));
+  for (int a = 2; a >= 0; --a) {  // the largest spread first
+    const VectorX v = Xc * es.eigenvectors().col(a);
+    add_halves(rows, std::vector<double>(v.data(), v.data() + v.size()), min_block, "workspace axis " + std::to_string(3 - a), part, out);
   }
   // Clusters of the workspace (the points) and of joint space (the joint vectors): leave one out.
-  if (clusters >= 2 && n >= static_cast<std::size_t>(clusters) * min_block)
-    for (const bool joints : {false, true}) {
-      const MatrixX X = joints ? MatrixX(Q) : MatrixX(P);
-      const std::vector<int> lab = kmeans(X, rows, clusters);
-      std::vector<CvFold> cf(static_cast<std::size_t>(clusters));
-      for (std::size_t k = 0; k < n; ++k)
-        for (int q = 0; q < clusters; ++q) (lab[k] == q ? cf[static_cast<std::size_t>(q)].test : cf[static_cast<std::size_t>(q)].train).push_back(rows[k]);
-      bool any = false;
-      for (int q = 0; q < clusters; ++q) {
-        CvFold& f = cf[static_cast<std::size_t>(q)];
-        if (f.test.size() < min_block || f.train.size() < min_block) continue;
-        f.name = std::string(joints ? "joint-space" : "workspace") + " cluster " + std::to_string(q + 1) + "/" + std::to_string(clusters);
-        f.partition = part;
-        f.blocked = true;
-        out.push_back(std::move(f));
-        any = true;
-      }
-      if (any) ++part;
-    }
+  if (clusters >= 2 && n >= static_cast<std::size_t>(clusters) * min_block) {
+    add_clusters(MatrixX(P), rows, clusters, min_block, "workspace", part, out);
+    add_clusters(MatrixX(Q), rows, clusters, min_block, "joint-space", part, out);
+  }
   return out;
 }
 

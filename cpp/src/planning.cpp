@@ -351,6 +351,64 @@ void check_options(const PlanOptions& o, Eigen::Index pool) {
   if (o.max_poses < 0) bad("max_poses must be >= 0");
 }
 
+void check_pool(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q) {
+  if (Q.rows() == 0) throw InputError("plan: the pool of candidate poses is empty");
+  if (Q.cols() != nominal.dof())
+    throw InputError("plan: expected " + std::to_string(nominal.dof()) + " joint columns, got " + std::to_string(Q.cols()));
+  if (!Q.allFinite()) throw InputError("plan: the pool has non-finite joints");
+  for (Eigen::Index i = 0; i < Q.rows(); ++i)
+    if (!nominal.within_limits(Q.row(i).transpose(), 1e-9))
+      throw InputError("plan: pool pose " + std::to_string(i + 1) + " lies outside the joint limits of '" +
+                       nominal.name() + "'");
+}
+
+// The observability of the chosen set, scaled by its own columns (as identify() reports it).
+void observability(const IdentificationJacobian& ij, const std::vector<Eigen::Index>& chosen, PlanResult& res) {
+  const Eigen::Index r = static_cast<Eigen::Index>(ij.identified.size());
+  MatrixX Jc(3 * static_cast<Eigen::Index>(chosen.size()), r);
+  for (std::size_t k = 0; k < chosen.size(); ++k)
+    for (Eigen::Index c = 0; c < r; ++c)
+      Jc.block<3, 1>(3 * static_cast<Eigen::Index>(k), c) = ij.J.block<3, 1>(3 * chosen[k], ij.identified[static_cast<std::size_t>(c)]);
+  for (Eigen::Index c = 0; c < r; ++c) Jc.col(c) /= std::max(Jc.col(c).norm(), 1e-300);
+  const Eigen::VectorXd sv = Eigen::JacobiSVD<MatrixX>(Jc).singularValues();
+  res.observability_index = std::exp(sv.array().max(1e-300).log().mean()) / std::sqrt(static_cast<double>(chosen.size()));
+  res.condition_number = sv[0] / std::max(sv[sv.size() - 1], 1e-300);
+}
+
+// Per joint with cells: the cells reachable and covered, and the widest stretch between neighbouring
+// chosen angles (or the range's ends) less the pool's own widest hole inside it: a gap where the pool
+// has poses to offer.
+std::vector<PlanCoverage> coverage_of(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Cells& cells,
+                                      const std::vector<Eigen::Index>& chosen) {
+  const Eigen::Index M = Q.rows();
+  std::vector<PlanCoverage> out;
+  for (std::size_t s = 0; s < cells.joints.size(); ++s) {
+    PlanCoverage pc;
+    pc.joint = nominal.joint(cells.joints[s]).joint_name;
+    for (std::size_t c = 0; c < cells.count[s].size(); ++c) {
+      pc.cells += cells.reachable[s][c];
+      pc.covered += cells.reachable[s][c] && cells.count[s][c] > 0;
+    }
+    // the widest stretch between neighbouring chosen angles (or the range's ends) less the pool's own
+    // widest hole inside it: a gap where the pool has poses to offer
+    std::vector<double> v{cells.lo[s]}, pool_angles(static_cast<std::size_t>(M));
+    for (Eigen::Index i : chosen) v.push_back(Q(i, cells.joints[s]));
+    v.push_back(cells.hi[s]);
+    for (Eigen::Index i = 0; i < M; ++i) pool_angles[static_cast<std::size_t>(i)] = Q(i, cells.joints[s]);
+    std::sort(v.begin(), v.end());
+    std::sort(pool_angles.begin(), pool_angles.end());
+    for (std::size_t k = 1; k < v.size(); ++k) {
+      auto a = std::lower_bound(pool_angles.begin(), pool_angles.end(), v[k - 1]);
+      const auto b = std::upper_bound(a, pool_angles.end(), v[k]);
+      double hole = 0;
+      for (auto it = a; it != b && std::next(it) != b; ++it) hole = std::max(hole, *std::next(it) - *it);
+      pc.max_gap_rad = std::max(pc.max_gap_rad, v[k] - v[k - 1] - hole);
+    }
+    out.push_back(pc);
+  }
+  return out;
+}
+
 std::string mm(double m) {
   std::ostringstream os;
   os.precision(3);
@@ -363,14 +421,7 @@ std::string mm(double m) {
 PlanResult plan_poses(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Transform& T_meas_base,
                       const Vector3& p_tip, const PlanOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
-  if (Q.rows() == 0) throw InputError("plan: the pool of candidate poses is empty");
-  if (Q.cols() != nominal.dof())
-    throw InputError("plan: expected " + std::to_string(nominal.dof()) + " joint columns, got " + std::to_string(Q.cols()));
-  if (!Q.allFinite()) throw InputError("plan: the pool has non-finite joints");
-  for (Eigen::Index i = 0; i < Q.rows(); ++i)
-    if (!nominal.within_limits(Q.row(i).transpose(), 1e-9))
-      throw InputError("plan: pool pose " + std::to_string(i + 1) + " lies outside the joint limits of '" +
-                       nominal.name() + "'");
+  check_pool(nominal, Q);
   check_options(o, Q.rows());
 
   IdentificationJacobian ij = identification_jacobian(nominal, Q, T_meas_base, p_tip, o.identification);
@@ -449,41 +500,8 @@ PlanResult plan_poses(const RobotModel& nominal, const Eigen::Ref<const MatrixX>
   }
   res.predicted_rms_m = rms_of(design.mean_trace());
   res.predicted_measured_rms_m = std::sqrt(res.predicted_rms_m * res.predicted_rms_m + 3 * s2);
-  {  // observability of the chosen set, scaled by its own columns (as identify() reports it)
-    MatrixX Jc(3 * static_cast<Eigen::Index>(chosen.size()), r);
-    for (std::size_t k = 0; k < chosen.size(); ++k)
-      for (Eigen::Index c = 0; c < r; ++c)
-        Jc.block<3, 1>(3 * static_cast<Eigen::Index>(k), c) =
-            ij.J.block<3, 1>(3 * chosen[k], ij.identified[static_cast<std::size_t>(c)]);
-    for (Eigen::Index c = 0; c < r; ++c) Jc.col(c) /= std::max(Jc.col(c).norm(), 1e-300);
-    const Eigen::VectorXd sv = Eigen::JacobiSVD<MatrixX>(Jc).singularValues();
-    res.observability_index = std::exp(sv.array().max(1e-300).log().mean()) / std::sqrt(static_cast<double>(chosen.size()));
-    res.condition_number = sv[0] / std::max(sv[sv.size() - 1], 1e-300);
-  }
-  for (std::size_t s = 0; s < cells.joints.size(); ++s) {
-    PlanCoverage pc;
-    pc.joint = nominal.joint(cells.joints[s]).joint_name;
-    for (std::size_t c = 0; c < cells.count[s].size(); ++c) {
-      pc.cells += cells.reachable[s][c];
-      pc.covered += cells.reachable[s][c] && cells.count[s][c] > 0;
-    }
-    // the widest stretch between neighbouring chosen angles (or the range's ends) less the pool's own
-    // widest hole inside it: a gap where the pool has poses to offer
-    std::vector<double> v{cells.lo[s]}, pool_angles(static_cast<std::size_t>(M));
-    for (Eigen::Index i : chosen) v.push_back(Q(i, cells.joints[s]));
-    v.push_back(cells.hi[s]);
-    for (Eigen::Index i = 0; i < M; ++i) pool_angles[static_cast<std::size_t>(i)] = Q(i, cells.joints[s]);
-    std::sort(v.begin(), v.end());
-    std::sort(pool_angles.begin(), pool_angles.end());
-    for (std::size_t k = 1; k < v.size(); ++k) {
-      auto a = std::lower_bound(pool_angles.begin(), pool_angles.end(), v[k - 1]);
-      const auto b = std::upper_bound(a, pool_angles.end(), v[k]);
-      double hole = 0;
-      for (auto it = a; it != b && std::next(it) != b; ++it) hole = std::max(hole, *std::next(it) - *it);
-      pc.max_gap_rad = std::max(pc.max_gap_rad, v[k] - v[k - 1] - hole);
-    }
-    res.coverage.push_back(pc);
-  }
+  observability(ij, chosen, res);
+  res.coverage = coverage_of(nominal, Q, cells, chosen);
   res.selected = order_for_travel(Q, chosen, res.travel_rad);
   res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
