@@ -27,7 +27,8 @@ void bind_compensator_types(py::module_& m) {
       .def_readwrite("max_iterations", &CompensatorOptions::max_iterations)
       .def_readwrite("max_correction_m", &CompensatorOptions::max_correction_m)
       .def_readwrite("policy", &CompensatorOptions::policy)
-      .def_readwrite("max_ik_iterations", &CompensatorOptions::max_ik_iterations);
+      .def_readwrite("max_ik_iterations", &CompensatorOptions::max_ik_iterations)
+      .def_readwrite("orientation_tolerance_rad", &CompensatorOptions::orientation_tolerance_rad);
   py::class_<CompensatorOutput>(m, "CompensatorOutput")
       .def_property_readonly("T_frame_command", [](const CompensatorOutput& o) -> Eigen::Matrix4d { return o.T_frame_command.matrix(); })
       .def_property_readonly("q_command", [](const CompensatorOutput& o) -> Eigen::VectorXd { return o.q_command; })

@@ -361,8 +361,9 @@ Vector3 Calibration::predict_base(const double* q, DomainPolicy policy, Predicti
   return predict_impl(q, policy, flags, nullptr);
 }
 
-Vector3 Calibration::predict_base_known(const double* q, DomainPolicy policy, const PredictionFlags& known) const noexcept {
-  return predict_impl(q, policy, nullptr, &known);
+Vector3 Calibration::predict_base_known(const double* q, DomainPolicy policy, const PredictionFlags& known,
+                                        PredictionFlags* flags) const noexcept {
+  return predict_impl(q, policy, flags, &known);
 }
 
 Vector3 Calibration::predict_impl(const double* q, DomainPolicy policy, PredictionFlags* flags,

@@ -83,9 +83,10 @@ Compensator::Compensator(std::shared_ptr<const Calibration> calibration, Compens
   if (!cal_) throw InputError("compensator: no calibration");
   if (!(opt_.tolerance_m > 0) || opt_.max_iterations < 1 || !(opt_.max_correction_m > 0) ||
       !std::isfinite(opt_.tolerance_m) || !std::isfinite(opt_.max_correction_m) || opt_.max_iterations > 10000 ||
-      opt_.max_ik_iterations < 1 || opt_.max_ik_iterations > 10000)
-    throw InputError("compensator: tolerance_m and max_correction_m must be finite and > 0, max_iterations and "
-                     "max_ik_iterations in 1..10000");
+      opt_.max_ik_iterations < 1 || opt_.max_ik_iterations > 10000 || !(opt_.orientation_tolerance_rad > 0) ||
+      !std::isfinite(opt_.orientation_tolerance_rad))
+    throw InputError("compensator: tolerance_m, orientation_tolerance_rad and max_correction_m must be finite and > 0, "
+                     "max_iterations and max_ik_iterations in 1..10000");
   if (cal_->robot_free())
     throw InputError("compensator: this is an error model fitted without a robot (elmcal fit without --robot): "
                      "compensation needs the robot's kinematics. Re-run 'elmcal fit DATA --robot ROBOT -o MODEL.json'");
@@ -220,6 +221,8 @@ struct Compensator::Iterate {
   JointVector seed;
   bool clamped = false, converged = false;
   PredictionFlags known;  // domain flags of the calibration's prediction
+  PredictionFlags at_q;   // ... at q, when the last evaluation was there (at_q_valid)
+  bool at_q_valid = false;
 };
 
 CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& out) const noexcept {
@@ -329,8 +332,10 @@ CompStatus Compensator::joint_newton(Iterate& s, CompensatorOutput& out) const n
   }
   JointVector q = s.q;
   if (!into_limits(*robot_, q, s.seed)) return CompStatus::Unreachable;
-  PredictionFlags f;
-  cal_->predict_base(q.data(), opt_.policy, &f);
+  // The domain where the command lands: the last evaluation's when it was at these joints (a learned
+  // residual's search aside: that one is made again), else evaluated.
+  PredictionFlags f = s.at_q;
+  if (!s.at_q_valid || q != s.q || cal_->residual()) cal_->predict_base(q.data(), opt_.policy, &f);
   out.in_domain = f.ok();
   Transform T = s.T_target;
   T.translation() = s.c;
@@ -350,14 +355,17 @@ bool Compensator::newton_attempt(Iterate& s, CompensatorOutput& out) const noexc
     out.iterations += 1;
     const Transform F = robot_->fk_unchecked(s.q);
     const Vector3 f = k == 0 ? cal_->predict_base(s.q.data(), opt_.policy, &s.known)
-                             : cal_->predict_base_known(s.q.data(), opt_.policy, s.known);
+                             : cal_->predict_base_known(s.q.data(), opt_.policy, s.known, &s.at_q);
+    if (k == 0) s.at_q = s.known;
+    s.at_q_valid = true;
     Vector6 err;
     err.head<3>() = s.p_t - f;
     const Eigen::AngleAxisd aa(s.T_target.linear() * F.linear().transpose());
     err.tail<3>() = aa.angle() * aa.axis();
     s.c = F.translation();
     out.predicted_error_m = f - s.c;
-    if (err.head<3>().norm() < opt_.tolerance_m && err.tail<3>().norm() < 1e-8) {
+    const double e_p = err.head<3>().norm(), e_o = err.tail<3>().norm();
+    if (e_p < opt_.tolerance_m && e_o < opt_.orientation_tolerance_rad) {
       s.converged = true;
       return true;
     }
@@ -378,9 +386,11 @@ bool Compensator::newton_attempt(Iterate& s, CompensatorOutput& out) const noexc
     last = now;
     if (!min_norm_step(J, err, dq)) return false;
     s.q += dq;
+    s.at_q_valid = false;
     // Linear convergence at the observed rate: when the step just taken is predicted to leave well
-    // under half the tolerance, stop without evaluating the model once more.
-    if (k > 0 && now * (now / prev) < 0.5 * opt_.tolerance_m && err.tail<3>().norm() < 1e-8) {
+    // under half of each tolerance, stop without evaluating the model once more.
+    const double rate = k > 0 ? now / prev : 1.0;
+    if (k > 0 && e_p * rate < 0.5 * opt_.tolerance_m && e_o * rate < 0.5 * opt_.orientation_tolerance_rad) {
       s.c = robot_->fk_unchecked(s.q).translation();
       s.converged = true;
       return true;

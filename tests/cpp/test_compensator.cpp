@@ -207,6 +207,61 @@ TEST(Compensator, NewtonIkForOtherChains) {
   EXPECT_EQ(elmcal_test::allocation_count() - before, 0);
 }
 
+// Newton's domain at the command: taken from its last evaluation when that was at the command's
+// joints (a target at its answer: one evaluation), evaluated anew otherwise; either way the status
+// is the one a fresh prediction at the command's joints gives, inside and outside the coverage.
+TEST(Compensator, NewtonDomainAtTheCommandIsTheFreshPredictions) {
+  const RobotModel ur10 = RobotModel::preset("ur10");
+  Calibration::Parts parts;
+  parts.nominal_urdf = ur10.urdf();
+  std::vector<JointHarmonics> hs(6);
+  for (int j = 0; j < 6; ++j) {
+    JointHarmonics& h = hs[static_cast<std::size_t>(j)];
+    h.harmonics = 2;
+    h.offset_rad = 3e-4;
+    h.sin_rad = VectorX::Constant(2, 2e-4);
+    h.cos_rad = VectorX::Constant(2, -1e-4);
+    h.lower_rad = -0.5;
+    h.upper_rad = 0.5;
+    h.coverage_rad = {{-0.5, 0.5}};
+    h.fade_rad = 0.2;
+  }
+  hs[1].coverage_rad = {{-2.0, -0.5}};  // shoulder lift: the arm above the table
+  hs[1].lower_rad = -2.0;
+  hs[2].coverage_rad = {{0.5, 2.0}};
+  hs[2].upper_rad = 2.0;
+  hs[4].coverage_rad = {{0.3, 1.3}};  // wrist 2 away from its singularity
+  hs[4].upper_rad = 1.3;
+  parts.joint_errors = JointErrorModel(hs, 0.0);
+  parts.cell.targets_in_measurement_frame = false;
+  const Compensator c(Calibration::create(parts), {});
+  ASSERT_FALSE(c.analytic_ik());
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-0.4, 0.4);
+  int inside = 0, outside = 0;
+  for (int i = 0; i < 200; ++i) {
+    JointVector q(6);
+    q << u(rng), -1.2 + u(rng), 1.2 + u(rng), u(rng), 0.8 + u(rng), u(rng);
+    if (i % 2) q[0] = 0.6 + std::abs(u(rng));  // joint 1 beyond its coverage (and fade, for some)
+    CompensatorInput in;
+    in.T_frame_target = c.robot().fk(q);
+    in.T_frame_target.translation() = c.calibration().predict_base(q.data());  // at its answer: joints q
+    in.q_seed = q;
+    CompensatorOutput out;
+    const CompStatus st = c.update(in, out);
+    ASSERT_TRUE(st == CompStatus::Ok || st == CompStatus::OutsideDomain) << to_string(st);
+    ASSERT_EQ(out.q_command.size(), 6);
+    PredictionFlags fresh;
+    c.calibration().predict_base(out.q_command.data(), DomainPolicy::Skip, &fresh);
+    EXPECT_EQ(out.in_domain, fresh.ok()) << i;
+    EXPECT_EQ(st == CompStatus::Ok, fresh.ok()) << i;
+    if (i % 2 == 0) EXPECT_EQ(out.iterations, 1) << i;  // at its answer inside the coverage: one evaluation
+    (fresh.ok() ? inside : outside) += 1;
+  }
+  EXPECT_GT(inside, 50);
+  EXPECT_GT(outside, 50);
+}
+
 // A 7-joint arm (wam7) with joint errors: Newton in joint space with minimum-norm steps lands the
 // predicted real point on the target, keeps the seed's redundancy, allocates nothing per step; the
 // stream seeds targets without joints from the calibration's references; hard targets are answered.

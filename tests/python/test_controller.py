@@ -34,8 +34,10 @@ def test_loop_json_stats_bad_lines_and_twin(model):
             "--cycle-ms", "0.4", "--twin", "thesis", "--output", str(out), "--json")
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
-    assert set(s) >= {"cycles", "latency_us", "deadline_misses", "status"}
-    assert set(s["latency_us"]) == {"p50", "p99", "max"}
+    assert set(s) >= {"cycles", "compensation_us", "cycle_us", "deadline_misses", "status"}
+    assert set(s["compensation_us"]) == set(s["cycle_us"]) == {"p50", "p99", "max"}
+    # the whole cycle holds the compensation (and the rings around it)
+    assert s["cycle_us"]["p50"] >= s["compensation_us"]["p50"] and s["cycle_us"]["max"] >= s["compensation_us"]["max"]
     assert s["cycles"] == 4
     assert s["status"]["bad_line"] == 2 and s["status"]["ok"] == 3 and s["status"]["unreachable"] == 1
     assert "line 5 skipped: 'oops' is not a number" in p.stderr

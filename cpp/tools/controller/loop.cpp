@@ -66,17 +66,16 @@ constexpr std::size_t kRing = 4096;
 
 }  // namespace
 
-LoopResult run_loop(const Compensator& comp, TargetReader& reader, const LoopOptions& o,
-                    const std::function<void(const BadLine&)>& bad_line,
-                    const std::function<void(const CycleResult&)>& result) {
-  LoopResult r;
-  r.scheduling = "normal scheduling";
-  Ring<Target> in(kRing);
-  Ring<CycleResult> out(kRing);
-  std::atomic<bool> read_done{false}, loop_done{false};
-  std::exception_ptr read_error, write_error;
+namespace {
+
+// The reader's thread: targets into the ring (bad lines reported and skipped) until the input ends.
+struct ReaderThread {
+  explicit ReaderThread(Ring<Target>& r) : ring(r) {}
+  Ring<Target>& ring;
+  std::atomic<bool> done{false};
   std::atomic<std::size_t> bad{0};
-  std::thread rd([&] {
+  std::exception_ptr error;
+  void operator()(TargetReader& reader, const std::function<void(const BadLine&)>& bad_line) {
     try {
       Target t;
       BadLine b;
@@ -86,49 +85,77 @@ LoopResult run_loop(const Compensator& comp, TargetReader& reader, const LoopOpt
           bad_line(b);
           continue;
         }
-        while (!in.push(t)) std::this_thread::sleep_for(std::chrono::microseconds(50));
+        while (!ring.push(t)) std::this_thread::sleep_for(std::chrono::microseconds(50));
       }
     } catch (...) {
-      read_error = std::current_exception();
+      error = std::current_exception();
     }
-    read_done = true;
-  });
-  std::thread wr([&] {
+    done = true;
+  }
+};
+
+// The writer's thread: results out of the ring, in order, until the loop is done and the ring empty.
+struct WriterThread {
+  WriterThread(Ring<CycleResult>& r, std::atomic<bool>& done) : ring(r), loop_done(done) {}
+  Ring<CycleResult>& ring;
+  std::atomic<bool>& loop_done;
+  std::exception_ptr error;
+  void operator()(const std::function<void(const CycleResult&)>& result) {
     try {
       CycleResult c;
       while (true) {
-        if (out.pop(c)) {
+        if (ring.pop(c)) {
           result(c);
           continue;
         }
         if (loop_done) {
-          if (!out.pop(c)) break;
+          if (!ring.pop(c)) break;
           result(c);
           continue;
         }
         std::this_thread::sleep_for(std::chrono::microseconds(100));
       }
     } catch (...) {
-      write_error = std::current_exception();
+      error = std::current_exception();
       loop_done = true;
     }
-  });
-  if (o.rt) {
-    sched_param sp{};
-    sp.sched_priority = 80;
-    const bool fifo = sched_setscheduler(0, SCHED_FIFO, &sp) == 0;
-    const bool locked = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
-    prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);
-    r.scheduling = std::string(fifo ? "SCHED_FIFO 80" : "SCHED_FIFO refused") + (locked ? ", memory locked" : ", mlockall refused");
   }
+};
+
+std::string go_realtime() {
+  sched_param sp{};
+  sp.sched_priority = 80;
+  const bool fifo = sched_setscheduler(0, SCHED_FIFO, &sp) == 0;
+  const bool locked = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
+  prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);
+  return std::string(fifo ? "SCHED_FIFO 80" : "SCHED_FIFO refused") + (locked ? ", memory locked" : ", mlockall refused");
+}
+
+double us_between(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::micro>(b - a).count(); }
+
+}  // namespace
+
+LoopResult run_loop(const Compensator& comp, TargetReader& reader, const LoopOptions& o,
+                    const std::function<void(const BadLine&)>& bad_line,
+                    const std::function<void(const CycleResult&)>& result) {
+  LoopResult r;
+  r.scheduling = "normal scheduling";
+  Ring<Target> in(kRing);
+  Ring<CycleResult> out(kRing);
+  std::atomic<bool> loop_done{false};
+  ReaderThread rdr(in);
+  WriterThread wtr(out, loop_done);
+  std::thread rd([&] { rdr(reader, bad_line); });
+  std::thread wr([&] { wtr(result); });
+  if (o.rt) r.scheduling = go_realtime();
   const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double, std::milli>(o.cycle_ms));
   CompensationStream stream(comp);
   auto next = Clock::now();
   CycleResult c;
-  while (!write_error) {
+  while (!wtr.error) {
     if (!in.pop(c.target)) {  // nothing read yet: the reader is behind, or done
-      if (read_done && !in.pop(c.target)) break;
-      if (!read_done) {
+      if (rdr.done && !in.pop(c.target)) break;
+      if (!rdr.done) {
         ++r.starved;
         std::this_thread::sleep_for(std::chrono::microseconds(20));
         continue;
@@ -145,21 +172,22 @@ LoopResult run_loop(const Compensator& comp, TargetReader& reader, const LoopOpt
     st.q_seed = c.target.q_seed;
     c.status = stream.next(st, c.out);
     const auto t1 = Clock::now();
-    r.latency.add(std::chrono::duration<double, std::micro>(t1 - t0).count());
+    while (!out.push(c) && !wtr.error) std::this_thread::sleep_for(std::chrono::microseconds(20));
+    r.cycle.add(us_between(t0, Clock::now()));
+    r.latency.add(us_between(t0, t1));
     if (!o.fast) {
-      r.wake_late.add(std::chrono::duration<double, std::micro>(t0 - next).count());
+      r.wake_late.add(us_between(next, t0));
       if (t1 - next > period) ++r.deadline_misses;
     }
     ++r.cycles;
-    while (!out.push(c) && !write_error) std::this_thread::sleep_for(std::chrono::microseconds(20));
   }
   loop_done = true;
   rd.join();  // the reader ends at the end of its input
   wr.join();
-  if (read_error) std::rethrow_exception(read_error);
-  if (write_error) std::rethrow_exception(write_error);
+  if (rdr.error) std::rethrow_exception(rdr.error);
+  if (wtr.error) std::rethrow_exception(wtr.error);
   r.counts = stream.counts();
-  r.bad_lines = bad;
+  r.bad_lines = rdr.bad;
   return r;
 }
 

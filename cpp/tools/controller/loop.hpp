@@ -42,7 +42,10 @@ struct CycleResult {
 struct LoopResult {
   std::size_t cycles = 0, bad_lines = 0;
   std::array<int, kCompStatusCount> counts{};
-  LatencyHistogram latency, wake_late;  //!< the update call; how late the loop woke (not with fast)
+  LatencyHistogram latency;    //!< the compensation alone: CompensationStream::next
+  LatencyHistogram cycle;      //!< the loop's whole cycle: the target from the reader's ring, the
+                               //!< compensation, the result into the writer's ring (not the wait for the period)
+  LatencyHistogram wake_late;  //!< how late the loop woke (not with fast)
   int deadline_misses = 0, starved = 0;  //!< starved: cycles that waited for the reader
   std::string scheduling;
 };

@@ -1,7 +1,7 @@
 // elmcal-controller: emulates the controller-side compensation loop. Loads a calibration file
 // (or an elmcal-model file with its robot), reads target poses (CSV file or stdin; targets.cpp),
 // runs CompensationStream::next once per cycle at a fixed period or as fast as possible (loop.cpp:
-// targets stream in and commands stream out) and emits joint commands as CSV with latency,
+// targets stream in and commands stream out) and emits joint commands as CSV with timing (the compensation alone, the whole cycle),
 // deadline and status statistics (report.cpp).
 // This file only parses the options, calls and prints.
 #include "report.hpp"

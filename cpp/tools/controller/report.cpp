@@ -66,9 +66,9 @@ Stats stats(const LoopResult& r, const LoopOptions& o, const ThesisTwin* twin) {
   Stats s;
   s.cycles = r.cycles;
   s.cycle_ms = o.fast ? 0.0 : o.cycle_ms;
-  s.p50_us = r.latency.percentile(0.5);
-  s.p99_us = r.latency.percentile(0.99);
-  s.max_us = r.latency.max_us;
+  auto percentiles = [](const LatencyHistogram& h) { return Percentiles{h.percentile(0.5), h.percentile(0.99), h.max_us}; };
+  s.compensation = percentiles(r.latency);
+  s.cycle = percentiles(r.cycle);
   s.wake_late_p99_us = r.wake_late.percentile(0.99);
   s.deadline_misses = r.deadline_misses;
   s.scheduling = r.scheduling;
@@ -82,7 +82,8 @@ Stats stats(const LoopResult& r, const LoopOptions& o, const ThesisTwin* twin) {
 nlohmann::json to_json(const Stats& s) {
   nlohmann::json j = {{"cycles", s.cycles},
                       {"cycle_ms", s.cycle_ms > 0 ? nlohmann::json(s.cycle_ms) : nlohmann::json(nullptr)},
-                      {"latency_us", {{"p50", s.p50_us}, {"p99", s.p99_us}, {"max", s.max_us}}},
+                      {"compensation_us", {{"p50", s.compensation.p50}, {"p99", s.compensation.p99}, {"max", s.compensation.max}}},
+                      {"cycle_us", {{"p50", s.cycle.p50}, {"p99", s.cycle.p99}, {"max", s.cycle.max}}},
                       {"deadline_misses", s.deadline_misses},
                       {"scheduling", s.scheduling},
                       {"status", s.status}};
@@ -98,7 +99,9 @@ std::string to_text(const Stats& s) {
   os.precision(3);
   os << "elmcal-controller: " << s.cycles << " cycles ("
      << (s.cycle_ms > 0 ? "cycle " + std::to_string(s.cycle_ms) + " ms" : std::string("as fast as possible"))
-     << "), latency p50 " << s.p50_us << " us, p99 " << s.p99_us << " us, max " << s.max_us << " us; deadline misses "
+     << "), compensation (CompensationStream::next) p50 " << s.compensation.p50 << " us, p99 " << s.compensation.p99
+     << " us, max " << s.compensation.max << " us; whole cycle (rings in and out) p50 " << s.cycle.p50 << " us, p99 "
+     << s.cycle.p99 << " us; deadline misses "
      << s.deadline_misses << "; wake-up lateness p99 ";
   os.precision(1);
   os << s.wake_late_p99_us << " us; " << s.scheduling << "\n  status:";

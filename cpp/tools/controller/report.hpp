@@ -35,10 +35,17 @@ class ThesisTwin {
   comau::Config cfg_;
 };
 
+//! p50, p99 and max of a histogram [us].
+struct Percentiles {
+  double p50 = 0, p99 = 0, max = 0;
+};
+
 struct Stats {
   std::size_t cycles = 0;
   double cycle_ms = 0;  //!< 0: as fast as possible
-  double p50_us = 0, p99_us = 0, max_us = 0, wake_late_p99_us = 0;
+  Percentiles compensation;  //!< CompensationStream::next alone (no I/O: the reader and writer threads fill and empty rings)
+  Percentiles cycle;         //!< the loop's whole cycle: ring in, compensation, ring out (not the wait for the period)
+  double wake_late_p99_us = 0;
   int deadline_misses = 0;
   std::string scheduling;
   std::map<std::string, int> status;

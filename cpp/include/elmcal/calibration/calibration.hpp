@@ -146,9 +146,12 @@ class Calibration {
   //! `base_tilt` (optional): the compliance's tilt of the whole arm about the base origin [rad].
   bool joint_errors_at(const double* q, double* dq, DomainPolicy policy = DomainPolicy::Skip,
                        std::uint32_t* uncovered = nullptr, Vector3* base_tilt = nullptr) const noexcept;
-  //! As predict_base, with the domain decision given (no domain checks): for iterations
-  //! that move q by far less than the domain's scale (the compensator's fixed point).
-  Vector3 predict_base_known(const double* q, DomainPolicy policy, const PredictionFlags& known) const noexcept;
+  //! As predict_base, with the learned residual's domain decision given (its nearest-sample search
+  //! skipped): for iterations that move q by far less than the domain's scale (the compensator's
+  //! fixed point). `flags` (optional): the joint-error term's flags at q (computed: they are cheap)
+  //! and the residual's as given.
+  Vector3 predict_base_known(const double* q, DomainPolicy policy, const PredictionFlags& known,
+                             PredictionFlags* flags = nullptr) const noexcept;
   //! True when the prediction depends on the joints only through the nominal point (no
   //! identified joint parameters, no joint errors, a learned residual on the point with its
   //! domain over the point): then predict_from_point() gives it without joints (an error

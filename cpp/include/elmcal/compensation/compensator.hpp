@@ -43,6 +43,9 @@ constexpr int kCompStatusCount = 6;
 
 struct CompensatorOptions {
   double tolerance_m = 1e-7;       //!< fixed-point stop: change of the command [m]
+  //! joint-space Newton's stop on the orientation [rad] (arms without a closed form): 1e-6 rad moves
+  //! a point 0.1 um at 100 mm, far under any arm's orientation repeatability (~1e-4 rad)
+  double orientation_tolerance_rad = 1e-6;
   int max_iterations = 20;         //!< fixed-point (or joint-space Newton) budget per target
   double max_correction_m = 0.01;  //!< bound on |target - command| [m]; the step is clamped beyond it
   DomainPolicy policy = DomainPolicy::Skip;
