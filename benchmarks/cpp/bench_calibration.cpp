@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <random>
 #include <string>
@@ -52,6 +53,22 @@ std::vector<JointVector> samples(const Calibration& cal, int n) {
     qs.push_back(q);
   }
   return qs;
+}
+
+// The machine's own jitter for work of `us` microseconds: a fixed arithmetic loop (no memory
+// traffic, no branches to mispredict) timed n times the same way; its median, p99 and max.
+void machine_jitter(double us, int n) {
+  volatile double sink = 0;
+  long iters = 64;
+  auto work = [&] {
+    double x = 1;
+    for (long i = 0; i < iters; ++i) x = std::sqrt(x + static_cast<double>(i));
+    sink = x;
+  };
+  while (time_us(work) < us) iters = iters * 5 / 4 + 1;
+  std::vector<double> t(static_cast<std::size_t>(n));
+  for (auto& v : t) v = time_us(work);
+  report("machine: fixed work of that median, timed alike", t);
 }
 
 // The slowest inputs a cell meets: each timed `reps` times with and without a seed; the worst.
@@ -228,6 +245,10 @@ int main(int argc, char** argv) {
       }
       report(orient ? "CompensationStream::next, seeded, nominal targets" : "  ... without orientation (the rule)", t);
       std::printf("  status ok %d of %d, %.2f iterations per step\n", s2.counts()[0], n, static_cast<double>(iters) / n);
+      if (!orient) {  // the floor a p99 meets here: this machine's jitter for work of that length
+        std::sort(t.begin(), t.end());
+        machine_jitter(t[t.size() / 2], n);
+      }
     }
     hard_inputs(comp, qs);
   } catch (const Error& e) {
