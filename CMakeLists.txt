@@ -63,6 +63,7 @@ add_library(elmcal
   cpp/src/calibration_file_check.cpp
   cpp/src/domain.cpp
   cpp/src/calibrate.cpp
+  cpp/src/registration.cpp
   cpp/src/calibrate_report.cpp
   cpp/src/calibration_stages.cpp
   cpp/src/atomic_file.cpp

@@ -11,7 +11,7 @@ namespace elmcal::py_bind {
 
 namespace {
 
-// the ELM itself: options, fit report, Elm
+// the ELM's enums, options and fit report
 void bind_elm_core(py::module_& m) {
   // --- ELM --------------------------------------------------------------------------
   py::enum_<Activation>(m, "Activation")
@@ -63,7 +63,10 @@ void bind_elm_core(py::module_& m) {
       .def_readonly("rank", &FitReport::rank)
       .def_readonly("underdetermined", &FitReport::underdetermined)
       .def_readonly("warning", &FitReport::warning);
+}
 
+// the Elm
+void bind_elm_model(py::module_& m) {
   py::class_<Elm>(m, "Elm")
       .def(py::init<const ElmOptions&>(), py::arg("options"))
       .def("fit", [](Elm& e, const Eigen::Ref<const MatrixX>& X, const Eigen::Ref<const MatrixX>& Y) {
@@ -149,6 +152,7 @@ void bind_elm_files(py::module_& m) {
 
 void bind_elm(py::module_& m) {
   bind_elm_core(m);
+  bind_elm_model(m);
   bind_elm_files(m);
 }
 

@@ -1,3 +1,6 @@
+// Calibration: one concept, the calibration model -- its parts checked together (create), the
+// chains with and without the joint-error term, the prediction (term, fade, residual, domain
+// flags), the re-registration on another set-up. The file is calibration_file_*.cpp.
 #include <elmcal/calibration/calibration.hpp>
 #include <elmcal/calibration/calibrate.hpp>
 #include <elmcal/calibration/identification.hpp>

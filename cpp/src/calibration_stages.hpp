@@ -3,6 +3,7 @@
 // identification) as the pipeline passes it around, and its first-order correction by the
 // joint-error fit. Not installed.
 #include <elmcal/calibration/calibration.hpp>
+#include <elmcal/calibration/identification.hpp>
 
 #include <vector>
 
@@ -14,6 +15,10 @@ MatrixX points_base(const RobotModel& chain, const Eigen::Ref<const MatrixX>& Q,
 MatrixX rows_of(const Eigen::Ref<const MatrixX>& X, const std::vector<Eigen::Index>& idx);
 //! At most `at_most` of `idx`, evenly spaced.
 std::vector<Eigen::Index> evenly(const std::vector<Eigen::Index>& idx, int at_most);
+//! Measurement frame -> base and the measured point, by least squares from one start p0 of the
+//! point (registration.cpp; register_frame tries several).
+IdentificationResult register_from(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                   const Eigen::Ref<const MatrixX>& P, const Vector3& p0, double huber_m);
 //! Measured points in the base frame of a registration.
 MatrixX to_base(const Transform& T_meas_base, const Eigen::Ref<const MatrixX>& P);
 

@@ -1,4 +1,5 @@
-// The ELM's inner loops, in GCC/Clang vector extensions (see elm_kernels.hpp).
+// The ELM's inner loops, in GCC/Clang vector extensions (see elm_kernels.hpp): one concept, the
+// kernels, each compiled at every SIMD level.
 //
 // Every level computes the same arithmetic in the same order; levels differ only in vector width
 // and in whether a*b+c is fused (FMA), so results agree to rounding, not bit for bit.

@@ -1,3 +1,7 @@
+// identify(): one concept, kinematic identification -- Levenberg-Marquardt on the analytic
+// parameter Jacobian (parameter_jacobian.cpp), the rank and the rule that keeps a parameter where it
+// lowers the predicted error (t-ratio, then a GCV ridge toward the nominal), robust weights and
+// outliers, standard errors and correlations.
 #include <elmcal/core/error.hpp>
 #include <elmcal/calibration/identification.hpp>
 
@@ -383,40 +387,51 @@ void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX
 //   so t^2 < 2 says b^2 < s^2 (Mallows' Cp). The smallest t goes first.
 // The registration (base.*), the measured point (tool.*) and the joint parameters that stand for a
 // registration direction are always kept: their values are relative to an arbitrary start.
-int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>& params, const std::vector<int>& ident,
-                      const std::vector<bool>& registration_like, const IdentificationOptions& o, std::string& why) {
-  auto t_ratio = [&](int k) {
+// The identification's rules for dropping a parameter, in their order; each returns the parameter
+// it drops (-1: none) and says why.
+struct DropRules {
+  const IdentificationResult& res;
+  const std::vector<Param>& params;
+  const std::vector<int>& ident;
+  const std::vector<bool>& registration_like;
+  const IdentificationOptions& o;
+
+  double t_ratio(int k) const {
     const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
     return std::abs(pe.value) / std::max(pe.std, 1e-300);
-  };
-  auto joint_param = [&](int k) { return detail::is_joint_kind(params[static_cast<std::size_t>(k)].kind); };
-  std::ostringstream os;
-  os.precision(6);
-  int worst = -1;
-  double top = o.max_abs_correlation;
-  for (Eigen::Index a = 0; a < res.correlation.rows(); ++a)
-    for (Eigen::Index b = a + 1; b < res.correlation.cols(); ++b) {
-      const int ka = ident[static_cast<std::size_t>(a)], kb = ident[static_cast<std::size_t>(b)];
-      if (std::abs(res.correlation(a, b)) <= top || (!joint_param(ka) && !joint_param(kb))) continue;
-      top = std::abs(res.correlation(a, b));
-      // a joint parameter goes before the registration; of two joint parameters, the smaller t
-      const bool drop_a = !joint_param(kb) || (joint_param(ka) && t_ratio(ka) <= t_ratio(kb));
-      worst = drop_a ? ka : kb;
-      os.str("");
-      os << "not identifiable from these poses: correlated " << res.correlation(a, b) << " with "
-         << res.params[static_cast<std::size_t>(drop_a ? kb : ka)].name << " (the fit cannot tell them apart)";
-    }
-  if (worst >= 0) {
-    why = os.str();
+  }
+  bool joint_param(int k) const { return detail::is_joint_kind(params[static_cast<std::size_t>(k)].kind); }
+  const ParamEstimate& est(int k) const { return res.params[static_cast<std::size_t>(k)]; }
+
+  // Correlated beyond max_abs_correlation with another: a joint parameter goes before the
+  // registration; of two joint parameters, the smaller t.
+  int correlated(std::ostringstream& os) const {
+    int worst = -1;
+    double top = o.max_abs_correlation;
+    for (Eigen::Index a = 0; a < res.correlation.rows(); ++a)
+      for (Eigen::Index b = a + 1; b < res.correlation.cols(); ++b) {
+        const int ka = ident[static_cast<std::size_t>(a)], kb = ident[static_cast<std::size_t>(b)];
+        if (std::abs(res.correlation(a, b)) <= top || (!joint_param(ka) && !joint_param(kb))) continue;
+        top = std::abs(res.correlation(a, b));
+        const bool drop_a = !joint_param(kb) || (joint_param(ka) && t_ratio(ka) <= t_ratio(kb));
+        worst = drop_a ? ka : kb;
+        os.str("");
+        os.precision(6);
+        os << "not identifiable from these poses: correlated " << res.correlation(a, b) << " with "
+           << est(drop_a ? kb : ka).name << " (the fit cannot tell them apart)";
+      }
     return worst;
   }
-  double beyond = 1.0;
-  for (int k : ident) {
-    if (!joint_param(k)) continue;
-    const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
-    const bool rad = pe.unit == "rad";
-    const double r = std::abs(pe.value) / (rad ? o.max_abs_angle_rad : o.max_abs_length_m);
-    if (r > beyond) {
+  // A change beyond any calibration's (max_abs_length_m, max_abs_angle_rad).
+  int beyond_range(std::ostringstream& os) const {
+    int worst = -1;
+    double beyond = 1.0;
+    for (int k : ident) {
+      if (!joint_param(k)) continue;
+      const ParamEstimate& pe = est(k);
+      const bool rad = pe.unit == "rad";
+      const double r = std::abs(pe.value) / (rad ? o.max_abs_angle_rad : o.max_abs_length_m);
+      if (r <= beyond) continue;
       beyond = r;
       worst = k;
       os.str("");
@@ -425,18 +440,18 @@ int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>&
          << " where a calibration corrects at most " << (rad ? o.max_abs_angle_rad * 180.0 / M_PI : o.max_abs_length_m * 1e3)
          << (rad ? " deg" : " mm") << " (the fit took another error for it)";
     }
-  }
-  if (worst >= 0) {
-    why = os.str();
     return worst;
   }
-  double over = 1.0;  // the absolute bounds, where given
-  for (int k : ident) {
-    if (!joint_param(k) || registration_like[static_cast<std::size_t>(k)]) continue;
-    const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
-    const bool rad = pe.unit == "rad";
-    const double bound = rad ? o.max_std_rad : o.max_std_m;
-    if (pe.std > over * bound) {
+  // A standard error beyond the absolute bounds, where given (max_std_m, max_std_rad).
+  int beyond_std_bound(std::ostringstream& os) const {
+    int worst = -1;
+    double over = 1.0;
+    for (int k : ident) {
+      if (!joint_param(k) || registration_like[static_cast<std::size_t>(k)]) continue;
+      const ParamEstimate& pe = est(k);
+      const bool rad = pe.unit == "rad";
+      const double bound = rad ? o.max_std_rad : o.max_std_m;
+      if (pe.std <= over * bound) continue;
       over = pe.std / bound;
       worst = k;
       os.str("");
@@ -444,26 +459,41 @@ int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>&
       os << "standard error " << (rad ? pe.std * 180.0 / M_PI : pe.std * 1e3) << (rad ? " deg" : " mm")
          << " beyond the bound of " << (rad ? bound * 180.0 / M_PI : bound * 1e3) << (rad ? " deg" : " mm");
     }
-  }
-  if (worst >= 0) {
-    why = os.str();
     return worst;
   }
-  double smallest = o.min_t_ratio;
-  for (int k : ident) {
-    if (!joint_param(k) || registration_like[static_cast<std::size_t>(k)] || t_ratio(k) >= smallest) continue;
-    smallest = t_ratio(k);
-    worst = k;
-    const ParamEstimate& pe = res.params[static_cast<std::size_t>(k)];
-    const bool rad = pe.unit == "rad";
-    os.str("");
-    os.precision(3);
-    os << "does not lower the predicted error: " << (rad ? pe.value * 180.0 / M_PI : pe.value * 1e3) << " +- "
-       << (rad ? pe.std * 180.0 / M_PI : pe.std * 1e3) << (rad ? " deg" : " mm") << " (t = " << smallest
-       << " < " << o.min_t_ratio << ")";
+  // The smallest t-ratio under min_t_ratio: the parameter does not lower the predicted error.
+  int below_t_ratio(std::ostringstream& os) const {
+    int worst = -1;
+    double smallest = o.min_t_ratio;
+    for (int k : ident) {
+      if (!joint_param(k) || registration_like[static_cast<std::size_t>(k)] || t_ratio(k) >= smallest) continue;
+      smallest = t_ratio(k);
+      worst = k;
+      const ParamEstimate& pe = est(k);
+      const bool rad = pe.unit == "rad";
+      os.str("");
+      os.precision(3);
+      os << "does not lower the predicted error: " << (rad ? pe.value * 180.0 / M_PI : pe.value * 1e3) << " +- "
+         << (rad ? pe.std * 180.0 / M_PI : pe.std * 1e3) << (rad ? " deg" : " mm") << " (t = " << smallest
+         << " < " << o.min_t_ratio << ")";
+    }
+    return worst;
   }
-  if (worst >= 0) why = os.str();
-  return worst;
+};
+
+int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>& params, const std::vector<int>& ident,
+                      const std::vector<bool>& registration_like, const IdentificationOptions& o, std::string& why) {
+  const DropRules rules{res, params, ident, registration_like, o};
+  std::ostringstream os;
+  for (int (DropRules::*rule)(std::ostringstream&) const :
+       {&DropRules::correlated, &DropRules::beyond_range, &DropRules::beyond_std_bound, &DropRules::below_t_ratio}) {
+    const int worst = (rules.*rule)(os);
+    if (worst >= 0) {
+      why = os.str();
+      return worst;
+    }
+  }
+  return -1;
 }
 
 // A ridge toward the nominal chain on the joint parameters (not the registration, the measured point or the

@@ -81,17 +81,19 @@ PoseLoads gravity_loads(const RobotModel& gravity_chain, const Eigen::Ref<const 
   return out;
 }
 
-void build_design(Design& d, const RobotModel& robot, const RobotModel& gravity_chain, const Eigen::Ref<const MatrixX>& Q,
-                  const JointErrorOptions& o, bool compliance, int Kmax) {
+namespace {
+
+// Per pose the Jacobian's position rows and the base tilt's columns; the joints with a lever worth a
+// series (RMS lever at least min_lever_ratio of the largest); their bases up to Kmax.
+void jacobians_and_bases(Design& d, const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, const JointErrorOptions& o,
+                         int Kmax) {
   const Eigen::Index N = Q.rows();
   const int dof = robot.dof();
-  d.dof = dof;
   d.Jt.resize(static_cast<std::size_t>(N));
   VectorX lever = VectorX::Zero(dof);
   Matrix6X J(6, dof);
-  const Vector3 g = o.gravity_base.normalized();
   Vector3 a1, a2;  // the base tilt's axes: their "Jacobian columns" a x p (rotation about the root)
-  base_tilt_axes(g, a1, a2);
+  base_tilt_axes(o.gravity_base.normalized(), a1, a2);
   for (Eigen::Index i = 0; i < N; ++i) {
     robot.jacobian(Q.row(i).transpose(), J);
     const Vector3 p = robot.fk_unchecked(Q.row(i).transpose()).translation();
@@ -118,35 +120,44 @@ void build_design(Design& d, const RobotModel& robot, const RobotModel& gravity_
       basis_row(Q(i, d.joints[static_cast<std::size_t>(jj)]), d.Kmax, row.data());
       for (int a = 0; a < d.nb; ++a) d.Phi[static_cast<std::size_t>(jj)](i, a) = row[static_cast<std::size_t>(a)];
     }
+}
 
-  // Lever bounds from the chain's lengths: no two frames are farther apart than the segments between them.
-  const auto& segs = gravity_chain.segments();
-  std::vector<double> cum(segs.size() + 1, 0.0);  // cum[s]: the length of segments 0..s-1
-  std::vector<int> seg_of(static_cast<std::size_t>(dof), 0);
-  for (std::size_t s = 0; s < segs.size(); ++s) {
-    cum[s + 1] = cum[s] + segment_length(segs[s]);
-    if (segs[s].q_index >= 0) seg_of[static_cast<std::size_t>(segs[s].q_index)] = static_cast<int>(s);
+// Lever bounds from the chain's lengths: no two frames are farther apart than the segments between them.
+struct ChainLengths {
+  ChainLengths(const RobotModel& chain, const Vector3& p_tip) : segs(chain.segments()), dof(chain.dof()) {
+    cum.assign(segs.size() + 1, 0.0);  // cum[s]: the length of segments 0..s-1
+    seg_of.assign(static_cast<std::size_t>(dof), 0);
+    for (std::size_t s = 0; s < segs.size(); ++s) {
+      cum[s + 1] = cum[s] + segment_length(segs[s]);
+      if (segs[s].q_index >= 0) seg_of[static_cast<std::size_t>(segs[s].q_index)] = static_cast<int>(s);
+    }
+    total = cum.back() + p_tip.norm();
   }
-  const Vector3 p_tip = robot.T_flange_tcp().translation();
-  const double total = cum.back() + p_tip.norm();
-  // from joint j's origin (or the root, j >= dof) to body i's origin (i < dof) or the measured point (i = dof)
-  auto distance = [&](int j, int i) {
+  //! From joint j's origin (or the root, j >= dof) to body i's origin (i < dof) or the measured point (i = dof).
+  double distance(int j, int i) const {
     const double from = j < dof ? cum[static_cast<std::size_t>(seg_of[static_cast<std::size_t>(j)])] +
                                       segs[static_cast<std::size_t>(seg_of[static_cast<std::size_t>(j)])].T_parent_joint.translation().norm()
                                 : 0.0;
     const double to = i < dof ? cum[static_cast<std::size_t>(seg_of[static_cast<std::size_t>(i)]) + 1] : total;
     return std::max(0.0, to - from);
-  };
-  d.jlever.resize(dof + 2);
-  for (int j = 0; j < dof + 2; ++j) d.jlever[j] = distance(j, dof);
+  }
+  const std::vector<Segment>& segs;
+  int dof;
+  std::vector<double> cum;
+  std::vector<int> seg_of;
+  double total = 0;
+};
 
-  d.ccols.clear();
-  d.Fc.resize(N, 0);
-  d.clever.resize(0);
-  if (!compliance) return;
-  // Which joints (and base axes) carry a gravity torque worth a model: the RMS over the poses of the
-  // torque lever of equal masses on every body beyond them, at least compliance_min_lever_ratio of the
-  // largest (a wrist's small torques would give its terms freedom to take on errors of other kinds).
+// The compliance columns: for each joint (and base axis) whose gravity torque is worth a model (the
+// RMS over the poses of the torque lever of equal masses on every body beyond it, at least
+// compliance_min_lever_ratio of the largest: a wrist's small torques would give its terms freedom to
+// take on errors of other kinds), a point mass on each body beyond it and one at the measured point;
+// their lever bounds and features.
+void compliance_columns(Design& d, const RobotModel& robot, const RobotModel& gravity_chain, const Eigen::Ref<const MatrixX>& Q,
+                        const JointErrorOptions& o, const ChainLengths& len) {
+  const Eigen::Index N = Q.rows();
+  const int dof = robot.dof();
+  const Vector3 g = o.gravity_base.normalized(), p_tip = robot.T_flange_tcp().translation();
   const MatrixX T = torque_levers(gravity_chain, Q, g);
   VectorX tl(dof + 2);
   for (int j = 0; j < dof + 2; ++j) tl[j] = T.col(j).norm() / std::sqrt(static_cast<double>(N));
@@ -160,7 +171,7 @@ void build_design(Design& d, const RobotModel& robot, const RobotModel& gravity_
   d.clever.resize(d.nc());
   for (Eigen::Index k = 0; k < d.nc(); ++k) {
     const ComplianceColumn& c = d.ccols[static_cast<std::size_t>(k)];
-    d.clever[k] = distance(c.joint, c.tool ? dof : c.body);
+    d.clever[k] = len.distance(c.joint, c.tool ? dof : c.body);
   }
   d.Fc.resize(N, d.nc());
   std::vector<Transform> F(static_cast<std::size_t>(dof + 2));
@@ -182,6 +193,22 @@ void build_design(Design& d, const RobotModel& robot, const RobotModel& gravity_
       }
     }
   }
+}
+
+}  // namespace
+
+void build_design(Design& d, const RobotModel& robot, const RobotModel& gravity_chain, const Eigen::Ref<const MatrixX>& Q,
+                  const JointErrorOptions& o, bool compliance, int Kmax) {
+  const int dof = robot.dof();
+  d.dof = dof;
+  jacobians_and_bases(d, robot, Q, o, Kmax);
+  const ChainLengths len(gravity_chain, robot.T_flange_tcp().translation());
+  d.jlever.resize(dof + 2);
+  for (int j = 0; j < dof + 2; ++j) d.jlever[j] = len.distance(j, dof);
+  d.ccols.clear();
+  d.Fc.resize(Q.rows(), 0);
+  d.clever.resize(0);
+  if (compliance) compliance_columns(d, robot, gravity_chain, Q, o, len);
 }
 
 MatrixX gram(const Design& d, const std::vector<Eigen::Index>& rows) {

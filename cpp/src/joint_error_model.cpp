@@ -14,48 +14,49 @@ namespace {
 constexpr double kMaxCorrection = 10.0;
 }  // namespace
 
-JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad, GravityCompliance compliance,
-                                 std::vector<ParamDelta> correction)
-    : joints_(std::move(joints)), margin_rad_(margin_rad), compliance_(std::move(compliance)), correction_(std::move(correction)) {
-  if (!(margin_rad_ >= 0) || !std::isfinite(margin_rad_))
-    throw InputError("joint errors: the margin must be finite and >= 0, got " + std::to_string(margin_rad_));
-  for (std::size_t j = 0; j < joints_.size(); ++j) {
-    JointHarmonics& h = joints_[j];
-    const std::string w = "joint errors: joint " + std::to_string(j + 1) + ": ";
-    if (h.harmonics < -1) throw InputError(w + "harmonics must be >= -1, got " + std::to_string(h.harmonics));
-    if (h.harmonics < 0) continue;
-    if (h.sin_rad.size() != h.harmonics || h.cos_rad.size() != h.harmonics)
-      throw InputError(w + std::to_string(h.harmonics) + " harmonics but " + std::to_string(h.sin_rad.size()) +
-                       " sine and " + std::to_string(h.cos_rad.size()) + " cosine coefficients");
-    if (!std::isfinite(h.offset_rad) || !h.sin_rad.allFinite() || !h.cos_rad.allFinite())
-      throw InputError(w + "non-finite coefficient");
-    // a transmission error of more than half a turn is no error of a joint (a damaged or edited file)
-    if (std::abs(h.offset_rad) > M_PI || (h.harmonics > 0 && (h.sin_rad.cwiseAbs().maxCoeff() > M_PI ||
-                                                               h.cos_rad.cwiseAbs().maxCoeff() > M_PI)))
-      throw InputError(w + "a coefficient beyond +-pi rad");
-    if (!(h.lower_rad <= h.upper_rad) || !std::isfinite(h.lower_rad) || !std::isfinite(h.upper_rad))
-      throw InputError(w + "fitted range must be finite with lower <= upper");
-    if (h.coverage_rad.empty()) h.coverage_rad.push_back({h.lower_rad - margin_rad_, h.upper_rad + margin_rad_});
-    for (std::size_t k = 0; k < h.coverage_rad.size(); ++k) {
-      const auto& c = h.coverage_rad[k];
-      if (!std::isfinite(c[0]) || !std::isfinite(c[1]) || !(c[0] <= c[1]) ||
-          (k > 0 && !(h.coverage_rad[k - 1][1] < c[0])))
-        throw InputError(w + "coverage interval " + std::to_string(k + 1) +
-                         " must be finite, lower <= upper, and after the one before it");
-    }
-    if (!(h.fade_rad >= 0) || !std::isfinite(h.fade_rad) || h.fade_rad > 2 * M_PI)
-      throw InputError(w + "fade width must be within 0..2 pi rad");
-    for (const auto& d : h.correction) {
-      if (!std::isfinite(d.value)) throw InputError(w + "correction of '" + d.name + "' is not finite");
-      if (std::abs(d.value) > kMaxCorrection)
-        throw InputError(w + "correction of '" + d.name + "' is " + std::to_string(d.value) + ": beyond +-" +
-                         std::to_string(static_cast<int>(kMaxCorrection)) + " (m or rad; no first-stage change is that large)");
-    }
+namespace {
+
+// Joint j's series: harmonics, finite coefficients within +-pi, its range, coverage intervals in
+// order, fade, correction; a series without coverage gets its range and the margin.
+void check_series(JointHarmonics& h, std::size_t j, double margin_rad_) {
+  const std::string w = "joint errors: joint " + std::to_string(j + 1) + ": ";
+  if (h.harmonics < -1) throw InputError(w + "harmonics must be >= -1, got " + std::to_string(h.harmonics));
+  if (h.harmonics < 0) return;
+  if (h.sin_rad.size() != h.harmonics || h.cos_rad.size() != h.harmonics)
+    throw InputError(w + std::to_string(h.harmonics) + " harmonics but " + std::to_string(h.sin_rad.size()) +
+                     " sine and " + std::to_string(h.cos_rad.size()) + " cosine coefficients");
+  if (!std::isfinite(h.offset_rad) || !h.sin_rad.allFinite() || !h.cos_rad.allFinite())
+    throw InputError(w + "non-finite coefficient");
+  // a transmission error of more than half a turn is no error of a joint (a damaged or edited file)
+  if (std::abs(h.offset_rad) > M_PI || (h.harmonics > 0 && (h.sin_rad.cwiseAbs().maxCoeff() > M_PI ||
+                                                             h.cos_rad.cwiseAbs().maxCoeff() > M_PI)))
+    throw InputError(w + "a coefficient beyond +-pi rad");
+  if (!(h.lower_rad <= h.upper_rad) || !std::isfinite(h.lower_rad) || !std::isfinite(h.upper_rad))
+    throw InputError(w + "fitted range must be finite with lower <= upper");
+  if (h.coverage_rad.empty()) h.coverage_rad.push_back({h.lower_rad - margin_rad_, h.upper_rad + margin_rad_});
+  for (std::size_t k = 0; k < h.coverage_rad.size(); ++k) {
+    const auto& c = h.coverage_rad[k];
+    if (!std::isfinite(c[0]) || !std::isfinite(c[1]) || !(c[0] <= c[1]) ||
+        (k > 0 && !(h.coverage_rad[k - 1][1] < c[0])))
+      throw InputError(w + "coverage interval " + std::to_string(k + 1) +
+                       " must be finite, lower <= upper, and after the one before it");
   }
+  if (!(h.fade_rad >= 0) || !std::isfinite(h.fade_rad) || h.fade_rad > 2 * M_PI)
+    throw InputError(w + "fade width must be within 0..2 pi rad");
+  for (const auto& d : h.correction) {
+    if (!std::isfinite(d.value)) throw InputError(w + "correction of '" + d.name + "' is not finite");
+    if (std::abs(d.value) > kMaxCorrection)
+      throw InputError(w + "correction of '" + d.name + "' is " + std::to_string(d.value) + ": beyond +-" +
+                       std::to_string(static_cast<int>(kMaxCorrection)) + " (m or rad; no first-stage change is that large)");
+  }
+}
+
+// The compliance: a unit gravity, terms of joints and bodies that exist with bounded coefficients,
+// ranges of joints that exist.
+void check_compliance(const GravityCompliance& compliance_, int n) {
   const double g = compliance_.gravity_base.norm();
   if (!compliance_.empty() && !(std::abs(g - 1.0) < 1e-6))
     throw InputError("joint errors: the gravity direction must be a unit vector");
-  const int n = dof();
   if (!compliance_.empty() && n > kMaxJoints)
     throw InputError("joint errors: gravity compliance for " + std::to_string(n) + " joints (at most " +
                      std::to_string(kMaxJoints) + ")");
@@ -81,6 +82,17 @@ JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double marg
                        " must be finite, lower <= upper, within +-" + std::to_string(static_cast<int>(kMaxCorrection)) +
                        " rad, with a fade >= 0");
   }
+}
+
+}  // namespace
+
+JointErrorModel::JointErrorModel(std::vector<JointHarmonics> joints, double margin_rad, GravityCompliance compliance,
+                                 std::vector<ParamDelta> correction)
+    : joints_(std::move(joints)), margin_rad_(margin_rad), compliance_(std::move(compliance)), correction_(std::move(correction)) {
+  if (!(margin_rad_ >= 0) || !std::isfinite(margin_rad_))
+    throw InputError("joint errors: the margin must be finite and >= 0, got " + std::to_string(margin_rad_));
+  for (std::size_t j = 0; j < joints_.size(); ++j) check_series(joints_[j], j, margin_rad_);
+  check_compliance(compliance_, dof());
   for (const auto& d : correction_)
     if (!std::isfinite(d.value) || std::abs(d.value) > kMaxCorrection)
       throw InputError("joint errors: the correction of '" + d.name + "' must be finite and within +-" +

@@ -38,17 +38,8 @@ namespace {
 
 using namespace detail;
 
-void check_inputs(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& R,
-                  const std::vector<CvFold>& folds, const JointErrorOptions& o, const std::vector<MatrixX>* R_per_fold,
-                  const MatrixX* first_stage, const std::vector<std::string>* names) {
-  const Eigen::Index N = Q.rows();
-  if (Q.cols() != robot.dof())
-    throw InputError("joint errors: expected " + std::to_string(robot.dof()) + " joint columns, got " + std::to_string(Q.cols()));
-  if (R.rows() != N || R.cols() != 3)
-    throw InputError("joint errors: residuals must be N x 3 with N = " + std::to_string(N) + ", got " +
-                     std::to_string(R.rows()) + " x " + std::to_string(R.cols()));
-  if (!Q.allFinite() || !R.allFinite()) throw InputError("joint errors: joints or residuals have non-finite values");
-  if (robot.dof() > kMaxJoints) throw InputError("joint errors: at most " + std::to_string(kMaxJoints) + " joints");
+// The options: grids, alphas, margins, fades, bounds, gravity.
+void check_options(const JointErrorOptions& o) {
   if (o.harmonics_grid.empty() || o.alpha_grid.empty() || o.compliance_alpha_grid.empty())
     throw InputError("joint errors: empty harmonics or alpha grid");
   for (int K : o.harmonics_grid)
@@ -69,6 +60,20 @@ void check_inputs(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, c
   if (!(o.fold_noise_sigmas >= 0) || !std::isfinite(o.fold_noise_sigmas))
     throw InputError("joint errors: fold_noise_sigmas must be >= 0");
   if (!(o.gravity_base.norm() > 0) || !o.gravity_base.allFinite()) throw InputError("joint errors: gravity must be a non-zero vector");
+}
+
+void check_inputs(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& R,
+                  const std::vector<CvFold>& folds, const JointErrorOptions& o, const std::vector<MatrixX>* R_per_fold,
+                  const MatrixX* first_stage, const std::vector<std::string>* names) {
+  const Eigen::Index N = Q.rows();
+  if (Q.cols() != robot.dof())
+    throw InputError("joint errors: expected " + std::to_string(robot.dof()) + " joint columns, got " + std::to_string(Q.cols()));
+  if (R.rows() != N || R.cols() != 3)
+    throw InputError("joint errors: residuals must be N x 3 with N = " + std::to_string(N) + ", got " +
+                     std::to_string(R.rows()) + " x " + std::to_string(R.cols()));
+  if (!Q.allFinite() || !R.allFinite()) throw InputError("joint errors: joints or residuals have non-finite values");
+  if (robot.dof() > kMaxJoints) throw InputError("joint errors: at most " + std::to_string(kMaxJoints) + " joints");
+  check_options(o);
   if (folds.empty()) throw InputError("joint errors: no CV fold");
   bool random = false;
   for (const auto& f : folds) {

@@ -1,3 +1,7 @@
+// plan_poses(): one concept, the measurement planner -- the identification Jacobian of the pool
+// screened by the identification's rule, the coverage cells of the joint-error series, the greedy
+// design and its exchange passes under the criterion, the smallest plan reaching a target error, and
+// what the plan predicts (standard errors, observability, coverage, travel order).
 #include <elmcal/calibration/joint_errors.hpp>
 #include <elmcal/calibration/planning.hpp>
 #include <elmcal/core/error.hpp>
@@ -6,6 +10,7 @@
 #include <Eigen/SVD>
 
 #include <algorithm>
+#include <functional>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -416,6 +421,31 @@ std::string mm(double m) {
   return os.str();
 }
 
+// The smallest N whose plan reaches the target (reaches(N)): a bracket from the greedy sequence
+// (coverage unbounded, stopped at the target), then bisection on whole plans (each plan's own
+// prediction). r: the parameters (fewer poses are no plan); rms_of: the RMS of a mean trace.
+int smallest_plan(const MatrixX& Js, Cells cells, const PlanOptions& o, int r, int max_n,
+                  const std::function<double(double)>& rms_of, const std::function<bool(int)>& reaches) {
+  Design probe(Js, o.criterion);
+  std::vector<double> seq;
+  const double s2 = o.noise_m * o.noise_m;
+  greedy(probe, cells, max_n, max_n, &seq, o.target_m * o.target_m / s2, r);
+  int hi = static_cast<int>(seq.size());
+  while (!reaches(hi)) {
+    if (hi >= max_n)
+      throw InputError("plan: no plan of up to " + std::to_string(max_n) + " poses reaches " + mm(o.target_m) +
+                       " (predicted " + mm(rms_of(seq.back())) + " with " + std::to_string(seq.size()) +
+                       "); measure with less noise, allow more poses or aim higher");
+    hi = std::min(max_n, hi + std::max(1, hi / 4));
+  }
+  int lo = r - 1;
+  while (hi - lo > 1) {
+    const int mid = lo + (hi - lo) / 2;
+    (reaches(mid) ? hi : lo) = mid;
+  }
+  return hi;
+}
+
 }  // namespace
 
 PlanResult plan_poses(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Transform& T_meas_base,
@@ -452,33 +482,12 @@ PlanResult plan_poses(const RobotModel& nominal, const Eigen::Ref<const MatrixX>
     out.mean_trace = design.mean_trace();
     return out;
   };
-  int n = o.poses;
-  if (n == 0) {
-    // The smallest N whose plan reaches the target: a bracket from the greedy sequence (coverage
-    // unbounded, stopped at the target), then bisection on whole plans (each plan's own prediction).
-    Design probe(Js, o.criterion);
-    Cells cells = make_cells(nominal, Q, o.harmonics);
-    std::vector<double> seq;
-    greedy(probe, cells, max_n, max_n, &seq, o.target_m * o.target_m / s2, static_cast<int>(r));
-    auto reaches = [&](int k) {
-      Design d(Js, o.criterion);
-      return rms_of(run(k, d).mean_trace) <= o.target_m;
-    };
-    int hi = static_cast<int>(seq.size());
-    while (!reaches(hi)) {
-      if (hi >= max_n)
-        throw InputError("plan: no plan of up to " + std::to_string(max_n) + " poses reaches " + mm(o.target_m) +
-                         " (predicted " + mm(rms_of(seq.back())) + " with " + std::to_string(seq.size()) +
-                         "); measure with less noise, allow more poses or aim higher");
-      hi = std::min(max_n, hi + std::max(1, hi / 4));
-    }
-    int lo = static_cast<int>(r) - 1;  // fewer poses than parameters: not a plan
-    while (hi - lo > 1) {
-      const int mid = lo + (hi - lo) / 2;
-      (reaches(mid) ? hi : lo) = mid;
-    }
-    n = hi;
-  }
+  const int n = o.poses > 0 ? o.poses
+                            : smallest_plan(Js, Cells(make_cells(nominal, Q, o.harmonics)), o, static_cast<int>(r), max_n,
+                                            rms_of, [&](int k) {
+                                              Design d(Js, o.criterion);
+                                              return rms_of(run(k, d).mean_trace) <= o.target_m;
+                                            });
   if (n < r)
     throw InputError("plan: " + std::to_string(n) + " poses are fewer than the " + std::to_string(r) +
                      " parameters the pool identifies; plan at least " + std::to_string(r));

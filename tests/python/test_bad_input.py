@@ -350,9 +350,15 @@ def test_ctrl_c_during_calibrate_is_one_line_and_leaves_nothing(tmp_path):
     assert run("simulate", "--robot", "ur10", "--poses", "1500", "-o", tmp_path / "id.csv", "--quiet").returncode == 0
     p = subprocess.Popen([sys.executable, "-m", "elmcal", "calibrate", str(tmp_path / "id.csv"), "--robot", "ur10",
                           "-o", str(tmp_path / "cal.json")], stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    time.sleep(4.0)
+    seen = []  # interrupted inside the folds' work: when the first fold reports (not after a fixed time:
+    for line in p.stderr:  # calibrate got faster than any fixed sleep)
+        seen.append(line)
+        if "fold 1/" in line:
+            break
+    time.sleep(0.2)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=60)
+    err = "".join(seen) + err
     assert p.returncode == 130, err[-500:]
     assert err.strip().splitlines()[-1] == "elmcal: interrupted" and "Traceback" not in err, err[-500:]
     assert sorted(x.name for x in tmp_path.iterdir()) == ["id.csv"]
