@@ -82,6 +82,7 @@ def read_table(path, spec: dict) -> dict:
     sep, comma = _layout(lines[0], lines[1])
     head = [h.strip().strip('"') for h in lines[0].split(sep)]
     index = {h: k for k, h in enumerate(head)}
+    count = {h: head.count(h) for h in head}
 
     def col(name, target):
         if re.fullmatch(r"#\d+", name):
@@ -92,6 +93,10 @@ def read_table(path, spec: dict) -> dict:
         if name not in index:
             raise InputError(f"{path}: --columns {target}: no column '{excerpt(name)}' in the header "
                              f"({', '.join(excerpt(h, 20) for h in head[:12])}{' ...' if len(head) > 12 else ''})")
+        if count[name] > 1:  # which one is meant? (the last one was taken silently)
+            at = [f"#{k + 1}" for k, h in enumerate(head) if h == name]
+            raise InputError(f"{path}: --columns {target}: the header names '{excerpt(name)}' {count[name]} times "
+                             f"(columns {', '.join(at)}): name the one meant by its position, e.g. {target}={at[0]}")
         return index[name]
 
     cols = {t: [(col(n, t), w * f) for n, w, f in terms] for t, terms in spec.items()}
@@ -104,7 +109,7 @@ def read_table(path, spec: dict) -> dict:
             raise InputError(f"{path}: line {no}: {len(fields)} fields, the header has {len(head)}")
         for t, terms in cols.items():
             if t == "pose":
-                pose.append(excerpt(fields[terms[0][0]].strip(), 40))
+                pose.append(M.check_pose_id(fields[terms[0][0]].strip().strip('"'), f"{path}: line {no}"))
                 continue
             v = 0.0
             for k, w in terms:

@@ -106,10 +106,10 @@ def check_robot_matches(cell: Cell, data: dict, path="data") -> float | None:
     if not d <= FK_MISMATCH_MM:
         raise InputError(f"{path}: the FK of robot '{cell.robot.name}' at the file's joints lies {d:.4g} mm (mean) from "
                          f"the file's nominal points x_mm,y_mm,z_mm (more than {FK_MISMATCH_MM:g} mm): the file is in "
-                         "another frame, or of another robot or tool. Give the cell (--uframe, --tool) that makes them "
-                         "agree; or, if the measured points are in a tracker's frame, use 'elmcal calibrate DATA "
-                         "--robot ROBOT' (it registers the frame); or fit without --robot (an error model relative to "
-                         "the file's own nominal points)")
+                         "another frame, or of another robot or tool. Give the user frame (--uframe) that makes them "
+                         "agree; or, if the measured points are in a tracker's frame or the tool is not the flange, use "
+                         "'elmcal calibrate DATA --robot ROBOT' (it registers the frame and finds the measured point); "
+                         "or fit without --robot (an error model relative to the file's own nominal points)")
     return d
 
 

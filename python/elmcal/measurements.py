@@ -19,7 +19,7 @@ import re
 import numpy as np
 
 from .core import InputError
-from .io import atomic_path, parse_number, read_text
+from .io import atomic_path, excerpt, parse_number, read_text
 
 _FRAME = re.compile(r"#\s*measured[_ ]frame\s*:\s*(\w+)", re.IGNORECASE)
 #: Physical ranges of a measurement file's fields: beyond them a value is a corrupt field, not a measurement.
@@ -29,6 +29,24 @@ MAX_ABS_DEG = 1e5
 XYZ = ["x_mm", "y_mm", "z_mm"]
 MEAS = ["mx_mm", "my_mm", "mz_mm"]
 ORI = ["e1_deg", "e2_deg", "e3_deg"]
+
+
+#: A pose id is at most this many characters.
+MAX_POSE_ID = 64
+
+
+def check_pose_id(pid, where: str) -> str:
+    """A pose id as text, or a named error: not empty, at most MAX_POSE_ID characters, no comma (the
+    separator), quote or control character. Never rewritten: an id a file gives is the id it keeps."""
+    t = str(pid)
+    bad = next((c for c in t if c in ',"' or ord(c) < 32 or ord(c) == 127), None)
+    if not t.strip():
+        raise InputError(f"{where}: a pose id is empty")
+    if len(t) > MAX_POSE_ID:
+        raise InputError(f"{where}: pose id '{excerpt(t, 30)}' has {len(t)} characters (at most {MAX_POSE_ID})")
+    if bad is not None:
+        raise InputError(f"{where}: pose id '{excerpt(t, 30)}' holds {bad!r} (no comma, quote or control character)")
+    return t
 
 
 def write(path, *, joints_deg=None, xyz_mm=None, measured_mm=None, orientation_deg=None, pose=None,
@@ -54,6 +72,9 @@ def write(path, *, joints_deg=None, xyz_mm=None, measured_mm=None, orientation_d
         raise InputError("measurements.write: nothing to write")
     body = np.hstack(data)
     ids = list(pose) if pose is not None else list(range(1, n + 1))
+    if len(ids) != n:
+        raise InputError(f"measurements.write: {len(ids)} pose ids for {n} poses")
+    ids = [check_pose_id(p, f"{path}: pose {i + 1}") for i, p in enumerate(ids)]
     lines = [f"# {c}" for c in comments] + [",".join(["pose"] + cols)]
     lines += [",".join([str(ids[i])] + [f"{v:.6f}" for v in body[i]]) for i in range(n)]
     with atomic_path(path) as tmp:
@@ -115,7 +136,8 @@ def read(path) -> dict:
                 out[r, k] = v
         return out
 
-    res = {"pose": [f[idx["pose"]] if "pose" in idx else str(r + 1) for r, (no, f) in enumerate(rows)],
+    res = {"pose": [check_pose_id(f[idx["pose"]], f"{path}: line {no}") if "pose" in idx else str(r + 1)
+                    for r, (no, f) in enumerate(rows)],
            "measured_frame": frame}
     for key, names in (("joints_deg", jcols), ("xyz_mm", XYZ), ("measured_mm", MEAS), ("orientation_deg", ORI),
                        ("temperature_C", ["temperature_C"])):
@@ -172,7 +194,8 @@ def write_commands(path, *, pose, status, joints_deg, xyz_mm, orientation_deg, c
     for i in range(n):
         ok = executable(getattr(CompStatus, status[i]))
         vals = list(Q[i]) + list(xyz_mm[i]) + list(orientation_deg[i])
-        lines.append(",".join([str(pose[i]), status[i]] + [f"{v:.6f}" if ok else "" for v in vals]))
+        lines.append(",".join([check_pose_id(pose[i], f"{path}: target {i + 1}"), status[i]]
+                              + [f"{v:.6f}" if ok else "" for v in vals]))
     with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             f.write("\n".join(lines) + "\n")

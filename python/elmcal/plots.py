@@ -12,6 +12,9 @@ def _plt():
     import matplotlib
 
     matplotlib.use("Agg")
+    # every text as text: names come from files (a URDF joint named "$x^$" is no formula, and a
+    # mathtext parse error after a calibration's whole fit lost it)
+    matplotlib.rcParams["text.parse_math"] = False
     import matplotlib.pyplot as plt
 
     return plt

@@ -39,25 +39,65 @@ def emit(obj) -> None:
     print(text)
 
 
-#: The arguments of each command that name files it reads and files it writes.
+#: The arguments of each command that name files it reads and files it writes, and folders it writes.
 _READS = ("data", "targets", "file", "model", "robot", "pool")
-_WRITES = ("output", "urdf", "pdl")  # calibrate --report DIR: checked (and made) by the command before any work
+_WRITES = ("output", "urdf", "pdl", "script")
+_WRITES_FOLDER = ("report",)  # calibrate --report DIR (report's -o DIR: its output is a folder)
+_FOLDER_OUTPUT = ("report",)  # the commands whose --output is a folder
+
+
+def _same(a: str, b: str) -> bool:
+    """The same file: the same resolved path, or (both existing) the same device and inode."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    return os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b)
+
+
+def _inside(path: str, folder: str) -> bool:
+    p, f = os.path.realpath(path), os.path.realpath(folder)
+    return p == f or p.startswith(f.rstrip(os.sep) + os.sep)
 
 
 def check_paths(args) -> None:
-    """Before any work: no output may be one of the inputs, and every output's folder must exist."""
-    writes = [getattr(args, k) for k in _WRITES if getattr(args, k, None) not in (None, "-")]
-    reads = [getattr(args, k) for k in _READS if getattr(args, k, None) not in (None, "-")]
-    if getattr(args, "command", None) == "validate" and getattr(args, "model", None):  # validate writes its model
-        writes.append(args.model)
-        reads.remove(args.model)
-    for w in writes:
-        for r in reads:
-            if os.path.exists(r) and os.path.exists(w) and os.path.samefile(r, w):
-                raise InputError(f"output '{w}' is the input '{r}': refused (it would replace what it reads)")
+    """Before any work: no output may be one of the inputs or another output (compared by resolved path,
+    and by device and inode where they exist), nor lie in a folder the command replaces; every output's
+    folder must exist and be writable, and a file output must not be a folder."""
+    cmd = getattr(args, "command", None)
+    named = lambda keys: [(k, getattr(args, k)) for k in keys if getattr(args, k, None) not in (None, "-")]
+    writes, folders, reads = named(_WRITES), named(_WRITES_FOLDER), named(_READS)
+    if cmd in _FOLDER_OUTPUT:
+        folders += [w for w in writes if w[0] == "output"]
+        writes = [w for w in writes if w[0] != "output"]
+    if cmd == "validate" and getattr(args, "model", None):  # validate writes its model
+        writes.append(("model", args.model))
+        reads = [r for r in reads if r[0] != "model"]
+    flag = lambda k: "--" + k.replace("_", "-")
+    for i, (kw, w) in enumerate(writes):
+        for kr, r in reads:
+            if _same(r, w):
+                raise InputError(f"output '{w}' ({flag(kw)}) is the input '{r}' ({flag(kr)}): refused (it would replace "
+                                 "what it reads)")
+        for kv, v in writes[i + 1:]:
+            if _same(w, v):
+                raise InputError(f"{flag(kw)} '{w}' and {flag(kv)} '{v}' are the same file: refused (one would replace "
+                                 "the other)")
+        for kf, f in folders:
+            if _inside(w, f):
+                raise InputError(f"{flag(kw)} '{w}' lies in the folder {flag(kf)} '{f}' writes: refused (the folder is "
+                                 "replaced as a unit)")
+        if os.path.isdir(w):
+            raise InputError(f"cannot write '{w}' ({flag(kw)}): it is a folder")
         folder = os.path.dirname(os.path.abspath(w))
         if not os.path.isdir(folder):
-            raise InputError(f"cannot write '{w}': folder '{folder}' does not exist")
+            raise InputError(f"cannot write '{w}' ({flag(kw)}): folder '{folder}' does not exist")
+        if not os.access(folder, os.W_OK) or (os.path.exists(w) and not os.access(w, os.W_OK)):
+            raise InputError(f"cannot write '{w}' ({flag(kw)}): permission denied")
+    for kf, f in folders:
+        for kr, r in reads:
+            if _inside(r, f):
+                raise InputError(f"{flag(kf)} '{f}' holds the input '{r}' ({flag(kr)}): refused (the folder is replaced "
+                                 "as a unit)")
+
 
 def _pos_arg(what):
     def parse(text):

@@ -50,16 +50,19 @@ def register(sub) -> None:
 
 def _pool(args, cell, show):
     from .. import measurements as M
-    from .. import planning
+    from .. import planning, plausibility
 
     if args.pool:
         d = M.read(args.pool)
         M.require(d, "joints_deg", args.pool, "the pool's joint configurations")
-        Q = np.radians(d["joints_deg"])
-        if Q.shape[1] != cell.robot.dof:
-            raise InputError(f"{args.pool}: {Q.shape[1]} joint columns, but '{cell.robot.name}' has "
+        if d["joints_deg"].shape[1] != cell.robot.dof:
+            raise InputError(f"{args.pool}: {d['joints_deg'].shape[1]} joint columns, but '{cell.robot.name}' has "
                              f"{cell.robot.dof} joints")
-        return Q, np.asarray(d["pose"])
+        # the checks calibrate makes of the same columns: radians labelled _deg, joints beyond the limits, and
+        # enough distinct configurations for the plan asked for (calibrate would refuse the plan otherwise)
+        plausibility.check_joints(cell.robot, d["joints_deg"], args.pool)
+        plausibility.check_distinct(d["joints_deg"], args.pool, need=max(12, args.poses or 0), what="the plan")
+        return np.radians(d["joints_deg"]), np.asarray(d["pose"])
     show("sampling the pool", 0.0)
     Q = planning.sample_pool(cell, args.pool_size, args.box, seed=args.seed)
     return Q, np.arange(1, len(Q) + 1)
@@ -70,8 +73,6 @@ def cmd_plan(args) -> int:
 
     if args.pool and args.box is not None:
         raise InputError("--box selects the sampled pool: with --pool the file's poses are the candidates")
-    if args.pdl and args.output and args.pdl == args.output:
-        raise InputError(f"--pdl '{args.pdl}' is the --output file")
     from .. import cell as C
 
     if args.pool or (args.box is None and C.cell_defaults(args.robot)["box"] is None):

@@ -1,0 +1,179 @@
+"""Hardening round 4 (#28): each class of bad input with generated cases, answered by a named error
+(exit code 2) before any work, and nothing written or replaced."""
+import itertools
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import elmcal
+from elmcal import measurements as M
+
+
+def run(*a, cwd=None):
+    return subprocess.run([sys.executable, "-m", "elmcal", *map(str, a)], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def twin(tmp_path_factory):
+    d = tmp_path_factory.mktemp("twin")
+    assert run("simulate", "--robot", "ur10", "--poses", "60", "--seed", "3", "-o", d / "id.csv", "--quiet").returncode == 0
+    return d
+
+
+def _spellings(folder, name):
+    """Ways to name the same file: relative, ./, absolute, through '..', through a symlink to the folder."""
+    link = folder / "link"
+    if not link.exists():
+        os.symlink(folder, link)
+    return [name, f"./{name}", str(folder / name), f"../{folder.name}/{name}", f"link/{name}"]
+
+
+# --- outputs compared by resolved path, with each other and with every input -------------------
+
+@pytest.mark.parametrize("a,b", list(itertools.product(range(5), range(5)))[::3])
+def test_two_outputs_that_are_one_file_are_refused_before_any_work(twin, tmp_path, a, b):
+    (tmp_path / "id.csv").write_bytes((twin / "id.csv").read_bytes())
+    s = _spellings(tmp_path, "out.csv")
+    p = run("plan", "--robot", "ur10", "--poses", "30", "--pool-size", "200", "-o", s[a], "--pdl", s[b], cwd=tmp_path)
+    assert p.returncode == 2 and "are the same file" in p.stderr, p.stderr
+    assert not (tmp_path / "out.csv").exists()
+    s = _spellings(tmp_path, "c.json")
+    p = run("calibrate", "id.csv", "--robot", "ur10", "-o", s[a], "--urdf", s[b], cwd=tmp_path)
+    assert p.returncode == 2 and "are the same file" in p.stderr, p.stderr
+    assert not (tmp_path / "c.json").exists()
+
+
+@pytest.mark.parametrize("k", range(5))
+def test_an_output_that_is_an_input_is_refused_whatever_its_spelling(twin, tmp_path, k):
+    (tmp_path / "id.csv").write_bytes((twin / "id.csv").read_bytes())
+    before = (tmp_path / "id.csv").read_bytes()
+    s = _spellings(tmp_path, "id.csv")
+    p = run("calibrate", "id.csv", "--robot", "ur10", "-o", "c.json", "--urdf", s[k], cwd=tmp_path)
+    assert p.returncode == 2 and "is the input" in p.stderr, p.stderr
+    assert (tmp_path / "id.csv").read_bytes() == before and not (tmp_path / "c.json").exists()
+
+
+@pytest.mark.parametrize("inner", ["R/report.html", "./R/c.json", "R/sub/../c.json"])
+def test_an_output_inside_the_report_folder_is_refused(twin, tmp_path, inner):
+    (tmp_path / "id.csv").write_bytes((twin / "id.csv").read_bytes())
+    (tmp_path / "R").mkdir()
+    (tmp_path / "R" / "sub").mkdir()
+    p = run("calibrate", "id.csv", "--robot", "ur10", "-o", inner, "--report", "R", cwd=tmp_path)
+    assert p.returncode == 2 and "lies in the folder --report" in p.stderr, p.stderr
+
+
+def test_an_output_that_is_a_folder_or_in_a_missing_one_is_refused(twin, tmp_path):
+    (tmp_path / "dir").mkdir()
+    for out, what in (("dir", "is a folder"), ("nope/c.json", "does not exist")):
+        p = run("calibrate", twin / "id.csv", "--robot", "ur10", "-o", tmp_path / "c.json", "--urdf", tmp_path / out)
+        assert p.returncode == 2 and what in p.stderr and "--urdf" in p.stderr, p.stderr
+        assert not (tmp_path / "c.json").exists()
+    p = run("plan", "--robot", "ur10", "--poses", "30", "--pool-size", "200", "-o", tmp_path / "p.csv", "--pdl", tmp_path / "dir")
+    assert p.returncode == 2 and "is a folder" in p.stderr and not (tmp_path / "p.csv").exists(), p.stderr
+
+
+# --- duplicate header names -------------------------------------------------------------------
+
+def _raw_table(n=15, extra="", pose=lambda i: str(i + 1)):
+    head = "id;q1;q2;q3;q4;q5;q6;X;Y;Z" + extra
+    rows = [";".join([pose(i)] + [f"{0.1 * i + j:.3f}" for j in range(6)] + [f"{1000 + i}.5", "2.5", "700.25"])
+            + "".join(";9" for _ in extra.split(";")[1:]) for i in range(n)]
+    return head + "\n" + "\n".join(rows) + "\n"
+
+
+SPEC = "pose=id,j1_deg=q1,j2_deg=q2,j3_deg=q3,j4_deg=q4,j5_deg=q5,j6_deg=q6,mx_mm=X,my_mm=Y,mz_mm=Z"
+
+
+@pytest.mark.parametrize("dup", ["X", "q3", "id", "Z"])
+def test_a_mapped_column_named_twice_in_the_header_is_refused(tmp_path, dup):
+    f = tmp_path / "t.csv"
+    f.write_text(_raw_table(extra=f";{dup}"))
+    p = run("convert", "--from", "csv", f, "--columns", SPEC, "-o", tmp_path / "m.csv")
+    assert p.returncode == 2 and f"names '{dup}' 2 times" in p.stderr and "#11" in p.stderr, p.stderr
+    assert not (tmp_path / "m.csv").exists()
+    # named by its position, the column meant is taken
+    spec = SPEC.replace(f"={dup},", "=#11,") if f"={dup}," in SPEC else SPEC.replace(f"={dup}", "=#11")
+    p = run("convert", "--from", "csv", f, "--columns", spec, "-o", tmp_path / "m.csv")
+    assert p.returncode == 0, p.stderr
+
+
+def test_an_unmapped_duplicate_is_no_error(tmp_path):
+    f = tmp_path / "t.csv"
+    f.write_text(_raw_table(extra=";note;note"))
+    assert run("convert", "--from", "csv", f, "--columns", SPEC, "-o", tmp_path / "m.csv").returncode == 0
+
+
+# --- pose ids: validated, never rewritten -----------------------------------------------------
+
+BAD_IDS = ["a,b", 'say "hi"', "tab\there", "x" * 65, "bell\x07", " "]
+
+
+@pytest.mark.parametrize("pid", BAD_IDS)
+def test_a_pose_id_that_no_reader_could_read_back_is_refused_on_writing(tmp_path, pid):
+    with pytest.raises(elmcal.InputError, match="pose id|pose 2"):
+        M.write(tmp_path / "m.csv", joints_deg=np.zeros((3, 6)), measured_mm=np.ones((3, 3)) * 500,
+                pose=["1", pid, "3"])
+    assert not (tmp_path / "m.csv").exists()
+
+
+@pytest.mark.parametrize("pid", ["y" * 41, "z" * 64, "pose-" + "9" * 59, "äöü-ĳ-漢字"])
+def test_long_and_unicode_pose_ids_are_kept_as_they_are(tmp_path, pid):
+    f = tmp_path / "t.csv"
+    f.write_text(_raw_table(pose=lambda i: f"{pid[:60]}{i:02d}" if len(pid) > 60 else f"{pid}{i}"))
+    p = run("convert", "--from", "csv", f, "--columns", SPEC, "-o", tmp_path / "m.csv")
+    ids = M.read(tmp_path / "m.csv")["pose"] if p.returncode == 0 else None
+    if len(pid[:60]) + 2 > 64 and len(pid) > 60:
+        assert p.returncode == 0 and all(len(x) <= 64 for x in ids)
+    else:
+        assert p.returncode == 0, p.stderr
+    assert len(set(ids)) == 15  # distinct ids stay distinct (they were cut to one excerpt)
+
+
+@pytest.mark.parametrize("pid", ["w" * 65, "w" * 200, "a\"b"])
+def test_a_pose_id_too_long_or_quoted_in_a_source_table_is_refused_by_line(tmp_path, pid):
+    f = tmp_path / "t.csv"
+    f.write_text(_raw_table(pose=lambda i: pid if i == 4 else str(i)))
+    p = run("convert", "--from", "csv", f, "--columns", SPEC, "-o", tmp_path / "m.csv")
+    assert p.returncode == 2 and "line 6" in p.stderr and "pose id" in p.stderr, p.stderr
+    assert not (tmp_path / "m.csv").exists()
+
+
+# --- plan --pool: the checks calibrate makes ---------------------------------------------------
+
+def _pool(path, Q_deg):
+    M.write(path, joints_deg=Q_deg, pose=[str(i + 1) for i in range(len(Q_deg))])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_pool_in_radians_is_refused(tmp_path, seed):
+    rng = np.random.default_rng(seed)
+    Q = rng.uniform(-2.5, 2.5, (200, 6))  # radians in columns labelled _deg
+    _pool(tmp_path / "pool.csv", Q)
+    p = run("plan", "--robot", "ur10", "--pool", tmp_path / "pool.csv", "--poses", "30", "-o", tmp_path / "p.csv")
+    assert p.returncode == 2 and "look like radians" in p.stderr and not (tmp_path / "p.csv").exists(), p.stderr
+
+
+@pytest.mark.parametrize("distinct", [1, 3, 20])
+def test_a_pool_of_too_few_configurations_is_refused(tmp_path, distinct):
+    rng = np.random.default_rng(distinct)
+    Q = np.tile(rng.uniform(-120, 120, (distinct, 6)), (200 // distinct + 1, 1))[:200]
+    _pool(tmp_path / "pool.csv", Q)
+    p = run("plan", "--robot", "ur10", "--pool", tmp_path / "pool.csv", "--poses", "30", "-o", tmp_path / "p.csv")
+    assert p.returncode == 2 and f"only {distinct} distinct" in p.stderr and not (tmp_path / "p.csv").exists(), p.stderr
+
+
+# --- names from files drawn as text ---------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["pan$^{$_joint", "$x^$", "a$\\frac$b", "$$", "elbow_$joint"])
+def test_joints_named_like_formulas_are_drawn_as_text_in_the_figures(tmp_path, name):
+    # a URDF joint named like a broken formula ended `calibrate --report` in a mathtext traceback
+    # after the whole fit (the calibration lost with it): every figure's text is text
+    from elmcal import report_figures as F
+
+    q = np.linspace(-90, 90, 50)
+    g = {"joint_curves": [(name, q, 0.1 * np.sin(np.radians(q)), (-80.0, 80.0), 2.0)] * 2}
+    entry = F.joint_curves(g, str(tmp_path))
+    assert entry is not None and (tmp_path / "joint_errors.png").stat().st_size > 1000
