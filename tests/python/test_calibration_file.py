@@ -55,9 +55,13 @@ def test_a_users_urdf_is_evaluated_compensated_and_exported(twin_data):
     assert p.returncode == 0, p.stderr
     cmd = M.read_commands(d / "cmd.csv")
     assert cmd["joints_deg"].shape == (200, 6) and len(cmd["status"]) == 200
-    p = run("export-pdl", d / "cal.json", d / "val.csv", "-o", d / "p.pdl")
+    p = run("export-pdl", d / "cal.json", d / "val.csv", "-o", d / "p.pdl")  # my_arm is no Comau: asked for
+    assert p.returncode == 2 and "neither a Comau nor a UR" in p.stderr and not (d / "p.pdl").exists(), p.stderr
+    p = run("export", d / "cal.json", d / "val.csv", "-o", d / "p.pdl", "--format", "pdl2")
     assert p.returncode == 0, p.stderr
     assert (d / "p.pdl").read_text().count("JNT(wr_JointPos[") == 200
+    p = run("export", d / "cal.json", d / "val.csv", "-o", d / "p.csv")  # its own: the joint CSV
+    assert p.returncode == 0 and M.read_commands(d / "p.csv")["joints_deg"].shape == (200, 6), p.stderr
 
 
 def test_another_robot_is_named_and_nothing_is_written(twin_data):

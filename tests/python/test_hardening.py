@@ -177,3 +177,62 @@ def test_joints_named_like_formulas_are_drawn_as_text_in_the_figures(tmp_path, n
     g = {"joint_curves": [(name, q, 0.1 * np.sin(np.radians(q)), (-80.0, 80.0), 2.0)] * 2}
     entry = F.joint_curves(g, str(tmp_path))
     assert entry is not None and (tmp_path / "joint_errors.png").stat().st_size > 1000
+
+
+# --- programs for the robot at hand ------------------------------------------------------------------
+
+@pytest.mark.parametrize("name,fmt", [("ur10", "urscript"), ("ur5e", "urscript"), ("UR16e", "urscript"), ("ur3", "urscript"),
+                                      ("ns12-185", "pdl2"), ("NJ220", "pdl2"), ("comau_racer", "pdl2"),
+                                      ("wam7", "csv"), ("fr3", "csv"), ("tiago_arm", "csv"), ("urdf_robot", "csv")])
+def test_the_program_format_follows_the_robot(name, fmt):
+    from elmcal import programs
+
+    assert programs.vendor_format(name) == fmt
+
+
+@pytest.fixture(scope="module")
+def ur10cal(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ur10cal")
+    assert run("simulate", "--robot", "ur10", "--poses", "300", "-o", d / "id.csv", "--quiet").returncode == 0
+    assert run("calibrate", d / "id.csv", "--robot", "ur10", "--quiet", "-o", d / "cal.json").returncode == 0
+    assert run("simulate", "--robot", "ur10", "--poses", "25", "--seed", "7", "-o", d / "t.csv", "--quiet").returncode == 0
+    return d
+
+
+def test_urscript_of_the_compensated_targets_reads_back_as_compensate_s_joints(ur10cal, tmp_path):
+    from elmcal import programs
+
+    d = ur10cal
+    p = run("export", d / "cal.json", d / "t.csv", "-o", tmp_path / "c.script", "--json")
+    assert p.returncode == 0, p.stderr
+    assert '"format": "urscript"' in p.stdout
+    assert run("compensate", d / "cal.json", d / "t.csv", "-o", tmp_path / "c.csv").returncode == 0
+    want = M.read_commands(tmp_path / "c.csv")["joints_deg"]
+    got = programs.read_urscript_joints((tmp_path / "c.script").read_text())
+    assert got.shape == want.shape == (25, 6)
+    np.testing.assert_allclose(got, want, atol=1e-6)  # 9 decimals of a radian: the joints as computed
+    text = (tmp_path / "c.script").read_text()
+    assert text.count("movej(") == 25 and "def elmcal_compensated():" in text and text.rstrip().endswith("elmcal_compensated()")
+
+
+def test_urscript_of_a_plan_reads_back_as_the_plan_s_joints(tmp_path):
+    from elmcal import programs
+
+    p = run("plan", "--robot", "ur10", "--poses", "30", "--pool-size", "300", "-o", tmp_path / "p.csv", "--program",
+            tmp_path / "p.script")
+    assert p.returncode == 0 and "p.script" in p.stdout, p.stderr
+    np.testing.assert_allclose(programs.read_urscript_joints((tmp_path / "p.script").read_text()),
+                               M.read(tmp_path / "p.csv")["joints_deg"], atol=1e-5)  # the CSV has 6 decimals
+
+
+def test_pdl2_for_a_robot_that_is_no_comau_needs_asking_for(ur10cal, tmp_path):
+    d = ur10cal
+    p = run("export-pdl", d / "cal.json", d / "t.csv", "-o", tmp_path / "p.pdl")
+    assert p.returncode == 2 and "Universal Robots" in p.stderr and "--format pdl2" in p.stderr, p.stderr
+    assert not (tmp_path / "p.pdl").exists()
+    p = run("plan", "--robot", "ur10", "--poses", "30", "--pool-size", "300", "-o", tmp_path / "p.csv", "--pdl", tmp_path / "p.pdl")
+    assert p.returncode == 2 and "--format pdl2" in p.stderr and not (tmp_path / "p.csv").exists(), p.stderr
+    p = run("export", d / "cal.json", d / "t.csv", "-o", tmp_path / "p.pdl", "--format", "pdl2")
+    assert p.returncode == 0 and (tmp_path / "p.pdl").read_text().startswith("PROGRAM elmcal_compensated")
+    p = run("export", d / "cal.json", d / "t.csv", "-o", tmp_path / "j.csv", "--format", "csv")
+    assert p.returncode == 0 and M.read_commands(tmp_path / "j.csv")["joints_deg"].shape == (25, 6)

@@ -170,6 +170,6 @@ def test_bad_pool_files(tmp_path):
     beyond = tmp_path / "beyond.csv"
     M.write(beyond, joints_deg=np.full((50, 6), 400.0))
     p = run("plan", "--robot", "ur10", "--pool", beyond, "--poses", "40", "-o", out)
-    assert p.returncode == 2 and "outside the joint limits" in p.stderr and not out.exists()
+    assert p.returncode == 2 and "is outside joint 1's limits" in p.stderr and not out.exists()
     p = run("plan", "--robot", "ur10", "--pool", five, "--poses", "40", "-o", five)
     assert p.returncode == 2 and "is the input" in p.stderr

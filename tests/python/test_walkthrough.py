@@ -67,9 +67,9 @@ def run(cmd: str, cwd: Path) -> subprocess.CompletedProcess:
 def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     cmds = walkthrough_commands()
     names = [shlex.split(c)[:2] for c in cmds]
-    # The README's steps, in its order: plan, convert, calibrate, evaluate, report, compensate, PDL2, controller.
+    # The README's steps, in its order: plan, convert, calibrate, evaluate, report, compensate, program, controller.
     assert [n[1] if n[0] == "elmcal" else n[0] for n in names] == \
-        ["plan", "convert", "calibrate", "evaluate", "report", "compensate", "export-pdl", "elmcal-controller"], cmds
+        ["plan", "convert", "calibrate", "evaluate", "report", "compensate", "export", "elmcal-controller"], cmds
 
     # The user's robot: a URDF file of their own (here the UR10's, copied under another name). Its
     # planned poses are measured on a twin as a tracker would, in the IPA layout; poses measured later too.
@@ -113,12 +113,15 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     after = float(re.search(r"after.*?rms ([\d.]+)", text, re.S).group(1))
     assert after < 0.5 * before, text
     assert (tmp_path / "report-later" / "report.html").is_file()
-    # compensate, PDL2, controller: every target has its row and joints, and the controller's
+    # compensate, the program, controller: every target has its row and joints, and the controller's
     # commands are compensate's (one engine)
     py, cpp = M.read_commands(tmp_path / "commands.csv"), M.read_commands(tmp_path / "controller.csv")
     assert len(py["status"]) == len(later["xyz_mm"]) == len(cpp["status"])
     assert np.mean([s == "ok" for s in py["status"]]) > 0.95
     assert list(py["status"]) == list(cpp["status"])
     assert np.nanmax(np.abs(py["joints_deg"] - cpp["joints_deg"])) < 1e-6
-    pdl = (tmp_path / "program.pdl").read_text()
-    assert f"ARRAY[{sum(s in ('ok', 'clamped', 'outside_domain') for s in py['status'])}] OF JOINTPOS" in pdl, pdl[:300]
+    # the robot's program (a UR: URScript) visits compensate's joints
+    from elmcal import programs
+
+    script = programs.read_urscript_joints((tmp_path / "program.script").read_text())
+    np.testing.assert_allclose(script, py["joints_deg"][~np.isnan(py["joints_deg"]).any(axis=1)], atol=1e-6)

@@ -41,7 +41,7 @@ def emit(obj) -> None:
 
 #: The arguments of each command that name files it reads and files it writes, and folders it writes.
 _READS = ("data", "targets", "file", "model", "robot", "pool")
-_WRITES = ("output", "urdf", "pdl", "script")
+_WRITES = ("output", "urdf", "pdl", "program")
 _WRITES_FOLDER = ("report",)  # calibrate --report DIR (report's -o DIR: its output is a folder)
 _FOLDER_OUTPUT = ("report",)  # the commands whose --output is a folder
 

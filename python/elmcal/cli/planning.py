@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import InputError, core
+from .. import InputError, core, load_robot
 from ._args import _add_cell_args, _cell, _triple, add_output_flags, add_seed, emit, int_in, positive, progress
 
 
@@ -42,7 +42,12 @@ def register(sub) -> None:
                         "(default 30)")
     p.add_argument("-o", "--output", required=True, metavar="CSV", help="the planned poses (measurement CSV "
                    "without measured columns)")
-    p.add_argument("--pdl", metavar="FILE", help="also write a PDL2 program that visits the poses (Comau C5G)")
+    p.add_argument("--program", metavar="FILE", help="also write the program that visits the poses for the robot at "
+                   "hand: URScript (movej) for a UR, PDL2 for a Comau (--format chooses another)")
+    p.add_argument("--format", choices=["auto", "urscript", "pdl2"], default="auto",
+                   help="--program's format, and --pdl for a robot that is no Comau (default auto: by the robot)")
+    p.add_argument("--pdl", metavar="FILE", help="also write a PDL2 program that visits the poses (Comau C5G; another "
+                   "robot needs --format pdl2)")
     add_seed(p, "sampled pool")
     add_output_flags(p, quiet=True)
     p.set_defaults(func=cmd_plan)
@@ -74,7 +79,15 @@ def cmd_plan(args) -> int:
     if args.pool and args.box is not None:
         raise InputError("--box selects the sampled pool: with --pool the file's poses are the candidates")
     from .. import cell as C
+    from .. import programs
 
+    robot_name = load_robot(args.robot).name
+    if args.pdl:  # before the work: PDL2 for a UR is asked for
+        programs.require_format(robot_name, "pdl2", args.format == "pdl2", "plan --pdl")
+    program_format = programs.choose_format(robot_name, args.format) if args.program else None
+    if program_format == "csv":
+        raise InputError(f"plan --program: '{robot_name}' has no program format elmcal writes; the plan (-o) is its "
+                         "joint CSV (or give --format urscript or pdl2)")
     if args.pool or (args.box is None and C.cell_defaults(args.robot)["box"] is None):
         args.box = "unused"
     cell = _cell(args)  # sets args.box: the one given, the robot's default volume, or None (the joint space)
@@ -97,6 +110,11 @@ def cmd_plan(args) -> int:
                                     f"noise {args.noise_mm:g} mm, harmonics {args.harmonics}"])
     if args.pdl:
         planning.write_pdl(args.pdl, "elmcal_plan", cell, Q[sel], T, E)
+    if program_format == "pdl2":
+        planning.write_pdl(args.program, "elmcal_plan", cell, Q[sel], T, E)
+    elif program_format == "urscript":
+        programs.write_urscript(args.program, "elmcal_plan", np.degrees(Q[sel]), "planned measurement",
+                                comments=[f"elmcal plan: robot {args.robot}, {len(sel)} poses"])
     summary = _summary(args, r, n_pool, len(Q))
     if args.json:
         emit(summary)
@@ -116,7 +134,7 @@ def _summary(args, r, n_pool, n_visible) -> dict:
                       "max_gap_deg": float(np.degrees(c.max_gap_rad))} for c in r.coverage],
         "travel_deg": float(np.degrees(r.travel_rad)), "time_s": r.time_s,
         "std": {p.name: (p.std * 1e3 if p.unit == "m" else float(np.degrees(p.std))) for p in ident},
-        "output": args.output, "pdl": args.pdl,
+        "output": args.output, "pdl": args.pdl, "program": args.program,
     }
 
 
@@ -140,4 +158,4 @@ def _print(s, r) -> None:
         f"{p.name} {p.std * 1e3:.4f} mm" if p.unit == "m" else f"{p.name} {np.degrees(p.std) * 3600:.2f}\""
         for p in worst[:3]))
     print(f"  travel {s['travel_deg']:.0f} deg (sum of the largest joint move between poses)")
-    print(f"wrote {s['output']}" + (f" and {s['pdl']}" if s["pdl"] else ""))
+    print(f"wrote {s['output']}" + "".join(f" and {s[k]}" for k in ("pdl", "program") if s[k]))

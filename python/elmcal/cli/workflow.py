@@ -1,4 +1,4 @@
-"""`simulate`, `fit`, `evaluate`, `compensate`, `validate`, `iso9283`, `export-pdl`: the workflow
+"""`simulate`, `fit`, `evaluate`, `compensate`, `validate`, `iso9283`, `export`, `export-pdl`: the workflow
 commands, thin adapters over elmcal.workflow and elmcal.calibration."""
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from ._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats,
 
 
 def register(sub) -> None:
-    """The parsers of simulate, fit, evaluate, compensate, validate, iso9283 and export-pdl."""
+    """The parsers of simulate, fit, evaluate, compensate, validate, iso9283, export and export-pdl."""
     _register_twin(sub)
     _register_models(sub)
 
@@ -67,7 +67,7 @@ def _register_twin(sub) -> None:
 
 
 def _register_models(sub) -> None:
-    """fit, evaluate, compensate, export-pdl: the commands that make or use a calibration."""
+    """fit, evaluate, compensate, export, export-pdl: the commands that make or use a calibration."""
     p = sub.add_parser("fit", help="fit an error model (ELM) from a measurement CSV in the user frame",
                        description="Learn the position error e = measured - commanded [mm] as a function of the "
                                    "commanded position (or joints) with an ELM; no URDF needed. The measured "
@@ -85,7 +85,7 @@ def _register_models(sub) -> None:
                    robot_help="the nominal robot: preset name (ns12-185, ur10, wam7) or URDF path; its FK of the "
                               "file's joints must agree with the file's nominal points (1 mm mean). Default: none, "
                               "an error model relative to the file's own nominal points (evaluate and report use "
-                              "them; compensate and export-pdl need a robot)")
+                              "them; compensate and export need a robot)")
     add_force(p)
     add_output_flags(p, quiet=True)
     p.set_defaults(func=cmd_fit)
@@ -110,14 +110,30 @@ def _register_models(sub) -> None:
     add_output_flags(p)
     p.set_defaults(func=cmd_compensate)
 
-    p = sub.add_parser("export-pdl", help="a PDL2 program with the compensated POS/JNTP arrays (Comau C5G)",
+    p = sub.add_parser("export", help="a program for the robot at hand with the compensated targets (URScript, "
+                       "PDL2 or a joint CSV)",
+                       description="Compensate the targets (as compensate) and write the program the robot's "
+                                   "controller runs: URScript (movej over the compensated joints) for a Universal "
+                                   "Robots arm, PDL2 (POSITION and JOINTPOS arrays with $UFRAME) for a Comau, the "
+                                   "commands CSV for the rest. --format chooses another.")
+    _add_compensation_args(p)
+    p.add_argument("-o", "--output", required=True, metavar="PROGRAM", help="the program to write")
+    p.add_argument("--format", choices=["auto", "urscript", "pdl2", "csv"], default="auto",
+                   help="the program's format (default auto: by the robot -- ur* URScript, Comau PDL2, else csv)")
+    p.add_argument("--name", default="elmcal_compensated", help="the program's name (default elmcal_compensated)")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("export-pdl", help="a PDL2 program with the compensated POS/JNTP arrays (Comau C5G; "
+                       "export chooses by the robot)",
                        description="Compensate the targets (as compensate) and write a PDL2 program holding them "
-                                   "as POSITION and JOINTPOS arrays, with $UFRAME, for the controller.")
+                                   "as POSITION and JOINTPOS arrays, with $UFRAME, for a Comau controller "
+                                   "(export --format pdl2 for another robot).")
     _add_compensation_args(p)
     p.add_argument("-o", "--output", required=True, metavar="PROGRAM.pdl", help="the PDL2 program to write")
     p.add_argument("--name", default="elmcal_compensated", help="the PDL2 program name (default elmcal_compensated)")
     add_output_flags(p)
-    p.set_defaults(func=cmd_export_pdl)
+    p.set_defaults(func=cmd_export, format="pdl2", format_asked=False)
 
 
 def cmd_simulate(args) -> int:
@@ -174,7 +190,7 @@ def cmd_fit(args) -> int:
           + (f", LOO RMSE {res['loo_rmse_mm']:.4f} mm per axis" if "loo_rmse_mm" in res else ""))
     if cell is None:
         print("  no --robot: an error model relative to the file's nominal points (evaluate and report use them; "
-              "compensate and export-pdl need --robot)")
+              "compensate and export need --robot)")
     elif fk_mm is not None:
         print(f"  robot '{cell.robot.name}': its FK of the file's joints agrees with the nominal points to "
               f"{fk_mm:.4f} mm (mean)")
@@ -310,9 +326,20 @@ def cmd_iso9283(args) -> int:
     return 0
 
 
-def cmd_export_pdl(args) -> int:
+def cmd_export(args) -> int:
+    from .. import measurements as M
+    from .. import programs
 
-    data, cal, out = _compensated(args)
+    from .. import compensation as K
+
+    asked = getattr(args, "format_asked", args.format != "auto")
+    cal = K.load_for_cell(args.model, args.robot, args.uframe, args.cnfg, args.orientation)
+    robot = cal.nominal.name
+    fmt = programs.choose_format(robot, args.format)
+    programs.require_format(robot, fmt, asked, args.command,  # before the work: PDL2 for a UR5 is asked for
+                            "--format" if args.command == "export" else "'elmcal export' with --format")
+    data = M.read(args.targets)
+    out = K.compensate_data(cal, data, args.targets, args.max_correction, args.policy)
     counts = out["status_counts"]
     bad = ~out["executable"]
     if bad.any():
@@ -322,16 +349,27 @@ def cmd_export_pdl(args) -> int:
         print(f"warning: {len(outside)} target(s) outside the calibration's domain, compensated without its learned "
               "parts (--policy clamp holds them at the edge): pose " + ", ".join(map(str, outside[:20]))
               + (" ..." if len(outside) > 20 else ""), file=sys.stderr)
-    if args.uframe is not None:  # $UFRAME as the user wrote it
-        uf = args.uframe
+    if fmt == "pdl2":
+        if args.uframe is not None:  # $UFRAME as the user wrote it
+            uf = args.uframe
+        else:
+            uf = [round(float(v), 6) + 0.0 for v in comau.transform_to_pos(cal.T_base_targets)]
+            if abs(uf[4]) < 1e-9:  # a turn about z alone: written as the last angle, like the thesis's POS(0,0,0,0,0,30,'')
+                uf[3], uf[5] = 0.0, round(uf[3] + uf[5], 6) + 0.0
+        pdl2.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
+                        cal.cell.cnfg, uf)
+        what = "compensated POS and JNTP (PDL2)"
+    elif fmt == "urscript":
+        programs.write_urscript(args.output, args.name, out["joints_deg"], "compensated",
+                                comments=[f"elmcal export: robot {robot}, calibration {args.model}"])
+        what = "compensated joints (URScript movej)"
     else:
-        uf = [round(float(v), 6) + 0.0 for v in comau.transform_to_pos(cal.T_base_targets)]
-        if abs(uf[4]) < 1e-9:  # a turn about z alone: written as the last angle, like the thesis's POS(0,0,0,0,0,30,'')
-            uf[3], uf[5] = 0.0, round(uf[3] + uf[5], 6) + 0.0
-    pdl2.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
-                 cal.cell.cnfg, uf)
+        M.write_commands(args.output, pose=data["pose"], status=out["status"], joints_deg=out["joints_deg"],
+                         xyz_mm=out["xyz_mm"], orientation_deg=out["orientation_deg"])
+        what = "compensated commands (joint CSV)"
     if args.json:
-        emit({"n": int(len(out["xyz_mm"])), "status": counts, "output": args.output, "program": args.name})
+        emit({"n": int(len(out["xyz_mm"])), "status": counts, "output": args.output, "program": args.name,
+              "format": fmt})
         return 0
-    print(f"wrote {args.output}: {len(out['xyz_mm'])} compensated POS and JNTP")
+    print(f"wrote {args.output}: {len(out['xyz_mm'])} {what}")
     return 0
