@@ -15,10 +15,58 @@ from .cell import Cell
 _MAX_TRIES = 2_000_000
 
 
-def sample_pool(cell: Cell, n: int, box_mm=None, seed: int = 0) -> np.ndarray:
+def _segment_distance(a0, a1, b0, b1):
+    """Distance between segments [a0, a1] and [b0, b1], row by row ((N, 3) each): the closest points
+    of the two (Ericson, Real-Time Collision Detection 5.1.9), degenerate segments as points."""
+    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
+    a, e, f = (d1 * d1).sum(1), (d2 * d2).sum(1), (d2 * r).sum(1)
+    c, bb = (d1 * r).sum(1), (d1 * d2).sum(1)
+    eps = 1e-12
+    safe = lambda x: np.where(np.abs(x) > eps, x, 1.0)
+    denom = a * e - bb * bb
+    s = np.where((a > eps) & (e > eps) & (denom > eps), np.clip((bb * f - c * e) / safe(denom), 0, 1), 0.0)
+    s = np.where((a > eps) & (e <= eps), np.clip(-c / safe(a), 0, 1), s)
+    t = np.where(e > eps, (bb * s + f) / safe(e), 0.0)
+    low, high = t < 0, t > 1
+    t = np.clip(t, 0, 1)
+    s = np.where((a > eps) & low, np.clip(-c / safe(a), 0, 1), s)
+    s = np.where((a > eps) & high, np.clip((bb - c) / safe(a), 0, 1), s)
+    return np.linalg.norm(r + s[:, None] * d1 - t[:, None] * d2, axis=1)
+
+
+def link_radius_mm(robot) -> float:
+    """The default radius of the links' capsules: 3 % of the chain's length (a UR10 50 mm, an NS 12-1.85 ~75 mm):
+    a coarse check, thinner than the arm's thickest links and wider than its wrist's offsets."""
+    P = np.asarray(robot.link_points(np.zeros(robot.dof)))[0]
+    return 30.0 * float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+
+
+def unsafe(robot, Q, floor_mm=0.0, radius_mm=None) -> dict:
+    """Per configuration (N, dof) [rad], why it is no pose to run: 'floor' -- a joint origin or the TCP
+    below the plane z = floor_mm of the robot's base frame (the first joint's origin, on the base,
+    aside); 'links' -- two links' capsules (segments between consecutive joint origins, radius
+    radius_mm) closer than their radii, for links joined through at least 2 radii of chain (closer ones
+    touch at their joints by construction). floor_mm None: no floor. Returns {'floor': mask, 'links': mask}."""
+    Q = np.ascontiguousarray(np.atleast_2d(Q), float)
+    P = np.asarray(robot.link_points(Q)) * 1000.0  # (N, dof + 2, 3) [mm]
+    floor = np.zeros(len(Q), bool) if floor_mm is None else (P[:, 2:, 2] < floor_mm - 1e-6).any(axis=1)
+    r = link_radius_mm(robot) if radius_mm is None else float(radius_mm)
+    m = P.shape[1] - 1  # segments
+    length = np.linalg.norm(np.diff(P[0], axis=0), axis=1)  # the same for every configuration
+    links = np.zeros(len(Q), bool)
+    for a in range(m):
+        for b in range(a + 2, m):
+            # links joined through less than 2r of chain touch at their joints by construction
+            if length[a + 1:b].sum() >= 2.0 * r:
+                links |= _segment_distance(P[:, a], P[:, a + 1], P[:, b], P[:, b + 1]) < 2.0 * r
+    return {"floor": floor, "links": links}
+
+
+def sample_pool(cell: Cell, n: int, box_mm=None, seed: int = 0, safe=None) -> np.ndarray:
     """n joint configurations [rad], uniform within the joint limits (revolute joints within one
     turn, -180..180 deg, where the limits allow more), whose TCP lies in `box_mm` (user frame,
-    x0,x1,y0,y1,z0,z1) when given. Raises InputError when the box holds none of them."""
+    x0,x1,y0,y1,z0,z1) when given and which `safe` (a mask of configurations) keeps. Raises InputError
+    when the box holds none of them."""
     robot = cell.robot
     lo, hi = np.array(robot.lower_limits, float), np.array(robot.upper_limits, float)
     turn = np.where(cell.revolute, np.pi, np.inf)
@@ -44,6 +92,8 @@ def sample_pool(cell: Cell, n: int, box_mm=None, seed: int = 0) -> np.ndarray:
         if b is not None:
             p = tcp_mm(cell, Q)
             Q = Q[np.all((p >= b[0::2]) & (p <= b[1::2]), axis=1)]
+        if safe is not None and len(Q):
+            Q = Q[safe(Q)]
         out.append(Q)
         got += len(Q)
     return np.vstack(out)[:n]

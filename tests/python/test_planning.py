@@ -173,3 +173,43 @@ def test_bad_pool_files(tmp_path):
     assert p.returncode == 2 and "is outside joint 1's limits" in p.stderr and not out.exists()
     p = run("plan", "--robot", "ur10", "--pool", five, "--poses", "40", "-o", five)
     assert p.returncode == 2 and "is the input" in p.stderr
+
+
+def test_a_plan_on_a_urdf_without_a_box_keeps_every_link_above_the_floor_and_apart(tmp_path):
+    """A user's URDF, no --box: the pool is the joint space, where half the configurations put a
+    link under the table and some fold the arm onto itself; the plan has none of them, and says so."""
+    import shutil
+
+    from elmcal import planning
+
+    shutil.copy(elmcal.preset_path("ur10"), tmp_path / "my_arm.urdf")
+    robot = elmcal.load_robot(str(tmp_path / "my_arm.urdf"))
+    out = {}
+    for floor in ("0", "none"):
+        p = run("plan", "--robot", tmp_path / "my_arm.urdf", "--poses", "60", "--pool-size", "3000", "--floor", floor,
+                "--seed", "4", "-o", tmp_path / f"p{floor}.csv", "--json")
+        assert p.returncode == 0, p.stderr
+        out[floor] = (json.loads(p.stdout), np.radians(M.read(tmp_path / f"p{floor}.csv")["joints_deg"]))
+    s, Q = out["0"]
+    pts = np.asarray(robot.link_points(Q)) * 1000.0
+    assert pts[:, 2:, 2].min() >= -1e-6  # every joint origin and the TCP above the base plane
+    bad = planning.unsafe(robot, Q)
+    assert not bad["floor"].any() and not bad["links"].any()
+    assert s["excluded"]["floor"] > 0.3 * s["excluded"]["drawn"] and s["excluded"]["links"] > 0
+    # without the floor, the same plan goes through the table: the check is what keeps it out
+    _, Qn = out["none"]
+    assert planning.unsafe(robot, Qn)["floor"].sum() >= 10
+
+
+def test_the_capsule_distance_is_the_segments_distance():
+    from elmcal import planning
+
+    rng = np.random.default_rng(2)
+    A0, A1, B0, B1 = (rng.normal(size=(400, 3)) for _ in range(4))
+    A1[:40] = A0[:40]  # a point against a segment
+    B1[20:60] = B0[20:60]  # and two points
+    d = planning._segment_distance(A0, A1, B0, B1)
+    t = np.linspace(0, 1, 401)
+    brute = np.array([np.linalg.norm((A0[i] + t[:, None] * (A1[i] - A0[i]))[:, None]
+                                     - (B0[i] + t[:, None] * (B1[i] - B0[i]))[None], axis=2).min() for i in range(400)])
+    assert np.all(d <= brute + 1e-12) and np.max(brute - d) < 5e-3  # exact, the grid a little above

@@ -1,6 +1,8 @@
 """`plan`: which poses to measure for a calibration, and what they promise."""
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from .. import InputError, core, load_robot
@@ -49,8 +51,28 @@ def register(sub) -> None:
     p.add_argument("--pdl", metavar="FILE", help="also write a PDL2 program that visits the poses (Comau C5G; another "
                    "robot needs --format pdl2)")
     add_seed(p, "sampled pool")
+    p.add_argument("--floor", type=_floor, default=0.0, metavar="Z|none",
+                   help="no pose with a joint origin or the TCP below the plane z = Z of the robot's base frame [mm] "
+                        "(default 0: the base plane; 'none': no floor)")
+    p.add_argument("--link-radius", type=positive("--link-radius"), default=None, metavar="MM",
+                   help="the links' capsules for the self-collision check: no two links joined through more than "
+                        "two radii of chain closer than their radii [mm] (default: 3 %% of the chain's length)")
     add_output_flags(p, quiet=True)
     p.set_defaults(func=cmd_plan)
+
+
+def _floor(text):
+    import argparse
+
+    if text == "none":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--floor: '{text}' is no height [mm] nor 'none'") from None
+    if not abs(v) <= 1e5:
+        raise argparse.ArgumentTypeError(f"--floor: {v:g} mm is beyond +-1e5 mm")
+    return v
 
 
 def _pool(args, cell, show):
@@ -67,9 +89,29 @@ def _pool(args, cell, show):
         # enough distinct configurations for the plan asked for (calibrate would refuse the plan otherwise)
         plausibility.check_joints(cell.robot, d["joints_deg"], args.pool)
         plausibility.check_distinct(d["joints_deg"], args.pool, need=max(12, args.poses or 0), what="the plan")
-        return np.radians(d["joints_deg"]), np.asarray(d["pose"])
+        Q, ids = np.radians(d["joints_deg"]), np.asarray(d["pose"])
+        bad = planning.unsafe(cell.robot, Q, args.floor, args.link_radius)
+        keep = ~(bad["floor"] | bad["links"])
+        if not keep.all():
+            print(f"plan: {int((~keep).sum())} of {len(Q)} pool poses left out: {int(bad['floor'].sum())} below the "
+                  f"floor, {int(bad['links'].sum())} with two links closer than their capsules "
+                  "(--floor none / --link-radius to change)", file=sys.stderr)
+        if not keep.any():
+            raise InputError(f"{args.pool}: every pose of the pool lies below the floor or folds onto itself "
+                             "(--floor none / --link-radius to change)")
+        return Q[keep], ids[keep]
     show("sampling the pool", 0.0)
-    Q = planning.sample_pool(cell, args.pool_size, args.box, seed=args.seed)
+    counts = {"floor": 0, "links": 0, "drawn": 0}
+
+    def safe(Q):
+        bad = planning.unsafe(cell.robot, Q, args.floor, args.link_radius)
+        counts["floor"] += int(bad["floor"].sum())
+        counts["links"] += int((bad["links"] & ~bad["floor"]).sum())
+        counts["drawn"] += len(Q)
+        return ~(bad["floor"] | bad["links"])
+
+    Q = planning.sample_pool(cell, args.pool_size, args.box, seed=args.seed, safe=safe)
+    args.excluded = counts
     return Q, np.arange(1, len(Q) + 1)
 
 
@@ -135,6 +177,8 @@ def _summary(args, r, n_pool, n_visible) -> dict:
         "travel_deg": float(np.degrees(r.travel_rad)), "time_s": r.time_s,
         "std": {p.name: (p.std * 1e3 if p.unit == "m" else float(np.degrees(p.std))) for p in ident},
         "output": args.output, "pdl": args.pdl, "program": args.program,
+        "excluded": getattr(args, "excluded", None),  # the sampled pool: configurations drawn and left out, and why
+        "floor_mm": args.floor, "link_radius_mm": args.link_radius,
     }
 
 
@@ -143,6 +187,11 @@ def _print(s, r) -> None:
           + (f" ({s['pool'] - s['visible']} not visible from the tracker)" if s['visible'] < s['pool'] else "")
           + f" in {s['time_s']:.2f} s: {s['identified']} of {s['parameters']} parameters identifiable, "
           f"observability index {s['observability_index']:.3g}, condition {s['condition_number']:.3g}")
+    ex = s["excluded"]
+    if ex and (ex["floor"] or ex["links"]):
+        floor = "no floor" if s["floor_mm"] is None else f"z < {s['floor_mm']:g} mm in the base frame"
+        print(f"  the pool: of {ex['drawn']} configurations drawn in the volume, {ex['floor']} left out below the floor "
+              f"({floor}), {ex['links']} with two links closer than their capsules (--floor, --link-radius)")
     print(f"  predicted position error after calibration (tracker noise {s['noise_mm']:g} mm): rms "
           f"{s['predicted_rms_mm']:.4f} mm (model), {s['predicted_measured_rms_mm']:.4f} mm as measured")
     by_n = r.predicted_rms_by_n_m
