@@ -173,6 +173,10 @@ class RobotModel:
         """
     def joint(self, i: typing.SupportsInt | typing.SupportsIndex) -> Segment:
         ...
+    def link_points(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> numpy.ndarray:
+        """
+        The chain's points for joints Q (N, dof): (N, dof + 2, 3) [m] in the chain's root frame (no base transform): the root, each joint's frame origin, the TCP. Consecutive points bound the links.
+        """
     def perturbed(self, perturbation: GeometricPerturbation) -> RobotModel:
         ...
     def summary(self) -> str:

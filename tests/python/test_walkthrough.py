@@ -85,7 +85,10 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
                     "--poses", "120", "--seed", "2", "--box=-500,500,400,900,100,700", "-o", "later.csv", "--quiet"],
                    cwd=tmp_path, check=True, capture_output=True)
     later = M.read(tmp_path / "later.csv")
-    M.write(tmp_path / "program.csv", xyz_mm=later["xyz_mm"], orientation_deg=later["orientation_deg"])
+    # a robot program holds its joints: the seeds (without them, a target in another branch than the
+    # plan's poses may find no seed that reaches it)
+    M.write(tmp_path / "program.csv", xyz_mm=later["xyz_mm"], orientation_deg=later["orientation_deg"],
+            joints_deg=later["joints_deg"])
 
     for cmd in cmds[1:]:
         out[shlex.split(cmd)[1] if cmd.startswith("elmcal ") else "controller"] = run(cmd, tmp_path)
@@ -117,7 +120,10 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     # commands are compensate's (one engine)
     py, cpp = M.read_commands(tmp_path / "commands.csv"), M.read_commands(tmp_path / "controller.csv")
     assert len(py["status"]) == len(later["xyz_mm"]) == len(cpp["status"])
-    assert np.mean([s == "ok" for s in py["status"]]) > 0.95
+    assert all(s in ("ok", "outside_domain") for s in py["status"]), py["status"]
+    # the plan keeps every link above the floor; `simulate`'s later poses need not, and some lie in
+    # configurations the plan did not cover: compensated there without the joint-error term, and named
+    assert np.mean([s == "ok" for s in py["status"]]) > 0.8
     assert list(py["status"]) == list(cpp["status"])
     assert np.nanmax(np.abs(py["joints_deg"] - cpp["joints_deg"])) < 1e-6
     # the robot's program (a UR: URScript) visits compensate's joints
