@@ -6,9 +6,11 @@ pool. For N = 50, 100, 200: `elmcal plan` chooses N of them (joints only); the c
 (elmcal calibrate, all candidates, chosen by CV) is made from the measurements of just those poses
 and evaluated on the rest of A (its own registration) and on Series B (re-registered on 31 poses,
 another set-up). The same for random choices of N and of 2N poses (mean of --draws draws).
-Then the prediction: plan's expected error as measured, with the noise taken as the
-per-coordinate residual of a kinematic calibration of Series B (the level a UR10's kinematic
-model leaves), against what the kinematic stage of the planned calibration reaches on the rest of A.
+Then the prediction: plan's expected error on new poses, with its default assumption (the planned
+poses are those of the default), against the RMS the calibration reaches on the rest of A and on
+B; and with the noise taken as the per-coordinate residual of a kinematic calibration of Series B
+(the level a UR10's kinematic model leaves), against what the kinematic stage of the planned
+calibration reaches on the rest of A.
 Last, the time to plan 100 of the pool's poses. Mean error of the measured point [mm].
 
     .venv/bin/python benchmarks/bench_planning.py [--data ../shared/data/ipa_ur10_landgraf2021] [--draws 10]
@@ -36,17 +38,18 @@ def rms_mm(E):
     return float(np.sqrt((np.linalg.norm(E, axis=1) ** 2).mean()))
 
 
-def rereg(cal, Q, P, n=31):
+def rereg(cal, Q, P, n=31, stat=mean_mm):
     fit = np.unique(np.linspace(0, len(Q) - 1, n).astype(int))
     ev = np.setdiff1d(np.arange(len(Q)), fit)
-    return mean_mm(P[ev] - C.predict_mm(C.reregistered(cal, Q[fit], P[fit]), Q[ev]))
+    return stat(P[ev] - C.predict_mm(C.reregistered(cal, Q[fit], P[fit]), Q[ev]))
 
 
 def scores(robot, QA, PA, QB, PB, idx):
     """Calibrate on A's poses idx; mean error on the rest of A and on B (re-registered)."""
     rest = np.setdiff1d(np.arange(len(QA)), idx)
     cal, rep = C.calibrate_mm(robot, QA[idx], PA[idx], TOOL)
-    return {"A_rest": mean_mm(PA[rest] - C.predict_mm(cal, QA[rest])), "B": rereg(cal, QB, PB),
+    E = PA[rest] - C.predict_mm(cal, QA[rest])
+    return {"A_rest": mean_mm(E), "B": rereg(cal, QB, PB), "A_rest_rms": rms_mm(E), "B_rms": rereg(cal, QB, PB, stat=rms_mm),
             "chosen": rep["chosen"]}
 
 
@@ -72,9 +75,11 @@ def main():
     rows = []
     for N in (int(x) for x in a.sizes.split(",")):
         t = time.perf_counter()
-        r = planning.plan(cell, QA, TOOL, core.PlanOptions(poses=N, noise_m=sigma_mm / 1e3))
+        r = planning.plan(cell, QA, TOOL, core.PlanOptions(poses=N))  # the default assumption, as `plan` runs
         plan_s = time.perf_counter() - t
         sel = np.asarray(r.selected, int)
+        predicted_default = r.predicted_measured_rms_m * 1e3
+        r = planning.plan(cell, QA, TOOL, core.PlanOptions(poses=N, noise_m=sigma_mm / 1e3))  # B's level: its prediction
         planned = scores(robot, QA, PA, QB, PB, sel)
         kin = C.fit_candidate(robot, QA[sel], PA[sel], "kinematic", TOOL)
         rest = np.setdiff1d(np.arange(len(QA)), sel)
@@ -86,6 +91,7 @@ def main():
             rand[k]["sd_A_rest"] = float(np.std([d["A_rest"] for d in draws]))
         rows.append({"N": N, "plan_s": plan_s, "planned": planned, "random_N": rand[1], "random_2N": rand[2],
                      "predicted_measured_rms_mm": r.predicted_measured_rms_m * 1e3,
+                     "predicted_default_rms_mm": predicted_default,
                      "kinematic_reached_rms_mm": reached_kin,
                      "observability_index": r.observability_index, "condition_number": r.condition_number})
         if not a.json:
@@ -93,7 +99,8 @@ def main():
             print(f"N={N:4d} plan {plan_s:5.2f} s | rest of A: planned {p['A_rest']:.4f}  random N {r1['A_rest']:.4f} "
                   f"(sd {r1['sd_A_rest']:.4f})  random 2N {r2['A_rest']:.4f} | B: planned {p['B']:.4f}  random N "
                   f"{r1['B']:.4f}  random 2N {r2['B']:.4f} | chosen {p['chosen']} | predicted {rows[-1]['predicted_measured_rms_mm']:.4f}"
-                  f" vs kinematic reached {reached_kin:.4f} mm rms", flush=True)
+                  f" vs kinematic reached {reached_kin:.4f} mm rms | default assumption: expected {predicted_default:.3f}, "
+                  f"reached (RMS) rest of A {p['A_rest_rms']:.3f}, B {p['B_rms']:.3f}", flush=True)
     t = time.perf_counter()
     planning.plan(cell, QA, TOOL, core.PlanOptions(poses=100))
     t100 = time.perf_counter() - t

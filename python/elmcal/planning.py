@@ -1,6 +1,6 @@
 """Measurement planning: which poses to measure, and what accuracy they promise.
 
-The choice itself is the C++ core's ``plan_poses`` (D-optimal on the identification Jacobian,
+The choice itself is the C++ core's ``plan_poses`` (I-optimal on the identification Jacobian,
 joint-range coverage for the joint-error series, an order for short travel). This module makes
 the candidate pool (a file of joint configurations, or configurations sampled within the joint
 limits and the measurement volume), keeps the poses a tracker can see, and writes the plan."""

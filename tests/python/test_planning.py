@@ -213,3 +213,27 @@ def test_the_capsule_distance_is_the_segments_distance():
     brute = np.array([np.linalg.norm((A0[i] + t[:, None] * (A1[i] - A0[i]))[:, None]
                                      - (B0[i] + t[:, None] * (B1[i] - B0[i]))[None], axis=2).min() for i in range(400)])
     assert np.all(d <= brute + 1e-12) and np.max(brute - d) < 5e-3  # exact, the grid a little above
+
+
+def test_the_promise_states_its_assumption_or_takes_a_previous_calibration_s(tmp_path):
+    """`plan` says what it assumes is left unexplained (a conservative level, or a previous calibration's
+    kinematic held-out error), and predicts with it what new poses will show as measured."""
+    p = run("plan", "--robot", "ur10", "--poses", "40", "--pool-size", "1500", "-o", tmp_path / "p.csv", "--json")
+    s = json.loads(p.stdout)
+    assert p.returncode == 0 and s["noise_mm"] == pytest.approx(core.PlanOptions().noise_m * 1e3)
+    assert "conservative level" in s["noise_source"]
+    # with the level dominating, what new poses show is about sqrt(3) x the level (and above the model's share)
+    assert s["predicted_measured_rms_mm"] > np.sqrt(3) * s["noise_mm"] > s["predicted_rms_mm"]
+    text = run("plan", "--robot", "ur10", "--poses", "40", "--pool-size", "1500", "-o", tmp_path / "p.csv").stdout
+    assert "expected on new poses" in text and "assuming 0.2 mm per coordinate" in text
+    # a previous calibration's kinematic held-out RMS, per coordinate
+    assert run("simulate", "--robot", "ur10", "--poses", "300", "-o", tmp_path / "id.csv", "--quiet").returncode == 0
+    assert run("calibrate", tmp_path / "id.csv", "--robot", "ur10", "--quiet", "-o", tmp_path / "c.json").returncode == 0
+    kin = json.loads(core.Calibration.load(str(tmp_path / "c.json")).report_json)["holdout"]["kinematic"]["rms_mm"]
+    p = run("plan", "--robot", "ur10", "--poses", "40", "--pool-size", "1500", "-o", tmp_path / "p.csv", "--json",
+            "--from-calibration", tmp_path / "c.json")
+    s = json.loads(p.stdout)
+    assert p.returncode == 0 and s["noise_mm"] == pytest.approx(kin / np.sqrt(3)) and "c.json" in s["noise_source"]
+    p = run("plan", "--robot", "ur10", "--poses", "40", "-o", tmp_path / "p.csv", "--noise-mm", "0.1",
+            "--from-calibration", tmp_path / "c.json")
+    assert p.returncode == 2 and "give one" in p.stderr

@@ -1,6 +1,7 @@
 """`plan`: which poses to measure for a calibration, and what they promise."""
 from __future__ import annotations
 
+import json
 import sys
 
 import numpy as np
@@ -15,8 +16,9 @@ def register(sub) -> None:
                                     "short travel; the accuracy they promise",
                        description="Choose N poses from a pool (a file of joint configurations, or configurations "
                                    "sampled within the joint limits and --box) that make the kinematic parameters "
-                                   "observable (D-optimal on the identification Jacobian) and cover each joint's "
-                                   "range for the joint-error series; ordered for short travel. Prints each "
+                                   "observable (I-optimal on the identification Jacobian: the smallest mean predicted "
+                                   "error over the pool) and cover each joint's range for the joint-error series; "
+                                   "ordered for short travel. Prints each "
                                    "parameter's predicted standard error and the expected position error for "
                                    "the given tracker noise. Writes the poses as a measurement CSV (measure them, "
                                    "add mx_mm,my_mm,mz_mm, calibrate) and optionally a PDL2 program.")
@@ -31,9 +33,13 @@ def register(sub) -> None:
                    help="sampled candidates without --pool (default 5000)")
     p.add_argument("--tool-start", type=_triple("--tool-start", 1e4, "x,y,z [mm]"), default=(0.0, 0.0, 0.0),
                    metavar="X,Y,Z", help="the measured point (reflector) in the flange frame [mm] (default 0,0,0)")
-    p.add_argument("--noise-mm", type=positive("--noise-mm"), default=d.noise_m * 1e3,
-                   help=f"standard deviation of a measured coordinate [mm] (default {d.noise_m * 1e3:g}: a laser "
-                        "tracker; add what the kinematic model leaves unexplained to predict a measured error)")
+    p.add_argument("--noise-mm", type=positive("--noise-mm"), default=None,
+                   help="per-coordinate standard deviation of what the kinematic fit cannot explain [mm]: the tracker's "
+                        f"noise and what the model leaves (default: --from-calibration's, else {d.noise_m * 1e3:g}, a "
+                        "conservative level for real arms, stated as an assumption)")
+    p.add_argument("--from-calibration", metavar="FILE", dest="from_calibration",
+                   help="take the unexplained level from a previous calibration of a robot of the type: its kinematic "
+                        "candidate's held-out RMS per coordinate")
     p.add_argument("--harmonics", type=int_in(0, 1024, "--harmonics"), default=d.harmonics, metavar="K",
                    help=f"cover each joint's range for a joint-error series of order K (default {d.harmonics}; "
                         "0: observability alone)")
@@ -73,6 +79,25 @@ def _floor(text):
     if not abs(v) <= 1e5:
         raise argparse.ArgumentTypeError(f"--floor: {v:g} mm is beyond +-1e5 mm")
     return v
+
+
+def _noise(args):
+    """The unexplained level [mm per coordinate] and where it comes from (printed as the assumption)."""
+    if args.noise_mm is not None and args.from_calibration:
+        raise InputError("--noise-mm and --from-calibration both give the unexplained level: give one")
+    if args.noise_mm is not None:
+        return args.noise_mm, "--noise-mm"
+    if args.from_calibration:
+        rep = json.loads(core.Calibration.load(args.from_calibration).report_json)
+        for table in ("holdout", "cv"):
+            kin = (rep.get(table) or {}).get("kinematic")
+            if kin and kin.get("rms_mm"):
+                return float(kin["rms_mm"]) / np.sqrt(3.0), (f"the kinematic candidate's {table} RMS of "
+                                                            f"{args.from_calibration}")
+        raise InputError(f"--from-calibration {args.from_calibration}: the file's report has no kinematic candidate's "
+                         "held-out or CV error (a calibration of elmcal calibrate with the kinematic candidate)")
+    return core.PlanOptions().noise_m * 1e3, "a conservative level for real arms (--from-calibration FILE or " \
+                                              "--noise-mm for yours)"
 
 
 def _pool(args, cell, show):
@@ -133,6 +158,7 @@ def cmd_plan(args) -> int:
     if args.pool or (args.box is None and C.cell_defaults(args.robot)["box"] is None):
         args.box = "unused"
     cell = _cell(args)  # sets args.box: the one given, the robot's default volume, or None (the joint space)
+    args.noise_mm, args.noise_source = _noise(args)
     o = core.PlanOptions(poses=args.poses or 0, target_m=(args.target_mm or 0.0) / 1e3, noise_m=args.noise_mm / 1e3,
                          harmonics=args.harmonics)
     with progress(args, "plan") as show:
@@ -170,7 +196,7 @@ def _summary(args, r, n_pool, n_visible) -> dict:
     return {
         "poses": len(r.selected), "pool": n_pool, "visible": n_visible, "identified": r.rank,
         "parameters": len(r.params), "observability_index": r.observability_index,
-        "condition_number": r.condition_number, "noise_mm": args.noise_mm,
+        "condition_number": r.condition_number, "noise_mm": args.noise_mm, "noise_source": args.noise_source,
         "predicted_rms_mm": r.predicted_rms_m * 1e3, "predicted_measured_rms_mm": r.predicted_measured_rms_m * 1e3,
         "coverage": [{"joint": c.joint, "cells": c.cells, "covered": c.covered,
                       "max_gap_deg": float(np.degrees(c.max_gap_rad))} for c in r.coverage],
@@ -192,8 +218,9 @@ def _print(s, r) -> None:
         floor = "no floor" if s["floor_mm"] is None else f"z < {s['floor_mm']:g} mm in the base frame"
         print(f"  the pool: of {ex['drawn']} configurations drawn in the volume, {ex['floor']} left out below the floor "
               f"({floor}), {ex['links']} with two links closer than their capsules (--floor, --link-radius)")
-    print(f"  predicted position error after calibration (tracker noise {s['noise_mm']:g} mm): rms "
-          f"{s['predicted_rms_mm']:.4f} mm (model), {s['predicted_measured_rms_mm']:.4f} mm as measured")
+    print(f"  expected on new poses: {s['predicted_measured_rms_mm']:.3f} mm RMS as measured, of which the "
+          f"identified model's own error {s['predicted_rms_mm']:.4f} mm (assuming {s['noise_mm']:.3g} mm per "
+          f"coordinate unexplained by the kinematic model and the tracker: {s['noise_source']})")
     by_n = r.predicted_rms_by_n_m
     marks = sorted({m for m in (r.rank, 2 * r.rank, len(by_n) // 2, len(by_n)) if 1 <= m <= len(by_n)})
     print("  greedy sequence: " + ", ".join(f"N={m} {by_n[m - 1] * 1e3:.4f} mm" for m in marks))
@@ -204,7 +231,7 @@ def _print(s, r) -> None:
     worst = sorted((p for p in r.params if p.identified),
                    key=lambda p: -(p.std / (io.prior_length_m if p.unit == "m" else io.prior_angle_rad)))
     print("  largest predicted standard errors: " + ", ".join(
-        f"{p.name} {p.std * 1e3:.4f} mm" if p.unit == "m" else f"{p.name} {np.degrees(p.std) * 3600:.2f}\""
+        f"{p.name} {p.std * 1e3:.4f} mm" if p.unit == "m" else f"{p.name} {np.degrees(p.std):.4f} deg"
         for p in worst[:3]))
     print(f"  travel {s['travel_deg']:.0f} deg (sum of the largest joint move between poses)")
     print(f"wrote {s['output']}" + "".join(f" and {s[k]}" for k in ("pdl", "program") if s[k]))

@@ -25,9 +25,12 @@ struct PlanOptions {
   int poses = 0;              //!< N to choose; 0: the smallest N whose prediction reaches target_m
   double target_m = 0;        //!< with poses = 0: the expected position error to reach [m]
   int max_poses = 0;          //!< with poses = 0: the largest N tried (0: min(pool, 2000))
-  //! Per-coordinate standard deviation of a measured point [m]: the tracker's noise, plus what the
-  //! kinematic model leaves unexplained if the prediction is to include it. 20 um: a laser tracker.
-  double noise_m = 20e-6;
+  //! Per-coordinate standard deviation of what the kinematic fit cannot explain [m]: the tracker's
+  //! noise and what the kinematic model leaves (joint errors, compliance), both noise to the fit and
+  //! both on every new pose. 0.2 mm (an assumption, stated where it is used): a conservative level
+  //! for real arms -- the commercial reference leaves 0.3-0.5 mm on large robots after calibration,
+  //! a laser tracker alone 0.02 mm; a previous calibration of the robot's type gives its own.
+  double noise_m = 200e-6;
   //! The joint-error series order the coverage is for: a joint's range is covered in cells of
   //! coverage_periods x 2 pi / K rad (JointErrorOptions' rule), each cell the pool can reach gets a pose.
   //! 32 (cells of 2.8 deg): on the IPA UR10 data, whose error after the kinematic stage is mostly the
