@@ -135,8 +135,12 @@ def gather(model, data: dict, data_path="data", reregister=0, mask=None, force=F
         "before_mm": before, "after_mm": after, "in_domain": np.asarray(ev["in_domain"], bool),
         "before": error_stats(before), "after": error_stats(after),
         "reregistered_on": ev.get("reregistered_on", 0), "before_is": ev["before_is"],
-        "as_measured": error_stats(ev["as_measured_mm"]) if "as_measured_mm" in ev else None,
-        "nominal_registered": error_stats(ev["nominal_registered_mm"]) if "nominal_registered_mm" in ev else None,
+        # the three words, each with one meaning: as measured, nominal (registered), calibrated (= after)
+        "as_measured": error_stats(ev["as_measured_mm"]) if "as_measured_mm" in ev else
+        error_stats(before) if ev["before_is"].startswith("as measured") else None,
+        # (a calibration's own baseline first: registered as the calibrated model was, on the same poses)
+        "nominal_registered": error_stats(before) if ev["before_is"].startswith("the nominal robot registered") else
+        error_stats(ev["nominal_registered_mm"]) if "nominal_registered_mm" in ev else None,
         "coverage": ev.get("coverage"),
         "cv": _stats_rows(rep, "cv", rep.get("chosen")), "holdout": _stats_rows(rep, "holdout", rep.get("chosen")),
         "identified": [p for p in params if p["identified"]],

@@ -96,8 +96,11 @@ def test_evaluate_names_before_and_gives_the_nominal_re_registered(arm):
     ev = json.loads(p.stdout)
     assert ev["before_is"] == "as measured: measured - commanded"
     assert "nominal_registered" in ev and ev["nominal_registered"]["mean_mm"] <= ev["before"]["mean_mm"] + 1e-9
-    p = run("evaluate", arm / "ur.json", arm / "val.csv")
-    assert "nominal robot re-registered on the data" in p.stdout and "(as measured: measured - commanded)" in p.stdout
+    p = run("evaluate", arm / "ur.json", arm / "val.csv")  # the three words, one meaning each
+    for word, what in (("as measured", "measured - the commanded points"),
+                       ("nominal (registered)", "the nominal robot registered on the data"), ("calibrated", "")):
+        assert f"  {word} " in p.stdout and what in p.stdout, p.stdout
+    assert "before" not in p.stdout and "raw" not in p.stdout
 
 
 @pytest.mark.parametrize("command", ["evaluate", "report"])

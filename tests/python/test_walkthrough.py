@@ -111,10 +111,16 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     assert (int(first.group(2)), int(first.group(3))) == (round(calq[:, 0].min()), round(calq[:, 0].max()))
     assert int(first.group(4)) == round(100 * min(np.ptp(calq[:, 0]) / 360.0, 1.0))
     # evaluate on the later poses, re-registered: after below before
+    # one meaning per word: "as measured" (measured - commanded), "nominal (registered)" (kinematics
+    # alone, registered on the data), "calibrated", in evaluate, report and calibrate alike
     text = out["evaluate"].stdout
-    before = float(re.search(r"before.*?rms ([\d.]+)", text, re.S).group(1))
-    after = float(re.search(r"after.*?rms ([\d.]+)", text, re.S).group(1))
+    before = float(re.search(r"nominal \(registered\).*?rms ([\d.]+)", text, re.S).group(1))
+    after = float(re.search(r"calibrated.*?rms ([\d.]+)", text, re.S).group(1))
     assert after < 0.5 * before, text
+    assert "before" not in text and "after" not in text and "raw" not in text, text
+    page = (tmp_path / "report-later" / "report.html").read_text()
+    assert "nominal (registered)" in page and "mean error calibrated" in page and "error before" not in page
+    assert "nominal (registered)" in out["calibrate"].stdout and "calibrated" in out["calibrate"].stdout
     assert (tmp_path / "report-later" / "report.html").is_file()
     # compensate, the program, controller: every target has its row and joints, and the controller's
     # commands are compensate's (one engine)

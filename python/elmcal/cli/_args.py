@@ -289,9 +289,9 @@ def _twin(args, cell):
     return Twin.from_preset(args.twin, cell.robot, seed=args.twin_seed)
 
 
-def _print_stats(label, st):
-    print(f"  {label:<8} mean {st['mean_mm']:.4f}  rms {st['rms_mm']:.4f}  p95 {st['p95_mm']:.4f}  "
-          f"max {st['max_mm']:.4f} mm")
+def _print_stats(label, st, width=8, what=""):
+    print(f"  {label:<{width}} mean {st['mean_mm']:.4f}  rms {st['rms_mm']:.4f}  p95 {st['p95_mm']:.4f}  "
+          f"max {st['max_mm']:.4f} mm" + (f"  ({what})" if what else ""))
 
 
 def progress(args, job):

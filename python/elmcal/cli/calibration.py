@@ -231,7 +231,8 @@ def _calibration_text(robot_name, rep, args, cal) -> str:
         lines.append(f"  joint errors: {what}; RMS random/blocked {je['cv_rms_none_mm']:.4f}/{je['blocked_rms_none_mm']:.4f}"
                      f" -> {je['cv_rms_mm']:.4f}/{je['blocked_rms_mm']:.4f} mm; {je['time_s']:.2f} s")
     if rep["holdout"]:
-        lines.append("  held-out poses [mm]:")
+        lines.append(f"  held-out poses, each candidate calibrated ('nominal': nominal (registered)) [mm]:")
+        lines.append(f"  {'model':<28} {'mean':>8} {'p95':>8} {'max':>8}")
         for kd, st in rep["holdout"].items():
             lines.append(f"  {kd:<28} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}")
     lines.append(f"  total {rep['time_s']:.1f} s")

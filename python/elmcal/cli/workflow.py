@@ -194,8 +194,8 @@ def cmd_fit(args) -> int:
     elif fk_mm is not None:
         print(f"  robot '{cell.robot.name}': its FK of the file's joints agrees with the nominal points to "
               f"{fk_mm:.4f} mm (mean)")
-    _print_stats("before", res["before"])
-    _print_stats("train", res["train"])
+    _print_stats("as measured", res["before"], 22, "measured - the commanded points")
+    _print_stats("calibrated (fit)", res["train"], 22, "on the poses it was fitted on")
     print(f"wrote {args.output}")
     return 0
 
@@ -214,15 +214,15 @@ def cmd_evaluate(args) -> int:
     print(f"{args.data}: {res['n']} poses; model '{res.get('kind', 'elmcal-model')}'"
           + (f" of '{res['robot']}'" if res.get("robot") else " (no robot: relative to the file's nominal points)"
              if res.get("frame") == "file" else ""))
-    if "as_measured" in res and res["before_is"].startswith("as measured") is False:
-        _print_stats("raw", res["as_measured"])
-        print("           (as measured: measured - the file's nominal points)")
-    if "nominal_registered" in res and not res["before_is"].startswith("the nominal robot registered"):
-        _print_stats("nominal", res["nominal_registered"])
-        print("           (the nominal robot re-registered on the data: what kinematics alone gives)")
-    _print_stats("before", res["before"])
-    print(f"           ({res['before_is']})")
-    _print_stats("after", res["after"])
+    # three words, one meaning each (the JSON's "before" is the one "before_is" names)
+    as_measured = res.get("as_measured", res["before"] if res["before_is"].startswith("as measured") else None)
+    nominal = res["before"] if res["before_is"].startswith("the nominal robot registered") else \
+        res.get("nominal_registered")  # a calibration's own baseline first: registered as the calibrated model was
+    if as_measured is not None:
+        _print_stats("as measured", as_measured, 22, "measured - the commanded points")
+    if nominal is not None:
+        _print_stats("nominal (registered)", nominal, 22, "the nominal robot registered on the data: kinematics alone")
+    _print_stats("calibrated", res["after"], 22, f"'{res.get('kind', 'elmcal-model')}'")
     cov = res.get("coverage")
     if cov is not None:
         per = ", ".join(f"{j} {f * 100:.0f} %" for j, f in cov["joints"].items())
