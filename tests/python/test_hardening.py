@@ -236,3 +236,20 @@ def test_pdl2_for_a_robot_that_is_no_comau_needs_asking_for(ur10cal, tmp_path):
     assert p.returncode == 0 and (tmp_path / "p.pdl").read_text().startswith("PROGRAM elmcal_compensated")
     p = run("export", d / "cal.json", d / "t.csv", "-o", tmp_path / "j.csv", "--format", "csv")
     assert p.returncode == 0 and M.read_commands(tmp_path / "j.csv")["joints_deg"].shape == (25, 6)
+
+
+# --- the hints a user needs ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("bound", ["0.005", "0.02"])
+def test_a_clamp_names_the_correction_it_needed_and_the_option(ur10cal, tmp_path, bound):
+    d = ur10cal
+    p = run("compensate", d / "cal.json", d / "t.csv", "-o", tmp_path / "c.csv", "--max-correction", bound)
+    assert p.returncode == 0, p.stderr
+    st = M.read_commands(tmp_path / "c.csv")["status"]
+    n = sum(s == "clamped" for s in st)
+    assert n > 0 and f"{n} target(s) clamped at {float(bound):g} mm: they needed up to" in p.stderr, p.stderr
+    assert "--max-correction" in p.stderr
+    need = float(p.stderr.split("needed up to ")[1].split(" mm")[0])
+    assert need > float(bound)  # what it needed is more than the bound it was held to
+    p = run("compensate", d / "cal.json", d / "t.csv", "-o", tmp_path / "c.csv")
+    assert "clamped" not in p.stderr

@@ -206,7 +206,8 @@ def _calibration_text(robot_name, rep, args, cal) -> str:
              f"{args.holdout_every}th); {rep['k']}-fold CV (interpolation) and {n_blocked} blocked folds "
              "(extrapolation: joint range halves, workspace clusters) on the training poses, mean error [mm]:",
              f"  {'model':<28} {'random':>8} {'blocked':>8} {'p95':>8} {'max':>8} {'fit [s]':>8}"]
-    for kd, st in rep["cv"].items():
+    order = {k: i for i, k in enumerate(core.calibration_candidates())}  # by stage, as each builds on the last
+    for kd, st in sorted(rep["cv"].items(), key=lambda kv: order.get(kv[0], len(order))):
         mark = "  <- chosen" if kd == rep["chosen"] else ("" if st.get("eligible", True) else "  (not eligible)")
         lines.append(f"  {kd:<28} {st['mean_mm']:8.4f} {st.get('blocked_mean_mm', 0.0):8.4f} {st['p95_mm']:8.4f} "
                      f"{st['max_mm']:8.4f} {st['time_s']:8.2f}{mark}")
@@ -218,8 +219,11 @@ def _calibration_text(robot_name, rep, args, cal) -> str:
     ident = rep.get("identification")
     if ident:
         dropped = [p.name for p in cal.parameters if not p.identified]
-        lines.append(f"  identification: {ident['rank']} parameters identified, {len(dropped)} not identifiable "
-                     f"(in the file, each with its reason); observability index {ident['observability_index']:.3g}, "
+        uses = (f"; the chosen '{rep['chosen']}' uses {sum(p.identified for p in cal.parameters)} of them"
+                if rep["chosen"] in ("nominal", "learned") else "")
+        lines.append(f"  identification (the kinematic stage): {ident['rank']} parameters identified, {len(dropped)} "
+                     f"not identifiable (in the file, each with its reason){uses}; observability index "
+                     f"{ident['observability_index']:.3g}, "
                      f"condition {ident['condition_number']:.3g}; RMS {ident['rms_start_mm']:.4f} -> "
                      f"{ident['rms_final_mm']:.4f} mm; {ident['outliers']} outlier(s); {ident['time_s']:.2f} s")
     je = rep.get("joint_errors")
@@ -231,9 +235,9 @@ def _calibration_text(robot_name, rep, args, cal) -> str:
         lines.append(f"  joint errors: {what}; RMS random/blocked {je['cv_rms_none_mm']:.4f}/{je['blocked_rms_none_mm']:.4f}"
                      f" -> {je['cv_rms_mm']:.4f}/{je['blocked_rms_mm']:.4f} mm; {je['time_s']:.2f} s")
     if rep["holdout"]:
-        lines.append(f"  held-out poses, each candidate calibrated ('nominal': nominal (registered)) [mm]:")
+        lines.append("  held-out poses, each candidate calibrated ('nominal': nominal (registered)) [mm]:")
         lines.append(f"  {'model':<28} {'mean':>8} {'p95':>8} {'max':>8}")
-        for kd, st in rep["holdout"].items():
+        for kd, st in sorted(rep["holdout"].items(), key=lambda kv: order.get(kv[0], len(order))):
             lines.append(f"  {kd:<28} {st['mean_mm']:8.4f} {st['p95_mm']:8.4f} {st['max_mm']:8.4f}")
     lines.append(f"  total {rep['time_s']:.1f} s")
     return "\n".join(lines)

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from .. import InputError, comau, compensation, error_models, pdl2, simulation, stats, validation
+from .. import InputError, comau, compensation, core, error_models, pdl2, simulation, stats, validation
 from ._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats, _report_dropped, _twin, add_force,
                     add_output_flags, add_reregister, add_seed, emit, fraction, hidden_arg, int_in, progress)
 
@@ -244,10 +244,27 @@ def _compensated(args):
     return data, cal, K.compensate_data(cal, data, args.targets, args.max_correction, args.policy)
 
 
+def _target_hints(data, cal, out, args) -> None:
+    """The hints a compensation owes its user: clamped targets with the correction they needed, and
+    targets without joints on an arm of more than six joints (a redundant arm's seed decides its pose)."""
+    clamped = [i for i, st in enumerate(out["status"]) if st == "clamped"]
+    if clamped:
+        need = np.linalg.norm(out["predicted_error_mm"][clamped], axis=1)
+        bound = args.max_correction if args.max_correction is not None else core.CompensatorOptions().max_correction_m * 1e3
+        print(f"warning: {len(clamped)} target(s) clamped at {bound:g} mm: they needed up to {need.max():.3g} mm (pose "
+              + ", ".join(str(data["pose"][i]) for i in clamped[:10]) + (" ..." if len(clamped) > 10 else "")
+              + "); --max-correction MM raises the bound where the calibration is trusted that far", file=sys.stderr)
+    if cal.dof > 6 and data.get("joints_deg") is None:
+        print(f"warning: a {cal.dof}-joint arm and targets without joints: each starts from the calibration's nearest "
+              "measured configuration (then the last command), which decides the arm's pose; give the program's "
+              "joints (j1_deg..) as seeds to keep its configuration", file=sys.stderr)
+
+
 def cmd_compensate(args) -> int:
     from .. import measurements as M
 
     data, cal, out = _compensated(args)
+    _target_hints(data, cal, out, args)
     ok, counts = out["executable"], out["status_counts"]
     _report_dropped(data["pose"], ok)
     if not ok.any():
@@ -340,6 +357,7 @@ def cmd_export(args) -> int:
                             "--format" if args.command == "export" else "'elmcal export' with --format")
     data = M.read(args.targets)
     out = K.compensate_data(cal, data, args.targets, args.max_correction, args.policy)
+    _target_hints(data, cal, out, args)
     counts = out["status_counts"]
     bad = ~out["executable"]
     if bad.any():
