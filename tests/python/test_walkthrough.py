@@ -67,9 +67,9 @@ def run(cmd: str, cwd: Path) -> subprocess.CompletedProcess:
 def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     cmds = walkthrough_commands()
     names = [shlex.split(c)[:2] for c in cmds]
-    # The README's steps, in its order: plan, convert, calibrate, evaluate, report, compensate, program, controller.
+    # The README's steps, in its order: plan, convert (a tracker's CSV, the IPA layout), calibrate, evaluate, report, compensate, program, controller.
     assert [n[1] if n[0] == "elmcal" else n[0] for n in names] == \
-        ["plan", "convert", "calibrate", "evaluate", "report", "compensate", "export", "elmcal-controller"], cmds
+        ["plan", "convert", "convert", "calibrate", "evaluate", "report", "compensate", "export", "elmcal-controller"], cmds
 
     # The user's robot: a URDF file of their own (here the UR10's, copied under another name). Its
     # planned poses are measured on a twin as a tracker would, in the IPA layout; poses measured later too.
@@ -81,6 +81,11 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     twin = Twin.from_preset("ur10", robot, seed=1)  # measured at the flange, as `simulate` measures later.csv
     measured = twin.measure(np.radians(plan["joints_deg"])) * 1000.0
     write_ipa_layout({"joints_deg": plan["joints_deg"], "measured_mm": measured}, tmp_path / "measurements.csv")
+    # the same measurements as a tracker's export in a layout of its own (radians, its own names)
+    rows = ["Point,q1,q2,q3,q4,q5,q6,X,Y,Z"] + [",".join([f"P{i + 1}", *(f"{v:.12g}" for v in np.radians(q)),
+                                                         *(f"{v:.9f}" for v in m)])
+                                                for i, (q, m) in enumerate(zip(plan["joints_deg"], measured))]
+    (tmp_path / "tracker_export.csv").write_text("\n".join(rows) + "\n")
     subprocess.run([sys.executable, "-m", "elmcal", "simulate", "--robot", "my_arm.urdf", "--twin", "ur10",
                     "--poses", "120", "--seed", "2", "--box=-500,500,400,900,100,700", "-o", "later.csv", "--quiet"],
                    cwd=tmp_path, check=True, capture_output=True)
@@ -93,9 +98,14 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     for cmd in cmds[1:]:
         out[shlex.split(cmd)[1] if cmd.startswith("elmcal ") else "controller"] = run(cmd, tmp_path)
 
-    # convert: the IPA layout read back as the joints and points it holds
+    # convert: the IPA layout read back as the joints and points it holds, and the tracker's own
+    # layout (the README's first convert, again to another file) as the same
     meas = M.read(tmp_path / "meas.csv")
     assert np.allclose(meas["joints_deg"], plan["joints_deg"], atol=1e-6)
+    run(cmds[1].replace("-o meas.csv", "-o meas_csv.csv"), tmp_path)
+    mc = M.read(tmp_path / "meas_csv.csv")
+    assert np.allclose(mc["joints_deg"], meas["joints_deg"], atol=1e-6)
+    assert np.allclose(mc["measured_mm"], meas["measured_mm"], atol=1e-5) and mc["measured_frame"] == "tracker"
     # calibrate: a calibration, a calibrated URDF the core reads, a report folder; the held-out
     # error of the chosen model below the nominal's
     cal = elmcal.core.Calibration.load(str(tmp_path / "cal.json"))
