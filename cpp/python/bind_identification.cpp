@@ -4,6 +4,8 @@
 #include <elmcal/calibration/identification.hpp>
 #include <elmcal/calibration/planning.hpp>
 
+#include <pybind11/functional.h>
+
 namespace elmcal::py_bind {
 
 // identify(): the kinematic parameters and their standard errors
@@ -115,7 +117,8 @@ void bind_planning(py::module_& m) {
       .def_readwrite("coverage_share", &PlanOptions::coverage_share)
       .def_readwrite("exchange_passes", &PlanOptions::exchange_passes)
       .def_readwrite("criterion", &PlanOptions::criterion)
-      .def_readwrite("identification", &PlanOptions::identification);
+      .def_readwrite("identification", &PlanOptions::identification)
+      .def_readwrite("progress", &PlanOptions::progress);
   py::class_<PlanCoverage>(m, "PlanCoverage")
       .def_readonly("joint", &PlanCoverage::joint)
       .def_readonly("cells", &PlanCoverage::cells)
@@ -137,8 +140,17 @@ void bind_planning(py::module_& m) {
       .def_readonly("time_s", &PlanResult::time_s);
   m.def("plan_poses", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Matrix4d& T,
                          const Vector3& p_tip, const PlanOptions& o) {
+          PlanOptions oo = o;
+          // The progress (a Python callable, or none) with the GIL, and Ctrl-C checked at each call: the
+          // KeyboardInterrupt it raises ends the plan (within a candidate scan, well under a second).
+          const auto cb = o.progress;
+          oo.progress = [cb](const std::string& s, double f) {
+            py::gil_scoped_acquire g;
+            if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+            if (cb) cb(s, f);
+          };
           py::gil_scoped_release r;
-          return plan_poses(nominal, Q, to_transform(T), p_tip, o);
+          return plan_poses(nominal, Q, to_transform(T), p_tip, oo);
         }, py::arg("nominal"), py::arg("Q"), py::arg("T_meas_base"), py::arg("p_tip"),
         py::arg_v("options", PlanOptions(), "PlanOptions()"));
 }

@@ -157,13 +157,16 @@ Cells make_cells(const RobotModel& robot, const Eigen::Ref<const MatrixX>& Q, in
 // Greedy selection of n poses: coverage first (at most `coverage_budget` poses, the most new cells,
 // ties by information), then information. `by_n` (optional) gets the mean trace after each pose;
 // the selection stops early once it is at most `stop_trace` with at least `min_n` poses.
+using Progress = std::function<void(const std::string&, double)>;
+
 std::vector<Eigen::Index> greedy(Design& design, Cells& cells, int n, int coverage_budget, std::vector<double>* by_n,
-                                 double stop_trace = -1, int min_n = 0) {
+                                 double stop_trace = -1, int min_n = 0, const Progress* progress = nullptr) {
   const Eigen::Index M = design.pool();
   std::vector<char> taken(static_cast<std::size_t>(M), 0);
   std::vector<Eigen::Index> chosen;
   design.recompute(chosen);
   for (int k = 0; k < n; ++k) {
+    if (progress && *progress) (*progress)("choosing poses", static_cast<double>(k) / n);
     const bool cover = k < coverage_budget && cells.uncovered() > 0;
     Eigen::Index best = -1;
     int best_cells = -1;
@@ -190,13 +193,15 @@ std::vector<Eigen::Index> greedy(Design& design, Cells& cells, int n, int covera
 
 // Exchange refinement: a chosen pose whose cells stay covered without it is replaced by the
 // candidate that adds the most information in its place, when that beats it.
-void exchange(Design& design, Cells& cells, std::vector<Eigen::Index>& chosen, int passes) {
+void exchange(Design& design, Cells& cells, std::vector<Eigen::Index>& chosen, int passes, const Progress* progress = nullptr) {
   const Eigen::Index M = design.pool();
   std::vector<char> taken(static_cast<std::size_t>(M), 0);
   for (Eigen::Index i : chosen) taken[static_cast<std::size_t>(i)] = 1;
   for (int pass = 0; pass < passes; ++pass) {
     int swaps = 0;
+    std::size_t done = 0;
     for (auto& s : chosen) {
+      if (progress && *progress) (*progress)("exchange", static_cast<double>(done++) / static_cast<double>(chosen.size()));
       if (!cells.removable(s)) continue;
       design.remove(s);
       cells.change(s, -1);
@@ -429,7 +434,7 @@ int smallest_plan(const MatrixX& Js, Cells cells, const PlanOptions& o, int r, i
   Design probe(Js, o.criterion);
   std::vector<double> seq;
   const double s2 = o.noise_m * o.noise_m;
-  greedy(probe, cells, max_n, max_n, &seq, o.target_m * o.target_m / s2, r);
+  greedy(probe, cells, max_n, max_n, &seq, o.target_m * o.target_m / s2, r, &o.progress);
   int hi = static_cast<int>(seq.size());
   while (!reaches(hi)) {
     if (hi >= max_n)
@@ -477,8 +482,9 @@ PlanResult plan_poses(const RobotModel& nominal, const Eigen::Ref<const MatrixX>
   auto run = [&](int n, Design& design) {
     Run out;
     out.cells = make_cells(nominal, Q, o.harmonics);
-    out.chosen = greedy(design, out.cells, n, static_cast<int>(std::floor(o.coverage_share * n)), &out.by_n);
-    exchange(design, out.cells, out.chosen, o.exchange_passes);
+    out.chosen = greedy(design, out.cells, n, static_cast<int>(std::floor(o.coverage_share * n)), &out.by_n, -1, 0,
+                        &o.progress);
+    exchange(design, out.cells, out.chosen, o.exchange_passes, &o.progress);
     out.mean_trace = design.mean_trace();
     return out;
   };

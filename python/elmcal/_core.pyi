@@ -955,7 +955,7 @@ class PlanCriterion:
 class PlanOptions:
     criterion: PlanCriterion
     identification: IdentificationOptions
-    def __init__(self, poses: typing.SupportsInt | typing.SupportsIndex = 0, target_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, max_poses: typing.SupportsInt | typing.SupportsIndex = 0, noise_m: typing.SupportsFloat | typing.SupportsIndex = 2e-05, harmonics: typing.SupportsInt | typing.SupportsIndex = 32, coverage_share: typing.SupportsFloat | typing.SupportsIndex = 1.0, exchange_passes: typing.SupportsInt | typing.SupportsIndex = 1, criterion: PlanCriterion = ..., identification: IdentificationOptions = ...) -> None:
+    def __init__(self, poses: typing.SupportsInt | typing.SupportsIndex = 0, target_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, max_poses: typing.SupportsInt | typing.SupportsIndex = 0, noise_m: typing.SupportsFloat | typing.SupportsIndex = 0.0002, harmonics: typing.SupportsInt | typing.SupportsIndex = 32, coverage_share: typing.SupportsFloat | typing.SupportsIndex = 1.0, exchange_passes: typing.SupportsInt | typing.SupportsIndex = 1, criterion: PlanCriterion = ..., identification: IdentificationOptions = ...) -> None:
         ...
     @property
     def coverage_share(self) -> float:
@@ -992,6 +992,12 @@ class PlanOptions:
         ...
     @poses.setter
     def poses(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def progress(self) -> collections.abc.Callable[[str, typing.SupportsFloat | typing.SupportsIndex], None]:
+        ...
+    @progress.setter
+    def progress(self, arg0: collections.abc.Callable[[str, float], None]) -> None:
         ...
     @property
     def target_m(self) -> float:

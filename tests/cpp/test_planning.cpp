@@ -165,6 +165,34 @@ TEST(Planning, SevenJoints) {
   EXPECT_TRUE(std::isfinite(r.predicted_rms_m));
 }
 
+// The progress callback is called as the plan goes (greedy and exchange), with fractions in [0, 1],
+// and an exception it throws ends plan_poses (the Python binding's Ctrl-C).
+TEST(Planning, ProgressIsReportedAndAnExceptionFromItEndsThePlan) {
+  const RobotModel robot = RobotModel::preset("ns12-185");
+  const MatrixX pool = uniform_pool(robot, 800, 5);
+  PlanOptions o;
+  o.poses = 30;
+  std::vector<std::pair<std::string, double>> calls;
+  o.progress = [&](const std::string& s, double f) { calls.emplace_back(s, f); };
+  plan_poses(robot, pool, Transform::Identity(), Vector3(0, 0, 0.1), o);
+  ASSERT_GE(calls.size(), 30u);
+  bool greedy = false, exchange = false;
+  for (const auto& c : calls) {
+    EXPECT_GE(c.second, 0.0);
+    EXPECT_LE(c.second, 1.0);
+    greedy = greedy || c.first == "choosing poses";
+    exchange = exchange || c.first == "exchange";
+  }
+  EXPECT_TRUE(greedy && exchange);
+  struct Stop {};
+  int n = 0;
+  o.progress = [&](const std::string&, double) {
+    if (++n == 5) throw Stop{};
+  };
+  EXPECT_THROW(plan_poses(robot, pool, Transform::Identity(), Vector3(0, 0, 0.1), o), Stop);
+  EXPECT_EQ(n, 5);
+}
+
 TEST(Planning, BadInputIsNamed) {
   const RobotModel robot = RobotModel::preset("ns12-185");
   const MatrixX pool = uniform_pool(robot, 300, 1);

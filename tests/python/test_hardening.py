@@ -253,3 +253,30 @@ def test_a_clamp_names_the_correction_it_needed_and_the_option(ur10cal, tmp_path
     assert need > float(bound)  # what it needed is more than the bound it was held to
     p = run("compensate", d / "cal.json", d / "t.csv", "-o", tmp_path / "c.csv")
     assert "clamped" not in p.stderr
+
+
+# --- long core calls end on Ctrl-C within a second ------------------------------------------------------
+
+def test_ctrl_c_during_the_planner_ends_it_at_once_and_leaves_nothing(tmp_path):
+    import signal
+    import time
+
+    rng = np.random.default_rng(0)
+    M.write(tmp_path / "pool.csv", joints_deg=rng.uniform([-170, -150, -150, -170, -170, -170],
+                                                         [170, -30, 150, 170, 170, 170], (6000, 6)))
+    p = subprocess.Popen([sys.executable, "-m", "elmcal", "plan", "--robot", "ur10", "--pool", str(tmp_path / "pool.csv"),
+                          "--target-mm", "0.02", "--floor", "none", "-o", str(tmp_path / "p.csv")],
+                         stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    seen = []
+    for line in p.stderr:  # inside the C++ planner: its first progress report
+        seen.append(line)
+        if "choosing poses" in line:
+            break
+    time.sleep(0.3)
+    t = time.perf_counter()
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    waited = time.perf_counter() - t
+    assert p.returncode == 130 and waited < 1.0, (p.returncode, waited, "".join(seen)[-300:], err[-300:])
+    assert err.strip().splitlines()[-1] == "elmcal: interrupted" and "Traceback" not in err
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["pool.csv"]

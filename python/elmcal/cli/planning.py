@@ -171,6 +171,7 @@ def cmd_plan(args) -> int:
                                  f"{','.join(f'{v:g}' for v in args.tracker)} mm (cone {args.cone:g} deg)")
             Q, ids = Q[keep], ids[keep]
         show(f"planning {args.poses or 'for ' + format(args.target_mm, 'g') + ' mm'} of {len(Q)} poses", 0.3)
+        o.progress = lambda stage, f: show(f"plan: {stage}", 0.3 + 0.7 * f)  # also where Ctrl-C ends it
         r = planning.plan(cell, Q, args.tool_start, o)
     sel = np.asarray(r.selected, int)
     T, E = planning.write(args.output, cell, Q[sel], ids[sel], r,

@@ -10,6 +10,7 @@
 
 #include <elmcal/calibration/identification.hpp>
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -41,6 +42,9 @@ struct PlanOptions {
   //! 1: coverage until every cell holds a pose, then the criterion alone.
   double coverage_share = 1.0;
   int exchange_passes = 1;      //!< exchange refinement passes over the chosen set (0: greedy only)
+  //! Called as the plan goes (stage, fraction 0..1), from the calling thread, at least every few
+  //! hundred candidate evaluations: a display, or a way out (an exception it throws ends plan_poses).
+  std::function<void(const std::string&, double)> progress;
   PlanCriterion criterion = PlanCriterion::IOptimal;
   IdentificationOptions identification;  //!< which parameters, and identify()'s rank test
 };
