@@ -18,6 +18,15 @@ using json = nlohmann::json;
 
 constexpr const char* kCalibrationFormat = "elmcal-calibration";
 
+// The counts a file may hold, so that a compensation's time per target is bounded for any file the
+// reader accepts (the nearest reference and the domain's nearest sample are searched per target
+// without a seed; a series' coverage per evaluation): calibrate writes at most 500 references.
+constexpr std::size_t kMaxReferences = 500;
+constexpr std::size_t kMaxCoverageIntervals = 4096;  // per joint
+constexpr Eigen::Index kMaxDomainSamples = 20000;
+//! Angles a file may give in degrees (the measurement CSV's bound).
+constexpr double kMaxAbsDeg = 1e5;
+
 // Reads fields with errors that name the file and the field.
 struct Reader {
   std::string src;
@@ -77,6 +86,9 @@ struct Reader {
     d.upper = vec(at(j, "upper", path), path + ".upper", n);
     const json& s = at(j, "samples", path);
     if (!s.is_array()) fail(path + ".samples", "expected an array of rows");
+    if (static_cast<Eigen::Index>(s.size()) > kMaxDomainSamples)
+      fail(path + ".samples", std::to_string(s.size()) + " samples: at most " + std::to_string(kMaxDomainSamples) +
+                                  " (the domain is searched per target)");
     d.samples.resize(static_cast<Eigen::Index>(s.size()), n);
     for (std::size_t i = 0; i < s.size(); ++i)
       d.samples.row(static_cast<Eigen::Index>(i)) = vec(s[i], path + ".samples[" + std::to_string(i) + "]", n).transpose();

@@ -5,6 +5,7 @@
 #include "calibration_file_json.hpp"
 
 #include <elmcal/elm/model_file.hpp>
+#include <elmcal/kinematics/comau.hpp>
 
 #include <algorithm>
 
@@ -158,6 +159,9 @@ JointHarmonics read_series(const Reader& r, const json& e, const std::string& w,
   if (e.contains("coverage_rad")) {  // elmcal 0.3: the fitted range + margin
     const json& cov = e["coverage_rad"];
     if (!cov.is_array()) r.fail(w + ".coverage_rad", "expected an array of [lower, upper] intervals");
+    if (cov.size() > detail::kMaxCoverageIntervals)
+      r.fail(w + ".coverage_rad", std::to_string(cov.size()) + " intervals: at most " +
+                                      std::to_string(detail::kMaxCoverageIntervals));
     for (std::size_t k = 0; k < cov.size(); ++k) {
       const VectorX c = r.vec(cov[k], w + ".coverage_rad[" + std::to_string(k) + "]", 2);
       h.coverage_rad.push_back({c[0], c[1]});
@@ -238,13 +242,23 @@ CalibrationCell read_cell(const Reader& r, const json& c) {
   cell.targets_in_measurement_frame = tf == "measurement";
   cell.T_base_uframe = r.transform(r.at(c, "T_base_uframe_m", "cell"), "cell.T_base_uframe_m");
   cell.cnfg = r.str(r.at(c, "cnfg", "cell"), "cell.cnfg");
+  try {
+    comau::parse_cnfg(cell.cnfg);  // the flags a controller would be sent
+  } catch (const Error& e) {
+    r.fail("cell.cnfg", e.what());
+  }
   cell.orientation_zyz_deg = r.vec(r.at(c, "orientation_zyz_deg", "cell"), "cell.orientation_zyz_deg", 3);
+  if (!(cell.orientation_zyz_deg.cwiseAbs().maxCoeff() <= detail::kMaxAbsDeg))
+    r.fail("cell.orientation_zyz_deg", "an angle beyond +-1e5 deg");
   return cell;
 }
 
 // reference_joints_rad (elmcal 0.3 and before: none).
 MatrixX read_reference_joints(const Reader& r, const json& rj, int dof) {
   if (!rj.is_array()) r.fail("reference_joints_rad", "expected an array of joint vectors");
+  if (rj.size() > detail::kMaxReferences)
+    r.fail("reference_joints_rad", std::to_string(rj.size()) + " configurations: at most " +
+                                       std::to_string(detail::kMaxReferences) + " (searched per target without a seed)");
   MatrixX out(static_cast<Eigen::Index>(rj.size()), dof);
   for (std::size_t i = 0; i < rj.size(); ++i)
     out.row(static_cast<Eigen::Index>(i)) = r.vec(rj[i], "reference_joints_rad[" + std::to_string(i) + "]", dof).transpose();
@@ -255,6 +269,22 @@ MatrixX read_reference_joints(const Reader& r, const json& rj, int dof) {
 std::string read_report(const Reader& r, const json& j) {
   if (j.contains("report")) detail::check_report(r, j["report"]);
   return j.contains("report") && !j["report"].is_null() ? j["report"].dump() : "{}";
+}
+
+// robot.dof and robot.joint_names, where the file gives them, are the embedded URDF's.
+void check_robot_fields(const Reader& r, const json& robot, const RobotModel& nominal) {
+  if (robot.contains("dof") && r.integer(robot["dof"], "robot.dof", 0, 1 << 20) != nominal.dof())
+    r.fail("robot.dof", "does not match the embedded URDF's " + std::to_string(nominal.dof()) + " joints");
+  if (robot.contains("joint_names")) {
+    const json& jn = robot["joint_names"];
+    const auto names = nominal.joint_names();
+    if (!jn.is_array() || jn.size() != names.size())
+      r.fail("robot.joint_names", "expected the embedded URDF's " + std::to_string(names.size()) + " joint names");
+    for (std::size_t i = 0; i < names.size(); ++i)
+      if (r.str(jn[i], "robot.joint_names[" + std::to_string(i) + "]") != names[i])
+        r.fail("robot.joint_names[" + std::to_string(i) + "]", "'" + jn[i].get<std::string>() + "' where the embedded URDF's joint " +
+                                                                  std::to_string(i + 1) + " is '" + names[i] + "'");
+  }
 }
 
 // The format and version; version 1 and elmcal-model files answered here.
@@ -303,6 +333,7 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
     if (nominal.urdf_digest() != digest)
       r.fail("robot.nominal_urdf_digest", digest + " does not match the embedded URDF (" + nominal.urdf_digest() +
                                                "): the file was edited or is corrupt");
+    check_robot_fields(r, robot, nominal);
     p.joint_errors = read_joint_errors(r, r.at(j, "joint_errors", ""), nominal);
     const json& res = r.at(j, "residual", "");
     if (!res.is_null()) p.residual = read_residual(r, res, nominal.dof(), "residual");

@@ -1,6 +1,7 @@
 """Hardening round 4 (#28): each class of bad input with generated cases, answered by a named error
 (exit code 2) before any work, and nothing written or replaced."""
 import itertools
+import re
 import os
 import subprocess
 import sys
@@ -280,3 +281,45 @@ def test_ctrl_c_during_the_planner_ends_it_at_once_and_leaves_nothing(tmp_path):
     assert p.returncode == 130 and waited < 1.0, (p.returncode, waited, "".join(seen)[-300:], err[-300:])
     assert err.strip().splitlines()[-1] == "elmcal: interrupted" and "Traceback" not in err
     assert sorted(x.name for x in tmp_path.iterdir()) == ["pool.csv"]
+
+
+# --- a calibration file's content: counts bounded, angles and flags range-checked, the robot's fields
+#     the URDF's -------------------------------------------------------------------------------------------
+
+def _edited(ur10cal, tmp_path, edit):
+    import json
+
+    j = json.loads((ur10cal / "cal.json").read_text())
+    edit(j)
+    f = tmp_path / "edited.json"
+    f.write_text(json.dumps(j))
+    return f
+
+
+def _refs(n):
+    return lambda j: j.__setitem__("reference_joints_rad", [j["reference_joints_rad"][0]] * n)
+
+
+@pytest.mark.parametrize("edit,field,what", [
+    (_refs(501), "reference_joints_rad", "at most 500"),
+    (_refs(5000), "reference_joints_rad", "at most 500"),
+    (lambda j: j["cell"].__setitem__("orientation_zyz_deg", [0, 2e5, 0]), "cell.orientation_zyz_deg", "beyond"),
+    (lambda j: j["cell"].__setitem__("orientation_zyz_deg", [-1e6, 0, 0]), "cell.orientation_zyz_deg", "beyond"),
+    (lambda j: j["cell"].__setitem__("cnfg", "QQ"), "cell.cnfg", "Q"),
+    (lambda j: j["cell"].__setitem__("cnfg", "T4:99999999999"), "cell.cnfg", "range"),
+    (lambda j: j["robot"].__setitem__("dof", 7), "robot.dof", "6 joints"),
+    (lambda j: j["robot"]["joint_names"].reverse(), "robot.joint_names[0]", "wrist_3_joint"),
+    (lambda j: j["robot"].__setitem__("joint_names", ["a"]), "robot.joint_names", "6 joint names"),
+])
+def test_a_calibration_file_s_content_is_bounded_and_checked_by_field(ur10cal, tmp_path, edit, field, what):
+    f = _edited(ur10cal, tmp_path, edit)
+    with pytest.raises(elmcal.InputError, match=r"field '" + re.escape(field) + r"'.*" + re.escape(what) + "|" +
+                       re.escape(what) + r".*field '" + re.escape(field)):
+        elmcal.core.Calibration.load(str(f))
+    p = run("compensate", f, ur10cal / "t.csv", "-o", tmp_path / "c.csv")
+    assert p.returncode == 2 and field.split("[")[0] in p.stderr and not (tmp_path / "c.csv").exists(), p.stderr
+
+
+def test_a_file_at_the_bounds_loads(ur10cal, tmp_path):
+    f = _edited(ur10cal, tmp_path, _refs(500))
+    assert elmcal.core.Calibration.load(str(f)).reference_joints.shape[0] == 500
