@@ -138,3 +138,54 @@ def test_the_controller_streams_its_targets(model):
     c = subprocess.run([str(BIN), "--robot", "ns12-185", "--model", str(model / "m.json"), "--fast"],
                        input="x_mm,x_mm,y_mm,z_mm\n1,2,3,4\n", capture_output=True, text=True)
     assert c.returncode == 2 and "names column 'x_mm' twice" in c.stderr, c.stderr
+
+
+def _many_targets(path, n=4000):
+    import numpy as np
+
+    rng = np.random.default_rng(1)
+    pts = np.column_stack([rng.uniform(900, 1300, n), rng.uniform(-300, 300, n), rng.uniform(600, 1100, n)])
+    path.write_text("x_mm,y_mm,z_mm\n" + "".join(f"{x:.3f},{y:.3f},{z:.3f}\n" for x, y, z in pts))
+
+
+@pytest.mark.parametrize("sig,code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_ends_the_loop_and_leaves_no_partial_file(model, tmp_path, sig, code):
+    import signal
+    import time
+
+    _many_targets(tmp_path / "t.csv")
+    (tmp_path / "out.csv").write_text("the last run's commands\n")
+    p = subprocess.Popen([str(BIN), "--robot", "ns12-185", "--model", str(model / "m.json"), "--targets",
+                          str(tmp_path / "t.csv"), "--cycle-ms", "2", "--output", str(tmp_path / "out.csv")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)  # a 2 ms cycle: 8 s for the targets, the loop is running
+    p.send_signal(getattr(signal, sig))
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == code and "interrupted" in err, (p.returncode, err[-300:])
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["out.csv", "t.csv"]  # no temporary file left
+    assert (tmp_path / "out.csv").read_text() == "the last run's commands\n"  # the last complete file kept
+
+
+def test_a_file_size_limit_is_named_and_leaves_nothing(model, tmp_path):
+    import resource
+
+    _many_targets(tmp_path / "t.csv", 3000)
+    limit = lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))
+    p = subprocess.run([str(BIN), "--robot", "ns12-185", "--model", str(model / "m.json"), "--targets",
+                        str(tmp_path / "t.csv"), "--fast", "--output", str(tmp_path / "out.csv")],
+                       capture_output=True, text=True, preexec_fn=limit)
+    assert p.returncode == 2 and "File too large" in p.stderr and "commands file" in p.stderr, p.stderr[-300:]
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["t.csv"]
+
+
+@pytest.mark.parametrize("junk", ["\x1b[31mred", "\x07bell", "x" * 500, "\x7f\x01"])
+def test_what_the_controller_echoes_is_escaped_and_bounded(model, tmp_path, junk):
+    lines = ["x_mm,y_mm,z_mm"] + [f"1000,{junk},800"] * 100 + ["1000,-100,800"]
+    (tmp_path / "t.csv").write_text("\n".join(lines) + "\n")
+    p = ctl("--robot", "ns12-185", "--model", str(model / "m.json"), "--targets", str(tmp_path / "t.csv"), "--fast",
+            "--output", str(tmp_path / "out.csv"))
+    assert p.returncode == 0, p.stderr
+    assert not any(ord(c) < 32 and c != "\n" or ord(c) == 127 for c in p.stderr), repr(p.stderr[:200])
+    skipped = [ln for ln in p.stderr.splitlines() if "skipped:" in ln]
+    assert len(skipped) == 20 and "and 80 more line(s) skipped (100 in all)" in p.stderr
+    assert max(len(ln) for ln in skipped) < 160

@@ -10,6 +10,8 @@
 #include <elmcal/core/error.hpp>
 
 #include <sys/stat.h>
+#include <unistd.h>
+#include <csignal>
 
 #include <cmath>
 #include <cstdio>
@@ -152,8 +154,33 @@ Compensator make_compensator(const Args& a) {
 
 }  // namespace
 
+// SIGINT and SIGTERM end the loop at once without a partial commands file: the handler removes
+// the temporary file (unlink is async-signal-safe) and exits 130 / 143; SIGXFSZ is ignored, so a
+// write beyond the file-size limit fails with EFBIG, named, and the temporary file goes with it.
+char g_temporary[4096] = {0};
+
+extern "C" void on_signal(int sig) {
+  if (g_temporary[0]) (void)::unlink(g_temporary);
+  static const char msg[] = "\nelmcal-controller: interrupted\n";
+  (void)!::write(2, msg, sizeof msg - 1);
+  ::_exit(sig == SIGINT ? 130 : 143);
+}
+
+void handle_signals() {
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  ::sigaction(SIGINT, &sa, nullptr);
+  ::sigaction(SIGTERM, &sa, nullptr);
+  ::signal(SIGXFSZ, SIG_IGN);
+}
+
+// At most this many skipped lines are named one by one; the rest are counted.
+constexpr int kMaxSkipMessages = 20;
+
 int main(int argc, char** argv) {
   const Args a = parse(argc, argv);
+  handle_signals();
   try {
     const Compensator comp = make_compensator(a);
     std::ifstream file;
@@ -163,14 +190,20 @@ int main(int argc, char** argv) {
     }
     TargetReader reader(a.targets == "-" ? std::cin : file);
     std::unique_ptr<AtomicFile> out;  // the commands: one unit, committed when every cycle ran
-    if (a.output != "-") out = std::make_unique<AtomicFile>(a.output, "commands file");
+    if (a.output != "-") {
+      out = std::make_unique<AtomicFile>(a.output, "commands file");
+      std::snprintf(g_temporary, sizeof g_temporary, "%s", out->temporary().c_str());
+    }
     std::unique_ptr<ThesisTwin> twin;
     if (!a.twin.empty()) twin = std::make_unique<ThesisTwin>(comp);
     bool header = false;
+    int skipped = 0;
     const int dof = comp.dof();
     const LoopResult r = run_loop(
         comp, reader, a.loop,
-        [](const BadLine& b) { std::fprintf(stderr, "elmcal-controller: line %d skipped: %s\n", b.line, b.reason.c_str()); },
+        [&skipped](const BadLine& b) {
+          if (++skipped <= kMaxSkipMessages) std::fprintf(stderr, "elmcal-controller: line %d skipped: %s\n", b.line, b.reason.c_str());
+        },
         [&](const CycleResult& c) {
           std::string line = command_line(c, dof);
           if (!header) line = commands_header(dof) + line, header = true;
@@ -178,10 +211,16 @@ int main(int argc, char** argv) {
           else if (!a.json) std::fputs(line.c_str(), stdout), std::fflush(stdout);  // downstream gets each command now
           if (twin) twin->add(c);
         });
+    if (skipped > kMaxSkipMessages)
+      std::fprintf(stderr, "elmcal-controller: ... and %d more line(s) skipped (%d in all)\n", skipped - kMaxSkipMessages,
+                   skipped);
     if (r.cycles == 0)  // nothing ran: no output is written (an existing one is kept)
       die("no valid target in '" + a.targets + "'" + (r.bad_lines ? " (" + std::to_string(r.bad_lines) +
                                                        " bad line(s), see above)" : std::string()));
-    if (out) out->commit();
+    if (out) {
+      out->commit();
+      g_temporary[0] = 0;
+    }
     const Stats s = stats(r, a.loop, twin.get());
     if (a.json) std::printf("%s\n", to_json(s).dump().c_str());
     else std::fputs(to_text(s).c_str(), a.output != "-" ? stdout : stderr);

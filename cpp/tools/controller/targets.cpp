@@ -1,5 +1,7 @@
 #include "targets.hpp"
 
+#include <cstdio>
+
 #include <elmcal/kinematics/comau.hpp>
 #include <elmcal/core/error.hpp>
 
@@ -84,6 +86,24 @@ bool plain_decimal(const std::string& t) {
   return i == t.size();
 }
 
+// Text from the input as a message may show it: printable ASCII kept, every other byte as \xNN (an
+// escape sequence or a bell echoed to a terminal is a bug), at most 40 characters and "...".
+std::string shown(const std::string& text) {
+  std::string out;
+  for (const char ch : text) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (out.size() >= 40) return out + "...";
+    if (c >= 32 && c < 127) {
+      out += ch;
+    } else {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\x%02X", c);
+      out += buf;
+    }
+  }
+  return out;
+}
+
 // The numbers of one line; false with a reason for a bad field.
 bool fields(const std::string& raw, std::vector<double>& v, std::string& why) {
   if (raw.find('\0') != std::string::npos) {
@@ -101,12 +121,12 @@ bool fields(const std::string& raw, std::vector<double>& v, std::string& why) {
     }
     const std::string t = tok.substr(b, e - b + 1);
     if (!plain_decimal(t)) {
-      why = "'" + t + "' is not a number";
+      why = "'" + shown(t) + "' is not a number";
       return false;
     }
     const double x = std::strtod(t.c_str(), nullptr);
     if (!std::isfinite(x)) {
-      why = "'" + t + "' is not finite";
+      why = "'" + shown(t) + "' is not finite";
       return false;
     }
     v.push_back(x);

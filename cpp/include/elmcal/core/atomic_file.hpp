@@ -24,6 +24,9 @@ class AtomicFile {
   void commit();
   //! The path actually written (a symlink's target).
   const std::string& target() const noexcept { return target_; }
+  //! The temporary file being written (empty when writing through: a device or FIFO), for a signal
+  //! handler that must remove it (unlink is async-signal-safe; this object's destructor is not run).
+  const std::string& temporary() const noexcept { return tmp_; }
 
  private:
   [[noreturn]] void fail(int err);
