@@ -180,6 +180,7 @@ def write(model, data_path, out_dir, reregister=0, mask=None, title=None, data=N
     page = os.path.join(out_dir, HTML_NAME)
     figures = [os.path.join(out_dir, os.path.basename(f["path"])) for f in figs]
     summary = {"n": int(len(g["after_mm"])), "before": g["before"], "after": g["after"],
+               "as_measured": g["as_measured"], "nominal_registered": g["nominal_registered"],
                "in_domain_fraction": float(g["in_domain"].mean()) if len(g["in_domain"]) else 0.0,
                "chosen": g["report"].get("chosen", g["source"]["kind"])}
     return ReportFiles(html=page, figures=figures, summary=summary)

@@ -175,8 +175,11 @@ def cmd_report(args) -> int:
     if args.json:
         emit({"html": r.html, "figures": r.figures, **r.summary})
         return 0
-    print(f"wrote {r.html} and {len(r.figures)} figures: {r.summary['n']} validation poses, mean error "
-          f"{r.summary['before']['mean_mm']:.4f} mm before, {r.summary['after']['mean_mm']:.4f} mm after")
+    s = r.summary
+    words = [(w, s[k]) for w, k in (("as measured", "as_measured"), ("nominal (registered)", "nominal_registered"))
+             if s.get(k)] + [("calibrated", s["after"])]
+    print(f"wrote {r.html} and {len(r.figures)} figures: {s['n']} validation poses, mean error "
+          + ", ".join(f"{w} {st['mean_mm']:.4f} mm" for w, st in words))
     return 0
 
 

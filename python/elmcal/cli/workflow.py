@@ -90,10 +90,12 @@ def _register_models(sub) -> None:
     add_output_flags(p, quiet=True)
     p.set_defaults(func=cmd_fit)
 
-    p = sub.add_parser("evaluate", help="error before and after a calibration on a measurement CSV",
-                       description="Position error [mm] of a measurement CSV before (the nominal robot) and after "
-                                   "(the calibration's prediction). A file measured in another tracker set-up needs "
-                                   "--reregister N.")
+    p = sub.add_parser("evaluate", help="a calibration's error on a measurement CSV: as measured, nominal "
+                       "(registered), calibrated",
+                       description="Position error [mm] of a measurement CSV as measured (measured - commanded, "
+                                   "where the file's points share a frame), of the nominal robot registered on it "
+                                   "(nominal (registered): kinematics alone) and calibrated (the calibration's "
+                                   "prediction). A file measured in another tracker set-up needs --reregister N.")
     p.add_argument("model", help="a calibration file (elmcal calibrate or fit), or an elmcal-model file")
     p.add_argument("data", help="measurement CSV with j*_deg (or x_mm,y_mm,z_mm) and mx_mm,my_mm,mz_mm")
     add_reregister(p, "evaluate on")
