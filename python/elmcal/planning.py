@@ -82,11 +82,13 @@ def sample_pool(cell: Cell, n: int, box_mm=None, seed: int = 0, safe=None) -> np
     while got < n:
         if tried >= _MAX_TRIES:
             where = ",".join(f"{v:g}" for v in b)
+            checks = " and passes the pool's checks (floor, link capsules, IK branch)" if safe is not None else ""
             if got == 0:
                 raise InputError(f"plan: the box {where} mm lies outside the reach of '{robot.name}': none of "
-                                 f"{tried} configurations sampled within the joint limits puts the TCP inside")
+                                 f"{tried} configurations sampled within the joint limits puts the TCP inside{checks}")
             raise InputError(f"plan: the box {where} mm holds only {got} of {tried} sampled configurations of "
-                             f"'{robot.name}': give a smaller --pool-size or a larger box")
+                             f"'{robot.name}'{' that pass the checks' if checks else ''}: give a smaller --pool-size, "
+                             "a larger box" + (" or looser checks (--floor, --link-radius, --cnfg, --near)" if checks else ""))
         Q = rng.uniform(lo, hi, size=(50000, robot.dof))
         tried += len(Q)
         if b is not None:
@@ -145,6 +147,29 @@ def cnfg_strings(cell: Cell, Q) -> list:
     except KinematicsError:
         return [""] * len(Q)
     return [comau.format_cnfg(ik.config_of(q)) for q in Q]
+
+
+def in_branch(cell: Cell, Q, cnfg: str | None = None, near_deg=None, within_deg: float = 90.0) -> np.ndarray:
+    """Mask of the configurations Q [rad] on one IK branch: `cnfg` (shoulder, elbow and wrist flags,
+    for arms with a closed-form solver: the NS 12-1.85's 'S', 'E', 'W'), and/or every joint within
+    `within_deg` of the configuration `near_deg` [deg] (any arm: the neighbourhood of a seed, e.g. the
+    program's home). Raises InputError for a cnfg on an arm without closed-form branches."""
+    Q = np.atleast_2d(np.asarray(Q, float))
+    keep = np.ones(len(Q), bool)
+    if cnfg is not None:
+        try:
+            ik = AnalyticIK(cell.robot)
+        except KinematicsError:
+            raise InputError(f"--cnfg: '{cell.robot.name}' has no closed-form IK branches to choose; give --near "
+                             "J1,..,Jn (a configuration of the branch) instead") from None
+        want = comau.parse_cnfg(cnfg).branch()
+        keep &= np.array([ik.config_of(q).branch() == want for q in Q], bool)
+    if near_deg is not None:
+        near = np.asarray(near_deg, float)
+        if near.shape != (cell.robot.dof,):
+            raise InputError(f"--near: {near.size} joints, '{cell.robot.name}' has {cell.robot.dof}")
+        keep &= np.all(np.abs(np.degrees(Q) - near) <= within_deg, axis=1)
+    return keep
 
 
 def write(path, cell: Cell, Q, pose, result, comments=()):

@@ -237,3 +237,34 @@ def test_the_promise_states_its_assumption_or_takes_a_previous_calibration_s(tmp
     p = run("plan", "--robot", "ur10", "--poses", "40", "-o", tmp_path / "p.csv", "--noise-mm", "0.1",
             "--from-calibration", tmp_path / "c.json")
     assert p.returncode == 2 and "give one" in p.stderr
+
+
+@pytest.mark.parametrize("cnfg", ["", "W", "E W"])
+def test_a_plan_keeps_to_the_ik_branch_asked_for(tmp_path, cnfg):
+    """--cnfg on a closed-form arm: every planned pose on that shoulder/elbow/wrist branch."""
+    from elmcal import AnalyticIK, comau
+
+    robot = elmcal.load_robot("ns12-185")
+    p = run("plan", "--robot", "ns12-185", "--poses", "30", "--pool-size", "600", "--cnfg", cnfg, "-o",
+            tmp_path / "p.csv", "--quiet")
+    if p.returncode == 2:  # a branch the volume does not hold is named as such, not a box out of reach alone
+        assert "pass the checks" in p.stderr or "passes the pool's checks" in p.stderr, p.stderr
+        return
+    assert p.returncode == 0, p.stderr
+    Q = np.radians(M.read(tmp_path / "p.csv")["joints_deg"])
+    ik = AnalyticIK(robot)
+    want = comau.parse_cnfg(cnfg).branch()
+    assert all(ik.config_of(q).branch() == want for q in Q)
+
+
+def test_a_plan_keeps_near_a_configuration_on_any_arm(tmp_path):
+    near = np.array([90.0, -90.0, 90.0, -90.0, -90.0, 0.0])
+    p = run("plan", "--robot", "ur10", "--poses", "30", "--pool-size", "200", "--near", ",".join(map(str, near)),
+            "--within", "60", "-o", tmp_path / "p.csv", "--quiet")
+    assert p.returncode == 0, p.stderr
+    Q = M.read(tmp_path / "p.csv")["joints_deg"]
+    assert np.abs(Q - near).max() <= 60.0 + 1e-6
+    p = run("plan", "--robot", "ur10", "--poses", "30", "-o", tmp_path / "q.csv", "--cnfg", "W")
+    assert p.returncode == 2 and "no closed-form IK branches" in p.stderr and not (tmp_path / "q.csv").exists()
+    p = run("plan", "--robot", "ur10", "--poses", "30", "-o", tmp_path / "q.csv", "--near", "1,2,3")
+    assert p.returncode == 2 and "--near: 3 joints" in p.stderr

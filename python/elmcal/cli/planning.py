@@ -57,6 +57,11 @@ def register(sub) -> None:
     p.add_argument("--pdl", metavar="FILE", help="also write a PDL2 program that visits the poses (Comau C5G; another "
                    "robot needs --format pdl2)")
     add_seed(p, "sampled pool")
+    p.add_argument("--near", type=_joints("--near"), default=None, metavar="J1,..,Jn",
+                   help="keep the pool to one IK branch: every joint within --within of this configuration [deg] "
+                        "(e.g. the program's home; with --cnfg on a closed-form arm: its flags as well)")
+    p.add_argument("--within", type=positive("--within"), default=90.0, metavar="DEG",
+                   help="with --near: the largest joint difference [deg] (default 90)")
     p.add_argument("--floor", type=_floor, default=0.0, metavar="Z|none",
                    help="no pose with a joint origin or the TCP below the plane z = Z of the robot's base frame [mm] "
                         "(default 0: the base plane; 'none': no floor)")
@@ -65,6 +70,20 @@ def register(sub) -> None:
                         "two radii of chain closer than their radii [mm] (default: 3 %% of the chain's length)")
     add_output_flags(p, quiet=True)
     p.set_defaults(func=cmd_plan)
+
+
+def _joints(what):
+    import argparse
+
+    def parse(text):
+        try:
+            v = [float(t) for t in text.split(",")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what}: '{text}' is no list of joint angles [deg]") from None
+        if not v or not all(abs(x) <= 1e5 for x in v):
+            raise argparse.ArgumentTypeError(f"{what}: joint angles within +-1e5 deg, comma-separated")
+        return v
+    return parse
 
 
 def _floor(text):
@@ -116,7 +135,10 @@ def _pool(args, cell, show):
         plausibility.check_distinct(d["joints_deg"], args.pool, need=max(12, args.poses or 0), what="the plan")
         Q, ids = np.radians(d["joints_deg"]), np.asarray(d["pose"])
         bad = planning.unsafe(cell.robot, Q, args.floor, args.link_radius)
-        keep = ~(bad["floor"] | bad["links"])
+        branch = planning.in_branch(cell, Q, args.branch_cnfg, args.near, args.within)
+        if not branch.all():
+            print(f"plan: {int((~branch).sum())} of {len(Q)} pool poses on another IK branch left out", file=sys.stderr)
+        keep = ~(bad["floor"] | bad["links"]) & branch
         if not keep.all():
             print(f"plan: {int((~keep).sum())} of {len(Q)} pool poses left out: {int(bad['floor'].sum())} below the "
                   f"floor, {int(bad['links'].sum())} with two links closer than their capsules "
@@ -126,14 +148,17 @@ def _pool(args, cell, show):
                              "(--floor none / --link-radius to change)")
         return Q[keep], ids[keep]
     show("sampling the pool", 0.0)
-    counts = {"floor": 0, "links": 0, "drawn": 0}
+    counts = {"floor": 0, "links": 0, "branch": 0, "drawn": 0}
+    planning.in_branch(cell, np.zeros((1, cell.robot.dof)), args.branch_cnfg, args.near, args.within)  # bad options first
 
     def safe(Q):
         bad = planning.unsafe(cell.robot, Q, args.floor, args.link_radius)
+        branch = planning.in_branch(cell, Q, args.branch_cnfg, args.near, args.within)
         counts["floor"] += int(bad["floor"].sum())
         counts["links"] += int((bad["links"] & ~bad["floor"]).sum())
+        counts["branch"] += int((~branch & ~bad["floor"] & ~bad["links"]).sum())
         counts["drawn"] += len(Q)
-        return ~(bad["floor"] | bad["links"])
+        return ~(bad["floor"] | bad["links"]) & branch
 
     Q = planning.sample_pool(cell, args.pool_size, args.box, seed=args.seed, safe=safe)
     args.excluded = counts
@@ -157,6 +182,7 @@ def cmd_plan(args) -> int:
                          "joint CSV (or give --format urscript or pdl2)")
     if args.pool or (args.box is None and C.cell_defaults(args.robot)["box"] is None):
         args.box = "unused"
+    args.branch_cnfg = args.cnfg  # given: the pool's branch (the cell's default flags do not filter)
     cell = _cell(args)  # sets args.box: the one given, the robot's default volume, or None (the joint space)
     args.noise_mm, args.noise_source = _noise(args)
     o = core.PlanOptions(poses=args.poses or 0, target_m=(args.target_mm or 0.0) / 1e3, noise_m=args.noise_mm / 1e3,
@@ -171,7 +197,7 @@ def cmd_plan(args) -> int:
                                  f"{','.join(f'{v:g}' for v in args.tracker)} mm (cone {args.cone:g} deg)")
             Q, ids = Q[keep], ids[keep]
         show(f"planning {args.poses or 'for ' + format(args.target_mm, 'g') + ' mm'} of {len(Q)} poses", 0.3)
-        o.progress = lambda stage, f: show(f"plan: {stage}", 0.3 + 0.7 * f)  # also where Ctrl-C ends it
+        o.progress = lambda stage, f: show(stage, 0.3 + 0.7 * f)  # also where Ctrl-C ends it
         r = planning.plan(cell, Q, args.tool_start, o)
     sel = np.asarray(r.selected, int)
     T, E = planning.write(args.output, cell, Q[sel], ids[sel], r,
@@ -215,10 +241,11 @@ def _print(s, r) -> None:
           + f" in {s['time_s']:.2f} s: {s['identified']} of {s['parameters']} parameters identifiable, "
           f"observability index {s['observability_index']:.3g}, condition {s['condition_number']:.3g}")
     ex = s["excluded"]
-    if ex and (ex["floor"] or ex["links"]):
+    if ex and (ex["floor"] or ex["links"] or ex.get("branch")):
         floor = "no floor" if s["floor_mm"] is None else f"z < {s['floor_mm']:g} mm in the base frame"
         print(f"  the pool: of {ex['drawn']} configurations drawn in the volume, {ex['floor']} left out below the floor "
-              f"({floor}), {ex['links']} with two links closer than their capsules (--floor, --link-radius)")
+              f"({floor}), {ex['links']} with two links closer than their capsules (--floor, --link-radius)"
+              + (f", {ex['branch']} on another IK branch (--cnfg, --near)" if ex.get("branch") else ""))
     print(f"  expected on new poses: {s['predicted_measured_rms_mm']:.3f} mm RMS as measured, of which the "
           f"identified model's own error {s['predicted_rms_mm']:.4f} mm (assuming {s['noise_mm']:.3g} mm per "
           f"coordinate unexplained by the kinematic model and the tracker: {s['noise_source']})")
