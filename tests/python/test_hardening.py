@@ -323,3 +323,24 @@ def test_a_calibration_file_s_content_is_bounded_and_checked_by_field(ur10cal, t
 def test_a_file_at_the_bounds_loads(ur10cal, tmp_path):
     f = _edited(ur10cal, tmp_path, _refs(500))
     assert elmcal.core.Calibration.load(str(f)).reference_joints.shape[0] == 500
+
+
+# --- every numeric option parsed strictly ------------------------------------------------------------
+
+NOT_PLAIN = ["1_000", "0x10", "inf", "nan", "1e400", "\u0663", "5 ", "--"]
+
+
+@pytest.mark.parametrize("bad", NOT_PLAIN)
+@pytest.mark.parametrize("cmd,opt", [
+    (["plan", "--robot", "ur10", "--poses", "30"], "--noise-mm"),
+    (["plan", "--robot", "ur10", "--poses", "30"], "--within"),
+    (["plan", "--robot", "ur10", "--poses", "30"], "--floor"),
+    (["plan", "--robot", "ur10", "--poses", "30"], "--link-radius"),
+    (["plan", "--robot", "ur10"], "--poses"),
+    (["simulate", "--robot", "ur10"], "--dropout"),
+    (["simulate", "--robot", "ur10"], "--poses"),
+])
+def test_a_numeric_option_takes_plain_decimals_only(tmp_path, cmd, opt, bad):
+    p = run(*cmd, opt, bad, "-o", tmp_path / "o.csv")  # a trailing space, an Arabic-Indic digit: no plain decimal
+    assert p.returncode == 2 and opt in p.stderr and "Traceback" not in p.stderr, (opt, bad, p.stderr[-300:])
+    assert not (tmp_path / "o.csv").exists()

@@ -11,13 +11,25 @@ import os
 from .. import Error, InputError, comau, core, load_robot
 
 
+def plain_number(text, what) -> float:
+    """One option's value as a plain decimal (elmcal.io.parse_number: no '1_000', 'inf', hex, spaces),
+    or an argparse error naming the option: the one strict parse of every numeric option."""
+    from ..io import parse_number
+
+    try:
+        return parse_number(text, f"{what}: ")
+    except InputError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def int_in(lo, hi, what):
     """An argparse type: a whole number in [lo, hi] (the message names the option)."""
+    import re
+
     def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what}: '{text}' is not a whole number") from None
+        if not re.fullmatch(r"[+-]?[0-9]+", text):
+            raise argparse.ArgumentTypeError(f"{what}: '{text[:40]}' is not a whole number")
+        v = int(text)
         if not lo <= v <= hi:
             raise argparse.ArgumentTypeError(f"{what}: {v} is out of range ({lo}..{hi})")
         return v
@@ -151,10 +163,7 @@ def add_reregister(p, what: str) -> None:
 def fraction(what):
     """An argparse type: a number in [0, 1)."""
     def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what}: '{text}' is not a number") from None
+        v = plain_number(text, what)
         if not 0.0 <= v < 1.0:
             raise argparse.ArgumentTypeError(f"{what}: {v:g} is not a fraction in [0, 1)")
         return v
@@ -164,10 +173,7 @@ def fraction(what):
 def positive(what):
     """An argparse type: a finite number > 0."""
     def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what}: '{text}' is not a number") from None
+        v = plain_number(text, what)
         if not (v > 0 and v < float("inf")):
             raise argparse.ArgumentTypeError(f"{what}: {v:g} must be finite and > 0")
         return v

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 
 from .. import InputError, core, load_robot
-from ._args import _add_cell_args, _cell, _triple, add_output_flags, add_seed, emit, int_in, positive, progress
+from ._args import _add_cell_args, _cell, _triple, add_output_flags, add_seed, emit, int_in, plain_number, positive, progress
 
 
 def register(sub) -> None:
@@ -76,10 +76,7 @@ def _joints(what):
     import argparse
 
     def parse(text):
-        try:
-            v = [float(t) for t in text.split(",")]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what}: '{text}' is no list of joint angles [deg]") from None
+        v = [plain_number(t.strip(), what) for t in text.split(",")]
         if not v or not all(abs(x) <= 1e5 for x in v):
             raise argparse.ArgumentTypeError(f"{what}: joint angles within +-1e5 deg, comma-separated")
         return v
@@ -91,10 +88,7 @@ def _floor(text):
 
     if text == "none":
         return None
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--floor: '{text}' is no height [mm] nor 'none'") from None
+    v = plain_number(text, "--floor")
     if not abs(v) <= 1e5:
         raise argparse.ArgumentTypeError(f"--floor: {v:g} mm is beyond +-1e5 mm")
     return v
