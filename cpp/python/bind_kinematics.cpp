@@ -63,8 +63,9 @@ void bind_robot_model(py::module_& m) {
 }
 
 // RobotModel itself
-void bind_robot_model_class(py::module_& m) {
-  py::class_<RobotModel>(m, "RobotModel")
+py::class_<RobotModel> bind_robot_model_class(py::module_& m) {
+  py::class_<RobotModel> c(m, "RobotModel");
+  c
       .def_static("from_urdf_file", &RobotModel::from_urdf_file, py::arg("path"),
                   py::arg("base_link") = "", py::arg("tip_link") = "")
       .def_static("from_urdf_string", &RobotModel::from_urdf_string, py::arg("xml"),
@@ -110,26 +111,6 @@ void bind_robot_model_class(py::module_& m) {
                put_transform(out, i, r.fk_chain(Eigen::Map<const VectorX>(q.data() + i * r.dof(), r.dof())));
              return out;
            }, py::arg("q"))
-      .def("link_points", [](const RobotModel& r, const Array& q) -> py::array {
-             const py::ssize_t N = check_joint_array(q, r.dof(), "q");
-             const py::ssize_t n = r.dof(), rows = std::max<py::ssize_t>(N, 1);
-             Array out({rows, n + 2, py::ssize_t(3)});
-             std::vector<Transform> F(static_cast<std::size_t>(n));
-             std::vector<Vector3> ax(static_cast<std::size_t>(n));
-             double* o = out.mutable_data();
-             for (py::ssize_t i = 0; i < rows; ++i, o += 3 * (n + 2)) {
-               const double* qi = q.data() + i * n;
-               r.body_frames(qi, F.data(), ax.data());
-               for (int c = 0; c < 3; ++c) o[c] = 0.0;
-               for (py::ssize_t k = 0; k < n; ++k)
-                 for (int c = 0; c < 3; ++c) o[3 * (k + 1) + c] = F[static_cast<std::size_t>(k)].translation()[c];
-               const Vector3 tcp = r.fk_chain(Eigen::Map<const VectorX>(qi, n)) * r.T_flange_tcp().translation();
-               for (int c = 0; c < 3; ++c) o[3 * (n + 1) + c] = tcp[c];
-             }
-             return out;
-           }, py::arg("Q"),
-           "The chain's points for joints Q (N, dof): (N, dof + 2, 3) [m] in the chain's root frame (no base "
-           "transform): the root, each joint's frame origin, the TCP. Consecutive points bound the links.")
       .def("fk_link", [](const RobotModel& r, const Array& q, const std::string& link) -> Eigen::Matrix4d {
              check_joint_array(q, r.dof(), "q");
              if (q.ndim() != 1) throw InputError("fk_link: expected q of shape (dof,)");
@@ -151,6 +132,31 @@ void bind_robot_model_class(py::module_& m) {
            });
 
   m.def("rpy_to_matrix", &rpy_to_matrix, py::arg("roll"), py::arg("pitch"), py::arg("yaw"));
+  return c;
+}
+
+// ... and the chain's geometry over many configurations (what a plan's safety checks use)
+void bind_robot_model_geometry(py::class_<RobotModel>& c) {
+  c.def("link_points", [](const RobotModel& r, const Array& q) -> py::array {
+             const py::ssize_t N = check_joint_array(q, r.dof(), "q");
+             const py::ssize_t n = r.dof(), rows = std::max<py::ssize_t>(N, 1);
+             Array out({rows, n + 2, py::ssize_t(3)});
+             std::vector<Transform> F(static_cast<std::size_t>(n));
+             std::vector<Vector3> ax(static_cast<std::size_t>(n));
+             double* o = out.mutable_data();
+             for (py::ssize_t i = 0; i < rows; ++i, o += 3 * (n + 2)) {
+               const double* qi = q.data() + i * n;
+               r.body_frames(qi, F.data(), ax.data());
+               for (int c = 0; c < 3; ++c) o[c] = 0.0;
+               for (py::ssize_t k = 0; k < n; ++k)
+                 for (int c = 0; c < 3; ++c) o[3 * (k + 1) + c] = F[static_cast<std::size_t>(k)].translation()[c];
+               const Vector3 tcp = r.fk_chain(Eigen::Map<const VectorX>(qi, n)) * r.T_flange_tcp().translation();
+               for (int c = 0; c < 3; ++c) o[3 * (n + 1) + c] = tcp[c];
+             }
+             return out;
+           }, py::arg("Q"),
+           "The chain's points for joints Q (N, dof): (N, dof + 2, 3) [m] in the chain's root frame (no base "
+           "transform): the root, each joint's frame origin, the TCP. Consecutive points bound the links.");
 }
 
 // Comau conventions (POS, configuration strings, frames)
@@ -304,7 +310,8 @@ void bind_numeric_ik(py::module_& m) {
 
 void bind_kinematics(py::module_& m) {
   bind_robot_model(m);
-  bind_robot_model_class(m);
+  auto robot_model = bind_robot_model_class(m);
+  bind_robot_model_geometry(robot_model);
   bind_comau(m);
   bind_ik(m);
   bind_numeric_ik(m);

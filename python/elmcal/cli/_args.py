@@ -70,10 +70,8 @@ def _inside(path: str, folder: str) -> bool:
     return p == f or p.startswith(f.rstrip(os.sep) + os.sep)
 
 
-def check_paths(args) -> None:
-    """Before any work: no output may be one of the inputs or another output (compared by resolved path,
-    and by device and inode where they exist), nor lie in a folder the command replaces; every output's
-    folder must exist and be writable, and a file output must not be a folder."""
+def _named_paths(args):
+    """(writes, folders written, reads) of a command as (flag key, path) lists."""
     cmd = getattr(args, "command", None)
     named = lambda keys: [(k, getattr(args, k)) for k in keys if getattr(args, k, None) not in (None, "-")]
     writes, folders, reads = named(_WRITES), named(_WRITES_FOLDER), named(_READS)
@@ -83,32 +81,47 @@ def check_paths(args) -> None:
     if cmd == "validate" and getattr(args, "model", None):  # validate writes its model
         writes.append(("model", args.model))
         reads = [r for r in reads if r[0] != "model"]
-    flag = lambda k: "--" + k.replace("_", "-")
+    return writes, folders, reads
+
+
+def _flag(key: str) -> str:
+    return "--" + key.replace("_", "-")
+
+
+def _check_writable(kw: str, w: str) -> None:
+    if os.path.isdir(w):
+        raise InputError(f"cannot write '{w}' ({_flag(kw)}): it is a folder")
+    folder = os.path.dirname(os.path.abspath(w))
+    if not os.path.isdir(folder):
+        raise InputError(f"cannot write '{w}' ({_flag(kw)}): folder '{folder}' does not exist")
+    if not os.access(folder, os.W_OK) or (os.path.exists(w) and not os.access(w, os.W_OK)):
+        raise InputError(f"cannot write '{w}' ({_flag(kw)}): permission denied")
+
+
+def check_paths(args) -> None:
+    """Before any work: no output may be one of the inputs or another output (compared by resolved path,
+    and by device and inode where they exist), nor lie in a folder the command replaces; every output's
+    folder must exist and be writable, and a file output must not be a folder."""
+    writes, folders, reads = _named_paths(args)
     for i, (kw, w) in enumerate(writes):
         for kr, r in reads:
             if _same(r, w):
-                raise InputError(f"output '{w}' ({flag(kw)}) is the input '{r}' ({flag(kr)}): refused (it would replace "
-                                 "what it reads)")
+                raise InputError(f"output '{w}' ({_flag(kw)}) is the input '{r}' ({_flag(kr)}): refused (it would "
+                                 "replace what it reads)")
         for kv, v in writes[i + 1:]:
             if _same(w, v):
-                raise InputError(f"{flag(kw)} '{w}' and {flag(kv)} '{v}' are the same file: refused (one would replace "
-                                 "the other)")
+                raise InputError(f"{_flag(kw)} '{w}' and {_flag(kv)} '{v}' are the same file: refused (one would "
+                                 "replace the other)")
         for kf, f in folders:
             if _inside(w, f):
-                raise InputError(f"{flag(kw)} '{w}' lies in the folder {flag(kf)} '{f}' writes: refused (the folder is "
-                                 "replaced as a unit)")
-        if os.path.isdir(w):
-            raise InputError(f"cannot write '{w}' ({flag(kw)}): it is a folder")
-        folder = os.path.dirname(os.path.abspath(w))
-        if not os.path.isdir(folder):
-            raise InputError(f"cannot write '{w}' ({flag(kw)}): folder '{folder}' does not exist")
-        if not os.access(folder, os.W_OK) or (os.path.exists(w) and not os.access(w, os.W_OK)):
-            raise InputError(f"cannot write '{w}' ({flag(kw)}): permission denied")
+                raise InputError(f"{_flag(kw)} '{w}' lies in the folder {_flag(kf)} '{f}' writes: refused (the "
+                                 "folder is replaced as a unit)")
+        _check_writable(kw, w)
     for kf, f in folders:
         for kr, r in reads:
             if _inside(r, f):
-                raise InputError(f"{flag(kf)} '{f}' holds the input '{r}' ({flag(kr)}): refused (the folder is replaced "
-                                 "as a unit)")
+                raise InputError(f"{_flag(kf)} '{f}' holds the input '{r}' ({_flag(kr)}): refused (the folder is "
+                                 "replaced as a unit)")
 
 
 def _pos_arg(what):
