@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from .. import InputError, core, load_robot
+from .. import InputError, core
 from ._args import _add_cell_args, _cell, _triple, add_output_flags, add_seed, emit, int_in, plain_number, positive, progress
 
 
@@ -117,31 +117,7 @@ def _pool(args, cell, show):
     from .. import measurements as M
     from .. import planning, plausibility
 
-    if args.pool:
-        d = M.read(args.pool)
-        M.require(d, "joints_deg", args.pool, "the pool's joint configurations")
-        if d["joints_deg"].shape[1] != cell.robot.dof:
-            raise InputError(f"{args.pool}: {d['joints_deg'].shape[1]} joint columns, but '{cell.robot.name}' has "
-                             f"{cell.robot.dof} joints")
-        # the checks calibrate makes of the same columns: radians labelled _deg, joints beyond the limits, and
-        # enough distinct configurations for the plan asked for (calibrate would refuse the plan otherwise)
-        plausibility.check_joints(cell.robot, d["joints_deg"], args.pool)
-        plausibility.check_distinct(d["joints_deg"], args.pool, need=max(12, args.poses or 0), what="the plan")
-        Q, ids = np.radians(d["joints_deg"]), np.asarray(d["pose"])
-        bad = planning.unsafe(cell.robot, Q, args.floor, args.link_radius)
-        branch = planning.in_branch(cell, Q, args.branch_cnfg, args.near, args.within)
-        if not branch.all():
-            print(f"plan: {int((~branch).sum())} of {len(Q)} pool poses on another IK branch left out", file=sys.stderr)
-        keep = ~(bad["floor"] | bad["links"]) & branch
-        if not keep.all():
-            print(f"plan: {int((~keep).sum())} of {len(Q)} pool poses left out: {int(bad['floor'].sum())} below the "
-                  f"floor, {int(bad['links'].sum())} with two links closer than their capsules "
-                  "(--floor none / --link-radius to change)", file=sys.stderr)
-        if not keep.any():
-            raise InputError(f"{args.pool}: every pose of the pool lies below the floor or folds onto itself "
-                             "(--floor none / --link-radius to change)")
-        return Q[keep], ids[keep]
-    show("sampling the pool", 0.0)
+    # the one filter of a pool, sampled or given: the floor, the links' capsules, the IK branch; counted
     counts = {"floor": 0, "links": 0, "branch": 0, "drawn": 0}
     planning.in_branch(cell, np.zeros((1, cell.robot.dof)), args.branch_cnfg, args.near, args.within)  # bad options first
 
@@ -154,6 +130,27 @@ def _pool(args, cell, show):
         counts["drawn"] += len(Q)
         return ~(bad["floor"] | bad["links"]) & branch
 
+    if args.pool:
+        d = M.read(args.pool)
+        M.require(d, "joints_deg", args.pool, "the pool's joint configurations")
+        if d["joints_deg"].shape[1] != cell.robot.dof:
+            raise InputError(f"{args.pool}: {d['joints_deg'].shape[1]} joint columns, but '{cell.robot.name}' has "
+                             f"{cell.robot.dof} joints")
+        # the checks calibrate makes of the same columns: radians labelled _deg, joints beyond the limits, and
+        # enough distinct configurations for the plan asked for (calibrate would refuse the plan otherwise)
+        plausibility.check_joints(cell.robot, d["joints_deg"], args.pool)
+        plausibility.check_distinct(d["joints_deg"], args.pool, need=max(12, args.poses or 0), what="the plan")
+        Q, ids = np.radians(d["joints_deg"]), np.asarray(d["pose"])
+        keep = safe(Q)
+        if not keep.all():
+            print(f"plan: {int((~keep).sum())} of {len(Q)} pool poses left out: {counts['floor']} below the floor, "
+                  f"{counts['links']} with two links closer than their capsules, {counts['branch']} on another IK "
+                  "branch (--floor none / --link-radius / --cnfg / --near to change)", file=sys.stderr)
+        if not keep.any():
+            raise InputError(f"{args.pool}: every pose of the pool lies below the floor, folds onto itself or lies on "
+                             "another IK branch (--floor none / --link-radius / --cnfg / --near to change)")
+        return Q[keep], ids[keep]
+    show("sampling the pool", 0.0)
     Q = planning.sample_pool(cell, args.pool_size, args.box, seed=args.seed, safe=safe)
     args.excluded = counts
     return Q, np.arange(1, len(Q) + 1)
@@ -167,17 +164,17 @@ def cmd_plan(args) -> int:
     from .. import cell as C
     from .. import programs
 
-    robot_name = load_robot(args.robot).name
+    if args.pool or (args.box is None and C.cell_defaults(args.robot)["box"] is None):
+        args.box = "unused"
+    args.branch_cnfg = args.cnfg  # given: the pool's branch (the cell's default flags do not filter)
+    cell = _cell(args)  # sets args.box: the one given, the robot's default volume, or None (the joint space)
+    robot_name = cell.robot.name
     if args.pdl:  # before the work: PDL2 for a UR is asked for
         programs.require_format(robot_name, "pdl2", args.format == "pdl2", "plan --pdl")
     program_format = programs.choose_format(robot_name, args.format) if args.program else None
     if program_format == "csv":
         raise InputError(f"plan --program: '{robot_name}' has no program format elmcal writes; the plan (-o) is its "
                          "joint CSV (or give --format urscript or pdl2)")
-    if args.pool or (args.box is None and C.cell_defaults(args.robot)["box"] is None):
-        args.box = "unused"
-    args.branch_cnfg = args.cnfg  # given: the pool's branch (the cell's default flags do not filter)
-    cell = _cell(args)  # sets args.box: the one given, the robot's default volume, or None (the joint space)
     args.noise_mm, args.noise_source = _noise(args)
     o = core.PlanOptions(poses=args.poses or 0, target_m=(args.target_mm or 0.0) / 1e3, noise_m=args.noise_mm / 1e3,
                          harmonics=args.harmonics)

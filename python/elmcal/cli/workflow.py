@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from .. import InputError, comau, compensation, core, error_models, pdl2, simulation, stats, validation
+from .. import InputError, comau, compensation, error_models, pdl2, simulation, stats, validation
 from ._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats, _report_dropped, _twin, add_force,
                     add_output_flags, add_reregister, add_seed, emit, fraction, hidden_arg, int_in, progress)
 
@@ -236,14 +236,18 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-def _compensated(args):
-    """The calibration with the cell options given, the targets file and its compensation."""
-    from .. import compensation as K
+def _calibration(args):
+    """The calibration with the cell options given."""
+    return compensation.load_for_cell(args.model, args.robot, args.uframe, args.cnfg, args.orientation)
+
+
+def _compensated(args, cal=None):
+    """The calibration (`cal`, else loaded with the cell options given), the targets file and its compensation."""
     from .. import measurements as M
 
-    cal = K.load_for_cell(args.model, args.robot, args.uframe, args.cnfg, args.orientation)
+    cal = cal if cal is not None else _calibration(args)
     data = M.read(args.targets)
-    return data, cal, K.compensate_data(cal, data, args.targets, args.max_correction, args.policy)
+    return data, cal, compensation.compensate_data(cal, data, args.targets, args.max_correction, args.policy)
 
 
 def _target_hints(data, cal, out, args) -> None:
@@ -252,8 +256,7 @@ def _target_hints(data, cal, out, args) -> None:
     clamped = [i for i, st in enumerate(out["status"]) if st == "clamped"]
     if clamped:
         need = np.linalg.norm(out["predicted_error_mm"][clamped], axis=1)
-        bound = args.max_correction if args.max_correction is not None else core.CompensatorOptions().max_correction_m * 1e3
-        print(f"warning: {len(clamped)} target(s) clamped at {bound:g} mm: they needed up to {need.max():.3g} mm (pose "
+        print(f"warning: {len(clamped)} target(s) clamped at {args.max_correction:g} mm: they needed up to {need.max():.3g} mm (pose "
               + ", ".join(str(data["pose"][i]) for i in clamped[:10]) + (" ..." if len(clamped) > 10 else "")
               + "); --max-correction MM raises the bound where the calibration is trusted that far", file=sys.stderr)
     if cal.dof > 6 and data.get("joints_deg") is None:
@@ -349,16 +352,13 @@ def cmd_export(args) -> int:
     from .. import measurements as M
     from .. import programs
 
-    from .. import compensation as K
-
     asked = getattr(args, "format_asked", args.format != "auto")
-    cal = K.load_for_cell(args.model, args.robot, args.uframe, args.cnfg, args.orientation)
+    cal = _calibration(args)
     robot = cal.nominal.name
     fmt = programs.choose_format(robot, args.format)
     programs.require_format(robot, fmt, asked, args.command,  # before the work: PDL2 for a UR5 is asked for
                             "--format" if args.command == "export" else "'elmcal export' with --format")
-    data = M.read(args.targets)
-    out = K.compensate_data(cal, data, args.targets, args.max_correction, args.policy)
+    data, cal, out = _compensated(args, cal)
     _target_hints(data, cal, out, args)
     counts = out["status_counts"]
     bad = ~out["executable"]
