@@ -340,7 +340,13 @@ NOT_PLAIN = ["1_000", "0x10", "inf", "nan", "1e400", "\u0663", "5 ", "--"]
     (["simulate", "--robot", "ur10"], "--dropout"),
     (["simulate", "--robot", "ur10"], "--poses"),
 ])
-def test_a_numeric_option_takes_plain_decimals_only(tmp_path, cmd, opt, bad):
-    p = run(*cmd, opt, bad, "-o", tmp_path / "o.csv")  # a trailing space, an Arabic-Indic digit: no plain decimal
-    assert p.returncode == 2 and opt in p.stderr and "Traceback" not in p.stderr, (opt, bad, p.stderr[-300:])
+def test_a_numeric_option_takes_plain_decimals_only(tmp_path, capsys, cmd, opt, bad):
+    # in-process (the parser is what is tested; 56 interpreter start-ups cost the suite ~10 s):
+    # a trailing space, an Arabic-Indic digit: no plain decimal
+    from elmcal.cli import build_parser
+
+    with pytest.raises(SystemExit) as e:
+        build_parser().parse_args([*cmd, opt, bad, "-o", str(tmp_path / "o.csv")])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and opt in err and "Traceback" not in err, (opt, bad, err[-300:])
     assert not (tmp_path / "o.csv").exists()
