@@ -113,13 +113,12 @@ void jacobians_and_bases(Design& d, const RobotModel& robot, const Eigen::Ref<co
   d.m = Kmax < 0 ? 0 : static_cast<int>(d.joints.size());
   d.Kmax = std::max(Kmax, 0);
   d.nb = 1 + 2 * d.Kmax;
-  d.Phi.assign(static_cast<std::size_t>(d.m), MatrixX(N, d.nb));
-  std::vector<double> row(static_cast<std::size_t>(d.nb));
-  for (int jj = 0; jj < d.m; ++jj)
-    for (Eigen::Index i = 0; i < N; ++i) {
-      basis_row(Q(i, d.joints[static_cast<std::size_t>(jj)]), d.Kmax, row.data());
-      for (int a = 0; a < d.nb; ++a) d.Phi[static_cast<std::size_t>(jj)](i, a) = row[static_cast<std::size_t>(a)];
-    }
+  d.Phi.assign(static_cast<std::size_t>(d.m), {});
+  for (int jj = 0; jj < d.m; ++jj) {
+    auto& Phi = d.Phi[static_cast<std::size_t>(jj)];
+    Phi.resize(N, d.nb);
+    for (Eigen::Index i = 0; i < N; ++i) basis_row(Q(i, d.joints[static_cast<std::size_t>(jj)]), d.Kmax, Phi.row(i).data());
+  }
 }
 
 // Lever bounds from the chain's lengths: no two frames are farther apart than the segments between them.
@@ -221,12 +220,13 @@ MatrixX gram(const Design& d, const std::vector<Eigen::Index>& rows) {
   std::vector<Eigen::Index> layout(static_cast<std::size_t>(nf));
   std::vector<int> joint_of(static_cast<std::size_t>(nf));
   Eigen::Index c = 0;
-  for (int jj = 0; jj < d.m; ++jj)
+  for (int jj = 0; jj < d.m; ++jj) {
+    F.middleCols(c, d.nb) = d.Phi[static_cast<std::size_t>(jj)](rows, Eigen::all);
     for (int a = 0; a < d.nb; ++a, ++c) {
-      for (Eigen::Index r = 0; r < nr; ++r) F(r, c) = d.Phi[static_cast<std::size_t>(jj)](rows[static_cast<std::size_t>(r)], a);
       layout[static_cast<std::size_t>(c)] = d.hcol(jj, a);
       joint_of[static_cast<std::size_t>(c)] = d.joints[static_cast<std::size_t>(jj)];
     }
+  }
   for (Eigen::Index k = 0; k < d.nc(); ++k, ++c) {
     for (Eigen::Index r = 0; r < nr; ++r) F(r, c) = d.Fc(rows[static_cast<std::size_t>(r)], k);
     layout[static_cast<std::size_t>(c)] = d.ccol(k);

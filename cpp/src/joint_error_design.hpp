@@ -25,7 +25,8 @@ struct Design {
   std::vector<int> joints;                                     //!< modelled joints (series), 0-based
   std::vector<ComplianceColumn> ccols;                         //!< compliance columns
   std::vector<Eigen::Matrix<double, 3, Eigen::Dynamic>> Jt;    //!< per pose: 3 x (dof + 2), the tilt axes last
-  std::vector<MatrixX> Phi;                                    //!< per modelled joint: N x nb basis
+  //! per modelled joint: N x nb basis, row-major (a pose's basis is read as one contiguous row)
+  std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> Phi;
   MatrixX Fc;                                                  //!< N x nc compliance features [m]
   const MatrixX* X = nullptr;                                  //!< 3N x p first-stage columns
   Eigen::Index p = 0;
