@@ -34,7 +34,9 @@ void bind_compensator_types(py::module_& m) {
       .def_property_readonly("q_command", [](const CompensatorOutput& o) -> Eigen::VectorXd { return o.q_command; })
       .def_readonly("predicted_error_m", &CompensatorOutput::predicted_error_m)
       .def_readonly("iterations", &CompensatorOutput::iterations)
-      .def_readonly("in_domain", &CompensatorOutput::in_domain)
+      .def_property_readonly("in_domain", &CompensatorOutput::in_domain)
+      .def_property_readonly("outside_parts", [](const CompensatorOutput& o) { return outside_parts(o.domain); },
+                             "the calibration's parts that did not apply at the command ('' when all did; see outside_parts)")
       .def_readonly("calculation_duration_us", &CompensatorOutput::calculation_duration_us);
 }
 
@@ -87,6 +89,7 @@ void bind_compensator(py::module_& m) {
              }
              Array cmd({N, py::ssize_t(4), py::ssize_t(4)}), Q({N, py::ssize_t(n)}), E({N, py::ssize_t(3)});
              py::array_t<int> st(N), it(N);
+             std::vector<std::string> outside(static_cast<std::size_t>(N));
              {
                py::gil_scoped_release rel;
                CompensationStream stream(c);
@@ -103,13 +106,15 @@ void bind_compensator(py::module_& m) {
                  for (int j = 0; j < n; ++j)
                    Q.mutable_data()[i * n + j] = executable(s) ? out.q_command[j] : std::numeric_limits<double>::quiet_NaN();
                  Eigen::Map<Vector3>(E.mutable_data() + 3 * i) = out.predicted_error_m;
+                 if (executable(s)) outside[static_cast<std::size_t>(i)] = outside_parts(out.domain);
                }
              }
-             return py::make_tuple(cmd, Q, st, it, E);
+             return py::make_tuple(cmd, Q, st, it, E, outside);
            }, py::arg("T_frame_target"), py::arg("has_orientation") = py::none(), py::arg("seeds") = py::none(),
            "Compensate N targets in order as a controller does (elmcal::CompensationStream: the orientation rule, the "
            "first-seed rule, the seed carry): (commands (N,4,4), joints (N,dof) [rad] -- NaN rows where the status is not "
-           "executable, status codes (N,), iterations (N,), predicted errors [m] (N,3)). Seeds: (N,dof) [rad], NaN rows: none.");
+           "executable, status codes (N,), iterations (N,), predicted errors [m] (N,3), the parts outside their domain per "
+           "target (list of N strings, see outside_parts; '' where all applied or no joints)). Seeds: (N,dof) [rad], NaN rows: none.");
   m.def("comp_status_name", [](CompStatus s) { return std::string(to_string(s)); });
   m.def("executable", &executable, py::arg("status"), "Does a compensation with this status carry joints to execute?");
 }

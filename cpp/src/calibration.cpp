@@ -498,6 +498,17 @@ MatrixX Calibration::predict(const Eigen::Ref<const MatrixX>& Q, DomainPolicy po
   return P;
 }
 
+std::string outside_parts(const PredictionFlags& f) {
+  std::string s;
+  auto add = [&s](const std::string& w) { s += (s.empty() ? "" : "+") + w; };
+  for (int j = 0; j < 32; ++j)
+    if (f.uncovered & (std::uint32_t{1} << j)) add("series_j" + std::to_string(j + 1));
+  if (!f.joints_in_range && f.uncovered == 0) add("series");
+  if (!f.compliance_in_domain) add("compliance");
+  if (!f.residual_in_domain) add("residual");
+  return s;
+}
+
 std::vector<bool> Calibration::in_domain(const Eigen::Ref<const MatrixX>& Q) const {
   require_robot("in_domain from joints (use predict_error's domain test)");
   if (Q.cols() != dof())

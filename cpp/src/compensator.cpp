@@ -228,7 +228,8 @@ struct Compensator::Iterate {
 CompStatus Compensator::update(const CompensatorInput& in, CompensatorOutput& out) const noexcept {
   const auto t0 = std::chrono::steady_clock::now();
   out.iterations = 0;
-  out.in_domain = false;
+  out.domain = PredictionFlags{};
+  out.domain.joints_in_range = out.domain.residual_in_domain = out.domain.compliance_in_domain = false;
   out.predicted_error_m.setZero();
   out.q_command.resize(0);
   out.T_frame_command = in.T_frame_target;
@@ -300,9 +301,9 @@ CompStatus Compensator::finish(Iterate& s, CompensatorOutput& out) const noexcep
   PredictionFlags f;  // the domain where the command lands (not where the iteration started)
   if (cal_->point_only()) cal_->predict_from_point(s.c, opt_.policy, &f);
   else cal_->predict_base(q.data(), opt_.policy, &f);
-  out.in_domain = f.ok();
+  out.domain = f;
   out.q_command = q;
-  if (!out.in_domain) return CompStatus::OutsideDomain;
+  if (!f.ok()) return CompStatus::OutsideDomain;
   return s.clamped ? CompStatus::Clamped : CompStatus::Ok;
 }
 
@@ -336,12 +337,12 @@ CompStatus Compensator::joint_newton(Iterate& s, CompensatorOutput& out) const n
   // residual's search aside: that one is made again), else evaluated.
   PredictionFlags f = s.at_q;
   if (!s.at_q_valid || q != s.q || cal_->residual()) cal_->predict_base(q.data(), opt_.policy, &f);
-  out.in_domain = f.ok();
+  out.domain = f;
   Transform T = s.T_target;
   T.translation() = s.c;
   out.T_frame_command = T_base_targets_.inverse() * T;
   out.q_command = q;
-  return out.in_domain ? CompStatus::Ok : CompStatus::OutsideDomain;
+  return f.ok() ? CompStatus::Ok : CompStatus::OutsideDomain;
 }
 
 bool Compensator::newton_attempt(Iterate& s, CompensatorOutput& out) const noexcept {

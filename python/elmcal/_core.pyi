@@ -1953,6 +1953,11 @@ class CompensatorOutput:
     def iterations(self) -> int:
         ...
     @property
+    def outside_parts(self) -> str:
+        """
+        the calibration's parts that did not apply at the command ('' when all did; see outside_parts)
+        """
+    @property
     def predicted_error_m(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
         ...
     @property
@@ -1964,9 +1969,9 @@ class Compensator:
         ...
     def __init__(self, calibration: Calibration, options: CompensatorOptions = ...) -> None:
         ...
-    def compensate(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], has_orientation: typing.Any = None, seeds: typing.Any = None) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.float64]]:
+    def compensate(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], has_orientation: typing.Any = None, seeds: typing.Any = None) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.int32], numpy.typing.NDArray[numpy.float64], list[str]]:
         """
-        Compensate N targets in order as a controller does (elmcal::CompensationStream: the orientation rule, the first-seed rule, the seed carry): (commands (N,4,4), joints (N,dof) [rad] -- NaN rows where the status is not executable, status codes (N,), iterations (N,), predicted errors [m] (N,3)). Seeds: (N,dof) [rad], NaN rows: none.
+        Compensate N targets in order as a controller does (elmcal::CompensationStream: the orientation rule, the first-seed rule, the seed carry): (commands (N,4,4), joints (N,dof) [rad] -- NaN rows where the status is not executable, status codes (N,), iterations (N,), predicted errors [m] (N,3), the parts outside their domain per target (list of N strings, see outside_parts; '' where all applied or no joints)). Seeds: (N,dof) [rad], NaN rows: none.
         """
     def update(self, T_frame_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], q_seed: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None = None) -> tuple[CompStatus, CompensatorOutput]:
         """

@@ -33,7 +33,9 @@ def compensate(model, targets_mm, orientation_deg=None, seed_q=None, options=Non
     nearest measured configuration (or the cell's configuration flags).
     Returns commanded TCP positions [mm], joints [deg] (NaN rows where the status carries none),
     iterations, status names, the model's predicted error at each command [mm] (for a clamped
-    target: the correction it needed), and "executable" per target."""
+    target: the correction it needed), "executable" per target, and "outside": per target the
+    calibration's parts that fell back to the stage they build on there ('' where all applied; see
+    the core's outside_parts)."""
     from . import comau
 
     comp = model if isinstance(model, core.Compensator) else core.Compensator(model, options or core.CompensatorOptions())
@@ -49,11 +51,11 @@ def compensate(model, targets_mm, orientation_deg=None, seed_q=None, options=Non
         seeds[0] = first
     if seeds is not None and seeds.shape != (len(X), cal.dof):
         raise InputError(f"seeds: expected ({len(X)}, {cal.dof}) joints, got {seeds.shape}")
-    cmd, Q, st, it, E = comp.compensate(T, [has_ori] * len(X), seeds)
+    cmd, Q, st, it, E, outside = comp.compensate(T, [has_ori] * len(X), seeds)
     status = [core.comp_status_name(core.CompStatus(int(s))) for s in st]
     return {"xyz_mm": cmd[:, :3, 3] * 1000.0, "orientation_deg": np.array([comau.transform_to_pos(c)[3:] for c in cmd]),
             "joints_deg": np.degrees(Q), "iterations": it, "status": status,
-            "predicted_error_mm": np.asarray(E) * 1000.0,
+            "predicted_error_mm": np.asarray(E) * 1000.0, "outside": list(outside),
             "executable": np.array([core.executable(core.CompStatus(int(s))) for s in st], bool)}
 
 

@@ -180,22 +180,24 @@ def require(data: dict, key: str, path: str, why: str):
 COMMAND_COLUMNS = ["pose", "status"]
 
 
-def write_commands(path, *, pose, status, joints_deg, xyz_mm, orientation_deg, comments=()):
+def write_commands(path, *, pose, status, joints_deg, xyz_mm, orientation_deg, outside=None, comments=()):
     """The commands CSV of `elmcal compensate`: pose, status, j1_deg..jn_deg, x_mm, y_mm, z_mm,
-    e1_deg, e2_deg, e3_deg (the nominal controller's commanded TCP pose). Every target has its row;
-    a status that carries no executable joints (not_converged, unreachable, invalid_input) leaves the
-    joint and pose fields empty -- as elmcal-controller writes them."""
+    e1_deg, e2_deg, e3_deg (the nominal controller's commanded TCP pose), and with `outside` (one
+    string per target) its last column: the calibration's parts that fell back there. Every target has
+    its row; a status that carries no executable joints (not_converged, unreachable, invalid_input)
+    leaves the joint, pose and outside fields empty -- as elmcal-controller writes them."""
     from .core import CompStatus, executable
 
     Q = np.atleast_2d(np.asarray(joints_deg, float))
     n, dof = Q.shape
-    cols = COMMAND_COLUMNS + [f"j{i + 1}_deg" for i in range(dof)] + XYZ + ORI
+    cols = COMMAND_COLUMNS + [f"j{i + 1}_deg" for i in range(dof)] + XYZ + ORI + ([] if outside is None else ["outside"])
     lines = [f"# {c}" for c in comments] + [",".join(cols)]
     for i in range(n):
         ok = executable(getattr(CompStatus, status[i]))
         vals = list(Q[i]) + list(xyz_mm[i]) + list(orientation_deg[i])
         lines.append(",".join([check_pose_id(pose[i], f"{path}: target {i + 1}"), status[i]]
-                              + [f"{v:.6f}" if ok else "" for v in vals]))
+                              + [f"{v:.6f}" if ok else "" for v in vals]
+                              + ([] if outside is None else [outside[i] if ok else ""])))
     with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             f.write("\n".join(lines) + "\n")
@@ -203,7 +205,7 @@ def write_commands(path, *, pose, status, joints_deg, xyz_mm, orientation_deg, c
 
 def read_commands(path) -> dict:
     """The commands CSV back: pose, status (lists), joints_deg, xyz_mm, orientation_deg (NaN rows
-    where the status carries no joints)."""
+    where the status carries no joints), and "outside" (a list of strings) where the file has it."""
     rows = [ln for ln in read_text(path, "commands file").split("\n") if ln.strip() and not ln.startswith("#")]
     if not rows:
         raise InputError(f"{path}: no header line")
@@ -211,15 +213,21 @@ def read_commands(path) -> dict:
     if head[:2] != COMMAND_COLUMNS:
         raise InputError(f"{path}: not a commands CSV (the header starts with {head[:2]}, expected {COMMAND_COLUMNS})")
     jc = [c for c in head if re.fullmatch(r"j[0-9]+_deg", c)]
-    pose, status, vals = [], [], []
+    text = [i for i, c in enumerate(head) if c == "outside"]  # the one text column beside pose and status
+    numeric = [i for i in range(2, len(head)) if i not in text]
+    pose, status, vals, outside = [], [], [], []
     for no, ln in enumerate(rows[1:], 2):
         f = ln.split(",")
         if len(f) != len(head):
             raise InputError(f"{path}: line {no}: {len(f)} fields, the header has {len(head)}")
         pose.append(f[0])
         status.append(f[1])
-        vals.append([parse_number(t, f"{path}: line {no}") if t else np.nan for t in f[2:]])
-    V = np.asarray(vals, float).reshape(len(pose), len(head) - 2)
+        outside.extend(f[i] for i in text)
+        vals.append([parse_number(f[i], f"{path}: line {no}") if f[i] else np.nan for i in numeric])
+    V = np.asarray(vals, float).reshape(len(pose), len(numeric))
     k = len(jc)
-    return {"pose": pose, "status": status, "joints_deg": V[:, :k], "xyz_mm": V[:, k:k + 3],
-            "orientation_deg": V[:, k + 3:k + 6]}
+    out = {"pose": pose, "status": status, "joints_deg": V[:, :k], "xyz_mm": V[:, k:k + 3],
+           "orientation_deg": V[:, k + 3:k + 6]}
+    if text:
+        out["outside"] = outside
+    return out

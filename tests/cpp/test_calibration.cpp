@@ -269,7 +269,7 @@ TEST(Calibration, JointsOutsideTheFittedRangeAreReportedNotExtrapolated) {
   in.q_seed = q;
   CompensatorOutput out;
   EXPECT_EQ(comp.update(in, out), CompStatus::OutsideDomain);
-  EXPECT_FALSE(out.in_domain);
+  EXPECT_FALSE(out.in_domain());
 }
 
 // A series that owns a change of the registration (base.*) takes it off where it does not apply:

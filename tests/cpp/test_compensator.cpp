@@ -112,7 +112,8 @@ TEST(Compensator, GuardAndBounds) {
   in.T_frame_target = f.target(300, 900, 1700);
   const Compensator skip = f.make();
   EXPECT_EQ(skip.update(in, out), CompStatus::OutsideDomain);
-  EXPECT_FALSE(out.in_domain);
+  EXPECT_FALSE(out.in_domain());
+  EXPECT_EQ(outside_parts(out.domain), "residual");  // the part that fell back, named
   EXPECT_LT((out.T_frame_command.translation() - in.T_frame_target.translation()).norm(), 1e-9);
   // Clamp evaluates at the box edge; the correction stays bounded.
   CompensatorOptions o;
@@ -253,7 +254,9 @@ TEST(Compensator, NewtonDomainAtTheCommandIsTheFreshPredictions) {
     ASSERT_EQ(out.q_command.size(), 6);
     PredictionFlags fresh;
     c.calibration().predict_base(out.q_command.data(), DomainPolicy::Skip, &fresh);
-    EXPECT_EQ(out.in_domain, fresh.ok()) << i;
+    EXPECT_EQ(out.in_domain(), fresh.ok()) << i;
+    // joint 1 beyond its coverage names joint 1's series, nothing else; inside, nothing
+    EXPECT_EQ(outside_parts(out.domain), fresh.ok() ? "" : "series_j1") << i;
     EXPECT_EQ(st == CompStatus::Ok, fresh.ok()) << i;
     if (i % 2 == 0) EXPECT_EQ(out.iterations, 1) << i;  // at its answer inside the coverage: one evaluation
     (fresh.ok() ? inside : outside) += 1;

@@ -45,7 +45,7 @@ def test_loop_json_stats_bad_lines_and_twin(model):
     assert s["error_mm"]["after"]["mean"] * 20 < s["error_mm"]["before"]["mean"]
     rows = out.read_text().splitlines()
     assert rows[0] == "pose,status,j1_deg,j2_deg,j3_deg,j4_deg,j5_deg,j6_deg,x_mm,y_mm,z_mm,e1_deg,e2_deg,e3_deg," \
-                      "iterations,calc_us" and len(rows) == 5
+                      "iterations,calc_us,outside" and len(rows) == 5
     assert rows[1].split(",")[:2] == ["1", "ok"]  # the first data line; bad lines keep their number
     assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "5", "6"]
 

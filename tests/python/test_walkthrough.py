@@ -141,6 +141,12 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     # configurations the plan did not cover: compensated there without the joint-error term, and named
     assert np.mean([s == "ok" for s in py["status"]]) > 0.8
     assert list(py["status"]) == list(cpp["status"])
+    # per target, the parts that fell back to their parent stage: named where the status says so, the
+    # same in both (one engine, one word)
+    assert py["outside"] == cpp["outside"]
+    assert all((o != "") == (s == "outside_domain") for s, o in zip(py["status"], py["outside"])), py["outside"]
+    assert all(set(o.split("+")) <= {f"series_j{j}" for j in range(1, 7)} | {"compliance", "residual"}
+               for o in py["outside"] if o)
     assert np.nanmax(np.abs(py["joints_deg"] - cpp["joints_deg"])) < 1e-6
     # the robot's program (a UR: URScript) visits compensate's joints
     from elmcal import programs

@@ -12,7 +12,7 @@ namespace elmcal::controller {
 std::string commands_header(int dof) {
   std::string h = "pose,status";
   for (int j = 0; j < dof; ++j) h += ",j" + std::to_string(j + 1) + "_deg";
-  return h + ",x_mm,y_mm,z_mm,e1_deg,e2_deg,e3_deg,iterations,calc_us\n";
+  return h + ",x_mm,y_mm,z_mm,e1_deg,e2_deg,e3_deg,iterations,calc_us,outside\n";
 }
 
 std::string command_line(const CycleResult& c, int dof) {
@@ -32,7 +32,9 @@ std::string command_line(const CycleResult& c, int dof) {
     if (joints) csv << v;
   }
   csv.precision(3);
-  csv << "," << c.out.iterations << "," << c.out.calculation_duration_us << "\n";
+  csv << "," << c.out.iterations << "," << c.out.calculation_duration_us << ",";
+  if (joints) csv << outside_parts(c.out.domain);  // the parts that fell back to their parent stage here
+  csv << "\n";
   return csv.str();
 }
 

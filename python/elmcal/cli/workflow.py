@@ -276,10 +276,11 @@ def cmd_compensate(args) -> int:
         raise InputError(f"{args.targets}: no target could be compensated ({counts}); nothing written")
     frame = "measurement frame" if cal.cell.targets_in_measurement_frame else "user frame"
     M.write_commands(args.output, pose=data["pose"], status=out["status"], joints_deg=out["joints_deg"],
-                     xyz_mm=out["xyz_mm"], orientation_deg=out["orientation_deg"],
+                     xyz_mm=out["xyz_mm"], orientation_deg=out["orientation_deg"], outside=out["outside"],
                      comments=[f"elmcal compensate: calibration {args.model} ({cal.kind}); targets {args.targets} in "
                                f"the {frame}; x_mm.. e*_deg are the nominal controller's commanded TCP pose there",
-                               "a row whose status is not ok, clamped or outside_domain carries no joints",
+                               "a row whose status is not ok, clamped or outside_domain carries no joints; "
+                               "outside: the calibration's parts that fell back to the stage they build on there",
                                "status: " + json.dumps(counts)])
     xyz = data["xyz_mm"]
     if args.json:

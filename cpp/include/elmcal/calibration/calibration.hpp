@@ -66,6 +66,12 @@ struct PredictionFlags {
   bool ok() const noexcept { return joints_in_range && residual_in_domain && compliance_in_domain; }
 };
 
+//! The parts of a calibration that did not apply (outside their domains): "" when every part did,
+//! else '+'-joined "series_j2" (joint 2's series, 1-based; "series" when no joint is named),
+//! "compliance", "residual": where each part faded to the stage it builds on (Skip) or was held at
+//! its edge (Clamp). The word a commands file and a report carry per target.
+std::string outside_parts(const PredictionFlags& f);
+
 class Calibration {
  public:
   //! Everything a calibration is made of (see the members' accessors).

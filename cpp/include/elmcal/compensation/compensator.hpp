@@ -64,8 +64,9 @@ struct CompensatorOutput {
   JointVector q_command;                //!< joints of the command [rad]; empty unless executable(status)
   Vector3 predicted_error_m = Vector3::Zero();  //!< e-hat at the command [m] (predicted real - commanded, base frame)
   int iterations = 0;                   //!< fixed-point / Newton iterations used
-  bool in_domain = true;                //!< every part of the calibration applies at the command
+  PredictionFlags domain;               //!< which parts of the calibration apply at the command (outside_parts() names the others)
   double calculation_duration_us = 0;   //!< time spent in update() [us]
+  bool in_domain() const noexcept { return domain.ok(); }  //!< every part of the calibration applies at the command
 };
 
 class Compensator {
