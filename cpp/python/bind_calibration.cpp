@@ -154,6 +154,7 @@ void bind_calibrate_types(py::module_& m) {
       .def_readwrite("alpha_grid", &CalibrateOptions::alpha_grid)
       .def_readwrite("domain_margin", &CalibrateOptions::domain_margin)
       .def_readwrite("domain_distance_factor", &CalibrateOptions::domain_distance_factor)
+      .def_readwrite("residual_max_extrapolation", &CalibrateOptions::residual_max_extrapolation)
       .def_readwrite("progress", &CalibrateOptions::progress);
   py::class_<CandidateScore>(m, "CandidateScore")
       .def_readonly("kind", &CandidateScore::kind)
@@ -166,7 +167,9 @@ void bind_calibrate_types(py::module_& m) {
       .def_readonly("base", &CandidateScore::base)
       .def_readonly("eligible", &CandidateScore::eligible)
       .def_readonly("note", &CandidateScore::note)
-      .def_readonly("time_s", &CandidateScore::time_s);
+      .def_readonly("time_s", &CandidateScore::time_s)
+      .def_readonly("residual_peak_m", &CandidateScore::residual_peak_m)
+      .def_readonly("residual_fitted_m", &CandidateScore::residual_fitted_m);
   py::class_<CalibrateReport>(m, "CalibrateReport")
       .def_readonly("cv", &CalibrateReport::cv)
       .def_readonly("chosen", &CalibrateReport::chosen)

@@ -21,6 +21,7 @@
 #include <map>
 #include <mutex>
 #include <numeric>
+#include <random>
 #include <optional>
 #include <sstream>
 
@@ -88,20 +89,53 @@ struct Pipeline {
     p.cell.orientation_zyz_deg = Vector3(0, 0, 0);
     return p;
   }
+  // A learned residual's size [m]: its largest correction inside its domain, and the largest
+  // residual it was fitted on.
+  struct ResidualSize {
+    double peak = 0, fitted = 0;
+  };
   // One candidate fitted on `rows` of (Q, P), from its stage-1 fit (corrected when joint errors
-  // are used) and its joint-error model.
+  // are used) and its joint-error model; with `size`, a learned residual's size.
   std::shared_ptr<const Calibration> fit(const std::string& k, const Eigen::Ref<const MatrixX>& Q,
                                          const Eigen::Ref<const MatrixX>& P, const std::vector<Eigen::Index>& rows,
-                                         const Stage& stage, const JointErrorModel* joint_errors) const {
+                                         const Stage& stage, const JointErrorModel* joint_errors,
+                                         ResidualSize* size = nullptr) const {
     const Recipe r = recipe(k);
     Calibration::Parts p = parts(k, stage);
     if (r.joint_errors != JointErrorParts::None && joint_errors) p.joint_errors = *joint_errors;
     auto cal = Calibration::create(p);
     if (r.learned) {
       p.residual = learned(*cal, Q, P, rows, r.inputs);
-      cal = Calibration::create(std::move(p));
+      auto with = Calibration::create(std::move(p));
+      if (size) *size = residual_size(*cal, *with, Q, P, rows);
+      cal = std::move(with);
     }
     return cal;
+  }
+  // The residual's peak over its training inputs and 4 points scattered around each (a random
+  // direction, out to the domain's nearest-sample distance; the domain keeps those it holds):
+  // the correction `with` adds to `parent` there. Deterministic (the options' seed).
+  ResidualSize residual_size(const Calibration& parent, const Calibration& with, const Eigen::Ref<const MatrixX>& Q,
+                             const Eigen::Ref<const MatrixX>& P, const std::vector<Eigen::Index>& rows) const {
+    const std::vector<Eigen::Index> idx = evenly(rows, 500);
+    const MatrixX Qs = rows_of(Q, idx);
+    ResidualSize out;
+    const MatrixX R = P(idx, Eigen::all) - parent.predict(Qs);
+    out.fitted = R.rowwise().norm().maxCoeff();
+    const double reach = with.residual()->domain.max_distance * M_PI / 180.0;  // the domain is over joints [deg]
+    std::mt19937_64 rng(o.seed + 7);
+    std::normal_distribution<double> g;
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    const int k = 5;
+    MatrixX S(Qs.rows() * k, Qs.cols());
+    for (Eigen::Index i = 0; i < Qs.rows(); ++i)
+      for (int c = 0; c < k; ++c) {
+        VectorX d = VectorX::NullaryExpr(Qs.cols(), [&]() { return g(rng); });
+        const double r = c == 0 || reach <= 0 ? 0.0 : reach * u(rng);
+        S.row(i * k + c) = Qs.row(i) + (r * d.normalized()).transpose();
+      }
+    out.peak = (with.predict_base(S) - parent.predict_base(S)).rowwise().norm().maxCoeff();  // Skip: 0 outside
+    return out;
   }
   // A learned residual on the rows `idx` of the calibration `c`'s base-frame residuals.
   LearnedResidual learned(const Calibration& c, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
@@ -170,6 +204,8 @@ void check(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const 
     throw InputError("calibrate: max_identification_poses, max_blocked_identification_poses and max_residual_poses "
                      "must be at least 12");
   if (o.hidden_grid.empty() || o.alpha_grid.empty()) throw InputError("calibrate: empty hidden or alpha grid");
+  if (!(o.residual_max_extrapolation > 0) || !std::isfinite(o.residual_max_extrapolation))
+    throw InputError("calibrate: residual_max_extrapolation must be finite and > 0");
 }
 
 struct Errors {
@@ -341,7 +377,8 @@ int worst_blocked_fold(const PoseErrors& e, std::size_t c, std::size_t b, const 
 }
 
 std::size_t choose(CalibrateReport& rep, const std::vector<std::string>& ks, const std::vector<std::string>& asked,
-                   bool blocked, const PoseErrors& errors, const std::vector<CvFold>& folds, const JointErrorOptions& jo) {
+                   bool blocked, const PoseErrors& errors, const std::vector<CvFold>& folds, const JointErrorOptions& jo,
+                   double ro) {
   std::map<std::string, std::size_t> at;
   for (std::size_t c = 0; c < ks.size(); ++c) at[ks[c]] = c;
   for (std::size_t c = 0; c < ks.size(); ++c) {  // in order: a base comes before what builds on it
@@ -351,7 +388,11 @@ std::size_t choose(CalibrateReport& rep, const std::vector<std::string>& ks, con
     const CandidateScore& b = rep.cv[at.at(s.base)];
     std::ostringstream why;
     why.precision(4);
-    if (!b.eligible) why << "builds on '" << s.base << "', which is not eligible";
+    if (s.residual_peak_m > ro * s.residual_fitted_m && s.residual_fitted_m > 0)
+      why << "not physics: its learned residual corrects by up to " << s.residual_peak_m * 1e3
+          << " mm inside its domain, " << s.residual_peak_m / s.residual_fitted_m << " times the largest residual ("
+          << s.residual_fitted_m * 1e3 << " mm) it was fitted on (at most " << ro << " times)";
+    else if (!b.eligible) why << "builds on '" << s.base << "', which is not eligible";
     else if (s.mean_m > b.mean_m) why << "worse than '" << s.base << "' on the random folds (" << s.mean_m * 1e3 << " > " << b.mean_m * 1e3 << " mm)";
     else if (blocked && s.blocked_mean_m > b.blocked_mean_m)
       why << "worse than '" << s.base << "' on the blocked folds (" << s.blocked_mean_m * 1e3 << " > " << b.blocked_mean_m * 1e3 << " mm)";
@@ -473,6 +514,7 @@ PoseErrors score_candidates(const Pipeline& pl, const Eigen::Ref<const MatrixX>&
   PoseErrors per_pose(ks.size(), std::vector<std::vector<double>>(folds.size()));
   std::vector<std::vector<double>> fold_means(ks.size(), std::vector<double>(folds.size(), 0.0));
   std::vector<std::vector<double>> fold_time(ks.size(), std::vector<double>(folds.size(), 0.0));
+  std::vector<std::vector<Pipeline::ResidualSize>> sizes(ks.size(), std::vector<Pipeline::ResidualSize>(folds.size()));
   std::atomic<std::size_t> done{0};
   parallel_for(folds.size(), o.joint_errors.threads, [&](std::size_t f) {
     progress("fold " + std::to_string(f + 1) + "/" + std::to_string(folds.size()) + " (" + folds[f].name + "): candidates",
@@ -481,7 +523,9 @@ PoseErrors score_candidates(const Pipeline& pl, const Eigen::Ref<const MatrixX>&
     for (std::size_t c = 0; c < ks.size(); ++c) {
       const auto t = std::chrono::steady_clock::now();
       const int fi = static_cast<int>(f);
-      const auto cal = pl.fit(ks[c], Q, P, folds[f].train, st.of(ks[c], fi), st.model_of(ks[c], fi));
+      Pipeline::ResidualSize size;
+      const auto cal = pl.fit(ks[c], Q, P, folds[f].train, st.of(ks[c], fi), st.model_of(ks[c], fi), &size);
+      sizes[c][f] = size;
       const MatrixX pred = cal->predict(Qt);
       double sum = 0;
       for (Eigen::Index r = 0; r < Qt.rows(); ++r) {
@@ -510,6 +554,9 @@ PoseErrors score_candidates(const Pipeline& pl, const Eigen::Ref<const MatrixX>&
     s.fold_mean_m = fold_means[c];
     s.time_s = time_of[c];
     for (double t : fold_time[c]) s.time_s += t;
+    for (const auto& z : sizes[c])  // the fold whose residual reaches farthest beyond what it was fitted on
+      if (z.fitted > 0 && z.peak * s.residual_fitted_m >= s.residual_peak_m * z.fitted)
+        s.residual_peak_m = z.peak, s.residual_fitted_m = z.fitted;
     rep.cv.push_back(std::move(s));
   }
   return per_pose;
@@ -562,7 +609,7 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
   for (const auto& [parts, fit] : st.je)
     for (const auto& k : ks)
       if (recipe(k).joint_errors == parts && !recipe(k).learned) rep.joint_error_fits.push_back({k, fit});
-  const std::size_t best = choose(rep, ks, o.candidates, blocked, per_pose, folds, o.joint_errors);
+  const std::size_t best = choose(rep, ks, o.candidates, blocked, per_pose, folds, o.joint_errors, o.residual_max_extrapolation);
   rep.chosen = ks[best];
   const JointErrorParts chosen_parts = recipe(rep.chosen).joint_errors;
   if (chosen_parts != JointErrorParts::None) rep.joint_errors = st.je.at(chosen_parts);

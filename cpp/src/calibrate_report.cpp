@@ -66,6 +66,8 @@ std::string CalibrateReport::to_json() const {
     cvj[s.kind] = {{"mean_mm", s.mean_m * 1e3}, {"rms_mm", s.rms_m * 1e3}, {"p95_mm", s.p95_m * 1e3},
                    {"max_mm", s.max_m * 1e3}, {"blocked_mean_mm", s.blocked_mean_m * 1e3}, {"eligible", s.eligible},
                    {"base", s.base}, {"note", s.note}, {"time_s", s.time_s}, {"folds_mean_mm", folds_mean}};
+    if (s.residual_fitted_m > 0)
+      cvj[s.kind]["residual_peak_mm"] = s.residual_peak_m * 1e3, cvj[s.kind]["residual_fitted_mm"] = s.residual_fitted_m * 1e3;
   }
   json folds_j = json::array();
   for (std::size_t f = 0; f < fold_names.size(); ++f)

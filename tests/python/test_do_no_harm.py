@@ -101,6 +101,39 @@ def test_a_compliance_outside_the_loads_it_saw_fades_to_the_kinematic_stage(comp
     assert np.abs(kin_like[~inside] - full[~inside]).max() > 1e-6
 
 
+LEARNED = ("learned", "hybrid", "hybrid_xyz")
+
+
+def test_a_learned_residual_is_bounded_inside_its_domain(compliant_twin):
+    """Every learned candidate reports its largest correction inside its domain (its training inputs and
+    points scattered around them) against the largest residual it was fitted on; one that reaches
+    beyond residual_max_extrapolation times that is not eligible, with the numbers in its note."""
+    Q, P, _ = compliant_twin
+    rows = slice(0, 400)
+    kinds = ("nominal", "kinematic") + LEARNED
+    o = C.options(kinds)
+    assert o.residual_max_extrapolation == 3.0  # the default the rule states
+    res = core.calibrate(UR10, Q[rows], P[rows] / 1000.0, o)
+    cv = C.report_of(res.calibration)["cv"]
+    for k in LEARNED:
+        peak, fitted = cv[k]["residual_peak_mm"], cv[k]["residual_fitted_mm"]
+        assert 0 < fitted and 0 < peak, (k, cv[k])
+        over = peak > 3.0 * fitted
+        assert over == cv[k]["note"].startswith("not physics: its learned residual"), (k, cv[k])
+        if over:
+            assert not cv[k]["eligible"]
+        assert "residual_peak_mm" not in cv["kinematic"]
+    # a bound below what any residual does: none is eligible, and the choice falls to a parent stage
+    o.residual_max_extrapolation = 1e-6
+    tight = C.report_of(core.calibrate(UR10, Q[rows], P[rows] / 1000.0, o).calibration)
+    for k in LEARNED:
+        assert not tight["cv"][k]["eligible"] and "times the largest residual" in tight["cv"][k]["note"], tight["cv"][k]
+    assert tight["chosen"] in ("nominal", "kinematic")
+    o.residual_max_extrapolation = 0.0
+    with pytest.raises(elmcal.InputError, match="residual_max_extrapolation"):
+        core.calibrate(UR10, Q[rows], P[rows] / 1000.0, o)
+
+
 # --- a registration that needs no guess -----------------------------------------------------
 
 @pytest.mark.parametrize("robot_name", ["ur10", "wam7"])

@@ -51,6 +51,11 @@ struct CalibrateOptions {
   std::vector<double> alpha_grid = {1e-8, 1e-6, 1e-4, 1e-2, 1.0};  //!< learned residual: ridge alphas
   double domain_margin = 0.05;            //!< learned residual's domain: range margin (fraction)
   double domain_distance_factor = 2.0;    //!< ... and nearest-sample distance factor
+  //! Physics of a learned residual: its largest correction inside its domain (at its training
+  //! inputs and at points scattered around them out to the domain's nearest-sample distance) at
+  //! most this times the largest residual it was fitted on; a fold's residual beyond it makes its
+  //! candidate not eligible (it invents errors between the poses it saw).
+  double residual_max_extrapolation = 3.0;
   //! Called with a stage name and a fraction done in [0, 1] (may be empty).
   std::function<void(const std::string&, double)> progress;
 };
@@ -65,6 +70,9 @@ struct CandidateScore {
   bool eligible = true;            //!< no worse than its base on random and blocked folds (and its base eligible)
   std::string note;                //!< why not eligible
   double time_s = 0;  //!< time spent fitting this candidate over the folds
+  //! A learned residual's worst fold: its largest correction inside its domain and the largest
+  //! residual it was fitted on [m] (0, 0 without a learned residual)
+  double residual_peak_m = 0, residual_fitted_m = 0;
 };
 
 //! Errors of one model on the held-out poses [m].
