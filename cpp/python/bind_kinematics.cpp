@@ -70,6 +70,12 @@ py::class_<RobotModel> bind_robot_model_class(py::module_& m) {
                   py::arg("base_link") = "", py::arg("tip_link") = "")
       .def_static("from_urdf_string", &RobotModel::from_urdf_string, py::arg("xml"),
                   py::arg("base_link") = "", py::arg("tip_link") = "", py::arg("source") = "<string>")
+      .def_static("urdf_leaves", [](const std::string& xml, const std::string& base, const std::string& source) {
+             py::list out;
+             for (const UrdfLeaf& l : RobotModel::urdf_leaves(xml, base, source)) out.append(py::make_tuple(l.link, l.dof));
+             return out;
+           }, py::arg("xml"), py::arg("base_link") = "", py::arg("source") = "<string>",
+           "The leaves below base_link (root when empty) of URDF text: [(link, moving joints to it)], in the file's order")
       .def_static("preset", &RobotModel::preset, py::arg("name"))
       .def_static("preset_names", &RobotModel::preset_names)
       .def_property_readonly("name", &RobotModel::name)

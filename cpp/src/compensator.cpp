@@ -152,6 +152,10 @@ Compensator Compensator::from_model_file(const std::string& path, CompensatorOpt
     if (robot && robot->urdf_digest() != cal->nominal_urdf_digest())
       throw InputError("calibration file '" + path + "' belongs to robot '" + cal->nominal().name() + "' (URDF digest " +
                        cal->nominal_urdf_digest() + "), not to '" + robot->name() + "' (digest " + robot->urdf_digest() + ")");
+    if (robot && (robot->base_link() != cal->nominal().base_link() || robot->tip_link() != cal->nominal().tip_link()))
+      throw InputError("calibration file '" + path + "' is of the chain '" + cal->nominal().base_link() + "' -> '" +
+                       cal->nominal().tip_link() + "' of its URDF, not '" + robot->base_link() + "' -> '" + robot->tip_link() +
+                       "' (name the file's links: --base-link, --tip-link)");
   }
   return Compensator(std::move(cal), options);
 }

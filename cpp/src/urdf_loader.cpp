@@ -228,15 +228,55 @@ Segment segment_of(const urdf::Joint& j, const std::string& source) {
   return s;
 }
 
-// The single leaf below `base` (the default tip link); a branching tree needs the tip named.
+// The leaves below `base` in the file's order, each with the moving joints on the way.
+void collect_leaves(const urdf::Link& link, int dof, std::vector<UrdfLeaf>& out) {
+  if (link.child_links.empty()) {
+    out.push_back({link.name, dof});
+    return;
+  }
+  for (const auto& c : link.child_links) {
+    const bool moving = c->parent_joint && c->parent_joint->type != urdf::Joint::FIXED;
+    collect_leaves(*c, dof + (moving ? 1 : 0), out);
+  }
+}
+
+// "its leaves below 'base': 'a' (6 joints), ..." for the errors that ask for a tip link.
+std::string leaves_text(const urdf::ModelInterface& model, const std::string& base) {
+  std::vector<UrdfLeaf> leaves;
+  collect_leaves(*model.getLink(base), 0, leaves);
+  std::ostringstream os;
+  os << "the leaves below '" << base << "':";
+  for (std::size_t i = 0; i < leaves.size() && i < 20; ++i)
+    os << (i ? ", " : " ") << "'" << leaves[i].link << "' (" << leaves[i].dof << (leaves[i].dof == 1 ? " joint)" : " joints)");
+  if (leaves.size() > 20) os << ", ... (" << leaves.size() << " in all)";
+  return os.str();
+}
+
+// The single leaf below `base` (the default tip link); a branching tree needs the tip named: the
+// message lists the leaves it could be.
 std::string single_leaf(const urdf::ModelInterface& model, const std::string& base, const std::string& source) {
   auto link = model.getLink(base);
   while (!link->child_links.empty()) {
     if (link->child_links.size() > 1)
-      throw UrdfError(source + ": the tree branches at link '" + link->name + "'; name the tip link explicitly");
+      throw UrdfError(source + ": the tree branches at link '" + link->name +
+                      "': name the tip link (elmcal: --tip-link LINK); " + leaves_text(model, base));
     link = link->child_links.front();
   }
   return link->name;
+}
+
+// The URDF text parsed (urdfdom's messages in the error).
+urdf::ModelInterfaceSharedPtr parse(const std::string& xml, const std::string& source) {
+  prevalidate(xml, source);
+  urdf::ModelInterfaceSharedPtr model;
+  std::string messages;
+  {
+    ScopedCapture capture;
+    model = urdf::parseURDF(xml);
+    messages = capture.handler.messages;
+  }
+  if (!model) throw UrdfError(source + ": invalid URDF: " + (messages.empty() ? "urdfdom rejected it" : messages));
+  return model;
 }
 
 }  // namespace
@@ -267,18 +307,19 @@ std::vector<std::string> RobotModel::preset_names() {
   return names;
 }
 
+std::vector<UrdfLeaf> RobotModel::urdf_leaves(const std::string& xml, const std::string& base_link, const std::string& source) {
+  const urdf::ModelInterfaceSharedPtr model = parse(xml, source);
+  const std::string base = base_link.empty() ? model->getRoot()->name : base_link;
+  const auto link = model->getLink(base);
+  if (!link) throw UrdfError(source + ": base link '" + base + "' does not exist");
+  std::vector<UrdfLeaf> out;
+  collect_leaves(*link, 0, out);
+  return out;
+}
+
 RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::string& base_link,
                                         const std::string& tip_link, const std::string& source) {
-  prevalidate(xml, source);
-  urdf::ModelInterfaceSharedPtr urdf_model;
-  std::string messages;
-  {
-    ScopedCapture capture;
-    urdf_model = urdf::parseURDF(xml);
-    messages = capture.handler.messages;
-  }
-  if (!urdf_model) throw UrdfError(source + ": invalid URDF: " + (messages.empty() ? "urdfdom rejected it" : messages));
-
+  const urdf::ModelInterfaceSharedPtr urdf_model = parse(xml, source);
   RobotModel m;
   m.name_ = urdf_model->getName();
   m.urdf_ = xml;
@@ -290,15 +331,15 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
   const std::string tip = tip_link.empty() ? single_leaf(*urdf_model, m.base_link_, source) : tip_link;
   m.tip_link_ = tip;
   auto link = urdf_model->getLink(tip);
-  if (!link) throw UrdfError(source + ": tip link '" + tip + "' does not exist");
+  if (!link) throw UrdfError(source + ": tip link '" + tip + "' does not exist; " + leaves_text(*urdf_model, m.base_link_));
 
   // Walk up from the tip to the base.
   std::vector<Segment> reversed;
   while (link->name != m.base_link_) {
     auto j = link->parent_joint;
     if (!j)
-      throw UrdfError(source + ": no chain from base link '" + m.base_link_ + "' to tip link '" +
-                      tip + "' (reached the root '" + link->name + "')");
+      throw UrdfError(source + ": no chain from base link '" + m.base_link_ + "' to tip link '" + tip +
+                      "': the base is not an ancestor of the tip (reached the root '" + link->name + "')");
     reversed.push_back(segment_of(*j, source));
     link = urdf_model->getLink(j->parent_link_name);
   }

@@ -47,7 +47,7 @@ __all__ = [
     "AnalyticIK", "Error", "GeometricPerturbation", "IkSolution", "IkStatus", "InputError",
     "JointPerturbation", "JointType", "KinematicsError", "NumericIK", "NumericIkResult",
     "Reachability", "RobotModel", "Segment", "UrdfError", "check_reachability", "comau",
-    "load_robot", "preset_names", "preset_path", "rpy_to_matrix",
+    "RobotChoice", "load_robot", "preset_names", "preset_path", "robot_urdf_path", "rpy_to_matrix",
 ]
 
 
@@ -77,11 +77,30 @@ def preset_path(name: str) -> str:
     return os.path.join(_ROBOTS, f"{name}.urdf")
 
 
-def load_robot(robot: str, base_link: str = "", tip_link: str = "") -> RobotModel:
-    """A RobotModel from a preset name (``"ns12-185"``) or a URDF file path."""
+class RobotChoice(str):
+    """A robot as a command line names it: the preset name or URDF path (the string itself), and the
+    chain's base and tip links when the URDF is a tree (``--base-link``, ``--tip-link``; "" for the
+    root and the single leaf). load_robot reads the links from it."""
+
+    def __new__(cls, robot: str, base_link: str = "", tip_link: str = ""):
+        self = super().__new__(cls, robot)
+        self.base_link, self.tip_link = base_link or "", tip_link or ""
+        return self
+
+
+def robot_urdf_path(robot: str) -> str:
+    """The URDF file of a preset name or a URDF path. Raises InputError when it is neither."""
     if robot in preset_names():
-        return RobotModel.from_urdf_file(preset_path(robot), base_link, tip_link)
+        return preset_path(robot)
     if os.path.sep in robot or robot.endswith(".urdf") or os.path.exists(robot):
-        return RobotModel.from_urdf_file(robot, base_link, tip_link)
+        return robot
     raise InputError(
         f"robot '{robot}' is neither a preset ({', '.join(preset_names())}) nor a URDF file")
+
+
+def load_robot(robot: str, base_link: str | None = None, tip_link: str | None = None) -> RobotModel:
+    """A RobotModel from a preset name (``"ns12-185"``) or a URDF file path: the chain from
+    `base_link` to `tip_link` (None: a RobotChoice's, else the root and the single leaf)."""
+    base = getattr(robot, "base_link", "") if base_link is None else base_link
+    tip = getattr(robot, "tip_link", "") if tip_link is None else tip_link
+    return RobotModel.from_urdf_file(robot_urdf_path(str(robot)), base, tip)

@@ -157,6 +157,11 @@ class RobotModel:
     @staticmethod
     def preset_names() -> list[str]:
         ...
+    @staticmethod
+    def urdf_leaves(xml: str, base_link: str = '', source: str = '<string>') -> list:
+        """
+        The leaves below base_link (root when empty) of URDF text: [(link, moving joints to it)], in the file's order
+        """
     def __repr__(self) -> str:
         ...
     def fk(self, q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> numpy.ndarray:

@@ -262,6 +262,41 @@ TEST(RobotModel, BadUrdfsNameTheProblem) {
   expect_throw_containing<UrdfError>([] { RobotModel::from_urdf_string("<notarobot/>"); }, "no <robot>");
 }
 
+// A tree a -> b -> c (revolute j1, continuous j2) with a side branch a -> d (prismatic) -> e (fixed).
+TEST(RobotModel, TreeLeavesAndEachTip) {
+  const std::string branch =
+      "<link name=\"d\"/><link name=\"e\"/>"
+      "<joint name=\"jd\" type=\"prismatic\"><parent link=\"a\"/><child link=\"d\"/><axis xyz=\"0 0 1\"/>"
+      "<limit lower=\"0\" upper=\"0.3\" effort=\"1\" velocity=\"1\"/></joint>"
+      "<joint name=\"je\" type=\"fixed\"><parent link=\"d\"/><child link=\"e\"/></joint>";
+  const std::string xml = urdf_with(kGoodJoints, branch);
+  const std::vector<UrdfLeaf> leaves = RobotModel::urdf_leaves(xml);
+  ASSERT_EQ(leaves.size(), 2u);
+  std::vector<std::pair<std::string, int>> got;
+  for (const UrdfLeaf& l : leaves) got.emplace_back(l.link, l.dof);
+  std::sort(got.begin(), got.end());
+  EXPECT_EQ(got, (std::vector<std::pair<std::string, int>>{{"c", 2}, {"e", 1}}));
+  const std::vector<UrdfLeaf> below_b = RobotModel::urdf_leaves(xml, "b");
+  ASSERT_EQ(below_b.size(), 1u);
+  EXPECT_EQ(below_b[0].link, "c");
+  EXPECT_EQ(below_b[0].dof, 1);
+  // each tip is its own chain
+  const RobotModel arm = RobotModel::from_urdf_string(xml, "", "c");
+  EXPECT_EQ(arm.dof(), 2);
+  EXPECT_EQ(arm.tip_link(), "c");
+  const RobotModel lift = RobotModel::from_urdf_string(xml, "a", "e");
+  EXPECT_EQ(lift.dof(), 1);
+  EXPECT_EQ(lift.joint(0).type, JointType::Prismatic);
+  EXPECT_EQ(RobotModel::from_urdf_string(xml, "b", "c").dof(), 1);
+  // no tip named in a tree: the error lists the leaves; a base below the tip's branch is named
+  expect_throw_containing<UrdfError>([&] { RobotModel::from_urdf_string(xml); }, "'c' (2 joints), 'e' (1 joint)");
+  expect_throw_containing<UrdfError>([&] { RobotModel::from_urdf_string(xml, "", "zz"); },
+                                     "tip link 'zz' does not exist; the leaves below 'a'");
+  expect_throw_containing<UrdfError>([&] { RobotModel::from_urdf_string(xml, "d", "c"); },
+                                     "the base is not an ancestor of the tip");
+  expect_throw_containing<UrdfError>([&] { RobotModel::urdf_leaves(xml, "zz"); }, "base link 'zz' does not exist");
+}
+
 TEST(RobotModel, BadJointVectors) {
   const RobotModel r = RobotModel::preset("ns12-185");
   Eigen::VectorXd q5(5);

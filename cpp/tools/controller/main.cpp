@@ -31,7 +31,8 @@ namespace {
 const char* kUsage =
     "usage: elmcal-controller --model CALIBRATION.json [--robot PRESET | --urdf FILE] [options]\n"
     "  --model FILE           a calibration file (elmcal calibrate/fit), or an elmcal-model file with --robot\n"
-    "  --robot/--urdf         the robot: checked against a calibration file's digest\n"
+    "  --robot/--urdf         the robot: checked against a calibration file's digest and chain\n"
+    "  --base-link/--tip-link LINK  the chain of a URDF that is a tree (default: its root / single leaf)\n"
     "  --targets FILE|-       target poses, one per line: x_mm,y_mm,z_mm[,e1,e2,e3] (default: stdin), or a CSV\n"
     "                         with a header naming x_mm,y_mm,z_mm[,e1_deg..][,j1_deg..jn_deg: the IK seed]\n"
     "  --uframe X,Y,Z,E1,E2,E3  user frame of the targets [mm, ZYZ deg] (default: the calibration's cell;\n"
@@ -70,6 +71,7 @@ std::vector<double> numbers(const std::string& text, const std::string& what, st
 
 struct Args {
   std::string robot_name, urdf, model, targets = "-", output = "-", twin, cnfg = "W", policy = "skip";
+  std::string base_link, tip_link;  // a tree's chain (empty: root, single leaf)
   std::vector<double> uframe{0, 0, 0, 0, 0, 30}, orientation;
   double max_corr_mm = CompensatorOptions{}.max_correction_m * 1000.0;  // the library's default
   LoopOptions loop;
@@ -92,6 +94,8 @@ Args parse(int argc, char** argv) {
     };
     if (o == "--robot") a.robot_name = val();
     else if (o == "--urdf") a.urdf = val();
+    else if (o == "--base-link") a.base_link = val();
+    else if (o == "--tip-link") a.tip_link = val();
     else if (o == "--model") a.model = val();
     else if (o == "--targets") a.targets = val();
     else if (o == "--output") a.output = val();
@@ -112,6 +116,8 @@ Args parse(int argc, char** argv) {
   }
   if (a.model.empty() || (!a.robot_name.empty() && !a.urdf.empty()))
     die(std::string("need --model and at most one of --robot/--urdf\n") + kUsage);
+  if ((!a.base_link.empty() || !a.tip_link.empty()) && a.robot_name.empty() && a.urdf.empty())
+    die("--base-link/--tip-link name links of the robot's URDF: give --robot or --urdf too");
   if (!a.loop.fast && a.loop.cycle_ms < 0.4) die("--cycle-ms must be at least 0.4, got " + std::to_string(a.loop.cycle_ms));
   if (a.policy != "skip" && a.policy != "clamp") die("--policy must be skip or clamp, got '" + a.policy + "'");
   if (!a.twin.empty() && a.twin != "thesis") die("--twin: only 'thesis' is built into the C++ tool (the Python twins: elmcal validate)");
@@ -133,8 +139,10 @@ Args parse(int argc, char** argv) {
 Compensator make_compensator(const Args& a) {
   std::shared_ptr<const RobotModel> given;
   if (!a.robot_name.empty() || !a.urdf.empty())
-    given = std::make_shared<const RobotModel>(a.robot_name.empty() ? RobotModel::from_urdf_file(a.urdf)
-                                                                      : RobotModel::preset(a.robot_name));
+    given = std::make_shared<const RobotModel>(
+        a.robot_name.empty() ? RobotModel::from_urdf_file(a.urdf, a.base_link, a.tip_link)
+                             : RobotModel::from_urdf_string(RobotModel::preset(a.robot_name).urdf(), a.base_link, a.tip_link,
+                                                            "preset '" + a.robot_name + "'"));
   const std::vector<double>& u = a.uframe;
   const Transform T_uf = comau::pos_to_transform({u[0], u[1], u[2], u[3], u[4], u[5], ""});
   CompensatorOptions opt;

@@ -11,7 +11,7 @@ import signal
 
 from .. import Error
 from . import calibration, elm, kinematics, planning, workflow
-from ._args import check_paths
+from ._args import check_paths, robot_choice
 
 EPILOG = ("Files, options and reports use mm and degrees. Exit codes: 0 done, 2 bad input (the message names "
           "the file, line or option), 3 not reachable / outside the joint limits.")
@@ -56,6 +56,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     args = build_parser().parse_args(argv)
     try:
+        robot_choice(args)
         check_paths(args)
         return args.func(args)
     except Error as e:

@@ -133,8 +133,30 @@ def _pos_arg(what):
     return parse
 
 
+def add_chain_args(p):
+    """--base-link and --tip-link beside a --robot: the chain of a URDF that is a tree."""
+    p.add_argument("--base-link", default="", metavar="LINK",
+                   help="the chain's base link in the robot's URDF (default: its root)")
+    p.add_argument("--tip-link", default="", metavar="LINK",
+                   help="the chain's tip link (default: the single leaf; a tree with a gripper, a head or "
+                        "wheels needs it: `elmcal info --robot FILE` lists the leaves)")
+
+
+def robot_choice(args) -> None:
+    """args.robot as a RobotChoice carrying --base-link/--tip-link (one place for every command)."""
+    from .. import RobotChoice
+
+    base, tip = getattr(args, "base_link", ""), getattr(args, "tip_link", "")
+    if not hasattr(args, "robot") or not (base or tip):
+        return
+    if args.robot is None:
+        raise InputError(f"--{'tip' if tip else 'base'}-link names a link of the robot's URDF: give --robot too")
+    args.robot = RobotChoice(args.robot, base, tip)
+
+
 def _add_robot_args(p):
     p.add_argument("--robot", default="ns12-185", help="preset name (ns12-185, ur10) or URDF path (default: ns12-185)")
+    add_chain_args(p)
     p.add_argument("--base", type=_pos_arg("--base"), metavar="X,Y,Z,E1,E2,E3",
                    help="$BASE: world -> robot base [mm, ZYZ deg] (default: identity)")
     p.add_argument("--uframe", type=_pos_arg("--uframe"), metavar="X,Y,Z,E1,E2,E3",
@@ -238,6 +260,7 @@ def _add_cell_args(p, twin=True, box=True, robot_help=None):
                        "(default: ns12-185)")
     else:
         p.add_argument("--robot", default=None, help=robot_help)
+    add_chain_args(p)
     p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
                    help="user frame of targets and measurements in the base frame [mm, ZYZ deg] (default: "
                         "ns12-185 the thesis's 0,0,0,0,0,30; other robots 0,0,0,0,0,0)")
@@ -264,6 +287,7 @@ def _add_compensation_args(p: argparse.ArgumentParser) -> None:
                    "orientation; j1_deg..: an IK seed), in the calibration's target frame")
     p.add_argument("--robot", default=None, help="check the calibration's robot (preset or URDF); for "
                                                    "elmcal-model files the robot (default ns12-185)")
+    add_chain_args(p)
     p.add_argument("--uframe", type=_pos_arg("--uframe"), default=None, metavar="X,Y,Z,E1,E2,E3",
                    help="user frame of the targets in the base frame [mm, ZYZ deg] (default: the file's cell)")
     p.add_argument("--cnfg", default=None, help="arm configuration for the first IK (default: the file's cell)")

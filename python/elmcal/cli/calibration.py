@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 
 from .. import InputError, core, load_robot
-from ._args import _triple, add_force, add_output_flags, add_reregister, add_seed, emit, int_in, progress
+from ._args import _triple, add_chain_args, add_force, add_output_flags, add_reregister, add_seed, emit, int_in, progress
 
 
 def register(sub) -> None:
@@ -37,6 +37,7 @@ def register(sub) -> None:
                                    "pose is kept out for an honest report [mm].")
     p.add_argument("data", help="measurement CSV with j*_deg and mx_mm,my_mm,mz_mm (the tracker frame is fine)")
     p.add_argument("--robot", required=True, help="preset name (ns12-185, ur10) or URDF path of the nominal robot")
+    add_chain_args(p)
     p.add_argument("-o", "--output", required=True, metavar="CALIBRATION.json", help="the calibration file to write")
     p.add_argument("--urdf", metavar="FILE", help="also write the calibrated URDF here: the kinematic candidate "
                    "identified alone (the best a URDF can hold; its held-out error is printed beside the chosen model's)")

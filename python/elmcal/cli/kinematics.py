@@ -6,7 +6,7 @@ import sys
 import numpy as np
 
 from .. import AnalyticIK, InputError, IkStatus, KinematicsError, NumericIK, check_reachability, comau, core, load_robot
-from ._args import _add_robot_args, _fmt, _setup, emit
+from ._args import _add_robot_args, _fmt, _setup, add_chain_args, emit
 
 
 def register(sub) -> None:
@@ -36,6 +36,7 @@ def register(sub) -> None:
                                    "URDF digest and the ELM SIMD level of this machine.")
     p.add_argument("--robot", default="ns12-185", help="preset name (ns12-185, ur10) or URDF path "
                    "(default: ns12-185)")
+    add_chain_args(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=cmd_info)
 
@@ -105,10 +106,27 @@ def cmd_jnt_to_pos(args) -> int:
 
 
 def cmd_info(args) -> int:
+    from .. import RobotModel, robot_urdf_path
+    from ..io import read_text
+
+    path = robot_urdf_path(str(args.robot))
+    leaves = RobotModel.urdf_leaves(read_text(path, "URDF file"), args.base_link, path)
+    if len(leaves) > 1 and not args.tip_link:  # a tree: no chain until its tip is named
+        if args.json:
+            emit({"name": str(args.robot), "base_link": args.base_link or None, "chain": None,
+                  "leaves": [{"link": l, "dof": n} for l, n in leaves]})
+        else:
+            print(f"{args.robot}: a tree with {len(leaves)} leaves below "
+                  f"{repr(args.base_link) if args.base_link else 'its root'}; no chain until the tip is named "
+                  "(--tip-link LINK, here and in every command with --robot):")
+            for link, n in leaves:
+                print(f"  {link:32s} {n} moving joint(s) from the base")
+        return 0
     robot = load_robot(args.robot)
     if args.json:
         emit({
             "name": robot.name, "dof": robot.dof, "base_link": robot.base_link, "tip_link": robot.tip_link,
+            "leaves": [{"link": l, "dof": n} for l, n in leaves],
             "joints": robot.joint_names, "urdf_digest": robot.urdf_digest(),
             "lower_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.lower_limits],
             "upper_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.upper_limits],
@@ -116,6 +134,9 @@ def cmd_info(args) -> int:
         })
     else:
         print(robot.summary(), end="")
+        if len(leaves) > 1:
+            print(f"the URDF is a tree: the chain ends at {robot.tip_link!r}; its other leaves: "
+                  + ", ".join(f"{l} ({n} joints)" for l, n in leaves if l != robot.tip_link))
         print(f"ELM kernels: {core.simd_level()} (set ELMCAL_SIMD=baseline to force the portable ones)")
     return 0
 

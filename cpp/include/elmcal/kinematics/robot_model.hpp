@@ -52,10 +52,21 @@ struct GeometricPerturbation {
   static GeometricPerturbation thesis();
 };
 
+//! A leaf of a URDF's tree: a link a chain can end at, and the moving joints on the way to it.
+struct UrdfLeaf {
+  std::string link;
+  int dof = 0;  //!< moving joints from the base link to it
+};
+
 //! Serial chain from `base_link` to `tip_link` of a URDF, plus optional
 //! world->base and flange->TCP transforms. Immutable: modifiers return copies.
 class RobotModel {
  public:
+  //! The leaves below `base_link` (empty: the root) of URDF text, in the file's order: the tips a
+  //! chain can end at (a tree with a gripper, a head or wheels has several; name one as tip_link).
+  //! \throws UrdfError on invalid URDF or an unknown base link.
+  static std::vector<UrdfLeaf> urdf_leaves(const std::string& xml, const std::string& base_link = "",
+                                           const std::string& source = "<string>");
   //! Load from a URDF file. Empty link names mean: root link / the single leaf.
   //! \throws UrdfError naming the file and the problem.
   static RobotModel from_urdf_file(const std::string& path, const std::string& base_link = "",
