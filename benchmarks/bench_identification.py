@@ -20,7 +20,7 @@ def main():
     a = ap.parse_args()
     robot = elmcal.load_robot("ur10")
     d = ipa.load(os.path.join(a.data, ipa.SERIES["A"]))
-    Q, P = np.radians(d["joints_deg"]), d["measured_mm"]
+    Q, P = d["joints"], d["measured_mm"]
     print("elmcal kinematic identification benchmark (IPA UR10 Series A)")
     print(f"  {'poses':>6} {'registration [s]':>17} {'identification [s]':>19} {'iterations':>10} {'rank':>5} "
           f"{'RMS before -> after [mm]':>26}")

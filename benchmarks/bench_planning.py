@@ -66,7 +66,7 @@ def main():
     data = {}
     for s, f in ipa.SERIES.items():
         d = ipa.load(os.path.join(a.data, f))
-        data[s] = (np.radians(d["joints_deg"]), d["measured_mm"])
+        data[s] = (d["joints"], d["measured_mm"])
     (QA, PA), (QB, PB) = data["A"], data["B"]
     # the noise level for the prediction: what a kinematic calibration of the other set-up leaves
     kinB = C.fit_candidate(robot, QB, PB, "kinematic", TOOL)

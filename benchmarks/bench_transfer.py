@@ -91,7 +91,7 @@ def main():
     data = {}
     for s, f in ipa.SERIES.items():
         d = ipa.load(os.path.join(a.data, f))
-        data[s] = (np.radians(d["joints_deg"]), d["measured_mm"])
+        data[s] = (d["joints"], d["measured_mm"])
     if a.sweep_k:
         sweep_k(robot, data)
         return

@@ -33,7 +33,7 @@ def main():
     data = {}
     for s, f in ipa.SERIES.items():
         d = ipa.load(os.path.join(a.data, f))
-        data[s] = (np.radians(d["joints_deg"]), d["measured_mm"])
+        data[s] = (d["joints"], d["measured_mm"])
     rows, cals = {}, {}
     t0 = time.perf_counter()
     for s, (Q, P) in data.items():

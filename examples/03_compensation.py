@@ -20,5 +20,5 @@ assert report["post"]["mean_mm"] * 20 < report["pre"]["mean_mm"]
 
 comp = compensation.compensator(model, cell, max_correction_mm=10, policy="skip")
 out = compensation.compensate(comp, np.array([[1100.0, 0.0, 900.0]]))
-print("command", out["xyz_mm"].round(3), "joints", out["joints_deg"].round(3), "status",
+print("command", out["xyz_mm"].round(3), "joints", np.degrees(out["joints"]).round(3), "status",
       compensation.status_counts(out["status"]))

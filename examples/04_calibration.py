@@ -18,7 +18,7 @@ if not os.path.exists(data):
 csv = os.path.join(tempfile.mkdtemp(), "B.csv")
 ipa.convert(data, csv)
 d = M.read(csv)
-Q, P = np.radians(d["joints_deg"]), d["measured_mm"]       # P in the tracker frame
+Q, P = d["joints"], d["measured_mm"]       # P in the tracker frame
 ur10 = elmcal.load_robot("ur10")
 train = np.arange(len(Q)) % 4 != 3
 cal, report = C.calibrate_mm(ur10, Q[train], P[train], (0, 0, 109), k=3)

@@ -84,6 +84,10 @@ py::class_<RobotModel> bind_robot_model_class(py::module_& m) {
       .def_property_readonly("dof", &RobotModel::dof)
       .def_property_readonly("segments", &RobotModel::segments)
       .def_property_readonly("joint_names", &RobotModel::joint_names)
+      .def_property_readonly("joint_columns", &RobotModel::joint_columns,
+                             "The joints' columns in elmcal's files: j<i>_deg (rotation) or j<i>_mm (prismatic)")
+      .def_property_readonly("joint_file_units", &RobotModel::joint_file_units,
+                             "Per joint, file unit (deg or mm) -> SI (rad or m)")
       .def_property_readonly("lower_limits", &RobotModel::lower_limits)
       .def_property_readonly("upper_limits", &RobotModel::upper_limits)
       .def_property_readonly("link_names", &RobotModel::link_names)

@@ -201,10 +201,14 @@ std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params
   // measured point first, then zero offsets (a joint's mastering), origin translations, origin
   // rotations, and the registration last: what the robot does belongs to the robot's parameters,
   // which the joint-error fit may correct, not to the set-up, which it may not (calibration_stages.cpp).
+  // Within a class, the parameter nearer the base first (1e-9 per place: columns that are the same
+  // up to rounding, such as parallel axes' origin translations, then pivot the same way on any
+  // machine and for any rounding of the joint values, not by their last bits).
   auto preference = [&](int k) {
     const ParamKind kd = params[static_cast<std::size_t>(k)].kind;
     return 1.0 + 1e-6 * (detail::is_tool_kind(kd) ? 4 : kd == ParamKind::Zero ? 3 : kd <= ParamKind::OZ ? 2
-                         : detail::is_joint_kind(kd) ? 1 : 0);
+                         : detail::is_joint_kind(kd) ? 1 : 0) +
+           1e-9 * static_cast<double>(n_par - k) / static_cast<double>(n_par);
   };
   for (std::size_t c = 0; c < live.size(); ++c)
     Js.col(static_cast<Eigen::Index>(c)) = J.col(live[c]) * (preference(live[c]) / scale[live[c]]);

@@ -48,6 +48,19 @@ std::vector<std::string> RobotModel::joint_names() const {
   return n;
 }
 
+std::vector<std::string> RobotModel::joint_columns() const {
+  std::vector<std::string> n;
+  for (int i = 0; i < dof(); ++i)
+    n.push_back("j" + std::to_string(i + 1) + (joint(i).type == JointType::Prismatic ? "_mm" : "_deg"));
+  return n;
+}
+
+VectorX RobotModel::joint_file_units() const {
+  VectorX f(dof());
+  for (int i = 0; i < dof(); ++i) f[i] = joint(i).type == JointType::Prismatic ? 1e-3 : M_PI / 180.0;
+  return f;
+}
+
 VectorX RobotModel::lower_limits() const {
   VectorX v(dof());
   for (int i = 0; i < dof(); ++i) v[i] = joint(i).lower;

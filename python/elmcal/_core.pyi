@@ -207,6 +207,16 @@ class RobotModel:
     def dof(self) -> int:
         ...
     @property
+    def joint_columns(self) -> list[str]:
+        """
+        The joints' columns in elmcal's files: j<i>_deg (rotation) or j<i>_mm (prismatic)
+        """
+    @property
+    def joint_file_units(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        Per joint, file unit (deg or mm) -> SI (rad or m)
+        """
+    @property
     def joint_names(self) -> list[str]:
         ...
     @property

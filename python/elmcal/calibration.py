@@ -170,18 +170,15 @@ def calibrate_data(robot, data: dict, data_path="data", holdout_every=4, tool_st
     from . import measurements as M
     from . import plausibility
 
-    M.require(data, "joints_deg", data_path, "calibration")
-    if data["joints_deg"].shape[1] != robot.dof:
-        raise InputError(f"{data_path}: {data['joints_deg'].shape[1]} joint columns, robot '{robot.name}' has "
-                         f"{robot.dof} joints")
+    M.joints_for(data, robot, data_path, "calibration")
     if holdout_every < 0 or holdout_every == 1:
         raise InputError(f"--holdout-every must be 0 (none) or at least 2, got {holdout_every}")
     kept, notes = plausibility.screen_calibration(robot, data, data_path, tool_start_mm, force)
-    Q, P = np.radians(kept["joints_deg"]), kept["measured_mm"]
+    Q, P = kept["joints"], kept["measured_mm"]
     k = core.CalibrateOptions().folds if k is None else k
     cal, rep, res = calibrate_mm(robot, Q, P, tool_start_mm, kinds, k, robust, seed, progress, holdout_every, data_path,
                                  result=True)
-    rep["screening"] = {"poses": int(len(data["joints_deg"])), "kept": int(len(Q)), "notes": notes}
+    rep["screening"] = {"poses": int(len(data["joints"])), "kept": int(len(Q)), "notes": notes}
     held = rep.get("holdout") or {}
     if not force and "nominal" in held and rep["chosen"] in held and held[rep["chosen"]]["mean_mm"] > held["nominal"]["mean_mm"]:
         raise InputError(f"{data_path}: the chosen model '{rep['chosen']}' is worse on the held-out poses than the nominal "

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import InputError, core
+from . import measurements as M
 
 if TYPE_CHECKING:
     from .cell import Cell
@@ -31,7 +32,8 @@ def compensate(model, targets_mm, orientation_deg=None, seed_q=None, options=Non
     seeds [rad]: one per target (NaN rows: none), one joint vector (the first target's), or None; a
     target without one is seeded by the last executable command, and the first by the calibration's
     nearest measured configuration (or the cell's configuration flags).
-    Returns commanded TCP positions [mm], joints [deg] (NaN rows where the status carries none),
+    Returns commanded TCP positions [mm], "joints" [rad, m] (NaN rows where the status carries none)
+    with "joint_units" (the files' units of the calibration robot's joints),
     iterations, status names, the model's predicted error at each command [mm] (for a clamped
     target: the correction it needed), "executable" per target, and "outside": per target the
     calibration's parts that fell back to the stage they build on there ('' where all applied; see
@@ -54,7 +56,8 @@ def compensate(model, targets_mm, orientation_deg=None, seed_q=None, options=Non
     cmd, Q, st, it, E, outside = comp.compensate(T, [has_ori] * len(X), seeds)
     status = [core.comp_status_name(core.CompStatus(int(s))) for s in st]
     return {"xyz_mm": cmd[:, :3, 3] * 1000.0, "orientation_deg": np.array([comau.transform_to_pos(c)[3:] for c in cmd]),
-            "joints_deg": np.degrees(Q), "iterations": it, "status": status,
+            "joints": np.asarray(Q, float), "joint_units": M.joint_units(cal.nominal), "iterations": it,
+            "status": status,
             "predicted_error_mm": np.asarray(E) * 1000.0, "outside": list(outside),
             "executable": np.array([core.executable(core.CompStatus(int(s))) for s in st], bool)}
 
@@ -91,15 +94,12 @@ def load_for_cell(path, robot=None, uframe=None, cnfg=None, orientation=None):
 def compensate_data(cal, data: dict, data_path="targets", max_correction_mm=None, policy="skip"):
     """Compensate the targets of a measurement-CSV dict (x_mm.., optional e*_deg orientations and
     j*_deg planned joints as seeds). Returns the compensate() dict plus "status_counts"."""
-    from . import measurements as M
 
     xyz = M.require(data, "xyz_mm", data_path, "compensation")
     d = core.CompensatorOptions()
     opts = core.CompensatorOptions(max_correction_m=d.max_correction_m if max_correction_mm is None
                                    else max_correction_mm / 1000.0, policy=getattr(core.DomainPolicy, policy))
-    seeds = np.radians(data["joints_deg"]) if data.get("joints_deg") is not None else None
-    if seeds is not None and seeds.shape[1] != cal.dof:
-        raise InputError(f"{data_path}: {seeds.shape[1]} joint columns, the calibration's robot has {cal.dof}")
+    seeds = M.joints_for(data, cal.nominal, data_path, "seeding") if data.get("joints") is not None else None
     out = compensate(cal, xyz, data.get("orientation_deg"), seed_q=seeds, options=opts)
     out["status_counts"] = status_counts(out["status"])
     return out

@@ -2,7 +2,7 @@
 (`elmcal convert --from csv IN -o OUT --columns SPEC`).
 
 SPEC is a comma-separated list of ``COLUMN=EXPR``: COLUMN an elmcal column (``j1_deg`` ..
-``jN_deg``, ``x_mm y_mm z_mm``, ``e1_deg e2_deg e3_deg``, ``mx_mm my_mm mz_mm``,
+``jN_deg``, ``jK_mm`` for a prismatic joint K (``j1_mm=lift:m``), ``x_mm y_mm z_mm``, ``e1_deg e2_deg e3_deg``, ``mx_mm my_mm mz_mm``,
 ``temperature_C``, ``pose``), EXPR a source column or the sum or difference of two
 (``mx_mm=x_t+x_dif``), each term with an optional unit after a colon (``j1_deg=q1:rad``,
 ``mx_mm=x_t:m+x_dif:mm``; angles ``deg`` ``rad``, lengths ``mm`` ``m`` ``um``; default the
@@ -23,7 +23,8 @@ from .io import excerpt, parse_number, read_text
 #: unit -> (kind, factor to the elmcal unit)
 UNITS = {"deg": ("angle", 1.0), "rad": ("angle", 180.0 / np.pi), "mm": ("length", 1.0), "m": ("length", 1000.0),
          "um": ("length", 1e-3)}
-_TARGET = re.compile(r"(j[1-9][0-9]?_deg|[xyz]_mm|m[xyz]_mm|e[123]_deg|temperature_C|pose)")
+_TARGET = re.compile(r"(j[1-9][0-9]?_deg|j[1-9][0-9]?_mm|[xyz]_mm|m[xyz]_mm|e[123]_deg|temperature_C|pose)")
+_JOINT_TARGET = re.compile(r"j([0-9]+)_(deg|mm)")
 
 
 def parse_spec(spec: str) -> dict:
@@ -34,7 +35,7 @@ def parse_spec(spec: str) -> dict:
             raise InputError(f"--columns: '{excerpt(item)}' is not COLUMN=SOURCE (e.g. j1_deg=q1:rad)")
         target, expr = (s.strip() for s in item.split("=", 1))
         if not _TARGET.fullmatch(target):
-            raise InputError(f"--columns: '{excerpt(target)}' is not an elmcal column (j1_deg.., x_mm y_mm z_mm, "
+            raise InputError(f"--columns: '{excerpt(target)}' is not an elmcal column (j1_deg.. or jK_mm, x_mm y_mm z_mm, "
                              "e1_deg.., mx_mm my_mm mz_mm, temperature_C, pose)")
         if target in out:
             raise InputError(f"--columns: {target} is given twice")
@@ -118,11 +119,13 @@ def read_table(path, spec: dict) -> dict:
                                       f"'{excerpt(head[k], 30)}': ")
             vals[t][no - 2] = v
     out = {"pose": pose or None}
-    joints = sorted((t for t in vals if t.startswith("j")), key=lambda t: int(t[1:-4]))
+    joints = sorted((t for t in vals if _JOINT_TARGET.fullmatch(t)), key=lambda t: int(_JOINT_TARGET.fullmatch(t).group(1)))
     if joints:
-        if [int(t[1:-4]) for t in joints] != list(range(1, len(joints) + 1)):
-            raise InputError(f"--columns: the joints must be j1_deg..jN_deg without gaps, got {', '.join(joints)}")
-        out["joints_deg"] = np.column_stack([vals[t] for t in joints])
+        if [int(_JOINT_TARGET.fullmatch(t).group(1)) for t in joints] != list(range(1, len(joints) + 1)):
+            raise InputError(f"--columns: the joints must be j1..jN (each _deg, or _mm for a prismatic joint) once each "
+                             f"without gaps, got {', '.join(joints)}")
+        out["joint_units"] = [t.rsplit("_", 1)[1] for t in joints]
+        out["joints"] = np.column_stack([vals[t] for t in joints]) * np.array([M.JOINT_UNITS[u] for u in out["joint_units"]])
     for key, names in (("xyz_mm", M.XYZ), ("measured_mm", M.MEAS), ("orientation_deg", M.ORI)):
         got = [t for t in names if t in vals]
         if got and len(got) != 3:
@@ -140,7 +143,7 @@ def convert(path, out_path, spec_text: str, measured_frame=None) -> tuple[int, s
     d = read_table(path, parse_spec(spec_text))
     if d.get("measured_mm") is None:
         raise InputError("--columns: the measured point mx_mm, my_mm, mz_mm is needed")
-    if d.get("joints_deg") is None and d.get("xyz_mm") is None:
+    if d.get("joints") is None and d.get("xyz_mm") is None:
         raise InputError("--columns: give the joints (j1_deg..) or the commanded point (x_mm, y_mm, z_mm)")
     frame = measured_frame or ("user" if d.get("xyz_mm") is not None else "tracker")
     if frame not in ("tracker", "user"):
@@ -148,7 +151,7 @@ def convert(path, out_path, spec_text: str, measured_frame=None) -> tuple[int, s
     comments = [f"converted from {path} with --columns {spec_text}"]
     if frame == "tracker":
         comments.append("measured_frame: tracker")
-    M.write(out_path, joints_deg=d.get("joints_deg"), xyz_mm=d.get("xyz_mm"), measured_mm=d["measured_mm"],
+    M.write(out_path, joints=d.get("joints"), joint_units=d.get("joint_units"), xyz_mm=d.get("xyz_mm"), measured_mm=d["measured_mm"],
             orientation_deg=d.get("orientation_deg"), pose=d.get("pose"), temperature_C=d.get("temperature_C"),
             comments=comments)
     return len(d["measured_mm"]), frame

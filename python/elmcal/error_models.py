@@ -15,8 +15,8 @@ def model_inputs(data: dict, inputs: str, path="data") -> tuple[np.ndarray, list
     if inputs == "xyz":
         return M.require(data, "xyz_mm", path, "an XYZ model"), list(M.XYZ)
     if inputs == "joints":
-        J = M.require(data, "joints_deg", path, "a joint-space model")
-        return J, [f"j{i + 1}_deg" for i in range(J.shape[1])]
+        J = M.require(data, "joints", path, "a joint-space model")  # the model's inputs in the file's units
+        return M.to_file_units(J, data["joint_units"]), M.joint_columns(data["joint_units"])
     raise InputError(f"inputs must be 'xyz' or 'joints', got '{inputs}'")
 
 
@@ -39,10 +39,10 @@ def screen(data: dict, path="data", cell: Cell | None = None, force=False):
     from . import plausibility
 
     E = errors_mm(data, path)
-    if data.get("joints_deg") is not None:
-        plausibility.check_distinct(data["joints_deg"], path, need=10, what="an error model")
+    if data.get("joints") is not None:
+        plausibility.check_distinct(data["joints"], path, need=10, what="an error model")
         if cell is not None:
-            plausibility.check_joints(cell.robot, data["joints_deg"], path, force)
+            plausibility.check_joints(cell.robot, M.joints_for(data, cell.robot, path, "a robot's model"), path, force)
     else:
         plausibility.check_distinct(M.require(data, "xyz_mm", path, "an error model"), path, need=10,
                                     what="an error model")
@@ -96,11 +96,9 @@ def check_robot_matches(cell: Cell, data: dict, path="data") -> float | None:
     """The mean distance [mm] between the cell robot's FK of the file's joints and the file's nominal
     points (x_mm..); refused beyond FK_MISMATCH_MM: the file is in another frame, or of another robot
     or tool. None when the file has no joints or no nominal points."""
-    if data.get("joints_deg") is None or data.get("xyz_mm") is None:
+    if data.get("joints") is None or data.get("xyz_mm") is None:
         return None
-    Q = np.radians(np.asarray(data["joints_deg"], float))
-    if Q.shape[1] != cell.robot.dof:
-        raise InputError(f"{path}: {Q.shape[1]} joint columns, robot '{cell.robot.name}' has {cell.robot.dof} joints")
+    Q = M.joints_for(data, cell.robot, path, "the robot check")
     fk = cell.to_uframe_mm(cell.robot.fk(Q)[:, :3, 3])
     d = float(np.linalg.norm(fk - np.asarray(data["xyz_mm"]), axis=1).mean())
     if not d <= FK_MISMATCH_MM:

@@ -48,10 +48,7 @@ def raw_errors_mm(data: dict):
 
 
 def _joints(cal, data, data_path):
-    Q = np.radians(M.require(data, "joints_deg", data_path, "evaluation"))
-    if Q.shape[1] != cal.dof:
-        raise InputError(f"{data_path}: {Q.shape[1]} joint columns, the calibration's robot has {cal.dof}")
-    return Q
+    return M.joints_for(data, cal.nominal, data_path, "evaluation")
 
 
 def _tracker_frame(cal, data: dict, data_path, reregister) -> dict:
@@ -96,7 +93,7 @@ def _user_frame(cal, data: dict, data_path) -> dict:
         return {"before_mm": E, "after_mm": E - np.asarray(e_hat) * 1000.0, "evaluated": everything, "Q": None,
                 "in_domain": np.asarray(inside, bool), "calibration": cal, "frame": "file",
                 "before_is": "as measured: measured - the file's nominal points", "hint": hint}
-    if data.get("joints_deg") is not None:
+    if data.get("joints") is not None:
         Q = _joints(cal, data, data_path)
     else:  # the commanded poses through the nominal IK of the calibration's cell
         c = cal.cell
@@ -183,7 +180,7 @@ def errors_of(model, data: dict, data_path="data", reregister=0, check=True, for
     raw = raw_errors_mm(data)
     if raw is not None:
         r["as_measured_mm"] = raw[r["evaluated"]]
-    if cal is not None and not cal.robot_free and data.get("joints_deg") is not None and \
+    if cal is not None and not cal.robot_free and data.get("joints") is not None and \
             data.get("measured_mm") is not None and len(data["measured_mm"]) >= 12:
         Qa, P = _joints(cal, data, data_path), np.asarray(data["measured_mm"])
         ev = r["evaluated"]
@@ -198,11 +195,11 @@ def _screen(cal, data, data_path, reregister, force) -> None:
     enough distinct poses (12 to re-register on, else 3)."""
     from . import plausibility
 
-    key = "joints_deg" if data.get("joints_deg") is not None else "xyz_mm"
+    key = "joints" if data.get("joints") is not None else "xyz_mm"
     if data.get(key) is None:
         return
     plausibility.check_distinct(data[key], data_path, need=12 if reregister else 3, what="an evaluation")
-    if cal is not None and not cal.robot_free and key == "joints_deg" and data[key].shape[1] == cal.dof:
+    if cal is not None and not cal.robot_free and key == "joints" and data[key].shape[1] == cal.dof:
         plausibility.check_joints(cal.nominal, data[key], data_path, force)
 
 

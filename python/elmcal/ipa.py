@@ -60,7 +60,7 @@ def load(path) -> dict:
         T = np.eye(4)
         T[:3, :3] = rpy_to_matrix(d["Goal roll"][i], d["Goal pitch"][i], d["Goal yaw"][i])
         ori[i] = comau.transform_to_pos(T)[3:]
-    out = {"joints_deg": np.degrees(np.column_stack([d[j] for j in JOINTS])),
+    out = {"joints": np.column_stack([d[j] for j in JOINTS]), "joint_units": ["deg"] * len(JOINTS),
            "xyz_mm": np.column_stack([d["Goal x"], d["Goal y"], d["Goal z"]]) * 1000.0, "orientation_deg": ori,
            "measured_mm": np.column_stack([d["measurement_x"], d["measurement_y"], d["measurement_z"]]),
            "pose": np.array([f"{int(t)}" if t == int(t) else f"{t:.6g}" for t in d["Timestamp"]]),
@@ -73,7 +73,7 @@ def load(path) -> dict:
 def convert(path, out):
     """Write an IPA file as an elmcal measurement CSV (`load`); returns the number of poses."""
     d = load(path)
-    M.write(out, joints_deg=d["joints_deg"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
+    M.write(out, joints=d["joints"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
             measured_mm=d["measured_mm"], temperature_C=d.get("temperature_C"), pose=d["pose"],
             comments=[f"converted from IPA file {path} (Landgraf et al., IEEE CASE 2021, MIT licence)",
                       "frames: x_mm,y_mm,z_mm and e*_deg commanded T-Mac pose in base_link; "

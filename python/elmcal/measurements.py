@@ -2,7 +2,8 @@
 
 Columns (units in the names):
 - ``pose`` (optional): an identifier;
-- ``j1_deg`` ... ``jN_deg``: commanded joints;
+- ``j1_deg`` ... ``jN_deg``: commanded joints, ``jK_mm`` for a prismatic joint K (a track, a
+  lifting torso; RobotModel.joint_columns names a robot's);
 - ``x_mm, y_mm, z_mm``: commanded TCP position;
 - ``mx_mm, my_mm, mz_mm``: measured TCP position, in the same frame;
 - optional ``e1_deg, e2_deg, e3_deg``: commanded TCP orientation (ZYZ, as POS);
@@ -29,6 +30,38 @@ MAX_ABS_DEG = 1e5
 XYZ = ["x_mm", "y_mm", "z_mm"]
 MEAS = ["mx_mm", "my_mm", "mz_mm"]
 ORI = ["e1_deg", "e2_deg", "e3_deg"]
+#: A joint column's file unit -> SI (rad, m): degrees for a rotation, mm for a prismatic joint.
+JOINT_UNITS = {"deg": np.pi / 180.0, "mm": 1e-3}
+_JOINT = re.compile(r"j([0-9]+)_(deg|mm)")
+
+
+def joint_columns(units) -> list:
+    """The joint columns for per-joint units ('deg' or 'mm'): ['j1_mm', 'j2_deg', ...]."""
+    return [f"j{i + 1}_{u}" for i, u in enumerate(units)]
+
+
+def joint_units(robot) -> list:
+    """A robot's joint units in files: 'mm' for a prismatic joint, else 'deg'."""
+    return [c.rsplit("_", 1)[1] for c in robot.joint_columns]
+
+
+def to_file_units(Q, units) -> np.ndarray:
+    """Joints in SI (rad, m; rows of poses) -> the file's units (deg, mm)."""
+    return np.asarray(Q, float) / np.array([JOINT_UNITS[u] for u in units])
+
+
+def joints_for(data: dict, robot, path, why: str) -> np.ndarray:
+    """The data's joints [rad, m] for `robot`, or a named error: no joint columns, another number of
+    joints, or a column in the other unit (jK_deg on a prismatic joint, jK_mm on a rotation)."""
+    Q = require(data, "joints", path, why)
+    if Q.shape[1] != robot.dof:
+        raise InputError(f"{path}: {Q.shape[1]} joint columns, robot '{robot.name}' has {robot.dof} joints")
+    for got, want, name in zip(joint_columns(data["joint_units"]), robot.joint_columns, robot.joint_names):
+        if got != want:
+            kind = "prismatic" if want.endswith("_mm") else "a rotation"
+            raise InputError(f"{path}: column {got}: joint {name!r} of robot '{robot.name}' is {kind}, its column "
+                             f"is {want} ({'mm' if kind == 'prismatic' else 'degrees'})")
+    return Q
 
 
 #: A pose id is at most this many characters.
@@ -49,18 +82,24 @@ def check_pose_id(pid, where: str) -> str:
     return t
 
 
-def write(path, *, joints_deg=None, xyz_mm=None, measured_mm=None, orientation_deg=None, pose=None,
+def write(path, *, joints=None, joint_units=None, xyz_mm=None, measured_mm=None, orientation_deg=None, pose=None,
           comments=(), temperature_C=None):
-    """Write a measurement CSV atomically. Arrays have one row per pose."""
+    """Write a measurement CSV atomically. Arrays have one row per pose; `joints` in SI (rad, m),
+    written in `joint_units` (per joint 'deg' or 'mm'; default: all 'deg'; joint_units(robot))."""
     cols, data = [], []
     n = None
-    for names, arr in ((None, joints_deg), (XYZ, xyz_mm), (ORI, orientation_deg), (MEAS, measured_mm),
+    if joints is not None:
+        joints = np.atleast_2d(np.asarray(joints, float))
+        joint_units = list(joint_units) if joint_units is not None else ["deg"] * joints.shape[1]
+        if len(joint_units) != joints.shape[1]:
+            raise InputError(f"measurements.write: {len(joint_units)} joint units for {joints.shape[1]} joints")
+        joints = to_file_units(joints, joint_units)
+    for names, arr in ((None if joints is None else joint_columns(joint_units), joints), (XYZ, xyz_mm),
+                       (ORI, orientation_deg), (MEAS, measured_mm),
                        (["temperature_C"], None if temperature_C is None else np.reshape(temperature_C, (-1, 1)))):
         if arr is None:
             continue
         a = np.atleast_2d(np.asarray(arr, float))
-        if names is None:
-            names = [f"j{i + 1}_deg" for i in range(a.shape[1])]
         if a.shape[1] != len(names):
             raise InputError(f"measurements.write: {names[0]}...: expected {len(names)} columns, got {a.shape[1]}")
         if n is not None and len(a) != n:
@@ -84,8 +123,8 @@ def write(path, *, joints_deg=None, xyz_mm=None, measured_mm=None, orientation_d
 
 def read(path) -> dict:
     """Read a measurement CSV; errors name the file, the line and the column.
-    Returns a dict with 'pose', and where present 'joints_deg' (N, n), 'xyz_mm',
-    'measured_mm', 'orientation_deg' (N, 3)."""
+    Returns a dict with 'pose', and where present 'joints' (N, n) [rad, m] with 'joint_units' (per
+    column 'deg' or 'mm'), 'xyz_mm', 'measured_mm', 'orientation_deg' (N, 3)."""
     lines = read_text(path, "measurement file").split("\n")  # only \n ends a line (not VT or U+2028)
     header, rows, frame = None, [], "same"
     for no, line in enumerate(lines, 1):
@@ -111,14 +150,18 @@ def read(path) -> dict:
         raise InputError(f"{path}: no data lines after the header (line {hline})")
     idx = {c: i for i, c in enumerate(header)}
     known = {"pose", "temperature_C"} | set(XYZ) | set(MEAS) | set(ORI)
-    jcols = sorted((c for c in header if re.fullmatch(r"j[0-9]+_deg", c)),
-                   key=lambda c: int(c[1:-4]))
+    jcols = sorted((c for c in header if _JOINT.fullmatch(c)), key=lambda c: int(_JOINT.fullmatch(c).group(1)))
     unknown = [c for c in header if c not in known and c not in jcols]
     if unknown:
-        raise InputError(f"{path}: line {hline}: unknown column(s) {unknown} "
-                         "(expected pose, j1_deg.., x_mm,y_mm,z_mm, mx_mm,my_mm,mz_mm, e1_deg,e2_deg,e3_deg)")
-    if jcols and [int(c[1:-4]) for c in jcols] != list(range(1, len(jcols) + 1)):
-        raise InputError(f"{path}: line {hline}: joint columns must be j1_deg .. j{len(jcols)}_deg, got {jcols}")
+        raise InputError(f"{path}: line {hline}: unknown column(s) {unknown} (expected pose, j1_deg.. (jK_mm for a "
+                         "prismatic joint), x_mm,y_mm,z_mm, mx_mm,my_mm,mz_mm, e1_deg,e2_deg,e3_deg)")
+    numbers = [int(_JOINT.fullmatch(c).group(1)) for c in jcols]
+    if len(set(numbers)) != len(numbers):
+        twice = sorted({k for k in numbers if numbers.count(k) > 1})
+        raise InputError(f"{path}: line {hline}: joint {twice[0]} has two columns ({[c for c in jcols if int(_JOINT.fullmatch(c).group(1)) == twice[0]]})")
+    if jcols and numbers != list(range(1, len(jcols) + 1)):
+        raise InputError(f"{path}: line {hline}: joint columns must be j1 .. j{len(jcols)} (each _deg, _mm for a "
+                         f"prismatic joint), got {jcols}")
 
     def block(names):
         present = [c for c in names if c in idx]
@@ -139,12 +182,15 @@ def read(path) -> dict:
     res = {"pose": [check_pose_id(f[idx["pose"]], f"{path}: line {no}") if "pose" in idx else str(r + 1)
                     for r, (no, f) in enumerate(rows)],
            "measured_frame": frame}
-    for key, names in (("joints_deg", jcols), ("xyz_mm", XYZ), ("measured_mm", MEAS), ("orientation_deg", ORI),
+    for key, names in (("joints", jcols), ("xyz_mm", XYZ), ("measured_mm", MEAS), ("orientation_deg", ORI),
                        ("temperature_C", ["temperature_C"])):
         if names:
             b = block(names)
             if b is not None:
                 res[key] = b
+    if "joints" in res:
+        res["joint_units"] = [c.rsplit("_", 1)[1] for c in jcols]
+        res["joints"] = res["joints"] * np.array([JOINT_UNITS[u] for u in res["joint_units"]])
     for key in ("xyz_mm", "measured_mm"):
         if key in res:
             big = np.abs(res[key]).max()
@@ -171,7 +217,7 @@ def select_rows(data: dict, mask) -> dict:
 
 def require(data: dict, key: str, path: str, why: str):
     if key not in data:
-        cols = {"joints_deg": "j1_deg..", "xyz_mm": "x_mm,y_mm,z_mm", "measured_mm": "mx_mm,my_mm,mz_mm"}[key]
+        cols = {"joints": "j1_deg..", "xyz_mm": "x_mm,y_mm,z_mm", "measured_mm": "mx_mm,my_mm,mz_mm"}[key]
         raise InputError(f"{path}: no {cols} columns, which {why} needs")
     return data[key]
 
@@ -180,17 +226,18 @@ def require(data: dict, key: str, path: str, why: str):
 COMMAND_COLUMNS = ["pose", "status"]
 
 
-def write_commands(path, *, pose, status, joints_deg, xyz_mm, orientation_deg, outside=None, comments=()):
-    """The commands CSV of `elmcal compensate`: pose, status, j1_deg..jn_deg, x_mm, y_mm, z_mm,
+def write_commands(path, *, pose, status, joints, joint_units, xyz_mm, orientation_deg, outside=None, comments=()):
+    """The commands CSV of `elmcal compensate`: pose, status, the joints (SI in `joints`, written in
+    `joint_units`: j1_deg.., jK_mm for a prismatic joint), x_mm, y_mm, z_mm,
     e1_deg, e2_deg, e3_deg (the nominal controller's commanded TCP pose), and with `outside` (one
     string per target) its last column: the calibration's parts that fell back there. Every target has
     its row; a status that carries no executable joints (not_converged, unreachable, invalid_input)
     leaves the joint, pose and outside fields empty -- as elmcal-controller writes them."""
     from .core import CompStatus, executable
 
-    Q = np.atleast_2d(np.asarray(joints_deg, float))
+    Q = to_file_units(np.atleast_2d(np.asarray(joints, float)), joint_units)
     n, dof = Q.shape
-    cols = COMMAND_COLUMNS + [f"j{i + 1}_deg" for i in range(dof)] + XYZ + ORI + ([] if outside is None else ["outside"])
+    cols = COMMAND_COLUMNS + joint_columns(joint_units) + XYZ + ORI + ([] if outside is None else ["outside"])
     lines = [f"# {c}" for c in comments] + [",".join(cols)]
     for i in range(n):
         ok = executable(getattr(CompStatus, status[i]))
@@ -204,15 +251,16 @@ def write_commands(path, *, pose, status, joints_deg, xyz_mm, orientation_deg, o
 
 
 def read_commands(path) -> dict:
-    """The commands CSV back: pose, status (lists), joints_deg, xyz_mm, orientation_deg (NaN rows
-    where the status carries no joints), and "outside" (a list of strings) where the file has it."""
+    """The commands CSV back: pose, status (lists), joints [rad, m] with joint_units, xyz_mm,
+    orientation_deg (NaN rows where the status carries no joints), and "outside" (a list of strings)
+    where the file has it."""
     rows = [ln for ln in read_text(path, "commands file").split("\n") if ln.strip() and not ln.startswith("#")]
     if not rows:
         raise InputError(f"{path}: no header line")
     head = rows[0].split(",")
     if head[:2] != COMMAND_COLUMNS:
         raise InputError(f"{path}: not a commands CSV (the header starts with {head[:2]}, expected {COMMAND_COLUMNS})")
-    jc = [c for c in head if re.fullmatch(r"j[0-9]+_deg", c)]
+    jc = [c for c in head if _JOINT.fullmatch(c)]
     text = [i for i, c in enumerate(head) if c == "outside"]  # the one text column beside pose and status
     numeric = [i for i in range(2, len(head)) if i not in text]
     pose, status, vals, outside = [], [], [], []
@@ -226,8 +274,9 @@ def read_commands(path) -> dict:
         vals.append([parse_number(f[i], f"{path}: line {no}") if f[i] else np.nan for i in numeric])
     V = np.asarray(vals, float).reshape(len(pose), len(numeric))
     k = len(jc)
-    out = {"pose": pose, "status": status, "joints_deg": V[:, :k], "xyz_mm": V[:, k:k + 3],
-           "orientation_deg": V[:, k + 3:k + 6]}
+    units = [c.rsplit("_", 1)[1] for c in jc]
+    out = {"pose": pose, "status": status, "joints": V[:, :k] * np.array([JOINT_UNITS[u] for u in units]),
+           "joint_units": units, "xyz_mm": V[:, k:k + 3], "orientation_deg": V[:, k + 3:k + 6]}
     if text:
         out["outside"] = outside
     return out

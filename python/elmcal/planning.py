@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import AnalyticIK, InputError, KinematicsError, comau, core
+from . import measurements as M
 from .cell import Cell
 
 #: Configurations sampled at most for a pool before the volume is declared out of reach (or too small).
@@ -168,19 +169,18 @@ def in_branch(cell: Cell, Q, cnfg: str | None = None, near_deg=None, within_deg:
         near = np.asarray(near_deg, float)
         if near.shape != (cell.robot.dof,):
             raise InputError(f"--near: {near.size} joints, '{cell.robot.name}' has {cell.robot.dof}")
-        keep &= np.all(np.abs(np.degrees(Q) - near) <= within_deg, axis=1)
+        keep &= np.all(np.abs(M.to_file_units(Q, M.joint_units(cell.robot)) - near) <= within_deg, axis=1)
     return keep
 
 
 def write(path, cell: Cell, Q, pose, result, comments=()):
-    """The plan as a measurement CSV without measured columns: pose (the pool's ids), j*_deg, the
+    """The plan as a measurement CSV without measured columns: pose (the pool's ids), the joints (j*_deg,
+    jK_mm for a prismatic joint), the
     commanded TCP pose in the user frame (x_mm..z_mm, ZYZ e1_deg..e3_deg). Measure each row and
     add mx_mm, my_mm, mz_mm to calibrate."""
-    from . import measurements as M
-
     T = tcp_poses(cell, Q)
     E = np.degrees([comau.matrix_to_zyz(t[:3, :3]) for t in T])
-    M.write(path, joints_deg=np.degrees(Q), xyz_mm=T[:, :3, 3] * 1000.0, orientation_deg=E, pose=pose,
+    M.write(path, joints=Q, joint_units=M.joint_units(cell.robot), xyz_mm=T[:, :3, 3] * 1000.0, orientation_deg=E, pose=pose,
             comments=list(comments) + [f"predicted position error after calibration: rms "
                                        f"{result.predicted_rms_m * 1e3:.4f} mm (model), "
                                        f"{result.predicted_measured_rms_m * 1e3:.4f} mm (as measured)"])

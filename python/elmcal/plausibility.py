@@ -12,7 +12,8 @@ from .core import InputError
 #: A nominal robot registered on real measurements misses by a few mm at most; beyond this mean it
 #: is not this robot, tool or frame.
 MAX_REGISTERED_NOMINAL_MM = 50.0
-#: Joint values this far beyond a limit are not a robot's [deg] (encoders overshoot a little).
+#: Joint values this far beyond a limit are not a robot's [deg; mm for a prismatic joint] (encoders
+#: overshoot a little).
 LIMIT_TOLERANCE_DEG = 1.0
 #: A pose this far from the registered nominal's median miss is a gross outlier [mm].
 GROSS_OUTLIER_MM = 10.0
@@ -21,30 +22,37 @@ GROSS_OUTLIER_MM = 10.0
 ROBUST_HUBER_M = 0.0003
 
 
-def check_joints(robot, joints_deg, path, force=False) -> None:
-    """Joints in radians labelled _deg, or beyond the robot's limits: refused, the pose and joint named."""
-    Q = np.asarray(joints_deg, float)
-    if force or Q.size == 0:
+def check_joints(robot, joints, path, force=False) -> None:
+    """Joints [rad, m] that were radians in columns labelled _deg, or beyond the robot's limits:
+    refused, the pose and joint named (in the file's units: deg, mm for a prismatic joint)."""
+    from . import measurements as M
+
+    if force or np.size(joints) == 0:
         return
-    lo, hi = np.degrees(robot.lower_limits), np.degrees(robot.upper_limits)
-    wide = np.isfinite(hi - lo) & (hi - lo > 20.0) | ~np.isfinite(hi - lo)
-    if len(Q) >= 12 and wide.any() and np.abs(Q).max() <= np.pi + 0.01 and np.ptp(Q, axis=0).max() > 0.05:
-        raise InputError(f"{path}: every joint value lies within +-{np.abs(Q).max():.3g}: these look like radians "
+    units = M.joint_units(robot)
+    Q = M.to_file_units(joints, units)
+    lo, hi = M.to_file_units(robot.lower_limits, units), M.to_file_units(robot.upper_limits, units)
+    rot = np.array([u == "deg" for u in units])
+    wide = rot & (np.isfinite(hi - lo) & (hi - lo > 20.0) | ~np.isfinite(hi - lo))
+    R = Q[:, rot]
+    if len(Q) >= 12 and wide.any() and np.abs(R).max() <= np.pi + 0.01 and np.ptp(R, axis=0).max() > 0.05:
+        raise InputError(f"{path}: every joint value lies within +-{np.abs(R).max():.3g}: these look like radians "
                          "in columns labelled _deg (multiply by 57.2958, or convert with --columns j1_deg=q1:rad); "
                          "--force takes them as degrees")
     tol = LIMIT_TOLERANCE_DEG
     bad = (Q < lo - tol) | (Q > hi + tol)
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        name = robot.joint_names[j]
-        raise InputError(f"{path}: pose {i + 1}: j{j + 1}_deg = {Q[i, j]:.6g} is outside joint {j + 1}'s limits "
-                         f"({name}: {lo[j]:.6g} .. {hi[j]:.6g} deg), like {int(bad.sum())} value(s) in all: another robot, "
-                         "or not degrees? --force takes them as they are")
+        name, col, u = robot.joint_names[j], robot.joint_columns[j], units[j]
+        raise InputError(f"{path}: pose {i + 1}: {col} = {Q[i, j]:.6g} is outside joint {j + 1}'s limits "
+                         f"({name}: {lo[j]:.6g} .. {hi[j]:.6g} {u}), like {int(bad.sum())} value(s) in all: another "
+                         f"robot, or not {'degrees' if u == 'deg' else 'mm'}? --force takes them as they are")
 
 
-def check_distinct(joints_deg, path, need=12, what="calibration") -> None:
-    """A set with fewer than `need` distinct poses cannot determine a registration, let alone more."""
-    Q = np.round(np.asarray(joints_deg, float), 6)
+def check_distinct(values, path, need=12, what="calibration") -> None:
+    """A set with fewer than `need` distinct poses (rows of joints [rad, m] or points [mm]) cannot
+    determine a registration, let alone more."""
+    Q = np.round(np.asarray(values, float), 6)
     n = len(np.unique(Q, axis=0)) if len(Q) else 0
     if n < need:
         raise InputError(f"{path}: {len(Q)} rows but only {n} distinct pose(s): {what} needs at least {need} "
@@ -108,11 +116,11 @@ def screen_calibration(robot, data: dict, path, tool_start_mm=(0.0, 0.0, 0.0), f
     gross outliers named and dropped. Returns (the measurement dict of the poses kept, notes)."""
     from . import measurements as M
 
-    Q = M.require(data, "joints_deg", path, "calibration")
+    Q = M.joints_for(data, robot, path, "calibration")
     P = M.require(data, "measured_mm", path, "calibration")
     check_joints(robot, Q, path, force)
     check_distinct(Q, path)
-    keep, notes = screen_registration(robot, np.radians(Q), P, tool_start_mm, path, force)
+    keep, notes = screen_registration(robot, Q, P, tool_start_mm, path, force)
     return (data if keep.all() else M.select_rows(data, keep)), notes
 
 

@@ -43,13 +43,13 @@ class ReportFiles:
     summary: dict = field(default_factory=dict)
 
 
-def iso9283_repeats(joints_deg, before_mm, after_mm, min_repeats=3) -> list:
+def iso9283_repeats(joints, before_mm, after_mm, min_repeats=3) -> list:
     """ISO 9283 AP and RP [mm] for every pose the set repeats (the same joints, to 1e-3 deg):
     AP = |mean error|, RP = mean(l) + 3 s(l), l the distances of the measured points from their
     barycentre (RP does not depend on the calibration)."""
-    if joints_deg is None or len(joints_deg) == 0:
+    if joints is None or len(joints) == 0:
         return []
-    keys = [tuple(np.round(q, 3)) for q in np.asarray(joints_deg, float)]
+    keys = [tuple(np.round(q, 3)) for q in np.asarray(joints, float)]
     groups = {}
     for i, k in enumerate(keys):
         groups.setdefault(k, []).append(i)
@@ -83,14 +83,15 @@ def _domain_columns(file_json: dict, data: dict):
         names = list(M.XYZ)
     if len(names) != len(lower):
         return None
-    cols = {f"j{i + 1}_deg": ("joints_deg", i) for i in range(len(lower))}
+    cols = {f"j{i + 1}_deg": ("joints", i) for i in range(len(lower))}
     cols.update({n: ("xyz_mm", i) for i, n in enumerate(M.XYZ)})
     vals = []
     for n in names:
         key, i = cols.get(n, (None, None))
         if key is None or data.get(key) is None:
             return None
-        vals.append(np.asarray(data[key])[:, i])
+        # the residual's joint inputs are the joints' radians in degrees (the core's inputs)
+        vals.append(np.asarray(data[key])[:, i] * (180.0 / np.pi if key == "joints" else 1.0))
     return names, lower, upper, np.column_stack(vals)
 
 
@@ -147,7 +148,8 @@ def gather(model, data: dict, data_path="data", reregister=0, mask=None, force=F
         "unidentified": [p for p in params if not p["identified"]],
         "identification": ident, "correlations": ident.get("correlations", []),
         "joint_curves": _joint_curves(cal), "domain": _domain_columns(fj, evd),
-        "iso": iso9283_repeats(evd.get("joints_deg"), before, after),
+        "iso": iso9283_repeats(None if evd.get("joints") is None else M.to_file_units(evd["joints"], evd["joint_units"]),
+                               before, after),
         "source": {"calibration": str(calibration_path), "data": str(data_path),
                    "robot": "no robot (relative to the file's nominal points)" if cal.robot_free else cal.nominal.name,
                    "urdf_digest": cal.nominal_urdf_digest, "kind": cal.kind,

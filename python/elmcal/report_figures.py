@@ -128,7 +128,7 @@ def domain(g, out_dir):
         names, lo, hi, V = g["domain"]
         rows += [(n, lo[k], hi[k], V[:, k]) for k, n in enumerate(names)]
     if not rows:
-        Q = g["data"].get("joints_deg")
+        Q = None if g["data"].get("joints") is None else np.degrees(g["data"]["joints"])  # harmonic joints: rotations
         for name, q, _, (lo, hi), m in g["joint_curves"]:
             k = list(g["cal"].nominal.joint_names).index(name)
             if Q is not None:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import measurements as M
 from .cell import THESIS_BOX, Cell, sample_targets
 from .progress import notify
 
@@ -19,7 +20,7 @@ def simulate(cell: Cell, twin, n: int, box_mm=THESIS_BOX, seed: int = 0, dropout
     notify(progress, "measuring on the twin", 0.95)
     measured = cell.to_uframe_mm(twin.measure(Q))
     seen = rng.random(len(xyz)) >= dropout
-    return {"xyz_mm": xyz[seen], "joints_deg": np.degrees(Q[seen]), "measured_mm": measured[seen],
+    return {"xyz_mm": xyz[seen], "joints": Q[seen], "joint_units": M.joint_units(cell.robot), "measured_mm": measured[seen],
             "orientation_deg": np.tile(cell.orientation, (int(seen.sum()), 1)),
             "n_programmed": n, "n_unreachable": int((~ok).sum()), "n_dropped": int((~seen).sum())}
 

@@ -33,7 +33,7 @@ def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validatio
     comp = compensator(model_path, cell)
     out = compensate(comp, targets, cell.orientation)
     good = np.isin(out["status"], ["ok", "clamped"])
-    Qc = np.where(good[:, None], np.radians(out["joints_deg"]), Q)
+    Qc = np.where(good[:, None], out["joints"], Q)
     post = cell.to_uframe_mm(twin.measure(Qc)) - targets
     return {"pre": error_stats(pre), "post": error_stats(post), "n_identification": int(len(X)),
             "n_validation": int(len(targets)), "n_programmed": n_programmed,
@@ -63,7 +63,7 @@ def iso9283(cell: Cell, twin, comp=None, cycles=30, box_mm=THESIS_BOX) -> dict:
         raise InputError(f"ISO 9283: pose(s) {list(np.where(~ok)[0] + 1)} of the cube are not reachable")
     if comp is not None:
         out = compensate(comp, P, cell.orientation)
-        Q = np.radians(out["joints_deg"])
+        Q = out["joints"]
     seq = np.tile(Q, (cycles, 1))
     meas = cell.to_uframe_mm(twin.measure(seq)).reshape(cycles, len(P), 3)
     res = []

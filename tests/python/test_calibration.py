@@ -130,7 +130,7 @@ def series(ipa_series):
 def test_ipa_convert_and_nominal_check(series, ur10):
     A = M.read(series["A"])
     assert len(A["pose"]) == 11911 and A["measured_frame"] == "tracker"
-    Q = np.radians(A["joints_deg"])
+    Q = A["joints"]
     # nominal FK of the commanded joints reproduces the commanded T-Mac points (base_link)
     Tf = ur10.fk(Q)
     d = np.linalg.lstsq(Tf[:, :3, :3].reshape(-1, 3), (A["xyz_mm"] / 1000 - Tf[:, :3, 3]).reshape(-1), rcond=None)[0]
@@ -142,7 +142,7 @@ def test_ipa_convert_and_nominal_check(series, ur10):
 @needs_ipa
 def test_ipa_series_b_within_and_across(series, ur10, tmp_path):
     B = M.read(series["B"])
-    Q, P = np.radians(B["joints_deg"]), B["measured_mm"]
+    Q, P = B["joints"], B["measured_mm"]
     test = np.arange(len(Q)) % 4 == 3
     reg = C.register(ur10, Q[~test], P[~test], (0, 0, 109))
     assert 0.7 < reg.rms_final_m * 1000 < 1.3                 # nominal: ~1 mm
@@ -156,7 +156,7 @@ def test_ipa_series_b_within_and_across(series, ur10, tmp_path):
     assert e_hyb < 0.16                                        # the bound within Series B
     # across: Series A joints lie outside the domain the residual was learned in
     A = M.read(series["A"])
-    QA = np.radians(A["joints_deg"][::10])
+    QA = A["joints"][::10]
     assert np.mean(hyb.in_domain(QA)) < 0.05
     hyb.save(tmp_path / "cal.json")
     p = subprocess.run([sys.executable, "-m", "elmcal", "evaluate", str(tmp_path / "cal.json"), str(series["A"]),
@@ -180,10 +180,10 @@ def test_compensation_with_a_calibration_lands_on_target(ur10):
     seed = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
     out = K.compensate(cal, targets, (0, 180, 0), seed)
     assert out["status"] == ["ok"] * 3 and (out["iterations"] > 1).all()
-    landed = to_meas(C.points_base(real, np.radians(out["joints_deg"]), p_tip) * 1000)
+    landed = to_meas(C.points_base(real, out["joints"], p_tip) * 1000)
     assert np.linalg.norm(landed - targets, axis=1).max() < 0.01
     # uncompensated: the nominal robot, registered, misses by about a millimetre or more
     nominal = C.fit_candidate(ur10, Q, P, "nominal", (0, 0, 100))
     plain = K.compensate(nominal, targets, (0, 180, 0), seed, options=elmcal._core.CompensatorOptions(max_iterations=1))
-    missed = to_meas(C.points_base(real, np.radians(plain["joints_deg"]), p_tip) * 1000)
+    missed = to_meas(C.points_base(real, plain["joints"], p_tip) * 1000)
     assert np.linalg.norm(missed - targets, axis=1).min() > 0.5

@@ -54,14 +54,14 @@ def test_a_users_urdf_is_evaluated_compensated_and_exported(twin_data):
     p = run("compensate", d / "cal.json", d / "val.csv", "-o", d / "cmd.csv", "--robot", d / "my_arm.urdf", "--json")
     assert p.returncode == 0, p.stderr
     cmd = M.read_commands(d / "cmd.csv")
-    assert cmd["joints_deg"].shape == (200, 6) and len(cmd["status"]) == 200
+    assert cmd["joints"].shape == (200, 6) and len(cmd["status"]) == 200
     p = run("export-pdl", d / "cal.json", d / "val.csv", "-o", d / "p.pdl")  # my_arm is no Comau: asked for
     assert p.returncode == 2 and "neither a Comau nor a UR" in p.stderr and not (d / "p.pdl").exists(), p.stderr
     p = run("export", d / "cal.json", d / "val.csv", "-o", d / "p.pdl", "--format", "pdl2")
     assert p.returncode == 0, p.stderr
     assert (d / "p.pdl").read_text().count("JNT(wr_JointPos[") == 200
     p = run("export", d / "cal.json", d / "val.csv", "-o", d / "p.csv")  # its own: the joint CSV
-    assert p.returncode == 0 and M.read_commands(d / "p.csv")["joints_deg"].shape == (200, 6), p.stderr
+    assert p.returncode == 0 and np.degrees(M.read_commands(d / "p.csv")["joints"]).shape == (200, 6), p.stderr
 
 
 def test_another_robot_is_named_and_nothing_is_written(twin_data):
@@ -77,10 +77,10 @@ def test_controller_runs_a_calibration_and_agrees_with_python(twin_data):
     data = M.read(d / "val.csv")
     # targets in the calibration's measurement frame: the twin's measured points, with seeds
     cal = C.Calibration.load(d / "cal.json")
-    Q = np.radians(data["joints_deg"])
+    Q = data["joints"]
     T = cal.T_meas_base @ cal.nominal.with_tool(cal.T_tip_tool).fk(Q)
     E = np.array([elmcal.comau.transform_to_pos(t)[3:] for t in T])
-    M.write(d / "targets.csv", xyz_mm=data["measured_mm"], orientation_deg=E, joints_deg=data["joints_deg"])
+    M.write(d / "targets.csv", xyz_mm=data["measured_mm"], orientation_deg=E, joints=data["joints"])
     p = subprocess.run([str(BIN), "--model", str(d / "cal.json"), "--targets", str(d / "targets.csv"), "--fast",
                         "--output", str(d / "ctl.csv"), "--json"], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
@@ -90,7 +90,7 @@ def test_controller_runs_a_calibration_and_agrees_with_python(twin_data):
     ctl_q = np.array([[float(v) for v in r[2:8]] for r in rows if r[1] == "ok"])
     # the same targets through the Python API (the same C++ engine), each seeded the same way
     out = [K.compensate(cal, data["measured_mm"][i:i + 1], E[i], seed_q=Q[i]) for i in range(len(Q))]
-    py_q = np.array([o["joints_deg"][0] for o in out if o["status"][0] == "ok"])
+    py_q = np.array([np.degrees(o["joints"])[0] for o in out if o["status"][0] == "ok"])
     assert ctl_q.shape == py_q.shape
     assert np.abs(ctl_q - py_q).max() < 2e-6  # the controller prints 6 decimals
     # and with another robot the controller refuses to start

@@ -54,7 +54,7 @@ def test_fixed_point_beats_one_shot_closed_loop(cell, tmp_path):
     assert (fixed["iterations"] > 1).all()
     one_shot = targets - est.predict(targets)
     Q1, ok1 = cell.joints_for(one_shot)
-    err_fixed = np.linalg.norm(cell.to_uframe_mm(twin.measure(np.radians(fixed["joints_deg"]))) - targets, axis=1)
+    err_fixed = np.linalg.norm(cell.to_uframe_mm(twin.measure(fixed["joints"])) - targets, axis=1)
     err_one = np.linalg.norm(cell.to_uframe_mm(twin.measure(Q1)) - targets, axis=1)
     assert err_fixed.mean() < 0.5 * err_one.mean()
 
@@ -84,7 +84,7 @@ def test_unreachable_target_and_other_robot(cell, tmp_path):
     error_models.save_fit(tmp_path / "m.json", est, X, names, cell)
     comp = compensation.compensator(tmp_path / "m.json", cell, policy="clamp")
     out = compensation.compensate(comp, np.array([[5000.0, 0, 500]]))
-    assert out["status"][0] == "unreachable" and np.isnan(out["joints_deg"][0]).all()
+    assert out["status"][0] == "unreachable" and np.isnan(np.degrees(out["joints"])[0]).all()
     other = cell.robot.perturbed(elmcal.GeometricPerturbation.thesis())  # same URDF text -> same digest
     assert other.urdf_digest() == cell.robot.urdf_digest()
     ur10 = cells.Cell(elmcal.load_robot("ur10"), (0, 0, 0, 0, 0, 0), "", (0, 180, 0))
@@ -141,7 +141,7 @@ def test_cli_round_trip_json(tmp_path):
     p = run("compensate", str(model), str(val), "-o", str(cmds), "--robot", "ns12-185")
     assert p.returncode == 0, p.stderr
     c = M.read_commands(cmds)
-    assert c["joints_deg"].shape == (50, 6) and set(c["status"]) <= {"ok", "clamped", "outside_domain"}
+    assert c["joints"].shape == (50, 6) and set(c["status"]) <= {"ok", "clamped", "outside_domain"}
     pdl = tmp_path / "p.pdl"
     p = run("export-pdl", str(model), str(val), "-o", str(pdl))
     assert p.returncode == 0, p.stderr

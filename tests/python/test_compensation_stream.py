@@ -50,7 +50,7 @@ def series_a(ipa_series, ipa_calibrated, tmp_path_factory):
     50th commanded pose of A as a robot program would give them."""
     _, files = ipa_series
     d = M.read(files["A"])
-    Q = np.radians(d["joints_deg"])
+    Q = d["joints"]
     cal = core.Calibration.load(ipa_calibrated[("A", "cal")][0])
     path = tmp_path_factory.mktemp("a") / "calA.json"
     in_base_frame(cal).save(str(path))
@@ -61,7 +61,7 @@ def series_a(ipa_series, ipa_calibrated, tmp_path_factory):
 @needs_ipa
 def test_a_robot_programs_poses_land_in_the_configurations_the_calibration_covers(series_a):
     cal, _, d, idx = series_a
-    X, O, Q = d["xyz_mm"][idx], d["orientation_deg"][idx], np.radians(d["joints_deg"][idx])
+    X, O, Q = d["xyz_mm"][idx], d["orientation_deg"][idx], d["joints"][idx]
     free = K.compensate(cal, X, O)
     ok = free["status"].count("ok") / len(idx)
     assert ok >= 0.95, {s: free["status"].count(s) for s in set(free["status"])}
@@ -69,7 +69,7 @@ def test_a_robot_programs_poses_land_in_the_configurations_the_calibration_cover
     assert seeded["status"].count("ok") / len(idx) >= 0.99
     # ok means inside the calibration's coverage where the command lands
     good = [i for i, s in enumerate(free["status"]) if s == "ok"]
-    assert all(cal.in_domain(np.radians(free["joints_deg"][good])))
+    assert all(cal.in_domain(free["joints"][good]))
 
 
 @needs_ipa
@@ -78,7 +78,7 @@ def test_a_status_without_joints_carries_none(series_a):
     X = np.vstack([d["xyz_mm"][idx[1:6]], [[5000.0, 0.0, 500.0], [1e5, 0.0, 0.0]]])  # (pose 0: the stretched home)
     out = K.compensate(cal, X, np.vstack([d["orientation_deg"][idx[1:6]], [[0, 180, 0]] * 2]))
     assert out["status"][-2:] == ["unreachable", "unreachable"]
-    assert np.isnan(out["joints_deg"][-2:]).all() and not np.isnan(out["joints_deg"][:5]).any()
+    assert np.isnan(np.degrees(out["joints"])[-2:]).all() and not np.isnan(np.degrees(out["joints"])[:5]).any()
     assert list(out["executable"]) == [True] * 5 + [False] * 2
 
 
@@ -87,7 +87,7 @@ def test_a_status_without_joints_carries_none(series_a):
 def test_compensate_and_the_controller_give_the_same_joints(series_a, tmp_path):
     cal, path, d, idx = series_a
     sel = idx[1:61]
-    Q = d["joints_deg"][sel]
+    Q = np.degrees(d["joints"])[sel]
     far = [[5000.0, 0.0, 500.0]]
     for name, orient, seeds in (("full", True, False), ("seeded", True, True), ("position_seeded", False, True),
                                 ("position", False, False)):
@@ -95,7 +95,7 @@ def test_compensate_and_the_controller_give_the_same_joints(series_a, tmp_path):
         if orient:
             cols["orientation_deg"] = np.vstack([d["orientation_deg"][sel], [[0, 180, 0]]])
         if seeds:
-            cols["joints_deg"] = np.vstack([Q, Q[-1:]])
+            cols["joints"] = np.radians(np.vstack([Q, Q[-1:]]))
         targets = tmp_path / f"{name}.csv"
         M.write(targets, pose=list(range(1, len(sel) + 2)), **cols)
         p = run("compensate", path, targets, "-o", tmp_path / f"{name}_py.csv")
@@ -107,9 +107,9 @@ def test_compensate_and_the_controller_give_the_same_joints(series_a, tmp_path):
         assert [r[1] for r in rows] == py["status"], name
         assert rows[-1][1] == "unreachable" and rows[-1][2:8] == [""] * 6  # no joints to execute
         q_ctl = np.array([[float(v) if v else np.nan for v in r[2:8]] for r in rows])
-        np.testing.assert_allclose(q_ctl, py["joints_deg"], atol=2e-6, equal_nan=True, err_msg=name)
+        np.testing.assert_allclose(q_ctl, np.degrees(py["joints"]), atol=2e-6, equal_nan=True, err_msg=name)
     # position-only targets with seeds keep the seeds' orientation (no flipped wrist)
-    q_ps = M.read_commands(tmp_path / "position_seeded_py.csv")["joints_deg"][:-1]
+    q_ps = np.degrees(M.read_commands(tmp_path / "position_seeded_py.csv")["joints"])[:-1]
     assert np.abs(q_ps[:, 3:] - Q[:, 3:]).max() < 10.0
 
 
@@ -147,11 +147,11 @@ def wam(tmp_path_factory):
     cell = cells.Cell(robot.with_tool(T), defaults["uframe"], "", defaults["orientation"], defaults["home_deg"])
     twin = Twin.from_preset("wam7", robot.with_tool(T), seed=1)
     s = simulation.simulate(cell, twin, 1500, defaults["box"], seed=1)
-    cal, rep = C.calibrate_mm(robot, np.radians(s["joints_deg"]), s["measured_mm"], (120, 0, 80),
+    cal, rep = C.calibrate_mm(robot, s["joints"], s["measured_mm"], (120, 0, 80),
                               kinds=("nominal", "kinematic", "joint_harmonics"))  # what lands at the noise
     cal.save(str(d / "cal.json"))  # targets in the measurement frame (the twin's world, registered)
     v = simulation.simulate(cell, twin, 120, defaults["box"], seed=7)
-    M.write(d / "targets.csv", xyz_mm=v["measured_mm"], orientation_deg=v["orientation_deg"], joints_deg=v["joints_deg"])
+    M.write(d / "targets.csv", xyz_mm=v["measured_mm"], orientation_deg=v["orientation_deg"], joints=v["joints"])
     return d, cal, twin, v
 
 
@@ -159,10 +159,10 @@ def test_a_seven_joint_calibration_compensates_in_closed_loop(wam):
     d, cal, twin, v = wam
     assert cal.dof == 7
     targets = v["measured_mm"]  # reachable points, where the real arm went: land on them
-    out = K.compensate(cal, targets, v["orientation_deg"], seed_q=np.radians(v["joints_deg"]))
+    out = K.compensate(cal, targets, v["orientation_deg"], seed_q=v["joints"])
     ok = np.array([s in ("ok", "outside_domain", "clamped") for s in out["status"]])
     assert ok.mean() > 0.95, out["status"]
-    landed = twin.measure(np.radians(out["joints_deg"][ok]), noise=False) * 1000.0
+    landed = twin.measure(out["joints"][ok], noise=False) * 1000.0
     err = np.linalg.norm(landed - targets[ok], axis=1)
     noise_mean = 1.596 * 0.5 * (10 + 5 * 2.5) * 1e-3  # mean norm of the tracker noise [mm] (sigma per axis)
     assert err.mean() < 2.0 * noise_mean, err.mean()
@@ -171,7 +171,7 @@ def test_a_seven_joint_calibration_compensates_in_closed_loop(wam):
     ik = core.NumericIK(robot)
     Tm = np.linalg.inv(cal.T_meas_base)
     Qn = []
-    for x, o, q in zip(targets[ok], v["orientation_deg"][ok], np.radians(v["joints_deg"][ok])):
+    for x, o, q in zip(targets[ok], v["orientation_deg"][ok], v["joints"][ok]):
         r = ik.solve(Tm @ elmcal.comau.pos_to_transform(*x, *o), q)
         Qn.append(r.q)
     plain = np.linalg.norm(twin.measure(np.array(Qn), noise=False) * 1000.0 - targets[ok], axis=1).mean()
@@ -185,12 +185,12 @@ def test_a_seven_joint_calibration_runs_in_compensate_and_the_controller(wam):
     p = run("compensate", d / "cal.json", d / "targets.csv", "-o", d / "py.csv", "--json")
     assert p.returncode == 0, p.stderr
     py = M.read_commands(d / "py.csv")
-    assert py["joints_deg"].shape == (n, 7)
+    assert py["joints"].shape == (n, 7)
     p = ctl("--model", d / "cal.json", "--targets", d / "targets.csv", "--fast", "--output", d / "ctl.csv", "--json")
     assert p.returncode == 0, p.stderr
     stats = json.loads(p.stdout)
     assert stats["cycles"] == n and stats["status"].get("ok", 0) + stats["status"].get("outside_domain", 0) > 0.95 * n
     cpp = M.read_commands(d / "ctl.csv")  # one commands format, the controller's with its timing
     assert cpp["pose"] == py["pose"] and cpp["status"] == py["status"]
-    np.testing.assert_allclose(cpp["joints_deg"], py["joints_deg"], atol=2e-6, equal_nan=True)
+    np.testing.assert_allclose(np.degrees(cpp["joints"]), np.degrees(py["joints"]), atol=2e-6, equal_nan=True)
     np.testing.assert_allclose(cpp["xyz_mm"], py["xyz_mm"], atol=2e-5, equal_nan=True)

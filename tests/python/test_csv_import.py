@@ -26,7 +26,7 @@ def twin(tmp_path_factory):
 
 def write_layout(data, path, sep=";", decimal_comma=True, joints_rad=True, nominal_m=True):
     """A table as another tool writes it: an id, joints q1.., the nominal point and its deviation."""
-    Q = np.radians(data["joints_deg"]) if joints_rad else data["joints_deg"]
+    Q = data["joints"] if joints_rad else np.degrees(data["joints"])
     X = data["xyz_mm"] / (1000.0 if nominal_m else 1.0)
     D = data["measured_mm"] - data["xyz_mm"]
     head = ["id"] + [f"q{i + 1}" for i in range(Q.shape[1])] + ["x_t", "y_t", "z_t", "x_dif", "y_dif", "z_dif"]
@@ -52,7 +52,7 @@ def test_convert_calibrate_evaluate_on_a_table_of_another_layout(twin, tmp_path)
                 spec())
         assert p.returncode == 0 and "user frame" in p.stdout, p.stderr
     got, want = M.read(tmp_path / "conv_id.csv"), M.read(twin / "id.csv")
-    np.testing.assert_allclose(got["joints_deg"], want["joints_deg"], atol=1e-6)
+    np.testing.assert_allclose(np.degrees(got["joints"]), np.degrees(want["joints"]), atol=1e-6)
     np.testing.assert_allclose(got["measured_mm"], want["measured_mm"], atol=1e-5)
     assert got["pose"][:3] == ["1", "2", "3"]
     p = run("calibrate", tmp_path / "conv_id.csv", "--robot", "ur10", "-o", tmp_path / "cal.json", "--json")
@@ -72,13 +72,13 @@ def test_every_layout_reads_back_the_same_numbers(tmp_path_factory, sep, comma, 
         comma = False  # decimal commas need another separator
     d = tmp_path_factory.mktemp("h")
     rng = np.random.default_rng(3)
-    data = {"joints_deg": rng.uniform(-170, 170, (15, 6)), "xyz_mm": rng.uniform(-900, 900, (15, 3))}
+    data = {"joints": np.radians(rng.uniform(-170, 170, (15, 6))), "xyz_mm": rng.uniform(-900, 900, (15, 3))}
     data["measured_mm"] = data["xyz_mm"] + rng.normal(0, 0.3, (15, 3))
     write_layout(data, d / "t.txt", sep, comma, rad, metres)
     n, frame = csv_import.convert(d / "t.txt", d / "o.csv", spec(rad, metres))
     got = M.read(d / "o.csv")
     assert n == 15 and frame == "user"
-    np.testing.assert_allclose(got["joints_deg"], data["joints_deg"], atol=1e-6)
+    np.testing.assert_allclose(np.degrees(got["joints"]), np.degrees(data["joints"]), atol=1e-6)
     np.testing.assert_allclose(got["measured_mm"], data["measured_mm"], atol=1e-6)
 
 
@@ -90,7 +90,7 @@ def test_every_layout_reads_back_the_same_numbers(tmp_path_factory, sep, comma, 
     ("j1_deg=q1", "mx_mm, my_mm, mz_mm is needed")])
 def test_a_bad_column_map_is_named(tmp_path, bad, needle):
     rng = np.random.default_rng(1)
-    write_layout({"joints_deg": rng.uniform(-90, 90, (5, 6)), "xyz_mm": rng.uniform(0, 900, (5, 3)),
+    write_layout({"joints": np.radians(rng.uniform(-90, 90, (5, 6))), "xyz_mm": rng.uniform(0, 900, (5, 3)),
                   "measured_mm": rng.uniform(0, 900, (5, 3))}, tmp_path / "t.csv")
     with pytest.raises(InputError, match=needle):
         csv_import.convert(tmp_path / "t.csv", tmp_path / "o.csv", bad)

@@ -219,7 +219,7 @@ def fr3_like(seed):
     cell = cells.Cell(robot, (0,) * 6, "", d["orientation"], d["home_deg"])
     tw = Twin(robot, cfg, seed=seed)
     s = simulation.simulate(cell, tw, 490, d["box"], seed=seed)
-    Q, P = np.radians(s["joints_deg"]), s["measured_mm"]
+    Q, P = s["joints"], s["measured_mm"]
     clean = cell.to_uframe_mm(tw.measure(Q[90:], noise=False))  # where it really went, without the camera's noise
     return robot, Q[:90], P[:90], Q[90:], clean
 
@@ -227,9 +227,10 @@ def fr3_like(seed):
 def test_on_a_small_noisy_set_the_t_ratio_rule_beats_the_absolute_bounds():
     """elmcal 0.4 dropped every joint parameter whose standard error exceeded 0.5 mm / 0.1 deg; on small,
     noisy sets that throws away parameters that lower the predicted error. The t-ratio rule (keep when
-    |value| / std > sqrt(2)) gives a lower held-out error of the kinematic stage."""
+    |value| / std > sqrt(2)) gives a lower held-out error of the kinematic stage, in the mean and the
+    median over 12 arms (one arm decides nothing: a set this small and noisy scatters by a factor of 2)."""
     new, old = [], []
-    for seed in (1, 2, 3):
+    for seed in range(1, 13):
         robot, Q, P, Qt, Pt = fr3_like(seed)
         o = C.options(("kinematic",))
         new.append(mean_mm(Pt - C.predict_mm(core.fit_candidate(robot, Q, P / 1000.0, "kinematic", o), Qt)))
@@ -237,7 +238,19 @@ def test_on_a_small_noisy_set_the_t_ratio_rule_beats_the_absolute_bounds():
         io.max_std_m, io.max_std_rad, io.min_t_ratio = 0.5e-3, np.radians(0.1), 0.0
         o.identification = io
         old.append(mean_mm(Pt - C.predict_mm(core.fit_candidate(robot, Q, P / 1000.0, "kinematic", o), Qt)))
-    assert np.mean(new) < np.mean(old), (new, old)
+    assert np.mean(new) < np.mean(old) and np.median(new) < np.median(old), (new, old)
+
+
+def test_the_identification_does_not_hang_on_the_last_bits_of_the_joints():
+    """Columns that are the same up to rounding (parallel axes' origin translations) pivot by a fixed
+    preference, not by rounding: joints that differ in their last bit (a round trip through degrees)
+    identify the same parameters with the same values."""
+    robot, Q, P, _, _ = fr3_like(3)
+    o = C.options(("kinematic",))
+    fits = [core.fit_candidate(robot, q, P / 1000.0, "kinematic", o) for q in (Q, np.radians(np.degrees(Q)))]
+    sets = [[(p.name, p.value) for p in f.parameters if p.identified] for f in fits]
+    assert [n for n, _ in sets[0]] == [n for n, _ in sets[1]]
+    np.testing.assert_allclose([v for _, v in sets[0]], [v for _, v in sets[1]], rtol=1e-6, atol=1e-12)
 
 
 # --- the URDF that helps most ---------------------------------------------------------------
@@ -253,7 +266,7 @@ def test_the_urdf_calibrate_writes_is_no_worse_than_a_kinematic_only_calibration
 
     Q, P, _ = simulate(UR10, "ur10", 600, 8)
     data = tmp_path / "m.csv"
-    M.write(data, joints_deg=np.degrees(Q), measured_mm=P, comments=["measured_frame: tracker"])
+    M.write(data, joints=Q, measured_mm=P, comments=["measured_frame: tracker"])
     for name, extra in (("all", []), ("kin", ["--candidates", "nominal,kinematic"])):
         p = subprocess.run([sys.executable, "-m", "elmcal", "calibrate", str(data), "--robot", "ur10", "--quiet",
                             "-o", str(tmp_path / f"{name}.json"), "--urdf", str(tmp_path / f"{name}.urdf")] + extra,

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from elmcal import measurements as M
@@ -107,9 +108,9 @@ def test_evaluate_names_before_and_gives_the_nominal_re_registered(arm):
 def test_an_after_error_beyond_twice_before_plus_1mm_is_refused(arm, command):
     assert run("fit", arm / "id.csv", "-o", arm / "ur.json", "--robot", "ur10").returncode == 0
     d = M.read(arm / "val.csv")
-    q = d["joints_deg"].copy()
+    q = np.degrees(d["joints"]).copy()
     q[:, 1] += 5.0  # the joints no longer belong to the nominal and measured points
-    M.write(arm / "wrong_joints.csv", joints_deg=q, xyz_mm=d["xyz_mm"], measured_mm=d["measured_mm"],
+    M.write(arm / "wrong_joints.csv", joints=np.radians(q), xyz_mm=d["xyz_mm"], measured_mm=d["measured_mm"],
             orientation_deg=d["orientation_deg"])
     out = ["-o", arm / "rep-wrong"] if command == "report" else []
     p = run(command, arm / "ur.json", arm / "wrong_joints.csv", *out)

@@ -41,7 +41,7 @@ def simulate(robot, twin_cfg, n, seed, tool=None, home=None, box=None, orientati
     cell = cells.Cell(r, uframe, cnfg, orientation or d["orientation"], home if home is not None else d["home_deg"])
     tw = Twin(r, twin_cfg, seed=seed) if isinstance(twin_cfg, dict) else Twin.from_preset(twin_cfg, r, seed=seed)
     s = simulation.simulate(cell, tw, n, box or d["box"], seed=seed)
-    return np.radians(s["joints_deg"]), s["measured_mm"], tw
+    return s["joints"], s["measured_mm"], tw
 
 
 # --- gravity compliance ------------------------------------------------------------------------
@@ -213,7 +213,7 @@ def ipa_data(ipa_series):
     out = {}
     for s, f in files.items():
         d = M.read(f)
-        out[s] = (np.radians(d["joints_deg"]), d["measured_mm"])
+        out[s] = (d["joints"], d["measured_mm"])
     return out
 
 

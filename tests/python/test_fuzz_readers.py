@@ -141,8 +141,8 @@ def test_measurement_csv_round_trip(tmp_path, cols):
     q, x, m = (np.array(c, float) for c in cols)
     x[0], m[0] = 1000.0, 1000.0  # millimetres (all-small columns are refused as "looks like metres")
     p = tmp_path / "m.csv"
-    measurements.write(p, joints_deg=q, xyz_mm=x, measured_mm=m, comments=["hypothesis"])
+    measurements.write(p, joints=np.radians(q), xyz_mm=x, measured_mm=m, comments=["hypothesis"])
     r = measurements.read(p)
-    np.testing.assert_allclose(r["joints_deg"], q, atol=1e-6)
+    np.testing.assert_allclose(np.degrees(r["joints"]), q, atol=1e-6)
     np.testing.assert_allclose(r["xyz_mm"], x, atol=1e-6)
     np.testing.assert_allclose(r["measured_mm"], m, atol=1e-6)

@@ -115,7 +115,7 @@ BAD_IDS = ["a,b", 'say "hi"', "tab\there", "x" * 65, "bell\x07", " "]
 @pytest.mark.parametrize("pid", BAD_IDS)
 def test_a_pose_id_that_no_reader_could_read_back_is_refused_on_writing(tmp_path, pid):
     with pytest.raises(elmcal.InputError, match="pose id|pose 2"):
-        M.write(tmp_path / "m.csv", joints_deg=np.zeros((3, 6)), measured_mm=np.ones((3, 3)) * 500,
+        M.write(tmp_path / "m.csv", joints=np.zeros((3, 6)), measured_mm=np.ones((3, 3)) * 500,
                 pose=["1", pid, "3"])
     assert not (tmp_path / "m.csv").exists()
 
@@ -145,7 +145,7 @@ def test_a_pose_id_too_long_or_quoted_in_a_source_table_is_refused_by_line(tmp_p
 # --- plan --pool: the checks calibrate makes ---------------------------------------------------
 
 def _pool(path, Q_deg):
-    M.write(path, joints_deg=Q_deg, pose=[str(i + 1) for i in range(len(Q_deg))])
+    M.write(path, joints=np.radians(Q_deg), pose=[str(i + 1) for i in range(len(Q_deg))])
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -208,7 +208,7 @@ def test_urscript_of_the_compensated_targets_reads_back_as_compensate_s_joints(u
     assert p.returncode == 0, p.stderr
     assert '"format": "urscript"' in p.stdout
     assert run("compensate", d / "cal.json", d / "t.csv", "-o", tmp_path / "c.csv").returncode == 0
-    want = M.read_commands(tmp_path / "c.csv")["joints_deg"]
+    want = np.degrees(M.read_commands(tmp_path / "c.csv")["joints"])
     got = programs.read_urscript_joints((tmp_path / "c.script").read_text())
     assert got.shape == want.shape == (25, 6)
     np.testing.assert_allclose(got, want, atol=1e-6)  # 9 decimals of a radian: the joints as computed
@@ -223,7 +223,7 @@ def test_urscript_of_a_plan_reads_back_as_the_plan_s_joints(tmp_path):
             tmp_path / "p.script")
     assert p.returncode == 0 and "p.script" in p.stdout, p.stderr
     np.testing.assert_allclose(programs.read_urscript_joints((tmp_path / "p.script").read_text()),
-                               M.read(tmp_path / "p.csv")["joints_deg"], atol=1e-5)  # the CSV has 6 decimals
+                               np.degrees(M.read(tmp_path / "p.csv")["joints"]), atol=1e-5)  # the CSV has 6 decimals
 
 
 def test_pdl2_for_a_robot_that_is_no_comau_needs_asking_for(ur10cal, tmp_path):
@@ -236,7 +236,7 @@ def test_pdl2_for_a_robot_that_is_no_comau_needs_asking_for(ur10cal, tmp_path):
     p = run("export", d / "cal.json", d / "t.csv", "-o", tmp_path / "p.pdl", "--format", "pdl2")
     assert p.returncode == 0 and (tmp_path / "p.pdl").read_text().startswith("PROGRAM elmcal_compensated")
     p = run("export", d / "cal.json", d / "t.csv", "-o", tmp_path / "j.csv", "--format", "csv")
-    assert p.returncode == 0 and M.read_commands(tmp_path / "j.csv")["joints_deg"].shape == (25, 6)
+    assert p.returncode == 0 and np.degrees(M.read_commands(tmp_path / "j.csv")["joints"]).shape == (25, 6)
 
 
 # --- the hints a user needs ------------------------------------------------------------------------
@@ -263,8 +263,8 @@ def test_ctrl_c_during_the_planner_ends_it_at_once_and_leaves_nothing(tmp_path):
     import time
 
     rng = np.random.default_rng(0)
-    M.write(tmp_path / "pool.csv", joints_deg=rng.uniform([-170, -150, -150, -170, -170, -170],
-                                                         [170, -30, 150, 170, 170, 170], (6000, 6)))
+    M.write(tmp_path / "pool.csv", joints=np.radians(rng.uniform([-170, -150, -150, -170, -170, -170],
+                                                                [170, -30, 150, 170, 170, 170], (6000, 6))))
     p = subprocess.Popen([sys.executable, "-m", "elmcal", "plan", "--robot", "ur10", "--pool", str(tmp_path / "pool.csv"),
                           "--target-mm", "0.02", "--floor", "none", "-o", str(tmp_path / "p.csv")],
                          stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)

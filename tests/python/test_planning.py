@@ -83,14 +83,14 @@ def test_cli_plan_writes_poses_a_cell_runs(tmp_path):
     assert s["predicted_measured_rms_mm"] > s["predicted_rms_mm"]
     assert all(c["covered"] <= c["cells"] for c in s["coverage"]) and len(s["coverage"]) == 6
     d = M.read(out)
-    assert d["joints_deg"].shape == (60, 6) and "measured_mm" not in d
+    assert d["joints"].shape == (60, 6) and "measured_mm" not in d
     robot = elmcal.load_robot("ns12-185")
-    assert all(robot.within_limits(np.radians(q)) for q in d["joints_deg"])
+    assert all(robot.within_limits(q) for q in d["joints"])
     box = np.array((800.0, 1400.0, -600.0, 399.0, 312.0, 1311.0))  # the NS 12-1.85's default volume
     assert np.all((d["xyz_mm"] >= box[0::2] - 1e-3) & (d["xyz_mm"] <= box[1::2] + 1e-3))
     # the commanded pose is the FK of the joints in the user frame (the thesis's +30 deg about Z)
     cell, _, _ = cell_of("ns12-185")
-    T = planning.tcp_poses(cell, np.radians(d["joints_deg"]))
+    T = planning.tcp_poses(cell, d["joints"])
     assert np.allclose(T[:, :3, 3] * 1000, d["xyz_mm"], atol=1e-5)
     text = pdl.read_text()
     assert "ARRAY[60] OF JOINTPOS" in text and text.count("  JNT(wr_JointPos[") == 60
@@ -99,8 +99,8 @@ def test_cli_plan_writes_poses_a_cell_runs(tmp_path):
     # the plan is the measurement CSV calibrate reads once measured
     twin = Twin.from_preset("realistic", cell.robot, seed=1)
     meas = tmp_path / "measured.csv"
-    M.write(meas, joints_deg=d["joints_deg"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
-            measured_mm=cell.to_uframe_mm(twin.measure(np.radians(d["joints_deg"]))))
+    M.write(meas, joints=d["joints"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
+            measured_mm=cell.to_uframe_mm(twin.measure(d["joints"])))
     p = run("calibrate", meas, "--robot", "ns12-185", "--candidates", "kinematic", "--quiet", "-o", tmp_path / "c.json")
     assert p.returncode == 0, p.stderr
 
@@ -123,12 +123,12 @@ def test_pool_file_seven_joints_and_user_urdf(tmp_path):
     cell, box, _ = cell_of("wam7", box=None)
     Q = planning.sample_pool(cell, 800, box, seed=4)
     pool = tmp_path / "pool.csv"
-    M.write(pool, joints_deg=np.degrees(Q), pose=np.arange(101, 101 + len(Q)))
+    M.write(pool, joints=Q, pose=np.arange(101, 101 + len(Q)))
     out = tmp_path / "plan7.csv"
     p = run("plan", "--robot", "wam7", "--pool", pool, "--poses", "70", "-o", out, "--json")
     assert p.returncode == 0, p.stderr
     d = M.read(out)
-    assert d["joints_deg"].shape == (70, 7)
+    assert d["joints"].shape == (70, 7)
     ids = set(int(x) for x in d["pose"])
     assert ids <= set(range(101, 901))  # the pool's own pose ids
     # a user's URDF (no default volume: the joint space), a tracker in the cell
@@ -164,11 +164,11 @@ def test_bad_pool_files(tmp_path):
     p = run("plan", "--robot", "ur10", "--pool", empty, "--poses", "40", "-o", out)
     assert p.returncode == 2 and not out.exists() and "Traceback" not in p.stderr
     five = tmp_path / "five.csv"
-    M.write(five, joints_deg=np.zeros((50, 5)))
+    M.write(five, joints=np.zeros((50, 5)))
     p = run("plan", "--robot", "ur10", "--pool", five, "--poses", "40", "-o", out)
     assert p.returncode == 2 and "5 joint columns" in p.stderr and not out.exists()
     beyond = tmp_path / "beyond.csv"
-    M.write(beyond, joints_deg=np.full((50, 6), 400.0))
+    M.write(beyond, joints=np.radians(np.full((50, 6), 400.0)))
     p = run("plan", "--robot", "ur10", "--pool", beyond, "--poses", "40", "-o", out)
     assert p.returncode == 2 and "is outside joint 1's limits" in p.stderr and not out.exists()
     p = run("plan", "--robot", "ur10", "--pool", five, "--poses", "40", "-o", five)
@@ -189,7 +189,7 @@ def test_a_plan_on_a_urdf_without_a_box_keeps_every_link_above_the_floor_and_apa
         p = run("plan", "--robot", tmp_path / "my_arm.urdf", "--poses", "60", "--pool-size", "3000", "--floor", floor,
                 "--seed", "4", "-o", tmp_path / f"p{floor}.csv", "--json")
         assert p.returncode == 0, p.stderr
-        out[floor] = (json.loads(p.stdout), np.radians(M.read(tmp_path / f"p{floor}.csv")["joints_deg"]))
+        out[floor] = (json.loads(p.stdout), M.read(tmp_path / f"p{floor}.csv")["joints"])
     s, Q = out["0"]
     pts = np.asarray(robot.link_points(Q)) * 1000.0
     assert pts[:, 2:, 2].min() >= -1e-6  # every joint origin and the TCP above the base plane
@@ -251,7 +251,7 @@ def test_a_plan_keeps_to_the_ik_branch_asked_for(tmp_path, cnfg):
         assert "pass the checks" in p.stderr or "passes the pool's checks" in p.stderr, p.stderr
         return
     assert p.returncode == 0, p.stderr
-    Q = np.radians(M.read(tmp_path / "p.csv")["joints_deg"])
+    Q = M.read(tmp_path / "p.csv")["joints"]
     ik = AnalyticIK(robot)
     want = comau.parse_cnfg(cnfg).branch()
     assert all(ik.config_of(q).branch() == want for q in Q)
@@ -262,7 +262,7 @@ def test_a_plan_keeps_near_a_configuration_on_any_arm(tmp_path):
     p = run("plan", "--robot", "ur10", "--poses", "30", "--pool-size", "200", "--near", ",".join(map(str, near)),
             "--within", "60", "-o", tmp_path / "p.csv", "--quiet")
     assert p.returncode == 0, p.stderr
-    Q = M.read(tmp_path / "p.csv")["joints_deg"]
+    Q = np.degrees(M.read(tmp_path / "p.csv")["joints"])
     assert np.abs(Q - near).max() <= 60.0 + 1e-6
     p = run("plan", "--robot", "ur10", "--poses", "30", "-o", tmp_path / "q.csv", "--cnfg", "W")
     assert p.returncode == 2 and "no closed-form IK branches" in p.stderr and not (tmp_path / "q.csv").exists()

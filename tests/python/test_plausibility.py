@@ -33,10 +33,10 @@ def measured(Q_deg, scale=1.0, noise_mm=0.02, seed=0):
 @SETTINGS
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(12, 80), amp=st.floats(0.2, 3.1))
 def test_radians_in_degree_columns_are_refused(seed, n, amp):
-    Q = np.random.default_rng(seed).uniform(-amp, amp, (n, 6))
+    Q = np.random.default_rng(seed).uniform(-amp, amp, (n, 6))  # radians in the _deg columns, read as degrees
     with pytest.raises(InputError, match="look like radians"):
-        plausibility.check_joints(UR10, Q, "f.csv")
-    plausibility.check_joints(UR10, Q, "f.csv", force=True)  # --force takes them
+        plausibility.check_joints(UR10, np.radians(Q), "f.csv")
+    plausibility.check_joints(UR10, np.radians(Q), "f.csv", force=True)  # --force takes them
 
 
 @SETTINGS
@@ -44,7 +44,7 @@ def test_radians_in_degree_columns_are_refused(seed, n, amp):
 def test_degrees_within_the_limits_pass(seed, n):
     Q = joints(seed, n)
     Q[0, 0] = 10.0  # at least one value beyond +-pi: degrees
-    plausibility.check_joints(UR10, Q, "f.csv")
+    plausibility.check_joints(UR10, np.radians(Q), "f.csv")
 
 
 @SETTINGS
@@ -54,7 +54,7 @@ def test_a_joint_beyond_its_limit_is_named_by_pose_and_joint(seed, joint, pose, 
     Q = joints(seed, 20)
     Q[pose, joint] = np.degrees(UR10.upper_limits[joint]) + beyond
     with pytest.raises(InputError) as e:
-        plausibility.check_joints(UR10, Q, "f.csv")
+        plausibility.check_joints(UR10, np.radians(Q), "f.csv")
     assert f"pose {pose + 1}: j{joint + 1}_deg" in str(e.value) and "limits" in str(e.value)
 
 

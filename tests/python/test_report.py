@@ -91,7 +91,7 @@ def twin_report(tmp_path_factory):
     xyz = cell.sample_targets(40, box, np.random.default_rng(5))
     Q, ok = c.joints_for(xyz)
     Q = np.vstack([Q[ok][:30], np.repeat(Q[ok][30:35], 10, axis=0)])
-    M.write(d / "val.csv", joints_deg=np.degrees(Q), measured_mm=c.to_uframe_mm(twin.measure(Q)),
+    M.write(d / "val.csv", joints=Q, measured_mm=c.to_uframe_mm(twin.measure(Q)),
             comments=["measured_frame: tracker"])
     r = R.write(d / "cal.json", d / "val.csv", str(d))
     return d, r

@@ -41,7 +41,7 @@ def write_ipa_layout(sim: dict, path: Path):
             "shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
             "wrist_3_joint", "measurement_temperature", "measurement_x", "measurement_y", "measurement_z"]
     robot = elmcal.load_robot("ur10")
-    Q = np.radians(sim["joints_deg"])
+    Q = sim["joints"]
     lines = [";".join(head)]
     for i, q in enumerate(Q):
         T = robot.fk(q)
@@ -76,15 +76,15 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     shutil.copy(elmcal.preset_path("ur10"), tmp_path / "my_arm.urdf")
     out = {"plan": run(cmds[0], tmp_path)}
     plan = M.read(tmp_path / "plan.csv")
-    assert "measured_mm" not in plan and len(plan["joints_deg"]) >= 60
+    assert "measured_mm" not in plan and len(plan["joints"]) >= 60
     robot = elmcal.load_robot(str(tmp_path / "my_arm.urdf"))
     twin = Twin.from_preset("ur10", robot, seed=1)  # measured at the flange, as `simulate` measures later.csv
-    measured = twin.measure(np.radians(plan["joints_deg"])) * 1000.0
-    write_ipa_layout({"joints_deg": plan["joints_deg"], "measured_mm": measured}, tmp_path / "measurements.csv")
+    measured = twin.measure(plan["joints"]) * 1000.0
+    write_ipa_layout({"joints": plan["joints"], "measured_mm": measured}, tmp_path / "measurements.csv")
     # the same measurements as a tracker's export in a layout of its own (radians, its own names)
     rows = ["Point,q1,q2,q3,q4,q5,q6,X,Y,Z"] + [",".join([f"P{i + 1}", *(f"{v:.12g}" for v in np.radians(q)),
                                                          *(f"{v:.9f}" for v in m)])
-                                                for i, (q, m) in enumerate(zip(plan["joints_deg"], measured))]
+                                                for i, (q, m) in enumerate(zip(np.degrees(plan["joints"]), measured))]
     (tmp_path / "tracker_export.csv").write_text("\n".join(rows) + "\n")
     subprocess.run([sys.executable, "-m", "elmcal", "simulate", "--robot", "my_arm.urdf", "--twin", "ur10",
                     "--poses", "120", "--seed", "2", "--box=-500,500,400,900,100,700", "-o", "later.csv", "--quiet"],
@@ -93,7 +93,7 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     # a robot program holds its joints: the seeds (without them, a target in another branch than the
     # plan's poses may find no seed that reaches it)
     M.write(tmp_path / "program.csv", xyz_mm=later["xyz_mm"], orientation_deg=later["orientation_deg"],
-            joints_deg=later["joints_deg"])
+            joints=later["joints"])
 
     for cmd in cmds[1:]:
         out[shlex.split(cmd)[1] if cmd.startswith("elmcal ") else "controller"] = run(cmd, tmp_path)
@@ -101,10 +101,10 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     # convert: the IPA layout read back as the joints and points it holds, and the tracker's own
     # layout (the README's first convert, again to another file) as the same
     meas = M.read(tmp_path / "meas.csv")
-    assert np.allclose(meas["joints_deg"], plan["joints_deg"], atol=1e-6)
+    assert np.allclose(np.degrees(meas["joints"]), np.degrees(plan["joints"]), atol=1e-6)
     run(cmds[1].replace("-o meas.csv", "-o meas_csv.csv"), tmp_path)
     mc = M.read(tmp_path / "meas_csv.csv")
-    assert np.allclose(mc["joints_deg"], meas["joints_deg"], atol=1e-6)
+    assert np.allclose(np.degrees(mc["joints"]), np.degrees(meas["joints"]), atol=1e-6)
     assert np.allclose(mc["measured_mm"], meas["measured_mm"], atol=1e-5) and mc["measured_frame"] == "tracker"
     # calibrate: a calibration, a calibrated URDF the core reads, a report folder; the held-out
     # error of the chosen model below the nominal's
@@ -115,7 +115,7 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     assert (tmp_path / "report" / "report.html").is_file()
     # it says which joint ranges were measured, each as a share of what the joint can do
     ranges = out["calibrate"].stdout.split("measured joint ranges [deg]")[1].split("\n", 1)[1].strip()
-    calq = meas["joints_deg"]
+    calq = np.degrees(meas["joints"])
     first = re.match(r"(\S+) (-?\d+)\.\.(-?\d+) \((\d+) %\)", ranges)
     assert first.group(1) == robot.joint_names[0]
     assert (int(first.group(2)), int(first.group(3))) == (round(calq[:, 0].min()), round(calq[:, 0].max()))
@@ -147,9 +147,9 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
     assert all((o != "") == (s == "outside_domain") for s, o in zip(py["status"], py["outside"])), py["outside"]
     assert all(set(o.split("+")) <= {f"series_j{j}" for j in range(1, 7)} | {"compliance", "residual"}
                for o in py["outside"] if o)
-    assert np.nanmax(np.abs(py["joints_deg"] - cpp["joints_deg"])) < 1e-6
+    assert np.nanmax(np.abs(np.degrees(py["joints"]) - np.degrees(cpp["joints"]))) < 1e-6
     # the robot's program (a UR: URScript) visits compensate's joints
     from elmcal import programs
 
     script = programs.read_urscript_joints((tmp_path / "program.script").read_text())
-    np.testing.assert_allclose(script, py["joints_deg"][~np.isnan(py["joints_deg"]).any(axis=1)], atol=1e-6)
+    np.testing.assert_allclose(script, np.degrees(py["joints"])[~np.isnan(np.degrees(py["joints"])).any(axis=1)], atol=1e-6)

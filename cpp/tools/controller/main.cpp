@@ -34,7 +34,8 @@ const char* kUsage =
     "  --robot/--urdf         the robot: checked against a calibration file's digest and chain\n"
     "  --base-link/--tip-link LINK  the chain of a URDF that is a tree (default: its root / single leaf)\n"
     "  --targets FILE|-       target poses, one per line: x_mm,y_mm,z_mm[,e1,e2,e3] (default: stdin), or a CSV\n"
-    "                         with a header naming x_mm,y_mm,z_mm[,e1_deg..][,j1_deg..jn_deg: the IK seed]\n"
+    "                         with a header naming x_mm,y_mm,z_mm[,e1_deg..][,j1_deg..jn_deg: the IK seed;\n"
+    "                         a prismatic joint's column is jN_mm]\n"
     "  --uframe X,Y,Z,E1,E2,E3  user frame of the targets [mm, ZYZ deg] (default: the calibration's cell;\n"
     "                         for elmcal-model files 0,0,0,0,0,30)\n"
     "  --cnfg CNFG            arm configuration (Comau flags S E W T4:n T6:n) of targets without a seed\n"
@@ -196,7 +197,7 @@ int main(int argc, char** argv) {
       file.open(a.targets);
       if (!file) die("cannot open targets file '" + a.targets + "'");
     }
-    TargetReader reader(a.targets == "-" ? std::cin : file);
+    TargetReader reader(a.targets == "-" ? std::cin : file, comp.robot().joint_columns());
     std::unique_ptr<AtomicFile> out;  // the commands: one unit, committed when every cycle ran
     if (a.output != "-") {
       out = std::make_unique<AtomicFile>(a.output, "commands file");
@@ -206,15 +207,15 @@ int main(int argc, char** argv) {
     if (!a.twin.empty()) twin = std::make_unique<ThesisTwin>(comp);
     bool header = false;
     int skipped = 0;
-    const int dof = comp.dof();
+    const VectorX units = comp.robot().joint_file_units();
     const LoopResult r = run_loop(
         comp, reader, a.loop,
         [&skipped](const BadLine& b) {
           if (++skipped <= kMaxSkipMessages) std::fprintf(stderr, "elmcal-controller: line %d skipped: %s\n", b.line, b.reason.c_str());
         },
         [&](const CycleResult& c) {
-          std::string line = command_line(c, dof);
-          if (!header) line = commands_header(dof) + line, header = true;
+          std::string line = command_line(c, units);
+          if (!header) line = commands_header(comp.robot()) + line, header = true;
           if (out) out->write(line);
           else if (!a.json) std::fputs(line.c_str(), stdout), std::fflush(stdout);  // downstream gets each command now
           if (twin) twin->add(c);

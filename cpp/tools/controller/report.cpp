@@ -9,13 +9,14 @@
 
 namespace elmcal::controller {
 
-std::string commands_header(int dof) {
+std::string commands_header(const RobotModel& robot) {
   std::string h = "pose,status";
-  for (int j = 0; j < dof; ++j) h += ",j" + std::to_string(j + 1) + "_deg";
+  for (const std::string& c : robot.joint_columns()) h += "," + c;
   return h + ",x_mm,y_mm,z_mm,e1_deg,e2_deg,e3_deg,iterations,calc_us,outside\n";
 }
 
-std::string command_line(const CycleResult& c, int dof) {
+std::string command_line(const CycleResult& c, const VectorX& si_per_file_unit) {
+  const int dof = static_cast<int>(si_per_file_unit.size());
   std::ostringstream csv;
   csv.setf(std::ios::fixed);
   csv << c.target.pose << "," << to_string(c.status);
@@ -23,7 +24,7 @@ std::string command_line(const CycleResult& c, int dof) {
   const bool joints = executable(c.status) && c.out.q_command.size() == dof;
   for (int j = 0; j < dof; ++j) {
     csv << ",";
-    if (joints) csv << c.out.q_command[j] * 180.0 / M_PI;
+    if (joints) csv << c.out.q_command[j] / si_per_file_unit[j];
   }
   const comau::Pos pos = joints ? comau::transform_to_pos(c.out.T_frame_command) : comau::Pos{};
   const double fields[6] = {pos.x_mm, pos.y_mm, pos.z_mm, pos.e1_deg, pos.e2_deg, pos.e3_deg};

@@ -13,11 +13,13 @@
 namespace elmcal::controller {
 
 //! The commands CSV header: the one commands format (as `elmcal compensate` writes it: pose, status,
-//! j1_deg..jn_deg, x_mm, y_mm, z_mm, e1_deg, e2_deg, e3_deg) and the loop's iterations, calc_us.
-std::string commands_header(int dof);
-//! One command line. A status that is not executable (not_converged, unreachable, invalid_input)
-//! leaves the joint and position fields empty: no joints a robot could execute.
-std::string command_line(const CycleResult& c, int dof);
+//! the joints' columns (RobotModel::joint_columns: j<i>_deg, j<i>_mm for a prismatic joint), x_mm,
+//! y_mm, z_mm, e1_deg, e2_deg, e3_deg) and the loop's iterations, calc_us, outside.
+std::string commands_header(const RobotModel& robot);
+//! One command line, the joints in their file units (`si_per_file_unit`: RobotModel::joint_file_units).
+//! A status that is not executable (not_converged, unreachable, invalid_input) leaves the joint and
+//! position fields empty: no joints a robot could execute.
+std::string command_line(const CycleResult& c, const VectorX& si_per_file_unit);
 
 //! The error a thesis twin of the robot reaches before (nominal IK) and after (the commands) [mm],
 //! accumulated cycle by cycle (needs the closed-form IK of the nominal robot).

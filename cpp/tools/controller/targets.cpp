@@ -22,9 +22,23 @@ bool is_header(const std::string& line) {
          line.find("z_mm") != std::string::npos;
 }
 
-// Column positions: x, y, z, e1, e2, e3 (-1: absent), then j1.. (as many as the header names);
-// `pose_col` the pose column's (-1: none).
-std::vector<int> header_columns(const std::string& line, int no, int& pose_col) {
+// True for "j<digits>_deg" or "j<digits>_mm": a joint column; `index` its number.
+bool joint_column_name(const std::string& n, int& index) {
+  const std::size_t u = n.rfind('_');
+  if (n.size() < 4 || n[0] != 'j' || u == std::string::npos || u < 2) return false;
+  const std::string unit = n.substr(u + 1), digits = n.substr(1, u - 1);
+  if ((unit != "deg" && unit != "mm") || digits.size() > 3 ||
+      !std::all_of(digits.begin(), digits.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); }))
+    return false;
+  index = std::stoi(digits);
+  return true;
+}
+
+// Column positions: x, y, z, e1, e2, e3 (-1: absent), then j1.. (as many as the header names, each
+// _deg or _mm: `units` gets its factor to SI, checked against the robot's `expected` names when
+// given); `pose_col` the pose column's (-1: none).
+std::vector<int> header_columns(const std::string& line, int no, int& pose_col, const std::vector<std::string>& expected,
+                                std::vector<double>& units) {
   std::vector<std::string> names;
   std::stringstream hs(line);
   std::string tok;
@@ -52,19 +66,25 @@ std::vector<int> header_columns(const std::string& line, int no, int& pose_col) 
   for (int k = 0; k < 3; ++k) cols.push_back(col(eul[k]));
   if ((cols[3] < 0) != (cols[4] < 0) || (cols[3] < 0) != (cols[5] < 0))
     throw InputError(where + "e1_deg, e2_deg, e3_deg must come together");
+  units.clear();
   for (int k = 1; k <= kMaxJoints; ++k) {
-    const int c = col("j" + std::to_string(k) + "_deg");
-    if (c < 0) break;
-    cols.push_back(c);
+    const std::string j = "j" + std::to_string(k);
+    const int d = col(j + "_deg"), m = col(j + "_mm");
+    if (d >= 0 && m >= 0) throw InputError(where + "the header names both " + j + "_deg and " + j + "_mm");
+    if (d < 0 && m < 0) break;
+    const std::string name = d >= 0 ? j + "_deg" : j + "_mm";
+    if (static_cast<std::size_t>(k) <= expected.size() && expected[static_cast<std::size_t>(k - 1)] != name)
+      throw InputError(where + "column '" + name + "': joint " + std::to_string(k) + " of the robot is " +
+                       (d >= 0 ? "prismatic" : "a rotation") + ", its column is '" + expected[static_cast<std::size_t>(k - 1)] + "'");
+    cols.push_back(d >= 0 ? d : m);
+    units.push_back(d >= 0 ? M_PI / 180.0 : 1e-3);
   }
-  for (const auto& n : names)  // a j<k>_deg beyond the first gap: the joints must be j1..jn
-    if (n.size() > 5 && n[0] == 'j' && n.compare(n.size() - 4, 4, "_deg") == 0) {
-      const std::string digits = n.substr(1, n.size() - 5);
-      if (!digits.empty() && std::all_of(digits.begin(), digits.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); }) &&
-          (digits.size() > 2 || std::stoi(digits) > static_cast<int>(cols.size()) - 6))
-        throw InputError(where + "joint columns must be j1_deg..jn_deg without gaps (n <= " + std::to_string(kMaxJoints) +
-                         "), got '" + n + "'");
-    }
+  for (const auto& n : names) {  // a joint column beyond the first gap: the joints must be j1..jn
+    int k = 0;
+    if (joint_column_name(n, k) && k > static_cast<int>(units.size()))
+      throw InputError(where + "joint columns must be j1..jn (each _deg, or _mm for a prismatic joint) without gaps (n <= " +
+                       std::to_string(kMaxJoints) + "), got '" + n + "'");
+  }
   return cols;
 }
 
@@ -149,8 +169,8 @@ bool in_range(double x, double limit, const char* what, std::string& why) {
   return false;
 }
 
-bool parse_line(const std::string& raw, const std::vector<int>& cols, int pose_col, bool named, Target& t,
-                std::string& why) {
+bool parse_line(const std::string& raw, const std::vector<int>& cols, const std::vector<double>& units, int pose_col,
+                bool named, Target& t, std::string& why) {
   std::vector<double> v;
   if (!fields(raw, v, why)) return false;
   if (named && pose_col >= 0 && pose_col < static_cast<int>(v.size())) {
@@ -186,10 +206,14 @@ bool parse_line(const std::string& raw, const std::vector<int>& cols, int pose_c
     why = std::to_string(v.size()) + " values, the header names at least " + std::to_string(need + 1);
     return false;
   }
-  if (!within(0, 3, kMaxAbsMm, "position [mm]") || !within(3, cols.size(), kMaxAbsDeg, "angle [deg]")) return false;
+  if (!within(0, 3, kMaxAbsMm, "position [mm]") || !within(3, 6, kMaxAbsDeg, "angle [deg]")) return false;
   const std::size_t nj = cols.size() - 6;
+  for (std::size_t k = 0; k < nj; ++k) {
+    const bool mm = units[k] < 0.01;
+    if (!in_range(at(cols[6 + k]), mm ? kMaxAbsMm : kMaxAbsDeg, mm ? "joint [mm]" : "angle [deg]", why)) return false;
+  }
   t.q_seed.resize(static_cast<Eigen::Index>(nj));
-  for (std::size_t k = 0; k < nj; ++k) t.q_seed[static_cast<Eigen::Index>(k)] = at(cols[6 + k]) * M_PI / 180.0;
+  for (std::size_t k = 0; k < nj; ++k) t.q_seed[static_cast<Eigen::Index>(k)] = at(cols[6 + k]) * units[k];
   t.has_orientation = cols[3] >= 0;
   const bool e = t.has_orientation;
   t.T = comau::pos_to_transform({at(cols[0]), at(cols[1]), at(cols[2]), e ? at(cols[3]) : 0.0, e ? at(cols[4]) : 0.0,
@@ -208,7 +232,7 @@ bool TargetReader::next(Target& t, BadLine& bad) {
     if (b == std::string::npos || line[b] == '#') continue;
     if (!any_ && !header_seen_ && std::isalpha(static_cast<unsigned char>(line[b])) && is_header(line)) {
       header_seen_ = named_ = true;  // pick the columns by name, e.g. a measurement CSV
-      cols_ = header_columns(line, no_, pose_col_);
+      cols_ = header_columns(line, no_, pose_col_, joint_columns_, joint_units_);
       continue;
     }
     any_ = true;
@@ -216,15 +240,15 @@ bool TargetReader::next(Target& t, BadLine& bad) {
     t.line = no_;
     t.pose = ++ordinal_;
     std::string why;
-    if (!parse_line(line, cols_, pose_col_, named_, t, why)) bad = {no_, why.size() > 200 ? why.substr(0, 200) + "..." : why};
+    if (!parse_line(line, cols_, joint_units_, pose_col_, named_, t, why)) bad = {no_, why.size() > 200 ? why.substr(0, 200) + "..." : why};
     return true;
   }
   return false;
 }
 
-TargetFile read_targets(std::istream& in) {
+TargetFile read_targets(std::istream& in, std::vector<std::string> joint_columns) {
   TargetFile out;
-  TargetReader r(in);
+  TargetReader r(in, std::move(joint_columns));
   Target t;
   BadLine bad;
   while (r.next(t, bad)) {

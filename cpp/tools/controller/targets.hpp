@@ -14,7 +14,7 @@ struct Target {
   long long pose = 0;                   //!< the pose column's value, else the n-th data line (1, 2, ...)
   Transform T = Transform::Identity();  //!< target TCP pose in the target frame [m]
   bool has_orientation = false;         //!< the line gave e1..e3 (else the orientation rule applies)
-  JointVector q_seed;                   //!< the line's j1_deg..jn_deg [rad] (the IK seed); empty: none
+  JointVector q_seed;                   //!< the line's j1_deg/j1_mm..jn [rad, m] (the IK seed); empty: none
 };
 
 //! A line that was skipped, and why.
@@ -30,10 +30,13 @@ struct TargetFile {
 
 //! Reads targets one line at a time (a stream: memory independent of their number): bare lines
 //! x,y,z[,e1,e2,e3] [mm, ZYZ deg], or a CSV whose header names x_mm,y_mm,z_mm (and optionally
-//! e1_deg,e2_deg,e3_deg and j1_deg..jn_deg) in any order; '#' lines are comments.
+//! e1_deg,e2_deg,e3_deg and the joints j1..jn, j<i>_deg for a rotation and j<i>_mm for a
+//! translation) in any order; '#' lines are comments. With the robot's `joint_columns`
+//! (RobotModel::joint_columns) a joint column of the other unit is refused by name.
 class TargetReader {
  public:
-  explicit TargetReader(std::istream& in) : in_(in) {}
+  explicit TargetReader(std::istream& in, std::vector<std::string> joint_columns = {})
+      : in_(in), joint_columns_(std::move(joint_columns)) {}
   //! The next target; false at the end. A bad line fills `bad` and returns true with
   //! bad.line != 0 (the caller skips it). \throws InputError for a header that lacks
   //! x_mm/y_mm/z_mm, names a column twice, or splits a group of columns.
@@ -41,6 +44,8 @@ class TargetReader {
 
  private:
   std::istream& in_;
+  std::vector<std::string> joint_columns_;  // the robot's (empty: either unit accepted)
+  std::vector<double> joint_units_;         // per joint column read: file unit -> SI
   int no_ = 0;
   bool header_seen_ = false, any_ = false;
   std::vector<int> cols_;  // x, y, z, e1, e2, e3 (-1: absent), then the joints
@@ -50,6 +55,6 @@ class TargetReader {
 };
 
 //! Every target of a stream (tests, small files).
-TargetFile read_targets(std::istream& in);
+TargetFile read_targets(std::istream& in, std::vector<std::string> joint_columns = {});
 
 }  // namespace elmcal::controller

@@ -121,7 +121,7 @@ def cmd_calibrate(args) -> int:
         emit(rep)
         return 0
     print(_calibration_text(robot.name, rep, args, cal))
-    print(_ranges_text(robot, data["joints_deg"]))
+    print(_ranges_text(robot, data["joints"]))
     if args.urdf:
         print(f"  the URDF: {_urdf_note(rep, args, kin).split(': ', 1)[1]}")
     print(f"wrote {args.output}" + (f" and {args.urdf}" if args.urdf else "")
@@ -184,23 +184,28 @@ def cmd_report(args) -> int:
     return 0
 
 
-def _ranges_text(robot, joints_deg) -> str:
+def _ranges_text(robot, joints) -> str:
     """The joint ranges the poses measured, each against what the joint can do (its limits, at most
     one turn): a calibration is validated where it was measured, and carried beyond only as far as
     its blocked folds say (joint-series coverage is in the file and in evaluate)."""
     import numpy as np
 
-    Q = np.asarray(joints_deg, float)
-    lo, hi = np.degrees(robot.lower_limits), np.degrees(robot.upper_limits)
+    from .. import measurements as M
+
+    units = M.joint_units(robot)
+    Q = M.to_file_units(joints, units)
+    lo, hi = M.to_file_units(robot.lower_limits, units), M.to_file_units(robot.upper_limits, units)
     parts = []
     for j, name in enumerate(robot.joint_names):
         span = float(Q[:, j].max() - Q[:, j].min())
         turn = 360.0 if robot.joint(j).type != core.JointType.prismatic else np.inf
         can = float(min(hi[j] - lo[j], turn)) if np.isfinite(hi[j] - lo[j]) else turn
-        parts.append(f"{name} {Q[:, j].min():.0f}..{Q[:, j].max():.0f} ({100.0 * min(span / can, 1.0):.0f} %)")
+        unit = "" if units[j] == "deg" else " mm"
+        parts.append(f"{name} {Q[:, j].min():.0f}..{Q[:, j].max():.0f}{unit} ({100.0 * min(span / can, 1.0):.0f} %)")
     rows = ["    " + "   ".join(f"{p:<34}" for p in parts[i:i + 3]).rstrip() for i in range(0, len(parts), 3)]
-    return "\n".join(["  measured joint ranges [deg] (share of each joint's range, at most a turn); beyond them the "
-                      "calibration extrapolates (evaluate on poses measured there):"] + rows)
+    unit_text = "deg, mm for a prismatic joint" if "mm" in units else "deg"
+    return "\n".join([f"  measured joint ranges [{unit_text}] (share of each joint's range, at most a turn); beyond them "
+                      "the calibration extrapolates (evaluate on poses measured there):"] + rows)
 
 
 def _calibration_text(robot_name, rep, args, cal) -> str:

@@ -132,15 +132,12 @@ def _pool(args, cell, show):
 
     if args.pool:
         d = M.read(args.pool)
-        M.require(d, "joints_deg", args.pool, "the pool's joint configurations")
-        if d["joints_deg"].shape[1] != cell.robot.dof:
-            raise InputError(f"{args.pool}: {d['joints_deg'].shape[1]} joint columns, but '{cell.robot.name}' has "
-                             f"{cell.robot.dof} joints")
+        Q = M.joints_for(d, cell.robot, args.pool, "the pool's joint configurations")
         # the checks calibrate makes of the same columns: radians labelled _deg, joints beyond the limits, and
         # enough distinct configurations for the plan asked for (calibrate would refuse the plan otherwise)
-        plausibility.check_joints(cell.robot, d["joints_deg"], args.pool)
-        plausibility.check_distinct(d["joints_deg"], args.pool, need=max(12, args.poses or 0), what="the plan")
-        Q, ids = np.radians(d["joints_deg"]), np.asarray(d["pose"])
+        plausibility.check_joints(cell.robot, Q, args.pool)
+        plausibility.check_distinct(Q, args.pool, need=max(12, args.poses or 0), what="the plan")
+        ids = np.asarray(d["pose"])
         keep = safe(Q)
         if not keep.all():
             print(f"plan: {int((~keep).sum())} of {len(Q)} pool poses left out: {counts['floor']} below the floor, "

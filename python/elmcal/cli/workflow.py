@@ -145,7 +145,7 @@ def cmd_simulate(args) -> int:
     twin = _twin(args, cell)
     with progress(args, "simulate") as show:
         d = simulation.simulate(cell, twin, args.poses, args.box, seed=args.seed, dropout=args.dropout, progress=show)
-    M.write(args.output, joints_deg=d["joints_deg"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
+    M.write(args.output, joints=d["joints"], joint_units=d["joint_units"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
             measured_mm=d["measured_mm"],
             comments=[f"elmcal simulate: robot {args.robot}, twin {args.twin} (seed {args.twin_seed}), "
                       f"uframe {','.join(f'{v:g}' for v in args.uframe)}, cnfg '{args.cnfg}'",
@@ -259,7 +259,7 @@ def _target_hints(data, cal, out, args) -> None:
         print(f"warning: {len(clamped)} target(s) clamped at {args.max_correction:g} mm: they needed up to {need.max():.3g} mm (pose "
               + ", ".join(str(data["pose"][i]) for i in clamped[:10]) + (" ..." if len(clamped) > 10 else "")
               + "); --max-correction MM raises the bound where the calibration is trusted that far", file=sys.stderr)
-    if cal.dof > 6 and data.get("joints_deg") is None:
+    if cal.dof > 6 and data.get("joints") is None:
         print(f"warning: a {cal.dof}-joint arm and targets without joints: each starts from the calibration's nearest "
               "measured configuration (then the last command), which decides the arm's pose; give the program's "
               "joints (j1_deg..) as seeds to keep its configuration", file=sys.stderr)
@@ -275,7 +275,8 @@ def cmd_compensate(args) -> int:
     if not ok.any():
         raise InputError(f"{args.targets}: no target could be compensated ({counts}); nothing written")
     frame = "measurement frame" if cal.cell.targets_in_measurement_frame else "user frame"
-    M.write_commands(args.output, pose=data["pose"], status=out["status"], joints_deg=out["joints_deg"],
+    M.write_commands(args.output, pose=data["pose"], status=out["status"], joints=out["joints"],
+                     joint_units=out["joint_units"],
                      xyz_mm=out["xyz_mm"], orientation_deg=out["orientation_deg"], outside=out["outside"],
                      comments=[f"elmcal compensate: calibration {args.model} ({cal.kind}); targets {args.targets} in "
                                f"the {frame}; x_mm.. e*_deg are the nominal controller's commanded TCP pose there",
@@ -377,15 +378,16 @@ def cmd_export(args) -> int:
             uf = [round(float(v), 6) + 0.0 for v in comau.transform_to_pos(cal.T_base_targets)]
             if abs(uf[4]) < 1e-9:  # a turn about z alone: written as the last angle, like the thesis's POS(0,0,0,0,0,30,'')
                 uf[3], uf[5] = 0.0, round(uf[3] + uf[5], 6) + 0.0
-        pdl2.export_pdl(args.output, args.name, out["xyz_mm"], out["joints_deg"], out["orientation_deg"],
+        pdl2.export_pdl(args.output, args.name, out["xyz_mm"], np.degrees(out["joints"]), out["orientation_deg"],
                         cal.cell.cnfg, uf)
         what = "compensated POS and JNTP (PDL2)"
     elif fmt == "urscript":
-        programs.write_urscript(args.output, args.name, out["joints_deg"], "compensated",
+        programs.write_urscript(args.output, args.name, np.degrees(out["joints"]), "compensated",
                                 comments=[f"elmcal export: robot {robot}, calibration {args.model}"])
         what = "compensated joints (URScript movej)"
     else:
-        M.write_commands(args.output, pose=data["pose"], status=out["status"], joints_deg=out["joints_deg"],
+        M.write_commands(args.output, pose=data["pose"], status=out["status"], joints=out["joints"],
+                     joint_units=out["joint_units"],
                          xyz_mm=out["xyz_mm"], orientation_deg=out["orientation_deg"])
         what = "compensated commands (joint CSV)"
     if args.json:

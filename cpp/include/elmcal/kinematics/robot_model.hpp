@@ -90,6 +90,11 @@ class RobotModel {
   //! The segment of actuated joint i (0-based).
   const Segment& joint(int i) const;
   std::vector<std::string> joint_names() const;
+  //! The column names of the joints in elmcal's files, units in the names: "j1_deg" for a rotation,
+  //! "j1_mm" for a translation (a prismatic joint).
+  std::vector<std::string> joint_columns() const;
+  //! Per joint, the factor from its file unit (deg or mm) to SI (rad or m).
+  VectorX joint_file_units() const;
   VectorX lower_limits() const;  //!< [rad or m], -inf where none
   VectorX upper_limits() const;  //!< [rad or m], +inf where none
   //! True when every q_i lies within its limits (with `tol`).
