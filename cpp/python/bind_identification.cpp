@@ -54,8 +54,10 @@ void bind_identification(py::module_& m) {
       .def_readwrite("max_std_rad", &IdentificationOptions::max_std_rad)
       .def_readwrite("max_abs_length_m", &IdentificationOptions::max_abs_length_m)
       .def_readwrite("max_abs_angle_rad", &IdentificationOptions::max_abs_angle_rad)
+      .def_readwrite("max_abs_scale", &IdentificationOptions::max_abs_scale)
       .def_readwrite("prior_length_m", &IdentificationOptions::prior_length_m)
-      .def_readwrite("prior_angle_rad", &IdentificationOptions::prior_angle_rad);
+      .def_readwrite("prior_angle_rad", &IdentificationOptions::prior_angle_rad)
+      .def_readwrite("prior_scale", &IdentificationOptions::prior_scale);
   py::class_<IdentificationResult>(m, "IdentificationResult")
       .def_readonly("calibrated", &IdentificationResult::calibrated)
       .def_property_readonly("T_meas_base", [](const IdentificationResult& r) -> Eigen::Matrix4d { return r.T_meas_base.matrix(); })

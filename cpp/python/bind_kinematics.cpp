@@ -30,24 +30,27 @@ void bind_robot_model(py::module_& m) {
       .def_readonly("lower", &Segment::lower)
       .def_readonly("upper", &Segment::upper)
       .def_readonly("zero_offset", &Segment::zero_offset)
+      .def_readonly("scale", &Segment::scale)
       .def_readonly("q_index", &Segment::q_index)
       .def("__repr__", [](const Segment& s) { return "<Segment " + s.joint_name + " -> " + s.child_link + ">"; });
 
   py::class_<JointPerturbation>(m, "JointPerturbation")
-      .def(py::init([](Vector3 xyz, Vector3 rpy, double zero, double len) {
+      .def(py::init([](Vector3 xyz, Vector3 rpy, double zero, double len, double scale) {
              JointPerturbation p;
              p.origin_xyz_m = xyz;
              p.origin_rpy_rad = rpy;
              p.zero_offset = zero;
              p.length_m = len;
+             p.scale = scale;
              return p;
            }),
            py::arg("origin_xyz_m") = Vector3::Zero(), py::arg("origin_rpy_rad") = Vector3::Zero(),
-           py::arg("zero_offset") = 0.0, py::arg("length_m") = 0.0)
+           py::arg("zero_offset") = 0.0, py::arg("length_m") = 0.0, py::arg("scale") = 0.0)
       .def_readwrite("origin_xyz_m", &JointPerturbation::origin_xyz_m)
       .def_readwrite("origin_rpy_rad", &JointPerturbation::origin_rpy_rad)
       .def_readwrite("zero_offset", &JointPerturbation::zero_offset)
-      .def_readwrite("length_m", &JointPerturbation::length_m);
+      .def_readwrite("length_m", &JointPerturbation::length_m)
+      .def_readwrite("scale", &JointPerturbation::scale);
 
   py::class_<GeometricPerturbation>(m, "GeometricPerturbation")
       .def(py::init<>())

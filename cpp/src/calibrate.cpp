@@ -459,7 +459,10 @@ std::vector<CvFold> make_folds(const RobotModel& nominal, const Eigen::Ref<const
     folds.insert(folds.end(), b.begin(), b.end());
   }
   const IdentificationOptions& io = o.identification;
-  const long n_par = static_cast<long>(Q.cols()) * (6 * io.joint_origins + io.zero_offsets) + 6 * io.base + 3 * io.tool_point;
+  long prismatic = 0;
+  for (int j = 0; j < nominal.dof(); ++j) prismatic += nominal.joint(j).type == JointType::Prismatic;
+  const long n_par = static_cast<long>(Q.cols()) * (6 * io.joint_origins + io.zero_offsets) + prismatic * io.zero_offsets +
+                     6 * io.base + 3 * io.tool_point;
   const std::size_t min_train = static_cast<std::size_t>(std::max<long>(12, (n_par + 3 + 2) / 3));
   folds.erase(std::remove_if(folds.begin(), folds.end(), [&](const CvFold& f) { return f.train.size() < min_train; }),
               folds.end());

@@ -146,6 +146,14 @@ std::string calibrated_urdf(const Calibration& cal, const std::string& note) {
   std::string urdf = cal.nominal().urdf();
   const auto& nominal = cal.nominal().segments();
   const auto& calibrated = cal.chain().segments();
+  std::string lost;  // what a URDF cannot hold: a prismatic joint's scale
+  for (const Segment& s : calibrated)
+    if (s.scale != 0.0) {
+      std::ostringstream os;
+      os.precision(4);
+      os << (lost.empty() ? "" : ", ") << s.joint_name << " scale " << s.scale * 1e6 << " ppm";
+      lost += os.str();
+    }
   for (std::size_t k = 0; k < calibrated.size(); ++k) {
     const Segment& s = calibrated[k];
     const Segment& n = nominal[k];
@@ -157,8 +165,11 @@ std::string calibrated_urdf(const Calibration& cal, const std::string& note) {
     if (T.isApprox(n.T_parent_joint, 0.0) && n.zero_offset == 0.0) continue;  // unchanged
     urdf = set_origin(std::move(urdf), s.joint_name, T);
   }
-  if (!note.empty()) {  // after the XML declaration, if any; "--" may not appear in a comment
-    std::string text = note;
+  const std::string full = lost.empty() ? note
+                                        : note + (note.empty() ? "" : "; ") + "not in this URDF (it has no joint scale; " +
+                                              "the calibration file carries it): " + lost;
+  if (!full.empty()) {  // after the XML declaration, if any; "--" may not appear in a comment
+    std::string text = full;
     for (std::size_t at; (at = text.find("--")) != std::string::npos;) text.replace(at, 2, "- -");
     std::size_t pos = 0;
     if (urdf.compare(0, 5, "<?xml") == 0) pos = urdf.find("?>") == std::string::npos ? 0 : urdf.find("?>") + 2;

@@ -20,7 +20,7 @@ RobotModel calibrated_chain(const RobotModel& nominal, const std::vector<ParamEs
   GeometricPerturbation g;
   const auto names = nominal.joint_names();
   static const std::map<std::string, int> kinds = {{"origin_x", 0}, {"origin_y", 1}, {"origin_z", 2}, {"origin_rx", 3},
-                                                   {"origin_ry", 4}, {"origin_rz", 5}, {"zero", 6}};
+                                                   {"origin_ry", 4}, {"origin_rz", 5}, {"zero", 6}, {"scale", 7}};
   for (const auto& p : params) {
     if (!p.identified || p.value == 0.0) continue;
     const auto dot = p.name.rfind('.');
@@ -29,11 +29,12 @@ RobotModel calibrated_chain(const RobotModel& nominal, const std::vector<ParamEs
     const auto k = dot == std::string::npos ? kinds.end() : kinds.find(p.name.substr(dot + 1));
     if (k == kinds.end() || std::find(names.begin(), names.end(), head) == names.end())
       throw InputError("kinematic parameter '" + p.name + "' names no joint of '" + nominal.name() +
-                       "' (expected <joint>.origin_x|y|z|rx|ry|rz or <joint>.zero)");
+                       "' (expected <joint>.origin_x|y|z|rx|ry|rz, <joint>.zero or a prismatic <joint>.scale)");
     auto& jp = g.joints[head];
     if (k->second < 3) jp.origin_xyz_m[k->second] += p.value;
     else if (k->second < 6) jp.origin_rpy_rad[k->second - 3] += p.value;
-    else jp.zero_offset += p.value;
+    else if (k->second == 6) jp.zero_offset += p.value;
+    else jp.scale += p.value;
   }
   return nominal.perturbed(g);
 }

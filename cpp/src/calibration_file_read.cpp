@@ -123,9 +123,9 @@ std::vector<ParamEstimate> read_parameters(const Reader& r, const json& params) 
     const json& q = params[i];
     ParamEstimate e;
     e.name = r.str(r.at(q, "name", w), w + ".name");
-    e.unit = q.contains("value_rad") ? "rad" : q.contains("value_m") ? "m"
+    e.unit = q.contains("value_rad") ? "rad" : q.contains("value_m") ? "m" : q.contains("value_ratio") ? "ratio"
              : q.contains("unit") ? r.str(q["unit"], w + ".unit") : "m";
-    if (e.unit != "m" && e.unit != "rad") r.fail(w + ".unit", "'" + e.unit + "' is not m or rad");
+    if (e.unit != "m" && e.unit != "rad" && e.unit != "ratio") r.fail(w + ".unit", "'" + e.unit + "' is not m, rad or ratio");
     const bool keyed = q.contains("value_" + e.unit);
     const std::string vk = keyed ? "value_" + e.unit : "value", sk = keyed ? "std_" + e.unit : "std";
     e.value = r.num(r.at(q, vk, w), w + "." + vk);

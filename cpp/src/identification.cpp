@@ -51,6 +51,8 @@ struct Model {
         else jp.origin_rpy_rad[kd - static_cast<int>(ParamKind::ORX)] += v;
       } else if (pr.kind == ParamKind::Zero) {
         g.joints[pr.joint].zero_offset += v;
+      } else if (pr.kind == ParamKind::Scale) {
+        g.joints[pr.joint].scale += v;
       } else if (pr.kind <= ParamKind::BZ) {
         bt[kd - static_cast<int>(ParamKind::BX)] = v;
       } else if (pr.kind <= ParamKind::BRZ) {
@@ -87,8 +89,9 @@ std::vector<Param> make_params(const RobotModel& m, const IdentificationOptions&
       for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_" + ax[a], kind_at(ParamKind::OX, a), j, "m", seg});
       for (int a = 0; a < 3; ++a) ps.push_back({j + ".origin_r" + ax[a], kind_at(ParamKind::ORX, a), j, "rad", seg});
     }
-    if (o.zero_offsets)
-      ps.push_back({j + ".zero", ParamKind::Zero, j, m.joint(i).type == JointType::Prismatic ? "m" : "rad", seg});
+    const bool prismatic = m.joint(i).type == JointType::Prismatic;
+    if (o.zero_offsets) ps.push_back({j + ".zero", ParamKind::Zero, j, prismatic ? "m" : "rad", seg});
+    if (o.zero_offsets && prismatic) ps.push_back({j + ".scale", ParamKind::Scale, j, "ratio", seg});
   }
   if (o.base) {
     for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.") + ax[a], kind_at(ParamKind::BX, a), "", "m"});
@@ -206,7 +209,7 @@ std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params
   // machine and for any rounding of the joint values, not by their last bits).
   auto preference = [&](int k) {
     const ParamKind kd = params[static_cast<std::size_t>(k)].kind;
-    return 1.0 + 1e-6 * (detail::is_tool_kind(kd) ? 4 : kd == ParamKind::Zero ? 3 : kd <= ParamKind::OZ ? 2
+    return 1.0 + 1e-6 * (detail::is_tool_kind(kd) ? 4 : kd == ParamKind::Zero || kd == ParamKind::Scale ? 3 : kd <= ParamKind::OZ ? 2
                          : detail::is_joint_kind(kd) ? 1 : 0) +
            1e-9 * static_cast<double>(n_par - k) / static_cast<double>(n_par);
   };
@@ -405,6 +408,14 @@ struct DropRules {
     return std::abs(pe.value) / std::max(pe.std, 1e-300);
   }
   bool joint_param(int k) const { return detail::is_joint_kind(params[static_cast<std::size_t>(k)].kind); }
+  // A value of `unit` as the messages show it: deg, mm or ppm.
+  static double shown(double v, const std::string& unit) {
+    return unit == "rad" ? v * 180.0 / M_PI : unit == "ratio" ? v * 1e6 : v * 1e3;
+  }
+  static const char* shown_unit(const std::string& unit) { return unit == "rad" ? " deg" : unit == "ratio" ? " ppm" : " mm"; }
+  double physical_range(const std::string& unit) const {
+    return unit == "rad" ? o.max_abs_angle_rad : unit == "ratio" ? o.max_abs_scale : o.max_abs_length_m;
+  }
   const ParamEstimate& est(int k) const { return res.params[static_cast<std::size_t>(k)]; }
 
   // Correlated beyond max_abs_correlation with another: a joint parameter goes before the
@@ -433,16 +444,15 @@ struct DropRules {
     for (int k : ident) {
       if (!joint_param(k)) continue;
       const ParamEstimate& pe = est(k);
-      const bool rad = pe.unit == "rad";
-      const double r = std::abs(pe.value) / (rad ? o.max_abs_angle_rad : o.max_abs_length_m);
+      const double r = std::abs(pe.value) / physical_range(pe.unit);
       if (r <= beyond) continue;
       beyond = r;
       worst = k;
       os.str("");
       os.precision(4);
-      os << "beyond its physical range: " << (rad ? pe.value * 180.0 / M_PI : pe.value * 1e3) << (rad ? " deg" : " mm")
-         << " where a calibration corrects at most " << (rad ? o.max_abs_angle_rad * 180.0 / M_PI : o.max_abs_length_m * 1e3)
-         << (rad ? " deg" : " mm") << " (the fit took another error for it)";
+      os << "beyond its physical range: " << shown(pe.value, pe.unit) << shown_unit(pe.unit)
+         << " where a calibration corrects at most " << shown(physical_range(pe.unit), pe.unit) << shown_unit(pe.unit)
+         << " (the fit took another error for it)";
     }
     return worst;
   }
@@ -453,6 +463,7 @@ struct DropRules {
     for (int k : ident) {
       if (!joint_param(k) || registration_like[static_cast<std::size_t>(k)]) continue;
       const ParamEstimate& pe = est(k);
+      if (pe.unit == "ratio") continue;  // no absolute bound on a scale's standard error
       const bool rad = pe.unit == "rad";
       const double bound = rad ? o.max_std_rad : o.max_std_m;
       if (pe.std <= over * bound) continue;
@@ -474,11 +485,10 @@ struct DropRules {
       smallest = t_ratio(k);
       worst = k;
       const ParamEstimate& pe = est(k);
-      const bool rad = pe.unit == "rad";
       os.str("");
       os.precision(3);
-      os << "does not lower the predicted error: " << (rad ? pe.value * 180.0 / M_PI : pe.value * 1e3) << " +- "
-         << (rad ? pe.std * 180.0 / M_PI : pe.std * 1e3) << (rad ? " deg" : " mm") << " (t = " << smallest
+      os << "does not lower the predicted error: " << shown(pe.value, pe.unit) << " +- " << shown(pe.std, pe.unit)
+         << shown_unit(pe.unit) << " (t = " << smallest
          << " < " << o.min_t_ratio << ")";
     }
     return worst;

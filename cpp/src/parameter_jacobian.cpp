@@ -19,7 +19,7 @@ bool parse_param(const RobotModel& chain, const std::string& name, ParamKind& ki
   static const std::map<std::string, ParamKind> joint_kinds = {
       {"origin_x", ParamKind::OX},   {"origin_y", ParamKind::OY},   {"origin_z", ParamKind::OZ},
       {"origin_rx", ParamKind::ORX}, {"origin_ry", ParamKind::ORY}, {"origin_rz", ParamKind::ORZ},
-      {"zero", ParamKind::Zero}};
+      {"zero", ParamKind::Zero},         {"scale", ParamKind::Scale}};
   static const std::map<std::string, ParamKind> other = {
       {"base.x", ParamKind::BX},   {"base.y", ParamKind::BY},   {"base.z", ParamKind::BZ},
       {"base.rx", ParamKind::BRX}, {"base.ry", ParamKind::BRY}, {"base.rz", ParamKind::BRZ},
@@ -69,7 +69,7 @@ void ParamJacobian::pose(const double* q, const Vector3& p_tip, Vector3& p,
     R_joint_[s] = T.linear();
     o_joint_[s] = T.translation();
     if (sg.q_index >= 0) {
-      const double v = q[sg.q_index] + sg.zero_offset;
+      const double v = (1.0 + sg.scale) * q[sg.q_index] + sg.zero_offset;
       if (sg.type == JointType::Prismatic) T.translation() += T.linear() * (sg.axis * v);
       else T.linear() = T.linear() * Eigen::AngleAxisd(v, sg.axis).toRotationMatrix();
     }
@@ -106,6 +106,9 @@ void ParamJacobian::pose(const double* q, const Vector3& p_tip, Vector3& p,
         d = segs[s].type == JointType::Prismatic ? a : Vector3(a.cross(pc - o_joint_[s]));
         break;
       }
+      case ParamKind::Scale:  // a prismatic joint's (1 + scale) q: along the axis, q times
+        d = (R_joint_[s] * segs[s].axis) * q[segs[s].q_index];
+        break;
       case ParamKind::TX:
       case ParamKind::TY:
       case ParamKind::TZ:

@@ -11,9 +11,9 @@
 namespace elmcal::detail {
 
 //! What a kinematic parameter changes (identification.hpp's names: <joint>.origin_x .. tool.z, base.*).
-enum class ParamKind { OX, OY, OZ, ORX, ORY, ORZ, Zero, BX, BY, BZ, BRX, BRY, BRZ, TX, TY, TZ };
+enum class ParamKind { OX, OY, OZ, ORX, ORY, ORZ, Zero, Scale, BX, BY, BZ, BRX, BRY, BRZ, TX, TY, TZ };
 
-inline bool is_joint_kind(ParamKind k) noexcept { return k <= ParamKind::Zero; }
+inline bool is_joint_kind(ParamKind k) noexcept { return k <= ParamKind::Scale; }
 inline bool is_base_kind(ParamKind k) noexcept { return k >= ParamKind::BX && k <= ParamKind::BRZ; }
 inline bool is_tool_kind(ParamKind k) noexcept { return k >= ParamKind::TX; }
 

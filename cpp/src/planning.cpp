@@ -288,6 +288,18 @@ MatrixX scaled_columns(const IdentificationJacobian& ij, Eigen::VectorXd& scale)
   return Js;
 }
 
+// The planner's typical deviation of a parameter of `unit` (m, rad, ratio), and a value as messages show it.
+double prior(const IdentificationOptions& io, const std::string& unit) {
+  return unit == "rad" ? io.prior_angle_rad : unit == "ratio" ? io.prior_scale : io.prior_length_m;
+}
+std::string shown(double v, const std::string& unit) {
+  std::ostringstream os;
+  os.precision(3);
+  os << (unit == "rad" ? v * 180.0 / M_PI : unit == "ratio" ? v * 1e6 : v * 1e3)
+     << (unit == "rad" ? " deg" : unit == "ratio" ? " ppm" : " mm");
+  return os.str();
+}
+
 // identify()'s rule before measuring: a parameter is kept when it would lower the predicted error, its
 // t-ratio above min_t_ratio, with a typical deviation (prior_length_m, prior_angle_rad) for its value
 // and the standard error predicted from n poses like the pool's; one whose correlation with another
@@ -305,7 +317,7 @@ void screen_by_bounds(IdentificationJacobian& ij, const PlanOptions& o, int n) {
     auto ratio = [&](Eigen::Index c, double& std_si) {
       const ParamEstimate& pe = ij.params[static_cast<std::size_t>(ij.identified[static_cast<std::size_t>(c)])];
       std_si = o.noise_m * std::sqrt(std::max(0.0, Winv(c, c)) / n) / scale[c];
-      return std_si * io.min_t_ratio / (pe.unit == "rad" ? io.prior_angle_rad : io.prior_length_m);
+      return std_si * io.min_t_ratio / prior(io, pe.unit);
     };
     Eigen::Index worst = -1;
     double worst_ratio = 1.0, std_si = 0;
@@ -317,10 +329,9 @@ void screen_by_bounds(IdentificationJacobian& ij, const PlanOptions& o, int n) {
       if (q > worst_ratio) worst = c, worst_ratio = q, std_si = sd;
     }
     if (worst >= 0) {
-      const bool rad = ij.params[static_cast<std::size_t>(ij.identified[static_cast<std::size_t>(worst)])].unit == "rad";
+      const std::string& unit = ij.params[static_cast<std::size_t>(ij.identified[static_cast<std::size_t>(worst)])].unit;
       why << "would not lower the predicted error from " << n << " such poses: predicted standard error "
-          << (rad ? std_si * 180.0 / M_PI : std_si * 1e3) << (rad ? " deg" : " mm") << " against a typical deviation of "
-          << (rad ? io.prior_angle_rad * 180.0 / M_PI : io.prior_length_m * 1e3) << (rad ? " deg" : " mm")
+          << shown(std_si, unit) << " against a typical deviation of " << shown(prior(io, unit), unit)
           << " (t = " << io.min_t_ratio / worst_ratio << " < " << io.min_t_ratio << ")";
     } else {
       double top = io.max_abs_correlation;

@@ -117,6 +117,11 @@ RobotModel RobotModel::perturbed(const GeometricPerturbation& p) const {
         throw InputError("cannot give a zero offset to fixed joint '" + name + "'");
       seg->zero_offset += d.zero_offset;
     }
+    if (d.scale != 0.0) {
+      if (seg->type != JointType::Prismatic)
+        throw InputError("cannot give a scale to joint '" + name + "': a scale error is a prismatic joint's");
+      seg->scale += d.scale;
+    }
   }
   return m;
 }
@@ -133,7 +138,7 @@ void RobotModel::check_q(const Eigen::Ref<const VectorX>& q) const {
 
 namespace {
 inline void apply_motion(const Segment& s, double q, Transform& T) noexcept {
-  const double v = q + s.zero_offset;
+  const double v = (1.0 + s.scale) * q + s.zero_offset;
   if (s.type == JointType::Prismatic)
     T.translation() += T.linear() * (s.axis * v);
   else
@@ -190,7 +195,7 @@ void RobotModel::jacobian(const Eigen::Ref<const VectorX>& q, Eigen::Ref<Matrix6
     if (s.q_index >= 0) {
       const Vector3 a = T.linear() * s.axis;  // world axis (the motion does not change it)
       if (s.type == JointType::Prismatic) {
-        J.block<3, 1>(0, s.q_index) = a;
+        J.block<3, 1>(0, s.q_index) = (1.0 + s.scale) * a;
         J.block<3, 1>(3, s.q_index).setZero();
       } else {
         J.block<3, 1>(0, s.q_index) = T.translation();  // joint point, finished below
@@ -230,7 +235,7 @@ KDL::Chain RobotModel::kdl_chain(bool with_tool) const {
       Transform off = Transform::Identity();
       apply_motion(s, 0.0, off);
       chain.addSegment(
-          KDL::Segment(s.child_link, KDL::Joint(s.joint_name, F.p, axis, t), F * to_kdl(off)));
+          KDL::Segment(s.child_link, KDL::Joint(s.joint_name, F.p, axis, t, 1.0 + s.scale), F * to_kdl(off)));
     }
   }
   if (with_tool)

@@ -93,6 +93,9 @@ class Segment:
     def q_index(self) -> int:
         ...
     @property
+    def scale(self) -> float:
+        ...
+    @property
     def type(self) -> JointType:
         ...
     @property
@@ -102,7 +105,7 @@ class Segment:
     def zero_offset(self) -> float:
         ...
 class JointPerturbation:
-    def __init__(self, origin_xyz_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., origin_rpy_rad: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., zero_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0, length_m: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> None:
+    def __init__(self, origin_xyz_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., origin_rpy_rad: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., zero_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0, length_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, scale: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> None:
         ...
     @property
     def length_m(self) -> float:
@@ -121,6 +124,12 @@ class JointPerturbation:
         ...
     @origin_xyz_m.setter
     def origin_xyz_m(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"]) -> None:
+        ...
+    @property
+    def scale(self) -> float:
+        ...
+    @scale.setter
+    def scale(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def zero_offset(self) -> float:
@@ -827,6 +836,12 @@ class IdentificationOptions:
     def max_abs_length_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
+    def max_abs_scale(self) -> float:
+        ...
+    @max_abs_scale.setter
+    def max_abs_scale(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
     def max_iterations(self) -> int:
         ...
     @max_iterations.setter
@@ -867,6 +882,12 @@ class IdentificationOptions:
         ...
     @prior_length_m.setter
     def prior_length_m(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def prior_scale(self) -> float:
+        ...
+    @prior_scale.setter
+    def prior_scale(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def rank_tol(self) -> float:

@@ -120,10 +120,14 @@ def report_of(cal) -> dict:
     return json.loads(cal.report_json)
 
 
+#: A kinematic parameter's SI unit -> (factor, the unit reports show): m -> mm, rad -> deg, a prismatic
+#: joint's scale (ratio) -> ppm.
+SHOWN_UNITS = {"m": (1000.0, "mm"), "rad": (180.0 / np.pi, "deg"), "ratio": (1e6, "ppm")}
+
+
 def parameter_dict(p) -> dict:
-    """A kinematic parameter for reports: value and standard error in mm or degrees (the key says)."""
-    mm = p.unit == "m"
-    f, u = (1000.0, "mm") if mm else (180.0 / np.pi, "deg")
+    """A kinematic parameter for reports: value and standard error in mm, degrees or ppm (the key says)."""
+    f, u = SHOWN_UNITS[p.unit]
     return {"name": p.name, f"value_{u}": p.value * f, f"std_{u}": p.std * f, "identified": p.identified,
             "reason": p.reason}
 

@@ -11,7 +11,7 @@ from importlib import resources
 
 import numpy as np
 
-from . import GeometricPerturbation, InputError, JointPerturbation, RobotModel
+from . import GeometricPerturbation, InputError, JointPerturbation, JointType, RobotModel
 from .io import read_text
 
 try:
@@ -69,7 +69,8 @@ def load_config(name_or_path: str) -> dict:
 # transmission are tables of joint -> these keys.
 SCHEMA = {
     "geometry": {"origin_xyz_mm": ("vec3", -100.0, 100.0), "origin_rpy_deg": ("vec3", -10.0, 10.0),
-                 "zero_offset_deg": ("num", -10.0, 10.0), "length_mm": ("num", -100.0, 100.0)},
+                 "zero_offset_deg": ("num", -10.0, 10.0), "length_mm": ("num", -100.0, 100.0),
+                 "zero_offset_mm": ("num", -100.0, 100.0), "scale_ppm": ("num", -1e4, 1e4)},
     "transmission": {"harmonics": ("ints", 1, 1000), "sin_urad": ("nums", -1e5, 1e5), "cos_urad": ("nums", -1e5, 1e5)},
     "compliance": {"stiffness_Nm_per_rad": ("vecn", 1e-3, 1e12), "payload_kg": ("num", 0.0, 1e4),
                    "payload_com_mm": ("vec3", -1e4, 1e4), "link_mass_kg": ("tablenum", 0.0, 1e5),
@@ -179,25 +180,33 @@ class Twin:
         for jname, d in config.get("geometry", {}).items():
             if jname not in names and jname not in [s.joint_name for s in nominal.segments]:
                 raise InputError(f"{src}: geometry names joint '{jname}', which is not in the robot")
-            unknown = set(d) - {"origin_xyz_mm", "origin_rpy_deg", "zero_offset_deg", "length_mm"}
+            unknown = set(d) - set(SCHEMA["geometry"])
             if unknown:
                 raise InputError(f"{src}: geometry.{jname}: unknown key(s) {sorted(unknown)}")
+            prismatic = jname in names and nominal.joint(names.index(jname)).type == JointType.prismatic
+            wrong = [k for k in (("zero_offset_deg",) if prismatic else ("zero_offset_mm", "scale_ppm")) if k in d]
+            if wrong:
+                raise InputError(f"{src}: geometry.{jname}: {wrong[0]} is not a key of a "
+                                 f"{'prismatic' if prismatic else 'rotating'} joint (a prismatic joint takes "
+                                 "zero_offset_mm and scale_ppm, a rotation zero_offset_deg)")
             joints[jname] = {
                 "xyz": np.asarray(d.get("origin_xyz_mm", [0, 0, 0]), float) / 1000,
                 "rpy": np.radians(np.asarray(d.get("origin_rpy_deg", [0, 0, 0]), float)),
-                "zero": np.radians(float(d.get("zero_offset_deg", 0.0))),
+                "zero": float(d.get("zero_offset_mm", 0.0)) / 1000 if prismatic
+                else np.radians(float(d.get("zero_offset_deg", 0.0))),
                 "length": float(d.get("length_mm", 0.0)) / 1000,
+                "scale": float(d.get("scale_ppm", 0.0)) * 1e-6,
             }
         th = config.get("thermal", {})
         growth = float(th.get("delta_T_K", 0.0)) * float(th.get("alpha_per_K", 0.0))
         pert = {}
         for s in nominal.segments:
-            d = joints.get(s.joint_name, {"xyz": np.zeros(3), "rpy": np.zeros(3), "zero": 0.0, "length": 0.0})
+            d = joints.get(s.joint_name, {"xyz": np.zeros(3), "rpy": np.zeros(3), "zero": 0.0, "length": 0.0, "scale": 0.0})
             L = np.linalg.norm(np.asarray(s.T_parent_joint)[:3, 3])
             length = d["length"] + (growth * L if L > 0 else 0.0)
-            if any([np.any(d["xyz"]), np.any(d["rpy"]), d["zero"], length]):
+            if any([np.any(d["xyz"]), np.any(d["rpy"]), d["zero"], length, d["scale"]]):
                 pert[s.joint_name] = JointPerturbation(origin_xyz_m=d["xyz"], origin_rpy_rad=d["rpy"],
-                                                       zero_offset=d["zero"], length_m=length)
+                                                       zero_offset=d["zero"], length_m=length, scale=d["scale"])
         self.real = nominal.perturbed(GeometricPerturbation(pert))
         # compliance
         c = config.get("compliance")

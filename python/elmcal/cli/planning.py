@@ -207,6 +207,8 @@ def cmd_plan(args) -> int:
 
 
 def _summary(args, r, n_pool, n_visible) -> dict:
+    from .. import calibration as C  # the units reports show
+
     ident = [p for p in r.params if p.identified]
     return {
         "poses": len(r.selected), "pool": n_pool, "visible": n_visible, "identified": r.rank,
@@ -216,7 +218,7 @@ def _summary(args, r, n_pool, n_visible) -> dict:
         "coverage": [{"joint": c.joint, "cells": c.cells, "covered": c.covered,
                       "max_gap_deg": float(np.degrees(c.max_gap_rad))} for c in r.coverage],
         "travel_deg": float(np.degrees(r.travel_rad)), "time_s": r.time_s,
-        "std": {p.name: (p.std * 1e3 if p.unit == "m" else float(np.degrees(p.std))) for p in ident},
+        "std": {p.name: p.std * C.SHOWN_UNITS[p.unit][0] for p in ident},
         "output": args.output, "pdl": args.pdl, "program": args.program,
         "excluded": getattr(args, "excluded", None),  # the sampled pool: configurations drawn and left out, and why
         "floor_mm": args.floor, "link_radius_mm": args.link_radius,
@@ -224,6 +226,8 @@ def _summary(args, r, n_pool, n_visible) -> dict:
 
 
 def _print(s, r) -> None:
+    from .. import calibration as C  # the units reports show
+
     print(f"planned {s['poses']} of {s['visible']} candidate poses"
           + (f" ({s['pool'] - s['visible']} not visible from the tracker)" if s['visible'] < s['pool'] else "")
           + f" in {s['time_s']:.2f} s: {s['identified']} of {s['parameters']} parameters identifiable, "
@@ -245,9 +249,8 @@ def _print(s, r) -> None:
               f"{c['max_gap_deg']:.1f} deg")
     io = core.IdentificationOptions()  # the planner's typical deviations: the largest standard errors relative to them
     worst = sorted((p for p in r.params if p.identified),
-                   key=lambda p: -(p.std / (io.prior_length_m if p.unit == "m" else io.prior_angle_rad)))
+                   key=lambda p: -(p.std / {"m": io.prior_length_m, "rad": io.prior_angle_rad, "ratio": io.prior_scale}[p.unit]))
     print("  largest predicted standard errors: " + ", ".join(
-        f"{p.name} {p.std * 1e3:.4f} mm" if p.unit == "m" else f"{p.name} {np.degrees(p.std):.4f} deg"
-        for p in worst[:3]))
+        f"{p.name} {p.std * C.SHOWN_UNITS[p.unit][0]:.4f} {C.SHOWN_UNITS[p.unit][1]}" for p in worst[:3]))
     print(f"  travel {s['travel_deg']:.0f} deg (sum of the largest joint move between poses)")
     print(f"wrote {s['output']}" + "".join(f" and {s[k]}" for k in ("pdl", "program") if s[k]))

@@ -18,7 +18,7 @@ namespace elmcal {
 
 struct IdentificationOptions {
   bool joint_origins = true;   //!< 6 origin deltas (xyz, rpy) per actuated joint
-  bool zero_offsets = true;    //!< a zero offset per actuated joint
+  bool zero_offsets = true;    //!< a zero offset per actuated joint, and a prismatic joint's scale
   bool base = true;            //!< measurement frame -> base (6)
   bool tool_point = true;      //!< measured point in the tip frame (3)
   //! Relative threshold on the diagonal of the column-pivoted QR of the column-scaled Jacobian:
@@ -43,6 +43,7 @@ struct IdentificationOptions {
   bool ridge = true;
   double max_abs_length_m = 0.05;      //!< physical range of a joint origin's change [m]
   double max_abs_angle_rad = 10.0 * M_PI / 180.0;  //!< ... of an origin rotation or a zero offset [rad]
+  double max_abs_scale = 0.01;  //!< ... of a prismatic joint's scale (1 %: no rack or encoder is further off)
   //! Absolute bounds on a joint parameter's standard error (elmcal 0.4's rule, off by default: on
   //! small or noisy sets they drop parameters that lower the predicted error).
   double max_std_m = std::numeric_limits<double>::infinity();
@@ -51,6 +52,7 @@ struct IdentificationOptions {
   //! (a length, an angle); with the predicted standard error, the same t-ratio rule (planning.hpp).
   double prior_length_m = 0.5e-3;
   double prior_angle_rad = 0.05 * M_PI / 180.0;
+  double prior_scale = 2e-4;  //!< ... a prismatic joint's scale (200 ppm: 0.2 mm per metre of stroke)
   int max_iterations = 30;
   double huber_m = 0.0;        //!< Huber threshold [m] on a pose's residual; 0: plain least squares
   double outlier_sigmas = 6.0; //!< poses beyond this many robust sigmas are reported as outliers
@@ -59,7 +61,7 @@ struct IdentificationOptions {
 //! One parameter of the identification.
 struct ParamEstimate {
   std::string name;      //!< e.g. "joint3.origin_z", "joint2.zero", "base.rx", "tool.y"
-  std::string unit = "m";  //!< the SI unit of value and std: "m" or "rad"
+  std::string unit = "m";  //!< the SI unit of value and std: "m", "rad", or "ratio" (a prismatic joint's scale)
   double value = 0;      //!< estimated delta from the start [unit]
   double std = 0;        //!< standard deviation from the fit [unit] (identified ones)
   bool identified = false;

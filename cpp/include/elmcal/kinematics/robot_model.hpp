@@ -32,6 +32,7 @@ struct Segment {
   double lower = 0.0;        //!< lower limit [rad or m], -inf where none
   double upper = 0.0;        //!< upper limit [rad or m], +inf where none
   double zero_offset = 0.0;  //!< added to q before the motion [rad or m]; 0 unless perturbed
+  double scale = 0.0;        //!< a prismatic joint's scale error: it moves (1 + scale) q + zero_offset; 0 unless perturbed
   int q_index = -1;          //!< index in the joint vector, -1 for fixed joints
 };
 
@@ -40,6 +41,7 @@ struct JointPerturbation {
   Vector3 origin_xyz_m = Vector3::Zero();     //!< added to the joint origin translation [m]
   Vector3 origin_rpy_rad = Vector3::Zero();   //!< origin rotated further by RPY [rad]
   double zero_offset = 0.0;                   //!< joint zero offset [rad or m]
+  double scale = 0.0;  //!< a prismatic joint's scale error (its encoder's or rack's), dimensionless
   double length_m = 0.0;  //!< origin translation lengthened along its own direction [m]
 };
 
