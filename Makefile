@@ -89,6 +89,7 @@ bench: cpp-all
 	$(VPY) benchmarks/bench_identification.py --data $(IPA)
 	$(VPY) benchmarks/ipa_report.py --data $(IPA)
 	$(VPY) benchmarks/bench_report.py --data $(IPA)
+	$(VPY) benchmarks/bench_other_robots.py
 
 deps: $(STAMPS)/deb
 
