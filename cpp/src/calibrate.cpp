@@ -113,7 +113,8 @@ struct Pipeline {
     return cal;
   }
   // The residual's peak over its training inputs and 4 points scattered around each (a random
-  // direction, out to the domain's nearest-sample distance; the domain keeps those it holds):
+  // direction, out to where the domain's fade ends, Domain::kFadeBeyond beyond its nearest-sample
+  // distance; the prediction scales what it applies there by Domain::weight):
   // the correction `with` adds to `parent` there. Deterministic (the options' seed).
   ResidualSize residual_size(const Calibration& parent, const Calibration& with, const Eigen::Ref<const MatrixX>& Q,
                              const Eigen::Ref<const MatrixX>& P, const std::vector<Eigen::Index>& rows) const {
@@ -122,7 +123,7 @@ struct Pipeline {
     ResidualSize out;
     const MatrixX R = P(idx, Eigen::all) - parent.predict(Qs);
     out.fitted = R.rowwise().norm().maxCoeff();
-    const double reach = with.residual()->domain.max_distance * M_PI / 180.0;  // the domain is over joints [deg]
+    const double reach = (1.0 + Domain::kFadeBeyond) * with.residual()->domain.max_distance * M_PI / 180.0;  // over joints [deg]
     std::mt19937_64 rng(o.seed + 7);
     std::normal_distribution<double> g;
     std::uniform_real_distribution<double> u(0.0, 1.0);

@@ -229,16 +229,18 @@ MatrixX Calibration::predict_error(const Eigen::Ref<const MatrixX>& X, std::vect
   double x[kMaxJoints], y[3];
   for (Eigen::Index i = 0; i < X.rows(); ++i) {
     for (Eigen::Index k = 0; k < X.cols(); ++k) x[k] = X(i, k);
+    const double w = r.domain.weight(x);  // as residual_at: fading to nothing beyond the domain's edge (Skip)
     const bool in = r.domain.empty() || r.domain.contains(x);
     if (inside) (*inside)[static_cast<std::size_t>(i)] = in;
-    if (!in && policy == DomainPolicy::Skip) {
+    if (w <= 0.0 && policy == DomainPolicy::Skip) {
       out.row(i).setZero();
       continue;
     }
-    if (!in)
+    if (!in && policy == DomainPolicy::Clamp)
       for (Eigen::Index k = 0; k < X.cols(); ++k) x[k] = std::min(std::max(x[k], r.domain.lower[k]), r.domain.upper[k]);
+    const double share = in || policy == DomainPolicy::Clamp ? 1.0 : w;
     r.elm.predict_one(x, y);
-    out.row(i) = Eigen::RowVector3d(y[0], y[1], y[2]) * 1e-3;
+    out.row(i) = Eigen::RowVector3d(y[0], y[1], y[2]) * (1e-3 * share);
   }
   return out;
 }
@@ -417,11 +419,19 @@ Vector3 Calibration::residual_at(const Vector3& p, const double* qd, DomainPolic
   const Vector3 pv = r.T_base_frame.inverse() * p * 1000.0;
   for (int i = 0; i < 3; ++i) pf[i] = pv[i];
   double* d = r.domain_inputs == ResidualInputs::Joints ? qdd : pf;
-  const bool inside = known ? known->residual_in_domain : (r.domain.empty() || r.domain.contains(d));
-  if (!inside) {
+  // Skip: beyond its domain's edge the residual fades to the stage it builds on (Domain::weight, no
+  // jump); Clamp: held at the nearest point of its ranges, whole
+  const double w = known ? known->residual_weight : r.domain.weight(d);
+  double share = 1.0;
+  if (w < 1.0) {  // 1 exactly where the domain contains d
     fl.residual_in_domain = false;
-    if (policy == DomainPolicy::Skip) return Vector3::Zero();
-    for (Eigen::Index j = 0; j < r.domain.lower.size(); ++j) d[j] = std::min(std::max(d[j], r.domain.lower[j]), r.domain.upper[j]);
+    fl.residual_weight = w;
+    if (policy == DomainPolicy::Skip) {
+      if (w <= 0.0) return Vector3::Zero();
+      share = w;
+    } else {
+      for (Eigen::Index j = 0; j < r.domain.lower.size(); ++j) d[j] = std::min(std::max(d[j], r.domain.lower[j]), r.domain.upper[j]);
+    }
   }
   double xs[kMaxJoints];
   const double* x = r.inputs == ResidualInputs::Joints ? qdd : pf;
@@ -430,7 +440,7 @@ Vector3 Calibration::residual_at(const Vector3& p, const double* qd, DomainPolic
     x = xs;
   }
   r.elm.predict_one(x, y);
-  return r.T_base_frame.linear() * (Vector3(y[0], y[1], y[2]) * 1e-3);
+  return r.T_base_frame.linear() * (Vector3(y[0], y[1], y[2]) * (1e-3 * share));
 }
 
 bool Calibration::joint_errors_at(const double* q, double* dq, DomainPolicy policy, std::uint32_t* uncovered,

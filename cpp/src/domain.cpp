@@ -36,6 +36,54 @@ bool Domain::contains(const double* x) const noexcept {
   return false;
 }
 
+double Domain::weight(const double* x) const noexcept {
+  if (empty()) return 1.0;
+  const Eigen::Index n = lower.size();
+  double w = 1.0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double beyond = std::max(lower[i] - x[i], x[i] - upper[i]);
+    if (!(beyond <= 0.0)) {  // beyond a limit (NaN too): fading over kRangeFade of the range
+      const double band = kRangeFade * (upper[i] - lower[i]);
+      if (!(band > 0.0 && beyond < band)) return 0.0;
+      w = std::min(w, 1.0 - beyond / band);
+    }
+  }
+  if (max_distance <= 0 || samples.rows() == 0) return w;
+  // the nearest sample out to the fade's end, searched as contains() does (outward along the first
+  // input); one within max_distance ends the search: no fade from this test
+  const double end = (1.0 + kFadeBeyond) * max_distance;
+  const Eigen::Map<const Eigen::RowVectorXd> xv(x, n);
+  const Eigen::Index m = samples.rows();
+  const double* c0 = samples.data();
+  double best2 = end * end;
+  bool hit = false;
+  Eigen::Index hi = std::lower_bound(c0, c0 + m, x[0]) - c0, lo = hi - 1;
+  while ((lo >= 0 || hi < m) && best2 > max_distance * max_distance) {
+    const double reach = std::sqrt(best2);
+    if (hi < m) {
+      if (c0[hi] - x[0] > reach) {
+        hi = m;
+      } else {
+        const double d2 = (samples.row(hi) - xv).squaredNorm();
+        if (d2 < best2) best2 = d2, hit = true;
+        ++hi;
+      }
+    }
+    if (lo >= 0) {
+      if (x[0] - c0[lo] > reach) {
+        lo = -1;
+      } else {
+        const double d2 = (samples.row(lo) - xv).squaredNorm();
+        if (d2 < best2) best2 = d2, hit = true;
+        --lo;
+      }
+    }
+  }
+  if (!hit) return 0.0;
+  if (best2 <= max_distance * max_distance) return w;  // contains()'s own test: weight 1 exactly where it holds
+  return std::min(w, (end - std::sqrt(best2)) / (end - max_distance));
+}
+
 Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, double distance_factor,
                             double min_margin) {
   if (X.rows() < 2 || X.cols() < 1) throw InputError("domain: need at least 2 training samples");

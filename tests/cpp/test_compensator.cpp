@@ -131,6 +131,46 @@ TEST(Compensator, GuardAndBounds) {
   EXPECT_EQ(skip.update(in, out), CompStatus::InvalidInput);
 }
 
+// Beyond its domain the learned part fades to nothing without a jump (Skip): whole where the domain
+// contains the input, a share falling linearly to 0 over the fade band, 0 beyond; a walk out of the
+// training box along x (the range test) and along a diagonal (the nearest-sample test).
+TEST(Compensator, TheLearnedPartFadesBeyondItsDomainWithoutAJump) {
+  const Fixture f;
+  const Domain d = Domain::from_samples(f.X_mm);
+  const auto cal = Calibration::robot_free_error_model(f.elm, ResidualInputs::Point, d);
+  for (const Vector3 dir : {Vector3(1, 0, 0), Vector3(1, 1, 1).normalized()}) {
+    const Vector3 start(1100, -100, 800);  // mm, well inside
+    double prev_w = 1, prev_e = -1, largest_step = 0;
+    int faded = 0;
+    bool reached_zero = false;
+    for (int k = 0; k <= 4000; ++k) {
+      const Vector3 x = start + dir * (0.25 * k);  // 0.25 mm steps, out to 1 m
+      const double w = d.weight(x.data());
+      EXPECT_EQ(w == 1.0, d.contains(x.data())) << x.transpose();
+      EXPECT_LE(w, prev_w + 1e-12) << "the share only falls on the way out";
+      std::vector<bool> in;
+      const MatrixX e = cal->predict_error(x.transpose(), &in, DomainPolicy::Skip);
+      const MatrixX whole = cal->predict_error(x.transpose(), nullptr, DomainPolicy::Clamp);
+      if (w > 0 && w < 1) {
+        ++faded;
+        EXPECT_FALSE(in[0]);
+        EXPECT_NEAR(e.row(0).norm(), w * f.e_hat(x / 1000.0).norm(), 1e-12);
+      }
+      const double en = e.row(0).norm();
+      if (prev_e >= 0) largest_step = std::max(largest_step, std::abs(en - prev_e));
+      prev_e = en;
+      prev_w = w;
+      if (w == 0) {
+        EXPECT_EQ(en, 0.0);
+        reached_zero = true;
+      }
+    }
+    EXPECT_TRUE(reached_zero);
+    EXPECT_GT(faded, 10) << "a band, not a step";
+    EXPECT_LT(largest_step, 0.05e-3) << "no jump: a 0.25 mm step changes the correction by little";
+  }
+}
+
 TEST(Compensator, SetUpErrors) {
   const Fixture f;
   ElmOptions o;

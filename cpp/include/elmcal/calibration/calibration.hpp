@@ -60,7 +60,8 @@ struct LearnedResidual {
 //! Status bits of one prediction.
 struct PredictionFlags {
   bool joints_in_range = true;       //!< every harmonic series inside its coverage
-  bool residual_in_domain = true;    //!< the learned residual inside its domain
+  bool residual_in_domain = true;    //!< the learned residual inside its domain (not fading)
+  double residual_weight = 1.0;      //!< the share of the learned residual applied (Domain::weight; Skip)
   bool compliance_in_domain = true;  //!< the gravity compliance inside the loads it was fitted on
   std::uint32_t uncovered = 0;       //!< bit j: joint j's series (and its correction) faded or left out (Skip)
   bool ok() const noexcept { return joints_in_range && residual_in_domain && compliance_in_domain; }

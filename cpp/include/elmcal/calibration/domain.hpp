@@ -24,6 +24,13 @@ struct Domain {
   //! True when x (size = lower.size()) lies inside. noexcept, allocation-free. Fast when the
   //! samples are sorted by their first input (sort_samples(); a Calibration keeps them so).
   bool contains(const double* x) const noexcept;
+  //! The share of a learned part to apply at x, in [0, 1]: 1 inside (contains()), falling linearly
+  //! to 0 beyond the edge: over kRangeFade of an input's range beyond its limits, and from
+  //! max_distance to (1 + kFadeBeyond) max_distance to the nearest sample. A learned part scaled by it
+  //! meets the stage it builds on without a jump (DomainPolicy::Skip). noexcept, allocation-free.
+  double weight(const double* x) const noexcept;
+  static constexpr double kRangeFade = 0.05;
+  static constexpr double kFadeBeyond = 0.5;
   //! Sort the samples by their first input (the set is unchanged).
   void sort_samples();
   //! Build from training inputs: ranges widened by `margin` x range (at least `min_margin`, in the
