@@ -65,12 +65,10 @@ void bind_robot_model(py::module_& m) {
 
 }
 
-// RobotModel itself
-py::class_<RobotModel> bind_robot_model_class(py::module_& m) {
-  py::class_<RobotModel> c(m, "RobotModel");
-  c
-      .def_static("from_urdf_file", &RobotModel::from_urdf_file, py::arg("path"),
-                  py::arg("base_link") = "", py::arg("tip_link") = "")
+// RobotModel's loaders: a URDF (a chain of it, from base_link to tip_link), its leaves, the presets.
+void bind_robot_model_loaders(py::class_<RobotModel>& c) {
+  c.def_static("from_urdf_file", &RobotModel::from_urdf_file, py::arg("path"), py::arg("base_link") = "",
+               py::arg("tip_link") = "")
       .def_static("from_urdf_string", &RobotModel::from_urdf_string, py::arg("xml"),
                   py::arg("base_link") = "", py::arg("tip_link") = "", py::arg("source") = "<string>")
       .def_static("urdf_leaves", [](const std::string& xml, const std::string& base, const std::string& source) {
@@ -80,8 +78,14 @@ py::class_<RobotModel> bind_robot_model_class(py::module_& m) {
            }, py::arg("xml"), py::arg("base_link") = "", py::arg("source") = "<string>",
            "The leaves below base_link (root when empty) of URDF text: [(link, moving joints to it)], in the file's order")
       .def_static("preset", &RobotModel::preset, py::arg("name"))
-      .def_static("preset_names", &RobotModel::preset_names)
-      .def_property_readonly("name", &RobotModel::name)
+      .def_static("preset_names", &RobotModel::preset_names);
+}
+
+// RobotModel itself
+py::class_<RobotModel> bind_robot_model_class(py::module_& m) {
+  py::class_<RobotModel> c(m, "RobotModel");
+  bind_robot_model_loaders(c);
+  c.def_property_readonly("name", &RobotModel::name)
       .def_property_readonly("base_link", &RobotModel::base_link)
       .def_property_readonly("tip_link", &RobotModel::tip_link)
       .def_property_readonly("dof", &RobotModel::dof)

@@ -171,6 +171,23 @@ MatrixX start_jacobian(const Model& model, const Eigen::Ref<const MatrixX>& Q) {
   return J;
 }
 
+// Among parameters that move the point the same way (a vertical joint 1's zero and the mount's
+// rotation about z; a wrist's zero and the next origin's rotation about the same axis), the QR's
+// pivot takes the larger column: a preference of a few 1e-6 (far below rank_tol) makes it the
+// measured point first, then zero offsets (a joint's mastering) and scales, origin translations,
+// origin rotations, and the registration last: what the robot does belongs to the robot's parameters,
+// which the joint-error fit may correct, not to the set-up, which it may not (calibration_stages.cpp).
+// Within a class, the parameter nearer the base first (1e-9 per place: columns that are the same up
+// to rounding, such as parallel axes' origin translations, then pivot the same way on any machine and
+// for any rounding of the joint values, not by their last bits).
+double pivot_preference(const std::vector<Param>& params, int k) {
+  const ParamKind kd = params[static_cast<std::size_t>(k)].kind;
+  const double n_par = static_cast<double>(params.size());
+  return 1.0 + 1e-6 * (detail::is_tool_kind(kd) ? 4 : kd == ParamKind::Zero || kd == ParamKind::Scale ? 3 : kd <= ParamKind::OZ ? 2
+                       : detail::is_joint_kind(kd) ? 1 : 0) +
+         1e-9 * (n_par - static_cast<double>(k)) / n_par;
+}
+
 // J: the start Jacobian (start_jacobian) of the N poses.
 // `registration_like` (optional, one flag per parameter): set for the identified joint parameters that
 // stand for a registration direction the poses cannot tell from them (a vertical joint 1's zero for the
@@ -198,23 +215,8 @@ std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params
     }
   }
   MatrixX Js(J.rows(), static_cast<Eigen::Index>(live.size()));
-  // Among parameters that move the point the same way (a vertical joint 1's zero and the mount's
-  // rotation about z; a wrist's zero and the next origin's rotation about the same axis), the QR's
-  // pivot takes the larger column: a preference of a few 1e-6 (far below rank_tol) makes it the
-  // measured point first, then zero offsets (a joint's mastering), origin translations, origin
-  // rotations, and the registration last: what the robot does belongs to the robot's parameters,
-  // which the joint-error fit may correct, not to the set-up, which it may not (calibration_stages.cpp).
-  // Within a class, the parameter nearer the base first (1e-9 per place: columns that are the same
-  // up to rounding, such as parallel axes' origin translations, then pivot the same way on any
-  // machine and for any rounding of the joint values, not by their last bits).
-  auto preference = [&](int k) {
-    const ParamKind kd = params[static_cast<std::size_t>(k)].kind;
-    return 1.0 + 1e-6 * (detail::is_tool_kind(kd) ? 4 : kd == ParamKind::Zero || kd == ParamKind::Scale ? 3 : kd <= ParamKind::OZ ? 2
-                         : detail::is_joint_kind(kd) ? 1 : 0) +
-           1e-9 * static_cast<double>(n_par - k) / static_cast<double>(n_par);
-  };
   for (std::size_t c = 0; c < live.size(); ++c)
-    Js.col(static_cast<Eigen::Index>(c)) = J.col(live[c]) * (preference(live[c]) / scale[live[c]]);
+    Js.col(static_cast<Eigen::Index>(c)) = J.col(live[c]) * (pivot_preference(params, live[c]) / scale[live[c]]);
   Eigen::ColPivHouseholderQR<MatrixX> qr(Js);
   const MatrixX R = qr.matrixR().template triangularView<Eigen::Upper>();
   const double r00 = std::abs(R(0, 0));

@@ -163,6 +163,34 @@ def _vec(cfg, key, n, src):
     return v
 
 
+def _geometry(config: dict, nominal: RobotModel, src: str) -> dict:
+    """The twin's geometry section per joint [m, rad]: a prismatic joint takes zero_offset_mm and
+    scale_ppm, a rotation zero_offset_deg (the other is a named error)."""
+    names = nominal.joint_names
+    joints = {}
+    for jname, d in config.get("geometry", {}).items():
+        if jname not in names and jname not in [s.joint_name for s in nominal.segments]:
+            raise InputError(f"{src}: geometry names joint '{jname}', which is not in the robot")
+        unknown = set(d) - set(SCHEMA["geometry"])
+        if unknown:
+            raise InputError(f"{src}: geometry.{jname}: unknown key(s) {sorted(unknown)}")
+        prismatic = jname in names and nominal.joint(names.index(jname)).type == JointType.prismatic
+        wrong = [k for k in (("zero_offset_deg",) if prismatic else ("zero_offset_mm", "scale_ppm")) if k in d]
+        if wrong:
+            raise InputError(f"{src}: geometry.{jname}: {wrong[0]} is not a key of a "
+                             f"{'prismatic' if prismatic else 'rotating'} joint (a prismatic joint takes "
+                             "zero_offset_mm and scale_ppm, a rotation zero_offset_deg)")
+        joints[jname] = {
+            "xyz": np.asarray(d.get("origin_xyz_mm", [0, 0, 0]), float) / 1000,
+            "rpy": np.radians(np.asarray(d.get("origin_rpy_deg", [0, 0, 0]), float)),
+            "zero": float(d.get("zero_offset_mm", 0.0)) / 1000 if prismatic
+            else np.radians(float(d.get("zero_offset_deg", 0.0))),
+            "length": float(d.get("length_mm", 0.0)) / 1000,
+            "scale": float(d.get("scale_ppm", 0.0)) * 1e-6,
+        }
+    return joints
+
+
 class Twin:
     """The "real" robot. ``measure(Q)`` commands joint vectors in order (backlash
     depends on the approach direction) and returns measured TCP positions [m] in
@@ -176,27 +204,7 @@ class Twin:
         names = nominal.joint_names
         check_config(config, src, n)
         # geometry (+ thermal growth of every non-zero origin)
-        joints = {}
-        for jname, d in config.get("geometry", {}).items():
-            if jname not in names and jname not in [s.joint_name for s in nominal.segments]:
-                raise InputError(f"{src}: geometry names joint '{jname}', which is not in the robot")
-            unknown = set(d) - set(SCHEMA["geometry"])
-            if unknown:
-                raise InputError(f"{src}: geometry.{jname}: unknown key(s) {sorted(unknown)}")
-            prismatic = jname in names and nominal.joint(names.index(jname)).type == JointType.prismatic
-            wrong = [k for k in (("zero_offset_deg",) if prismatic else ("zero_offset_mm", "scale_ppm")) if k in d]
-            if wrong:
-                raise InputError(f"{src}: geometry.{jname}: {wrong[0]} is not a key of a "
-                                 f"{'prismatic' if prismatic else 'rotating'} joint (a prismatic joint takes "
-                                 "zero_offset_mm and scale_ppm, a rotation zero_offset_deg)")
-            joints[jname] = {
-                "xyz": np.asarray(d.get("origin_xyz_mm", [0, 0, 0]), float) / 1000,
-                "rpy": np.radians(np.asarray(d.get("origin_rpy_deg", [0, 0, 0]), float)),
-                "zero": float(d.get("zero_offset_mm", 0.0)) / 1000 if prismatic
-                else np.radians(float(d.get("zero_offset_deg", 0.0))),
-                "length": float(d.get("length_mm", 0.0)) / 1000,
-                "scale": float(d.get("scale_ppm", 0.0)) * 1e-6,
-            }
+        joints = _geometry(config, nominal, src)
         th = config.get("thermal", {})
         growth = float(th.get("delta_T_K", 0.0)) * float(th.get("alpha_per_K", 0.0))
         pert = {}

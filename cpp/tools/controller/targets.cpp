@@ -34,6 +34,32 @@ bool joint_column_name(const std::string& n, int& index) {
   return true;
 }
 
+// The joint columns j1.. of a header (each _deg, or _mm for a prismatic joint; checked against the
+// robot's `expected` names when given), appended to `cols` with their factor to SI in `units`.
+template <class Col>
+void joint_columns(const std::vector<std::string>& names, const std::string& where, const std::vector<std::string>& expected,
+                   const Col& col, std::vector<int>& cols, std::vector<double>& units) {
+  units.clear();
+  for (int k = 1; k <= kMaxJoints; ++k) {
+    const std::string j = "j" + std::to_string(k);
+    const int d = col(j + "_deg"), m = col(j + "_mm");
+    if (d >= 0 && m >= 0) throw InputError(where + "the header names both " + j + "_deg and " + j + "_mm");
+    if (d < 0 && m < 0) break;
+    const std::string name = d >= 0 ? j + "_deg" : j + "_mm";
+    if (static_cast<std::size_t>(k) <= expected.size() && expected[static_cast<std::size_t>(k - 1)] != name)
+      throw InputError(where + "column '" + name + "': joint " + std::to_string(k) + " of the robot is " +
+                       (d >= 0 ? "prismatic" : "a rotation") + ", its column is '" + expected[static_cast<std::size_t>(k - 1)] + "'");
+    cols.push_back(d >= 0 ? d : m);
+    units.push_back(d >= 0 ? M_PI / 180.0 : 1e-3);
+  }
+  for (const auto& n : names) {  // a joint column beyond the first gap: the joints must be j1..jn
+    int k = 0;
+    if (joint_column_name(n, k) && k > static_cast<int>(units.size()))
+      throw InputError(where + "joint columns must be j1..jn (each _deg, or _mm for a prismatic joint) without gaps (n <= " +
+                       std::to_string(kMaxJoints) + "), got '" + n + "'");
+  }
+}
+
 // Column positions: x, y, z, e1, e2, e3 (-1: absent), then j1.. (as many as the header names, each
 // _deg or _mm: `units` gets its factor to SI, checked against the robot's `expected` names when
 // given); `pose_col` the pose column's (-1: none).
@@ -66,25 +92,7 @@ std::vector<int> header_columns(const std::string& line, int no, int& pose_col, 
   for (int k = 0; k < 3; ++k) cols.push_back(col(eul[k]));
   if ((cols[3] < 0) != (cols[4] < 0) || (cols[3] < 0) != (cols[5] < 0))
     throw InputError(where + "e1_deg, e2_deg, e3_deg must come together");
-  units.clear();
-  for (int k = 1; k <= kMaxJoints; ++k) {
-    const std::string j = "j" + std::to_string(k);
-    const int d = col(j + "_deg"), m = col(j + "_mm");
-    if (d >= 0 && m >= 0) throw InputError(where + "the header names both " + j + "_deg and " + j + "_mm");
-    if (d < 0 && m < 0) break;
-    const std::string name = d >= 0 ? j + "_deg" : j + "_mm";
-    if (static_cast<std::size_t>(k) <= expected.size() && expected[static_cast<std::size_t>(k - 1)] != name)
-      throw InputError(where + "column '" + name + "': joint " + std::to_string(k) + " of the robot is " +
-                       (d >= 0 ? "prismatic" : "a rotation") + ", its column is '" + expected[static_cast<std::size_t>(k - 1)] + "'");
-    cols.push_back(d >= 0 ? d : m);
-    units.push_back(d >= 0 ? M_PI / 180.0 : 1e-3);
-  }
-  for (const auto& n : names) {  // a joint column beyond the first gap: the joints must be j1..jn
-    int k = 0;
-    if (joint_column_name(n, k) && k > static_cast<int>(units.size()))
-      throw InputError(where + "joint columns must be j1..jn (each _deg, or _mm for a prismatic joint) without gaps (n <= " +
-                       std::to_string(kMaxJoints) + "), got '" + n + "'");
-  }
+  joint_columns(names, where, expected, col, cols, units);
   return cols;
 }
 
