@@ -89,7 +89,7 @@ struct Pipeline {
     p.cell.orientation_zyz_deg = Vector3(0, 0, 0);
     return p;
   }
-  // A learned residual's size [m]: its largest correction inside its domain, and the largest
+  // A learned residual's size [m]: its largest correction within its domain and its fade, and the largest
   // residual it was fitted on.
   struct ResidualSize {
     double peak = 0, fitted = 0;
@@ -391,7 +391,7 @@ std::size_t choose(CalibrateReport& rep, const std::vector<std::string>& ks, con
     why.precision(4);
     if (s.residual_peak_m > ro * s.residual_fitted_m && s.residual_fitted_m > 0)
       why << "not physics: its learned residual corrects by up to " << s.residual_peak_m * 1e3
-          << " mm inside its domain, " << s.residual_peak_m / s.residual_fitted_m << " times the largest residual ("
+          << " mm within its domain and the fade beyond it, " << s.residual_peak_m / s.residual_fitted_m << " times the largest residual ("
           << s.residual_fitted_m * 1e3 << " mm) it was fitted on (at most " << ro << " times)";
     else if (!b.eligible) why << "builds on '" << s.base << "', which is not eligible";
     else if (s.mean_m > b.mean_m) why << "worse than '" << s.base << "' on the random folds (" << s.mean_m * 1e3 << " > " << b.mean_m * 1e3 << " mm)";
