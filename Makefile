@@ -13,7 +13,7 @@ CPP_BUILD := build/cpp
 JOBS     ?= 2
 DEB_PKGS := g++ make python3-venv python3-dev libeigen3-dev liborocos-kdl-dev liburdfdom-dev libgtest-dev nlohmann-json3-dev
 PY_TOOLS := pip scikit-build-core pybind11 cmake ninja
-SOURCES  := VERSION $(shell find cpp python data tests/cpp benchmarks/cpp examples cmake -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.pyi' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' -o -name '*.cmake' -o -name '*.toml' \) 2>/dev/null) CMakeLists.txt pyproject.toml
+SOURCES  := VERSION $(shell find cpp python data tests/cpp benchmarks/cpp examples cmake -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.in' -o -name '*.py' -o -name '*.pyi' -o -name '*.urdf' -o -name '*.csv' -o -name 'CMakeLists.txt' -o -name '*.cmake' -o -name '*.toml' -o -name '*.j2' \) 2>/dev/null) CMakeLists.txt pyproject.toml
 
 .PHONY: demo test bench deps python cpp cpp-all clean stubs fuzz sanitize sanitize-ci
 

@@ -126,6 +126,11 @@ def test_calibrate_recovers_the_tracks_offset_scale_and_tilt(track):
     assert angle(real, calibrated) < 0.1 * tilt, (angle(real, calibrated), tilt)
     held = rep["holdout"]
     assert held["kinematic"]["mean_mm"] < 0.1 * held["nominal"]["mean_mm"], held
+    # the report shows the scale in ppm, the track's range in mm
+    p = run_cli("report", d / "cal.json", d / "m.csv", "-o", d / "report")
+    assert p.returncode == 0, p.stderr
+    html = (d / "report" / "report.html").read_text()
+    assert "track.scale" in html and "ppm" in html
 
 
 def test_compensate_and_the_controller_close_the_loop_on_the_track(track):
