@@ -73,6 +73,11 @@ def track(tmp_path_factory):
 def test_the_track_is_a_millimetre_column_everywhere(track):
     d, urdf, robot, _, _ = track
     assert robot.joint_columns[0] == "j1_mm" and robot.joint_columns[1:] == [f"j{i}_deg" for i in range(2, 8)]
+    info = run_cli("info", "--robot", urdf, "--json")
+    assert info.returncode == 0 and json.loads(info.stdout)["joint_columns"] == robot.joint_columns, info.stderr
+    limits = json.loads(info.stdout)
+    assert limits["upper_limits_mm"][0] == STROKE_M * 1000 and limits["upper_limits_deg"][0] is None
+    assert limits["upper_limits_deg"][1] == 360.0 and limits["upper_limits_mm"][1] is None
     header = next(l for l in (d / "m.csv").read_text().splitlines() if not l.startswith("#"))
     assert header.startswith("pose,j1_mm,j2_deg")
     data = M.read(d / "m.csv")

@@ -124,13 +124,17 @@ def cmd_info(args) -> int:
         return 0
     robot = load_robot(args.robot)
     if args.json:
+        # limits in the file units their keys name: a rotation's in *_deg, a prismatic joint's in *_mm
+        # (null in the other list)
+        rot = [c.endswith("_deg") for c in robot.joint_columns]
+        limits = {f"{end}_limits_{u}": [float(v * f) if np.isfinite(v) and (r == (u == "deg")) else None
+                                          for v, r in zip(getattr(robot, f"{end}_limits"), rot)]
+                  for end in ("lower", "upper") for u, f in (("deg", 180.0 / np.pi), ("mm", 1000.0))}
         emit({
             "name": robot.name, "dof": robot.dof, "base_link": robot.base_link, "tip_link": robot.tip_link,
             "leaves": [{"link": l, "dof": n} for l, n in leaves],
-            "joints": robot.joint_names, "urdf_digest": robot.urdf_digest(),
-            "lower_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.lower_limits],
-            "upper_limits_deg": [float(np.degrees(v)) if np.isfinite(v) else None for v in robot.upper_limits],
-            "elm_simd_level": core.simd_level(),
+            "joints": robot.joint_names, "joint_columns": robot.joint_columns, "urdf_digest": robot.urdf_digest(),
+            **limits, "elm_simd_level": core.simd_level(),
         })
     else:
         print(robot.summary(), end="")
