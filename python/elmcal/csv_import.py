@@ -24,7 +24,6 @@ from .io import excerpt, parse_number, read_text
 UNITS = {"deg": ("angle", 1.0), "rad": ("angle", 180.0 / np.pi), "mm": ("length", 1.0), "m": ("length", 1000.0),
          "um": ("length", 1e-3)}
 _TARGET = re.compile(r"(j[1-9][0-9]?_deg|j[1-9][0-9]?_mm|[xyz]_mm|m[xyz]_mm|e[123]_deg|temperature_C|pose)")
-_JOINT_TARGET = re.compile(r"j([0-9]+)_(deg|mm)")
 
 
 def parse_spec(spec: str) -> dict:
@@ -119,13 +118,10 @@ def read_table(path, spec: dict) -> dict:
                                       f"'{excerpt(head[k], 30)}': ")
             vals[t][no - 2] = v
     out = {"pose": pose or None}
-    joints = sorted((t for t in vals if _JOINT_TARGET.fullmatch(t)), key=lambda t: int(_JOINT_TARGET.fullmatch(t).group(1)))
+    joints = M.ordered_joint_columns(vals, "--columns")
     if joints:
-        if [int(_JOINT_TARGET.fullmatch(t).group(1)) for t in joints] != list(range(1, len(joints) + 1)):
-            raise InputError(f"--columns: the joints must be j1..jN (each _deg, or _mm for a prismatic joint) once each "
-                             f"without gaps, got {', '.join(joints)}")
-        out["joint_units"] = [t.rsplit("_", 1)[1] for t in joints]
-        out["joints"] = np.column_stack([vals[t] for t in joints]) * np.array([M.JOINT_UNITS[u] for u in out["joint_units"]])
+        out["joint_units"] = M.units_of(joints)
+        out["joints"] = M.to_si(np.column_stack([vals[t] for t in joints]), out["joint_units"])
     for key, names in (("xyz_mm", M.XYZ), ("measured_mm", M.MEAS), ("orientation_deg", M.ORI)):
         got = [t for t in names if t in vals]
         if got and len(got) != 3:

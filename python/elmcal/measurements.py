@@ -42,12 +42,37 @@ def joint_columns(units) -> list:
 
 def joint_units(robot) -> list:
     """A robot's joint units in files: 'mm' for a prismatic joint, else 'deg'."""
-    return [c.rsplit("_", 1)[1] for c in robot.joint_columns]
+    return units_of(robot.joint_columns)
 
 
 def to_file_units(Q, units) -> np.ndarray:
     """Joints in SI (rad, m; rows of poses) -> the file's units (deg, mm)."""
     return np.asarray(Q, float) / np.array([JOINT_UNITS[u] for u in units])
+
+
+def to_si(J, units) -> np.ndarray:
+    """Joints in the file's units (deg, mm; rows of poses) -> SI (rad, m)."""
+    return np.asarray(J, float) * np.array([JOINT_UNITS[u] for u in units])
+
+
+def units_of(columns) -> list:
+    """The units of joint columns: ['mm', 'deg', ...] of ['j1_mm', 'j2_deg', ...]."""
+    return [c.rsplit("_", 1)[1] for c in columns]
+
+
+def ordered_joint_columns(names, where: str) -> list:
+    """The joint columns among `names` (jK_deg, jK_mm) in joint order, or a named error: a joint with
+    two columns, or joints that are not j1 .. jN without gaps."""
+    number = {c: int(m.group(1)) for c in names if (m := _JOINT.fullmatch(c))}
+    cols = sorted(number, key=number.get)
+    numbers = [number[c] for c in cols]
+    twice = sorted({k for k in numbers if numbers.count(k) > 1})
+    if twice:
+        raise InputError(f"{where}: joint {twice[0]} has two columns ({[c for c in cols if number[c] == twice[0]]})")
+    if cols and numbers != list(range(1, len(cols) + 1)):
+        raise InputError(f"{where}: joint columns must be j1 .. j{len(cols)} (each _deg, _mm for a prismatic joint) "
+                         f"without gaps, got {cols}")
+    return cols
 
 
 def joints_for(data: dict, robot, path, why: str) -> np.ndarray:
@@ -150,18 +175,11 @@ def read(path) -> dict:
         raise InputError(f"{path}: no data lines after the header (line {hline})")
     idx = {c: i for i, c in enumerate(header)}
     known = {"pose", "temperature_C"} | set(XYZ) | set(MEAS) | set(ORI)
-    jcols = sorted((c for c in header if _JOINT.fullmatch(c)), key=lambda c: int(_JOINT.fullmatch(c).group(1)))
-    unknown = [c for c in header if c not in known and c not in jcols]
+    unknown = [c for c in header if c not in known and not _JOINT.fullmatch(c)]
     if unknown:
         raise InputError(f"{path}: line {hline}: unknown column(s) {unknown} (expected pose, j1_deg.. (jK_mm for a "
                          "prismatic joint), x_mm,y_mm,z_mm, mx_mm,my_mm,mz_mm, e1_deg,e2_deg,e3_deg)")
-    numbers = [int(_JOINT.fullmatch(c).group(1)) for c in jcols]
-    if len(set(numbers)) != len(numbers):
-        twice = sorted({k for k in numbers if numbers.count(k) > 1})
-        raise InputError(f"{path}: line {hline}: joint {twice[0]} has two columns ({[c for c in jcols if int(_JOINT.fullmatch(c).group(1)) == twice[0]]})")
-    if jcols and numbers != list(range(1, len(jcols) + 1)):
-        raise InputError(f"{path}: line {hline}: joint columns must be j1 .. j{len(jcols)} (each _deg, _mm for a "
-                         f"prismatic joint), got {jcols}")
+    jcols = ordered_joint_columns(header, f"{path}: line {hline}")
 
     def block(names):
         present = [c for c in names if c in idx]
@@ -189,8 +207,8 @@ def read(path) -> dict:
             if b is not None:
                 res[key] = b
     if "joints" in res:
-        res["joint_units"] = [c.rsplit("_", 1)[1] for c in jcols]
-        res["joints"] = res["joints"] * np.array([JOINT_UNITS[u] for u in res["joint_units"]])
+        res["joint_units"] = units_of(jcols)
+        res["joints"] = to_si(res["joints"], res["joint_units"])
     for key in ("xyz_mm", "measured_mm"):
         if key in res:
             big = np.abs(res[key]).max()
@@ -274,8 +292,8 @@ def read_commands(path) -> dict:
         vals.append([parse_number(f[i], f"{path}: line {no}") if f[i] else np.nan for i in numeric])
     V = np.asarray(vals, float).reshape(len(pose), len(numeric))
     k = len(jc)
-    units = [c.rsplit("_", 1)[1] for c in jc]
-    out = {"pose": pose, "status": status, "joints": V[:, :k] * np.array([JOINT_UNITS[u] for u in units]),
+    units = units_of(jc)
+    out = {"pose": pose, "status": status, "joints": to_si(V[:, :k], units),
            "joint_units": units, "xyz_mm": V[:, k:k + 3], "orientation_deg": V[:, k + 3:k + 6]}
     if text:
         out["outside"] = outside
