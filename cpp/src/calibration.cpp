@@ -6,10 +6,11 @@
 #include <elmcal/calibration/identification.hpp>
 #include <elmcal/core/error.hpp>
 
+#include "parameter_jacobian.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <map>
 
 namespace elmcal {
 
@@ -18,23 +19,17 @@ const char* residual_inputs_name(ResidualInputs i) noexcept { return i == Residu
 
 RobotModel calibrated_chain(const RobotModel& nominal, const std::vector<ParamEstimate>& params) {
   GeometricPerturbation g;
-  const auto names = nominal.joint_names();
-  static const std::map<std::string, int> kinds = {{"origin_x", 0}, {"origin_y", 1}, {"origin_z", 2}, {"origin_rx", 3},
-                                                   {"origin_ry", 4}, {"origin_rz", 5}, {"zero", 6}, {"scale", 7}};
   for (const auto& p : params) {
     if (!p.identified || p.value == 0.0) continue;
     const auto dot = p.name.rfind('.');
     const std::string head = dot == std::string::npos ? "" : p.name.substr(0, dot);
     if (head == "base" || head == "tool") continue;
-    const auto k = dot == std::string::npos ? kinds.end() : kinds.find(p.name.substr(dot + 1));
-    if (k == kinds.end() || std::find(names.begin(), names.end(), head) == names.end())
+    detail::ParamKind kind;
+    int segment = -1;
+    if (!detail::parse_param(nominal, p.name, kind, segment))
       throw InputError("kinematic parameter '" + p.name + "' names no joint of '" + nominal.name() +
                        "' (expected <joint>.origin_x|y|z|rx|ry|rz, <joint>.zero or a prismatic <joint>.scale)");
-    auto& jp = g.joints[head];
-    if (k->second < 3) jp.origin_xyz_m[k->second] += p.value;
-    else if (k->second < 6) jp.origin_rpy_rad[k->second - 3] += p.value;
-    else if (k->second == 6) jp.zero_offset += p.value;
-    else jp.scale += p.value;
+    detail::add_joint_param(g.joints[head], kind, p.value);
   }
   return nominal.perturbed(g);
 }

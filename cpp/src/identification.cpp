@@ -45,14 +45,8 @@ struct Model {
       const Param& pr = params[k];
       const double v = th[static_cast<Eigen::Index>(k)];
       const int kd = static_cast<int>(pr.kind);
-      if (pr.kind <= ParamKind::ORZ) {
-        auto& jp = g.joints[pr.joint];
-        if (pr.kind <= ParamKind::OZ) jp.origin_xyz_m[kd - static_cast<int>(ParamKind::OX)] += v;
-        else jp.origin_rpy_rad[kd - static_cast<int>(ParamKind::ORX)] += v;
-      } else if (pr.kind == ParamKind::Zero) {
-        g.joints[pr.joint].zero_offset += v;
-      } else if (pr.kind == ParamKind::Scale) {
-        g.joints[pr.joint].scale += v;
+      if (detail::is_joint_kind(pr.kind)) {
+        detail::add_joint_param(g.joints[pr.joint], pr.kind, v);
       } else if (pr.kind <= ParamKind::BZ) {
         bt[kd - static_cast<int>(ParamKind::BX)] = v;
       } else if (pr.kind <= ParamKind::BRZ) {
@@ -410,11 +404,6 @@ struct DropRules {
     return std::abs(pe.value) / std::max(pe.std, 1e-300);
   }
   bool joint_param(int k) const { return detail::is_joint_kind(params[static_cast<std::size_t>(k)].kind); }
-  // A value of `unit` as the messages show it: deg, mm or ppm.
-  static double shown(double v, const std::string& unit) {
-    return unit == "rad" ? v * 180.0 / M_PI : unit == "ratio" ? v * 1e6 : v * 1e3;
-  }
-  static const char* shown_unit(const std::string& unit) { return unit == "rad" ? " deg" : unit == "ratio" ? " ppm" : " mm"; }
   double physical_range(const std::string& unit) const {
     return unit == "rad" ? o.max_abs_angle_rad : unit == "ratio" ? o.max_abs_scale : o.max_abs_length_m;
   }
@@ -452,8 +441,8 @@ struct DropRules {
       worst = k;
       os.str("");
       os.precision(4);
-      os << "beyond its physical range: " << shown(pe.value, pe.unit) << shown_unit(pe.unit)
-         << " where a calibration corrects at most " << shown(physical_range(pe.unit), pe.unit) << shown_unit(pe.unit)
+      os << "beyond its physical range: " << detail::shown_value(pe.value, pe.unit) << detail::shown_unit(pe.unit)
+         << " where a calibration corrects at most " << detail::shown_value(physical_range(pe.unit), pe.unit) << detail::shown_unit(pe.unit)
          << " (the fit took another error for it)";
     }
     return worst;
@@ -489,8 +478,8 @@ struct DropRules {
       const ParamEstimate& pe = est(k);
       os.str("");
       os.precision(3);
-      os << "does not lower the predicted error: " << shown(pe.value, pe.unit) << " +- " << shown(pe.std, pe.unit)
-         << shown_unit(pe.unit) << " (t = " << smallest
+      os << "does not lower the predicted error: " << detail::shown_value(pe.value, pe.unit) << " +- " << detail::shown_value(pe.std, pe.unit)
+         << detail::shown_unit(pe.unit) << " (t = " << smallest
          << " < " << o.min_t_ratio << ")";
     }
     return worst;

@@ -44,6 +44,20 @@ bool parse_param(const RobotModel& chain, const std::string& name, ParamKind& ki
   return false;
 }
 
+void add_joint_param(JointPerturbation& jp, ParamKind kind, double v) noexcept {
+  const int kd = static_cast<int>(kind);
+  if (kind <= ParamKind::OZ) jp.origin_xyz_m[kd - static_cast<int>(ParamKind::OX)] += v;
+  else if (kind <= ParamKind::ORZ) jp.origin_rpy_rad[kd - static_cast<int>(ParamKind::ORX)] += v;
+  else if (kind == ParamKind::Zero) jp.zero_offset += v;
+  else if (kind == ParamKind::Scale) jp.scale += v;
+}
+
+double shown_value(double v, const std::string& unit) noexcept {
+  return unit == "rad" ? v * 180.0 / M_PI : unit == "ratio" ? v * 1e6 : v * 1e3;
+}
+
+const char* shown_unit(const std::string& unit) noexcept { return unit == "rad" ? " deg" : unit == "ratio" ? " ppm" : " mm"; }
+
 Matrix3 so3_right_jacobian(const Vector3& phi) noexcept {
   const double t = phi.norm();
   const Matrix3 P = hat(phi);

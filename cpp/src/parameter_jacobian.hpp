@@ -17,6 +17,14 @@ inline bool is_joint_kind(ParamKind k) noexcept { return k <= ParamKind::Scale; 
 inline bool is_base_kind(ParamKind k) noexcept { return k >= ParamKind::BX && k <= ParamKind::BRZ; }
 inline bool is_tool_kind(ParamKind k) noexcept { return k >= ParamKind::TX; }
 
+//! Adds v of a joint kind (origin translation, origin rotation, zero, scale) to the joint's perturbation.
+void add_joint_param(JointPerturbation& jp, ParamKind kind, double v) noexcept;
+
+//! A parameter value of SI `unit` ("m", "rad", "ratio": a prismatic joint's scale) in the unit messages
+//! show it in (mm, deg, ppm; shown_unit: " mm", " deg", " ppm").
+double shown_value(double v, const std::string& unit) noexcept;
+const char* shown_unit(const std::string& unit) noexcept;
+
 //! One parameter column: its kind, the chain segment of a joint kind, and for the origin
 //! rotations the RPY angles the chain's origin already carries (roll, pitch, yaw) [rad] beyond
 //! the nominal one (the derivative is taken at them).

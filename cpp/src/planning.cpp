@@ -6,6 +6,8 @@
 #include <elmcal/calibration/planning.hpp>
 #include <elmcal/core/error.hpp>
 
+#include "parameter_jacobian.hpp"
+
 #include <Eigen/Cholesky>
 #include <Eigen/SVD>
 
@@ -295,8 +297,7 @@ double prior(const IdentificationOptions& io, const std::string& unit) {
 std::string shown(double v, const std::string& unit) {
   std::ostringstream os;
   os.precision(3);
-  os << (unit == "rad" ? v * 180.0 / M_PI : unit == "ratio" ? v * 1e6 : v * 1e3)
-     << (unit == "rad" ? " deg" : unit == "ratio" ? " ppm" : " mm");
+  os << detail::shown_value(v, unit) << detail::shown_unit(unit);
   return os.str();
 }
 
