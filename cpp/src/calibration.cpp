@@ -225,7 +225,7 @@ MatrixX Calibration::predict_error(const Eigen::Ref<const MatrixX>& X, std::vect
   for (Eigen::Index i = 0; i < X.rows(); ++i) {
     for (Eigen::Index k = 0; k < X.cols(); ++k) x[k] = X(i, k);
     const double w = r.domain.weight(x);  // as residual_at: fading to nothing beyond the domain's edge (Skip)
-    const bool in = r.domain.empty() || r.domain.contains(x);
+    const bool in = w >= 1.0;             // 1 exactly where the domain contains x
     if (inside) (*inside)[static_cast<std::size_t>(i)] = in;
     if (w <= 0.0 && policy == DomainPolicy::Skip) {
       out.row(i).setZero();

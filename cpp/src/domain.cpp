@@ -8,6 +8,44 @@
 
 namespace elmcal {
 
+namespace {
+
+// The squared distance from x to the nearest sample within `reach` (infinity: none), searched outward
+// from x's place in the samples' first-input order (sort_samples()) and only within the current best
+// distance along that input; it stops at the first sample within sqrt(enough2).
+double nearest2(const MatrixX& samples, const double* x, double reach, double enough2) noexcept {
+  const Eigen::Index n = samples.cols(), m = samples.rows();
+  const Eigen::Map<const Eigen::RowVectorXd> xv(x, n);
+  const double* c0 = samples.data();  // column 0 (column-major)
+  double best2 = reach * reach;
+  bool hit = false;
+  Eigen::Index hi = std::lower_bound(c0, c0 + m, x[0]) - c0, lo = hi - 1;
+  while ((lo >= 0 || hi < m) && !(hit && best2 <= enough2)) {
+    const double r = std::sqrt(best2);
+    if (hi < m) {
+      if (c0[hi] - x[0] > r) {
+        hi = m;
+      } else {
+        const double d2 = (samples.row(hi) - xv).squaredNorm();
+        if (d2 <= best2) best2 = d2, hit = true;
+        ++hi;
+      }
+    }
+    if (lo >= 0) {
+      if (x[0] - c0[lo] > r) {
+        lo = -1;
+      } else {
+        const double d2 = (samples.row(lo) - xv).squaredNorm();
+        if (d2 <= best2) best2 = d2, hit = true;
+        --lo;
+      }
+    }
+  }
+  return hit ? best2 : std::numeric_limits<double>::infinity();
+}
+
+}  // namespace
+
 bool Domain::contains(const double* x) const noexcept {
   if (empty()) return true;
   const Eigen::Index n = lower.size();
@@ -15,25 +53,7 @@ bool Domain::contains(const double* x) const noexcept {
     if (!(x[i] >= lower[i] && x[i] <= upper[i])) return false;
   if (max_distance <= 0 || samples.rows() == 0) return true;
   const double r2 = max_distance * max_distance;
-  const Eigen::Map<const Eigen::RowVectorXd> xv(x, n);
-  const Eigen::Index m = samples.rows();
-  // Rows are sorted by their first input (sorted_by_first()): search outward from x's place in
-  // that order, only within max_distance along the first input, and stop at the first hit.
-  const double* c0 = samples.data();  // column 0 (column-major)
-  Eigen::Index hi = std::lower_bound(c0, c0 + m, x[0]) - c0, lo = hi - 1;
-  while (lo >= 0 || hi < m) {
-    if (hi < m) {
-      if (c0[hi] - x[0] > max_distance) hi = m;
-      else if ((samples.row(hi) - xv).squaredNorm() <= r2) return true;
-      else ++hi;
-    }
-    if (lo >= 0) {
-      if (x[0] - c0[lo] > max_distance) lo = -1;
-      else if ((samples.row(lo) - xv).squaredNorm() <= r2) return true;
-      else --lo;
-    }
-  }
-  return false;
+  return nearest2(samples, x, max_distance, r2) <= r2;
 }
 
 double Domain::weight(const double* x) const noexcept {
@@ -49,39 +69,12 @@ double Domain::weight(const double* x) const noexcept {
     }
   }
   if (max_distance <= 0 || samples.rows() == 0) return w;
-  // the nearest sample out to the fade's end, searched as contains() does (outward along the first
-  // input); one within max_distance ends the search: no fade from this test
-  const double end = (1.0 + kFadeBeyond) * max_distance;
-  const Eigen::Map<const Eigen::RowVectorXd> xv(x, n);
-  const Eigen::Index m = samples.rows();
-  const double* c0 = samples.data();
-  double best2 = end * end;
-  bool hit = false;
-  Eigen::Index hi = std::lower_bound(c0, c0 + m, x[0]) - c0, lo = hi - 1;
-  while ((lo >= 0 || hi < m) && best2 > max_distance * max_distance) {
-    const double reach = std::sqrt(best2);
-    if (hi < m) {
-      if (c0[hi] - x[0] > reach) {
-        hi = m;
-      } else {
-        const double d2 = (samples.row(hi) - xv).squaredNorm();
-        if (d2 < best2) best2 = d2, hit = true;
-        ++hi;
-      }
-    }
-    if (lo >= 0) {
-      if (x[0] - c0[lo] > reach) {
-        lo = -1;
-      } else {
-        const double d2 = (samples.row(lo) - xv).squaredNorm();
-        if (d2 < best2) best2 = d2, hit = true;
-        --lo;
-      }
-    }
-  }
-  if (!hit) return 0.0;
-  if (best2 <= max_distance * max_distance) return w;  // contains()'s own test: weight 1 exactly where it holds
-  return std::min(w, (end - std::sqrt(best2)) / (end - max_distance));
+  // to the fade's end; one sample within max_distance is contains()'s own test: no fade from it
+  const double end = (1.0 + kFadeBeyond) * max_distance, r2 = max_distance * max_distance;
+  const double d2 = nearest2(samples, x, end, r2);
+  if (d2 <= r2) return w;
+  if (!(d2 < end * end)) return 0.0;
+  return std::min(w, (end - std::sqrt(d2)) / (end - max_distance));
 }
 
 Domain Domain::from_samples(const Eigen::Ref<const MatrixX>& X, double margin, double distance_factor,
