@@ -38,6 +38,23 @@ def ipa_series(tmp_path_factory):
     return d, out
 
 
+def preset_on_prismatic(preset, path, name, joint, root, carriage, axis, upper_m, origin, mount, mount_xyz,
+                        velocity):
+    """A preset's URDF (its root link base_link) on a prismatic joint, written to `path`: root -> joint
+    (along `axis`, 0..upper_m, at `origin`) -> carriage -> fixed `mount` (at `mount_xyz`) -> base_link."""
+    text = Path(elmcal.preset_path(preset)).read_text()
+    head, body = text.split('<link name="base_link"/>', 1)
+    xyz = lambda v: " ".join(f"{c:g}" for c in v)
+    slide = (f'<link name="{root}"/><link name="{carriage}"/><link name="base_link"/>'
+             f'<joint name="{joint}" type="prismatic"><parent link="{root}"/><child link="{carriage}"/>'
+             f'<origin xyz="{xyz(origin)}" rpy="0 0 0"/><axis xyz="{xyz(axis)}"/>'
+             f'<limit lower="0" upper="{upper_m:g}" effort="1000" velocity="{velocity:g}"/></joint>'
+             f'<joint name="{mount}" type="fixed"><parent link="{carriage}"/><child link="base_link"/>'
+             f'<origin xyz="{xyz(mount_xyz)}" rpy="0 0 0"/></joint>')
+    path.write_text(head.replace(f'<robot name="{preset}">', f'<robot name="{name}">') + slide + body)
+    return path
+
+
 def run_cli(*args, **kw):
     """`elmcal ARGS` in a subprocess (text output captured)."""
     return subprocess.run([sys.executable, "-m", "elmcal", *map(str, args)], capture_output=True, text=True, **kw)

@@ -14,7 +14,7 @@ import pytest
 import elmcal
 from elmcal import measurements as M
 from elmcal.twin import Twin
-from conftest import run_cli
+from conftest import preset_on_prismatic, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("ELMCAL_CONTROLLER", ROOT / "build/cpp/cpp/tools/elmcal-controller"))
@@ -27,16 +27,8 @@ GEOMETRY = {"lift": {"zero_offset_mm": 2.0, "scale_ppm": 500.0}, "j2": {"origin_
 
 def lift_urdf(path: Path) -> Path:
     """The WAM preset on a torso that lifts it 0..400 mm: floor -> lift (prismatic z) -> torso -> base_link."""
-    text = Path(elmcal.preset_path("wam7")).read_text()
-    head, body = text.split('<link name="base_link"/>', 1)
-    lift = ('<link name="floor"/><link name="torso"/><link name="base_link"/>'
-            '<joint name="lift" type="prismatic"><parent link="floor"/><child link="torso"/>'
-            '<origin xyz="0 0 0.4" rpy="0 0 0"/><axis xyz="0 0 1"/>'
-            '<limit lower="0" upper="0.4" effort="1000" velocity="0.2"/></joint>'
-            '<joint name="shoulder_mount" type="fixed"><parent link="torso"/><child link="base_link"/>'
-            '<origin xyz="0.1 0 0.2" rpy="0 0 0"/></joint>')
-    path.write_text(head.replace('<robot name="wam7">', '<robot name="wam7_on_lift">') + lift + body)
-    return path
+    return preset_on_prismatic("wam7", path, "wam7_on_lift", "lift", "floor", "torso", (0, 0, 1), 0.4, (0, 0, 0.4),
+                               "shoulder_mount", (0.1, 0, 0.2), 0.2)
 
 
 def mocap_layout(Q, P_m, path: Path):

@@ -13,7 +13,7 @@ import elmcal
 from elmcal import InputError
 from elmcal import measurements as M
 from elmcal.twin import Twin
-from conftest import run_cli
+from conftest import preset_on_prismatic, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("ELMCAL_CONTROLLER", ROOT / "build/cpp/cpp/tools/elmcal-controller"))
@@ -25,16 +25,8 @@ NOISE_UM = 10.0
 
 def track_urdf(path: Path) -> Path:
     """The UR10 preset on a carriage: rail -> track (prismatic along x, 0..2 m) -> carriage -> base_link."""
-    text = Path(elmcal.preset_path("ur10")).read_text()
-    head, body = text.split('<link name="base_link"/>', 1)
-    track = ('<link name="rail"/><link name="carriage"/><link name="base_link"/>'
-             '<joint name="track" type="prismatic"><parent link="rail"/><child link="carriage"/>'
-             '<origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>'
-             f'<limit lower="0" upper="{STROKE_M}" effort="1000" velocity="1"/></joint>'
-             '<joint name="mount" type="fixed"><parent link="carriage"/><child link="base_link"/>'
-             '<origin xyz="0 0 0.3" rpy="0 0 0"/></joint>')
-    path.write_text(head.replace('<robot name="ur10">', '<robot name="ur10_on_track">') + track + body)
-    return path
+    return preset_on_prismatic("ur10", path, "ur10_on_track", "track", "rail", "carriage", (1, 0, 0), STROKE_M,
+                               (0, 0, 0), "mount", (0, 0, 0.3), 1.0)
 
 
 def twin_of(robot, seed):
