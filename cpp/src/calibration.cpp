@@ -233,7 +233,7 @@ MatrixX Calibration::predict_error(const Eigen::Ref<const MatrixX>& X, std::vect
     }
     if (!in && policy == DomainPolicy::Clamp)
       for (Eigen::Index k = 0; k < X.cols(); ++k) x[k] = std::min(std::max(x[k], r.domain.lower[k]), r.domain.upper[k]);
-    const double share = in || policy == DomainPolicy::Clamp ? 1.0 : w;
+    const double share = policy == DomainPolicy::Clamp ? 1.0 : w;
     r.elm.predict_one(x, y);
     out.row(i) = Eigen::RowVector3d(y[0], y[1], y[2]) * (1e-3 * share);
   }

@@ -126,10 +126,14 @@ def cmd_info(args) -> int:
     if args.json:
         # limits in the file units their keys name: a rotation's in *_deg, a prismatic joint's in *_mm
         # (null in the other list)
-        rot = [c.endswith("_deg") for c in robot.joint_columns]
-        limits = {f"{end}_limits_{u}": [float(v * f) if np.isfinite(v) and (r == (u == "deg")) else None
-                                          for v, r in zip(getattr(robot, f"{end}_limits"), rot)]
-                  for end in ("lower", "upper") for u, f in (("deg", 180.0 / np.pi), ("mm", 1000.0))}
+        from .. import measurements as M
+
+        units = M.units_of(robot.joint_columns)
+        limits = {}
+        for end in ("lower", "upper"):
+            vals = M.to_file_units(getattr(robot, f"{end}_limits"), units)
+            for u in ("deg", "mm"):
+                limits[f"{end}_limits_{u}"] = [float(v) if k == u and np.isfinite(v) else None for v, k in zip(vals, units)]
         emit({
             "name": robot.name, "dof": robot.dof, "base_link": robot.base_link, "tip_link": robot.tip_link,
             "leaves": [{"link": l, "dof": n} for l, n in leaves],
