@@ -117,6 +117,8 @@ void bind_calibration_queries(py::class_<Calibration, CalPtr>& c) {
       .def_property_readonly("parameters", &Calibration::parameters)
       .def_property_readonly("T_meas_base", [](const Calibration& c) -> Eigen::Matrix4d { return c.T_meas_base().matrix(); })
       .def_property_readonly("T_tip_tool", [](const Calibration& c) -> Eigen::Matrix4d { return c.T_tip_tool().matrix(); })
+      .def_property_readonly("other_points", [](const Calibration& c) { return c.other_points(); },
+                             "The rigid body's other measured points on the tip link [m] (points 2..K; empty for one)")
       .def_property_readonly("T_base_targets", [](const Calibration& c) -> Eigen::Matrix4d { return c.T_base_targets().matrix(); })
       .def_property_readonly("joint_errors", &Calibration::joint_errors)
       .def_property_readonly("has_residual", [](const Calibration& c) { return c.residual().has_value(); })
@@ -148,6 +150,7 @@ void bind_calibrate_types(py::module_& m) {
       .def_readwrite("huber_m", &CalibrateOptions::huber_m)
       .def_readwrite("seed", &CalibrateOptions::seed)
       .def_readwrite("tool_start_m", &CalibrateOptions::tool_start_m)
+      .def_readwrite("pose_std_m", &CalibrateOptions::pose_std_m)
       .def_readwrite("joint_errors", &CalibrateOptions::joint_errors)
       .def_readwrite("identification", &CalibrateOptions::identification)
       .def_readwrite("hidden_grid", &CalibrateOptions::hidden_grid)
@@ -233,10 +236,11 @@ void bind_calibrate(py::module_& m) {
           return kabsch(A, B).matrix();
         }, py::arg("A"), py::arg("B"));
   m.def("register_frame", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
-                             const Vector3& tool_start_m, double huber_m) {
+                             const Vector3& tool_start_m, double huber_m, const VectorX& pose_std_m) {
           py::gil_scoped_release rel;
-          return register_frame(nominal, Q, P, tool_start_m, huber_m);
-        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("tool_start_m") = Vector3::Zero(), py::arg("huber_m") = 0.0);
+          return register_frame(nominal, Q, P, tool_start_m, huber_m, pose_std_m);
+        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("tool_start_m") = Vector3::Zero(), py::arg("huber_m") = 0.0,
+        py::arg("pose_std_m") = VectorX());
 
   // --- compensation ---------------------------------------------------------------------
 }

@@ -62,6 +62,7 @@ void bind_identification(py::module_& m) {
       .def_readonly("calibrated", &IdentificationResult::calibrated)
       .def_property_readonly("T_meas_base", [](const IdentificationResult& r) -> Eigen::Matrix4d { return r.T_meas_base.matrix(); })
       .def_readonly("p_tip", &IdentificationResult::p_tip)
+      .def_readonly("other_points", &IdentificationResult::other_points)
       .def_readonly("params", &IdentificationResult::params)
       .def_readonly("identified", &IdentificationResult::identified)
       .def_readonly("correlation", &IdentificationResult::correlation)
@@ -81,6 +82,14 @@ void bind_identification(py::module_& m) {
           return identify(nominal, Q, P, to_transform(T0), p0, o);
         }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("p_tip0"),
         py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"));
+  m.def("identify", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                       const Eigen::Matrix4d& T0, const std::vector<Vector3>& tips0, const VectorX& pose_std_m,
+                       const IdentificationOptions& o) {
+          py::gil_scoped_release r;
+          return identify(nominal, Q, P, to_transform(T0), tips0, pose_std_m, o);
+        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("tips0"), py::arg("pose_std_m"),
+        py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"),
+        "K points of a rigid body per pose (P: N x 3K), each from its start tips0[k]; pose_std_m: per pose [m] or empty");
 
   // --- measurement planning ---------------------------------------------------------------
 }

@@ -60,20 +60,34 @@ Recipe recipe(const std::string& k) {
 }
 
 struct Pipeline {
+  Pipeline(const RobotModel& nominal, const CalibrateOptions& o) : nominal(nominal), o(o) {}
   const RobotModel& nominal;
   const CalibrateOptions& o;
   Vector3 tool_m = Vector3::Zero();  // the measured point the registration on all the data found: each fold's start
 
-  Stage registered(const MatrixX& Q, const MatrixX& P) const {
-    const IdentificationResult r = register_from(nominal, Q, P, tool_m, o.huber_m);
-    return {{}, r.T_meas_base, r.p_tip, r.rms_final_m};
+  std::vector<Vector3> other_m;      // ... and the rigid body's other measured points, when the poses have several
+
+  // The stated standard deviations of the poses `idx` (empty when none were stated).
+  VectorX std_of(const std::vector<Eigen::Index>& idx) const {
+    if (o.pose_std_m.size() == 0) return VectorX();
+    VectorX s(static_cast<Eigen::Index>(idx.size()));
+    for (std::size_t i = 0; i < idx.size(); ++i) s[static_cast<Eigen::Index>(i)] = o.pose_std_m[idx[i]];
+    return s;
   }
-  std::pair<Stage, IdentificationResult> identified(const MatrixX& Q, const MatrixX& P, const Stage& reg) const {
+  // Registration (Q, P: all the measured points of the poses, S their standard deviations) from the
+  // points the registration on all the data found.
+  Stage registered(const MatrixX& Q, const MatrixX& P, const VectorX& S) const {
+    std::vector<Vector3> tips{tool_m};
+    tips.insert(tips.end(), other_m.begin(), other_m.end());
+    return stage_of(register_from(nominal, Q, P, tips, S, o.huber_m), true);
+  }
+  std::pair<Stage, IdentificationResult> identified(const MatrixX& Q, const MatrixX& P, const VectorX& S, const Stage& reg) const {
     IdentificationOptions io = o.identification;
     io.huber_m = o.huber_m;
-    IdentificationResult r = identify(nominal, Q, P, reg.T_meas_base, reg.p_tip, io);
-    Stage s{r.params, r.T_meas_base, r.p_tip, r.rms_final_m};
-    return {s, std::move(r)};
+    std::vector<Vector3> tips{reg.p_tip};
+    tips.insert(tips.end(), reg.other_points.begin(), reg.other_points.end());
+    IdentificationResult r = identify(nominal, Q, P, reg.T_meas_base, tips, S, io);
+    return {stage_of(r), std::move(r)};
   }
   Calibration::Parts parts(const std::string& kind, const Stage& s) const {
     Calibration::Parts p;
@@ -85,6 +99,7 @@ struct Pipeline {
     p.T_meas_base = s.T_meas_base;
     p.T_tip_tool = Transform::Identity();
     p.T_tip_tool.translation() = s.p_tip;
+    p.other_points = s.other_points;
     p.cell.targets_in_measurement_frame = true;
     p.cell.orientation_zyz_deg = Vector3(0, 0, 0);
     return p;
@@ -185,8 +200,14 @@ void check(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const 
   if (Q.cols() != nominal.dof())
     throw InputError("calibrate: " + std::to_string(Q.cols()) + " joint columns, robot '" + nominal.name() + "' has " +
                      std::to_string(nominal.dof()) + " joints");
-  if (P.cols() != 3 || P.rows() != Q.rows())
-    throw InputError("calibrate: measured points must be N x 3 with N = " + std::to_string(Q.rows()));
+  if (P.cols() < 3 || P.cols() % 3 != 0 || P.rows() != Q.rows())
+    throw InputError("calibrate: measured points must be N x 3 (or N x 3K: K points per pose) with N = " +
+                     std::to_string(Q.rows()) + ", got " + std::to_string(P.rows()) + " x " + std::to_string(P.cols()));
+  if (o.pose_std_m.size() != 0 && o.pose_std_m.size() != Q.rows())
+    throw InputError("calibrate: " + std::to_string(o.pose_std_m.size()) + " standard deviations for " +
+                     std::to_string(Q.rows()) + " poses");
+  if (o.pose_std_m.size() && (!o.pose_std_m.allFinite() || (o.pose_std_m.array() <= 0).any()))
+    throw InputError("calibrate: a pose's standard deviation must be finite and > 0");
   if (Q.rows() < 12)
     throw InputError("calibrate: " + std::to_string(Q.rows()) + " poses are too few (need at least 12)");
   if (!Q.allFinite() || !P.allFinite()) throw InputError("calibrate: non-finite joints or measured points");
@@ -283,9 +304,10 @@ Stages stage1(Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref
   Stages st;
   progress("registration", 0.0);
   const MatrixX Qm = Q, Pm = P;
-  const IdentificationResult reg = register_frame(pl.nominal, Qm, Pm, o.tool_start_m, o.huber_m);
-  st.reg_all = {{}, reg.T_meas_base, reg.p_tip, reg.rms_final_m};
+  const IdentificationResult reg = register_frame(pl.nominal, Qm, Pm, o.tool_start_m, o.huber_m, o.pose_std_m);
+  st.reg_all = stage_of(reg, true);
   pl.tool_m = reg.p_tip;
+  pl.other_m = reg.other_points;
   rep.registration_rms_m = st.reg_all.rms_m;
   rep.tool_point_m = reg.p_tip;
   for (const ParamEstimate& pe : reg.params)
@@ -293,7 +315,7 @@ Stages stage1(Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref
   st.kin_all = st.reg_all;
   if (need_kin) {
     progress("identification", 0.0);
-    auto r = pl.identified(Qm, Pm, st.reg_all);
+    auto r = pl.identified(Qm, Pm, o.pose_std_m, st.reg_all);
     st.kin_all = r.first;
     rep.identification = std::move(r.second);
   }
@@ -306,11 +328,12 @@ Stages stage1(Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref
                  "): identification", static_cast<double>(done++) / static_cast<double>(folds.size()));
     const auto sub = evenly(folds[f].train, folds[f].blocked ? o.max_blocked_identification_poses : o.max_identification_poses);
     const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);
+    const VectorX Ss = pl.std_of(sub);
     auto t = std::chrono::steady_clock::now();
-    st.reg_f[f] = pl.registered(Qs, Ps);
+    st.reg_f[f] = pl.registered(Qs, Ps, Ss);
     tr[f] = seconds_since(t);
     t = std::chrono::steady_clock::now();
-    st.kin_f[f] = need_kin ? pl.identified(Qs, Ps, st.reg_f[f]).first : st.reg_f[f];
+    st.kin_f[f] = need_kin ? pl.identified(Qs, Ps, Ss, st.reg_f[f]).first : st.reg_f[f];
     tk[f] = seconds_since(t);
   });
   for (std::size_t f = 0; f < folds.size(); ++f) t_reg += tr[f], t_kin += tk[f];
@@ -566,10 +589,12 @@ PoseErrors score_candidates(const Pipeline& pl, const Eigen::Ref<const MatrixX>&
   return per_pose;
 }
 
+// P: every measured point of the poses (stage 1 uses them all); what follows predicts and scores point 1.
 CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
-                               const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& o) {
+                               const Eigen::Ref<const MatrixX>& P_all, const CalibrateOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
-  check(nominal, Q, P, o);
+  check(nominal, Q, P_all, o);
+  const MatrixX P = P_all.leftCols<3>();
   std::mutex progress_lock;  // the folds report from their threads, one at a time
   const std::function<void(const std::string&, double)> progress = [&](const std::string& stage, double f) {
     std::lock_guard<std::mutex> g(progress_lock);
@@ -594,7 +619,7 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
   }
   double t_reg = 0, t_kin = 0;
   std::vector<double> time_of(ks.size(), 0.0);
-  Stages st = stage1(pl, Q, P, folds, need_kin, rep, progress, t_reg, t_kin);
+  Stages st = stage1(pl, Q, P_all, folds, need_kin, rep, progress, t_reg, t_kin);
   auto charge = [&](const std::string& k, double t) {
     const auto it = std::find(ks.begin(), ks.end(), k);
     if (it != ks.end()) time_of[static_cast<std::size_t>(it - ks.begin())] += t;
@@ -640,6 +665,7 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   const auto t0 = std::chrono::steady_clock::now();
   if (o.holdout_every < 0 || o.holdout_every == 1)
     throw InputError("calibrate: holdout_every must be 0 (none) or at least 2, got " + std::to_string(o.holdout_every));
+  check(nominal, Q, P, o);
   std::vector<Eigen::Index> train, test;
   for (Eigen::Index i = 0; i < Q.rows(); ++i)
     (o.holdout_every >= 2 && i % o.holdout_every == o.holdout_every - 1 ? test : train).push_back(i);
@@ -656,13 +682,15 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
     if (o.progress) o.progress("done", 1.0);
     return r;
   }
-  const MatrixX Qtr = rows_of(Q, train), Ptr = rows_of(P, train), Qte = rows_of(Q, test), Pte = rows_of(P, test);
-  CalibrateResult r = calibrate_rows(nominal, Qtr, Ptr, o);
+  const MatrixX Qtr = rows_of(Q, train), Ptr = rows_of(P, train), Qte = rows_of(Q, test), Pte = rows_of(P, test).leftCols<3>();
+  CalibrateOptions o_train = o;  // the training poses' standard deviations
+  if (o.pose_std_m.size()) o_train.pose_std_m = Pipeline(nominal, o).std_of(train);
+  CalibrateResult r = calibrate_rows(nominal, Qtr, Ptr, o_train);
   CalibrateReport& rep = r.report;
   if (o.progress) o.progress("held-out poses", 0.99);
   for (const std::string k : {"nominal", "kinematic"})
     if (uses(with_bases(o.candidates), k) && k != rep.chosen) {
-      const auto c = fit_candidate(nominal, Qtr, Ptr, k, o);
+      const auto c = fit_candidate(nominal, Qtr, Ptr, k, o_train);
       rep.holdout.push_back(holdout_score(k, *c, Qte, Pte));
       if (k == "kinematic") r.kinematic = c;
     }
@@ -680,26 +708,28 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
 }
 
 std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
-                                                 const Eigen::Ref<const MatrixX>& P, const std::string& kind,
+                                                 const Eigen::Ref<const MatrixX>& P_all, const std::string& kind,
                                                  const CalibrateOptions& o) {
   CalibrateOptions one = o;
   one.candidates = {kind};
-  check(nominal, Q, P, one);
+  check(nominal, Q, P_all, one);
   Pipeline pl{nominal, o};
-  const MatrixX Qm = Q, Pm = P;
+  const MatrixX Qm = Q, Pm = P_all, P = P_all.leftCols<3>();
   const Recipe r = recipe(kind);
   Stages st;
-  const IdentificationResult reg = register_frame(nominal, Qm, Pm, o.tool_start_m, o.huber_m);
-  st.reg_all = {{}, reg.T_meas_base, reg.p_tip, reg.rms_final_m};
+  const IdentificationResult reg = register_frame(nominal, Qm, Pm, o.tool_start_m, o.huber_m, o.pose_std_m);
+  st.reg_all = stage_of(reg, true);
   pl.tool_m = reg.p_tip;
-  st.kin_all = r.kinematic ? pl.identified(Qm, Pm, st.reg_all).first : st.reg_all;
+  pl.other_m = reg.other_points;
+  st.kin_all = r.kinematic ? pl.identified(Qm, Pm, o.pose_std_m, st.reg_all).first : st.reg_all;
   if (r.joint_errors != JointErrorParts::None) {
     const std::vector<CvFold> folds = make_folds(nominal, Q, P, o);
     for (const auto& f : folds) {  // stage 1 per fold: the joint errors' CV refits both stages
       const auto sub = evenly(f.train, f.blocked ? o.max_blocked_identification_poses : o.max_identification_poses);
-      const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P, sub);
-      st.reg_f.push_back(pl.registered(Qs, Ps));
-      st.kin_f.push_back(pl.identified(Qs, Ps, st.reg_f.back()).first);
+      const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(Pm, sub);
+      const VectorX Ss = pl.std_of(sub);
+      st.reg_f.push_back(pl.registered(Qs, Ps, Ss));
+      st.kin_f.push_back(pl.identified(Qs, Ps, Ss, st.reg_f.back()).first);
     }
     stage2(pl, Q, P, folds, {r.joint_errors}, st);
   }

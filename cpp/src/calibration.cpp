@@ -23,7 +23,7 @@ RobotModel calibrated_chain(const RobotModel& nominal, const std::vector<ParamEs
     if (!p.identified || p.value == 0.0) continue;
     const auto dot = p.name.rfind('.');
     const std::string head = dot == std::string::npos ? "" : p.name.substr(0, dot);
-    if (head == "base" || head == "tool") continue;
+    if (head == "base" || detail::measured_point_of(p.name) >= 0) continue;  // the registration, the measured points
     detail::ParamKind kind;
     int segment = -1;
     if (!detail::parse_param(nominal, p.name, kind, segment))
@@ -178,7 +178,7 @@ std::shared_ptr<const Calibration> Calibration::create(Parts parts) {
   }
   bool chain_nominal = true;
   for (const auto& pe : c.p_.parameters)
-    if (pe.identified && pe.value != 0.0 && pe.name.rfind("base.", 0) != 0 && pe.name.rfind("tool.", 0) != 0)
+    if (pe.identified && pe.value != 0.0 && pe.name.rfind("base.", 0) != 0 && detail::measured_point_of(pe.name) < 0)
       chain_nominal = false;
   c.point_only_ = chain_nominal && c.p_.joint_errors.empty() && c.p_.residual &&
                   c.p_.residual->inputs == ResidualInputs::Point && c.p_.residual->domain_inputs == ResidualInputs::Point;

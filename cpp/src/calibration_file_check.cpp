@@ -95,6 +95,10 @@ void check_plausible(const Reader& r, const Calibration::Parts& p) {
   if (!(p.T_meas_base.translation().norm() <= 100.0))
     r.fail("registration.T_meas_base_m", "the tracker is " + std::to_string(p.T_meas_base.translation().norm()) +
                                              " m from the robot: beyond 100 m no tracker measures");
+  for (std::size_t i = 0; i < p.other_points.size(); ++i)
+    if (!(p.other_points[i].norm() <= 10.0))
+      r.fail("registration.other_points_m[" + std::to_string(i) + "]", "the measured point is " +
+                                                                         std::to_string(p.other_points[i].norm()) + " m from the tip link: beyond 10 m");
   if (!(p.T_tip_tool.translation().norm() <= 10.0))
     r.fail("registration.T_tip_tool_m", "the measured point is " + std::to_string(p.T_tip_tool.translation().norm()) +
                                             " m from the tip link: beyond 10 m");

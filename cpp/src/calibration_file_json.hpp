@@ -22,6 +22,7 @@ constexpr const char* kCalibrationFormat = "elmcal-calibration";
 // reader accepts (the nearest reference and the domain's nearest sample are searched per target
 // without a seed; a series' coverage per evaluation): calibrate writes at most 500 references.
 constexpr std::size_t kMaxReferences = 500;
+constexpr std::size_t kMaxOtherPoints = 63;  // a rigid body's other measured points
 constexpr std::size_t kMaxCoverageIntervals = 4096;  // per joint
 constexpr Eigen::Index kMaxDomainSamples = 20000;
 //! Angles a file may give in degrees (the measurement CSV's bound).

@@ -328,6 +328,12 @@ std::shared_ptr<const Calibration> Calibration::from_json(const std::string& tex
     const json& reg = r.at(j, "registration", "");
     p.T_meas_base = r.transform(r.at(reg, "T_meas_base_m", "registration"), "registration.T_meas_base_m");
     p.T_tip_tool = r.transform(r.at(reg, "T_tip_tool_m", "registration"), "registration.T_tip_tool_m");
+    if (const auto it = reg.find("other_points_m"); it != reg.end()) {
+      if (!it->is_array() || it->size() > detail::kMaxOtherPoints)
+        r.fail("registration.other_points_m", "expected an array of at most " + std::to_string(detail::kMaxOtherPoints) + " points");
+      for (std::size_t i = 0; i < it->size(); ++i)
+        p.other_points.push_back(r.vec((*it)[i], "registration.other_points_m[" + std::to_string(i) + "]", 3));
+    }
     // The nominal robot first: its dof sizes what follows.
     const RobotModel nominal = RobotModel::from_urdf_string(p.nominal_urdf, p.base_link, p.tip_link, src + " robot.nominal_urdf");
     if (nominal.urdf_digest() != digest)

@@ -28,6 +28,17 @@ json domain_json(const Domain& d) {
   return {{"lower", vec_json(d.lower)}, {"upper", vec_json(d.upper)}, {"samples", s}, {"max_distance", d.max_distance}};
 }
 
+// The measurement frame, the measured point and the rigid body's other points (only when there are).
+json registration_json(const Calibration::Parts& p) {
+  json j = {{"T_meas_base_m", transform_json(p.T_meas_base)}, {"T_tip_tool_m", transform_json(p.T_tip_tool)}};
+  if (!p.other_points.empty()) {
+    json pts = json::array();
+    for (const Vector3& v : p.other_points) pts.push_back(vec_json(v));
+    j["other_points_m"] = pts;
+  }
+  return j;
+}
+
 json parameters_json(const std::vector<ParamEstimate>& parameters) {
   json params = json::array();
   for (const auto& p : parameters)  // the unit in the keys: value_m / std_m or value_rad / std_rad
@@ -116,7 +127,7 @@ std::string Calibration::to_json() const {
                                       {"nominal_urdf_digest", digest_}, {"nominal_urdf", p_.nominal_urdf}}
                                : json(nullptr)},
             {"kinematics", {{"parameters", parameters_json(p_.parameters)}}},
-            {"registration", {{"T_meas_base_m", transform_json(p_.T_meas_base)}, {"T_tip_tool_m", transform_json(p_.T_tip_tool)}}},
+            {"registration", registration_json(p_)},
             {"joint_errors", joint_errors_json(p_.joint_errors, names)},
             {"residual", p_.residual ? residual_json(*p_.residual) : json(nullptr)},
             {"cell", cell_json(p_.cell)},

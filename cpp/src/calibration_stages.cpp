@@ -41,6 +41,13 @@ MatrixX to_base(const Transform& T_meas_base, const Eigen::Ref<const MatrixX>& P
 }
 
 
+Stage stage_of(const IdentificationResult& r, bool registration) {
+  Stage s{{}, r.T_meas_base, r.p_tip, r.rms_final_m, r.other_points};
+  for (const ParamEstimate& p : r.params)
+    if (!registration && measured_point_of(p.name) <= 0) s.params.push_back(p);
+  return s;
+}
+
 // Derivatives of the base-frame residual model by the first stage's identified parameters, per
 // pose (rows 3i..3i+2): joint parameters and the measured point on the tip through the chain
 // (parameter_jacobian.hpp, at the stage's values), the registration ("base.x": e_x; "base.rx":

@@ -15,20 +15,28 @@ MatrixX points_base(const RobotModel& chain, const Eigen::Ref<const MatrixX>& Q,
 MatrixX rows_of(const Eigen::Ref<const MatrixX>& X, const std::vector<Eigen::Index>& idx);
 //! At most `at_most` of `idx`, evenly spaced.
 std::vector<Eigen::Index> evenly(const std::vector<Eigen::Index>& idx, int at_most);
-//! Measurement frame -> base and the measured point, by least squares from one start p0 of the
-//! point (registration.cpp; register_frame tries several).
+//! Measurement frame -> base and the measured points (P: N x 3K, K points per pose), by least squares
+//! from one start of each point (tips0, K of them; registration.cpp; register_frame tries several of
+//! point 1), after a Kabsch fit of point 1; pose_std_m: per pose (or empty), identify()'s weights.
 IdentificationResult register_from(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
-                                   const Eigen::Ref<const MatrixX>& P, const Vector3& p0, double huber_m);
+                                   const Eigen::Ref<const MatrixX>& P, const std::vector<Vector3>& tips0,
+                                   const Eigen::Ref<const VectorX>& pose_std_m, double huber_m);
 //! Measured points in the base frame of a registration.
 MatrixX to_base(const Transform& T_meas_base, const Eigen::Ref<const MatrixX>& P);
 
-//! One fitted first stage: chain parameters, registration, measured point.
+//! One fitted first stage: chain parameters, registration, measured point (and the rigid body's
+//! other points, when the poses have several).
 struct Stage {
-  std::vector<ParamEstimate> params;
+  std::vector<ParamEstimate> params;  //!< the chain's, the registration's and point 1's (tool.*)
   Transform T_meas_base = Transform::Identity();
   Vector3 p_tip = Vector3::Zero();
   double rms_m = 0;
+  std::vector<Vector3> other_points;
 };
+//! The stage an identification gives: its parameters without the other points' (they are
+//! other_points), so that every name in a stage moves point 1; a registration's (`registration`)
+//! carries none (its frame and points are the stage's own fields).
+Stage stage_of(const IdentificationResult& r, bool registration = false);
 
 //! Derivatives of the base-frame residual model by the first stage's identified parameters, per
 //! pose (rows 3i..3i+2), one column per parameter the data see.

@@ -28,19 +28,23 @@ struct Param {
   std::string joint;
   const char* unit = "m";  // of value and std: "m" or "rad"
   int segment = -1;        // the joint's chain segment (joint kinds)
+  int point = 0;           // the measured point a tool kind moves (0: point 1, "tool."; k: "tool<k+1>.")
 };
 
 struct Model {
   const RobotModel& nominal;
   const std::vector<Param>& params;
   Transform T_mb0;
-  Vector3 p0;
+  std::vector<Vector3> tips0;  // the measured points on the tip link at the start (K >= 1)
+  VectorX prior;               // per measured point (row i K + k): the weight its stated uncertainty gives (1: none stated)
+
+  Eigen::Index points_per_pose() const { return static_cast<Eigen::Index>(tips0.size()); }
 
   // Everything the parameter vector describes.
-  void build(const Eigen::VectorXd& th, RobotModel& robot, Transform& T_mb, Vector3& p) const {
+  void build(const Eigen::VectorXd& th, RobotModel& robot, Transform& T_mb, std::vector<Vector3>& tips) const {
     GeometricPerturbation g;
     Vector3 bt = Vector3::Zero(), br = Vector3::Zero();
-    p = p0;
+    tips = tips0;
     for (std::size_t k = 0; k < params.size(); ++k) {
       const Param& pr = params[k];
       const double v = th[static_cast<Eigen::Index>(k)];
@@ -52,27 +56,43 @@ struct Model {
       } else if (pr.kind <= ParamKind::BRZ) {
         br[kd - static_cast<int>(ParamKind::BRX)] = v;
       } else {
-        p[kd - static_cast<int>(ParamKind::TX)] += v;
+        tips[static_cast<std::size_t>(pr.point)][kd - static_cast<int>(ParamKind::TX)] += v;
       }
     }
     robot = nominal.perturbed(g);
     T_mb = T_mb0 * registration_change(br, bt);
   }
 
+  // The measured points, one row per point: row i K + k is point k of pose i.
   void points(const Eigen::VectorXd& th, const Eigen::Ref<const MatrixX>& Q, MatrixX& out) const {
     RobotModel robot = nominal;
     Transform T_mb;
-    Vector3 p;
-    build(th, robot, T_mb, p);
-    out.resize(Q.rows(), 3);
-    for (Eigen::Index i = 0; i < Q.rows(); ++i)
-      out.row(i) = (T_mb * (robot.fk_chain(Q.row(i).transpose()) * p)).transpose();
+    std::vector<Vector3> tips;
+    build(th, robot, T_mb, tips);
+    const Eigen::Index K = points_per_pose();
+    out.resize(Q.rows() * K, 3);
+    for (Eigen::Index i = 0; i < Q.rows(); ++i) {
+      const Transform F = T_mb * robot.fk_chain(Q.row(i).transpose());
+      for (Eigen::Index k = 0; k < K; ++k) out.row(i * K + k) = (F * tips[static_cast<std::size_t>(k)]).transpose();
+    }
+  }
+
+  // Per measured point: the weight of its residual norm rn (its prior, times Huber's on the residual
+  // in units of its stated uncertainty).
+  Eigen::VectorXd weights(const Eigen::VectorXd& rn, double huber_m) const {
+    Eigen::VectorXd w = prior;
+    if (huber_m > 0)
+      for (Eigen::Index i = 0; i < rn.size(); ++i) {
+        const double u = rn[i] * std::sqrt(prior[i]);
+        if (u > huber_m) w[i] *= huber_m / u;
+      }
+    return w;
   }
 };
 
 ParamKind kind_at(ParamKind first, int a) { return static_cast<ParamKind>(static_cast<int>(first) + a); }
 
-std::vector<Param> make_params(const RobotModel& m, const IdentificationOptions& o) {
+std::vector<Param> make_params(const RobotModel& m, const IdentificationOptions& o, int points = 1) {
   std::vector<Param> ps;
   const char* ax[3] = {"x", "y", "z"};
   for (int i = 0; i < m.dof(); ++i) {
@@ -92,19 +112,21 @@ std::vector<Param> make_params(const RobotModel& m, const IdentificationOptions&
     for (int a = 0; a < 3; ++a) ps.push_back({std::string("base.r") + ax[a], kind_at(ParamKind::BRX, a), "", "rad"});
   }
   if (o.tool_point)
-    for (int a = 0; a < 3; ++a) ps.push_back({std::string("tool.") + ax[a], kind_at(ParamKind::TX, a), "", "m"});
+    for (int k = 0; k < points; ++k)
+      for (int a = 0; a < 3; ++a) ps.push_back({detail::point_param_name(k, ax[a]), kind_at(ParamKind::TX, a), "", "m", -1, k});
   return ps;
 }
 
-// Analytic Jacobian of the stacked points (3N x cols) at th (parameter_jacobian.hpp).
+// Analytic Jacobian of the stacked points (3 N K x cols, rows 3 (i K + k) for point k of pose i) at th
+// (parameter_jacobian.hpp); a point's own tool columns move only that point.
 void jacobian(const Model& m, const Eigen::VectorXd& th, const Eigen::Ref<const MatrixX>& Q,
               const std::vector<int>& cols, MatrixX& J) {
-  const Eigen::Index N = Q.rows();
-  J.resize(3 * N, static_cast<Eigen::Index>(cols.size()));
+  const Eigen::Index N = Q.rows(), K = m.points_per_pose();
+  J.resize(3 * N * K, static_cast<Eigen::Index>(cols.size()));
   RobotModel robot = m.nominal;
   Transform T_mb;
-  Vector3 p_tip;
-  m.build(th, robot, T_mb, p_tip);
+  std::vector<Vector3> tips;
+  m.build(th, robot, T_mb, tips);
   Vector3 br = Vector3::Zero();
   std::map<int, Vector3> rpy;  // per segment: the origin rotation th carries
   for (std::size_t k = 0; k < m.params.size(); ++k) {
@@ -129,8 +151,14 @@ void jacobian(const Model& m, const Eigen::VectorXd& th, const Eigen::Ref<const 
   Vector3 p;
   for (Eigen::Index i = 0; i < N; ++i) {
     const VectorX q = Q.row(i).transpose();
-    pj.pose(q.data(), p_tip, p, Ji);
-    J.middleRows<3>(3 * i) = Ji;
+    for (Eigen::Index k = 0; k < K; ++k) {
+      pj.pose(q.data(), tips[static_cast<std::size_t>(k)], p, Ji);
+      for (std::size_t c = 0; c < cols.size(); ++c) {
+        const Param& pr = m.params[static_cast<std::size_t>(cols[c])];
+        if (detail::is_tool_kind(pr.kind) && pr.point != k) Ji.col(static_cast<Eigen::Index>(c)).setZero();
+      }
+      J.middleRows<3>(3 * (i * K + k)) = Ji;
+    }
   }
 }
 
@@ -256,23 +284,19 @@ std::vector<int> identifiable(const MatrixX& J, const std::vector<Param>& params
   return ident;
 }
 
-// Levenberg-Marquardt on the identified parameters, Huber-weighted per pose. Updates th and
-// returns the final residual norms per pose; fills the RMS before/after and the iterations.
+// Levenberg-Marquardt on the identified parameters, weighted per measured point (Model::weights; P: one
+// row per measured point, Model::points' order). Updates th and returns the final residual norms per
+// measured point; fills the RMS before/after and the iterations.
 // `penalty` (optional, one per identified parameter): a ridge toward the start, cost + sum_k penalty_k th_k^2.
 Eigen::VectorXd levenberg_marquardt(const Model& model, const Eigen::Ref<const MatrixX>& Q,
                                     const Eigen::Ref<const MatrixX>& P, const std::vector<int>& ident,
                                     const IdentificationOptions& o, Eigen::VectorXd& th, IdentificationResult& res,
                                     const Eigen::VectorXd* penalty = nullptr) {
-  const Eigen::Index N = Q.rows();
+  const Eigen::Index N = P.rows();
   MatrixX pred;
   model.points(th, Q, pred);
   auto residual_norms = [&](const MatrixX& pr) { return (P - pr).rowwise().norm(); };
-  auto weights = [&](const Eigen::VectorXd& rn) {
-    Eigen::VectorXd w = Eigen::VectorXd::Ones(N);
-    if (o.huber_m > 0)
-      for (Eigen::Index i = 0; i < N; ++i) w[i] = rn[i] <= o.huber_m ? 1.0 : o.huber_m / rn[i];
-    return w;
-  };
+  auto weights = [&](const Eigen::VectorXd& rn) { return model.weights(rn, o.huber_m); };
   auto ridge = [&](const Eigen::VectorXd& t) {
     double c = 0;
     for (std::size_t k = 0; penalty && k < ident.size(); ++k) c += (*penalty)[static_cast<Eigen::Index>(k)] * t[ident[k]] * t[ident[k]];
@@ -340,14 +364,12 @@ Eigen::VectorXd levenberg_marquardt(const Model& model, const Eigen::Ref<const M
 void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX>& Q, const std::vector<int>& ident,
                               const IdentificationOptions& o, const Eigen::VectorXd& th, const Eigen::VectorXd& rn,
                               IdentificationResult& res, const Eigen::VectorXd* penalty = nullptr) {
-  const Eigen::Index N = Q.rows(), n_par = th.size();
+  const Eigen::Index N = rn.size(), n_par = th.size();
   MatrixX Jk;
   jacobian(model, th, Q, ident, Jk);
   // With the Huber loss, the variance and the normal matrix are the weighted ones: an outlier the
   // fit down-weights must not inflate every standard error.
-  Eigen::VectorXd w = Eigen::VectorXd::Ones(N);
-  if (o.huber_m > 0)
-    for (Eigen::Index i = 0; i < N; ++i) w[i] = rn[i] <= o.huber_m ? 1.0 : o.huber_m / rn[i];
+  const Eigen::VectorXd w = model.weights(rn, o.huber_m);
   for (Eigen::Index i = 0; i < N; ++i) Jk.middleRows<3>(3 * i) *= std::sqrt(w[i]);
   const double dof = std::max<double>(1.0, 3.0 * w.sum() - static_cast<double>(ident.size()));
   const double s2 = w.dot(rn.cwiseAbs2()) / dof;
@@ -375,8 +397,10 @@ void uncertainty_and_outliers(const Model& model, const Eigen::Ref<const MatrixX
   for (auto& x : v) x = std::abs(x - med);
   std::nth_element(v.begin(), v.begin() + N / 2, v.end());
   const double sig = 1.4826 * v[static_cast<std::size_t>(N / 2)];
+  const Eigen::Index K = model.points_per_pose();
   for (Eigen::Index i = 0; i < N; ++i)
-    if (rn[i] > med + o.outlier_sigmas * std::max(sig, 1e-9)) res.outliers.push_back(static_cast<int>(i));
+    if (rn[i] > med + o.outlier_sigmas * std::max(sig, 1e-9) && (res.outliers.empty() || res.outliers.back() != i / K))
+      res.outliers.push_back(static_cast<int>(i / K));  // the pose of the measured point
 }
 
 // The identified parameter to drop next, -1 when none; `why` says why. In this order:
@@ -510,13 +534,11 @@ int parameter_to_drop(const IdentificationResult& res, const std::vector<Param>&
 void ridge_toward_nominal(const Model& model, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
                           const std::vector<int>& ident, const std::vector<bool>& registration_like,
                           const IdentificationOptions& o, Eigen::VectorXd& th, IdentificationResult& res) {
-  const Eigen::Index N = Q.rows(), ni = static_cast<Eigen::Index>(ident.size());
+  const Eigen::Index N = P.rows(), ni = static_cast<Eigen::Index>(ident.size());
   MatrixX pred;
   model.points(th, Q, pred);
   const Eigen::VectorXd rn = (P - pred).rowwise().norm();
-  Eigen::VectorXd w = Eigen::VectorXd::Ones(N);
-  if (o.huber_m > 0)
-    for (Eigen::Index i = 0; i < N; ++i) w[i] = rn[i] <= o.huber_m ? 1.0 : o.huber_m / rn[i];
+  const Eigen::VectorXd w = model.weights(rn, o.huber_m);
   MatrixX J;
   jacobian(model, th, Q, ident, J);
   for (Eigen::Index i = 0; i < N; ++i) J.middleRows<3>(3 * i) *= std::sqrt(w[i]);
@@ -560,7 +582,7 @@ IdentificationJacobian identification_jacobian(const RobotModel& nominal, const 
   if (!Q.allFinite()) throw InputError("identification_jacobian: joints have non-finite values");
   const std::vector<Param> params = make_params(nominal, o);
   if (params.empty()) throw InputError("identification_jacobian: the options select no parameter");
-  const Model model{nominal, params, T_meas_base, p_tip};
+  const Model model{nominal, params, T_meas_base, {p_tip}, VectorX::Ones(Q.rows())};
   IdentificationJacobian res;
   res.J = start_jacobian(model, Q);
   res.identified = identifiable(res.J, params, o, res);
@@ -577,20 +599,57 @@ Transform registration_change(const Vector3& rotation_rad, const Vector3& transl
 IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                               const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
                               const Vector3& p_tip0, const IdentificationOptions& o) {
+  return identify(nominal, Q, P, T_meas_base0, std::vector<Vector3>{p_tip0}, VectorX(), o);
+}
+
+namespace {
+
+// Per pose, the weight of its stated standard deviation: (median / std)^2, 1 for a pose of the median
+// uncertainty (so that huber_m and the residual RMS keep their meaning for a typical pose); all 1 without.
+VectorX pose_weights(const Eigen::Ref<const VectorX>& pose_std_m, Eigen::Index n, const std::string& who) {
+  if (pose_std_m.size() == 0) return VectorX::Ones(n);
+  if (pose_std_m.size() != n)
+    throw InputError(who + ": " + std::to_string(pose_std_m.size()) + " standard deviations for " + std::to_string(n) + " poses");
+  if (!pose_std_m.allFinite() || (pose_std_m.array() <= 0).any() || (pose_std_m.array() > 1.0).any())
+    throw InputError(who + ": a pose's standard deviation must be finite, > 0 and at most 1000 mm");
+  std::vector<double> v(pose_std_m.data(), pose_std_m.data() + n);
+  std::nth_element(v.begin(), v.begin() + n / 2, v.end());
+  const double median = v[static_cast<std::size_t>(n / 2)];
+  return (median / pose_std_m.array()).square().matrix();
+}
+
+}  // namespace
+
+IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                              const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
+                              const std::vector<Vector3>& tips0, const Eigen::Ref<const VectorX>& pose_std_m,
+                              const IdentificationOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   if (Q.cols() != nominal.dof())
     throw InputError("identify: expected " + std::to_string(nominal.dof()) + " joint columns, got " + std::to_string(Q.cols()));
-  if (P.cols() != 3 || P.rows() != Q.rows())
-    throw InputError("identify: measured points must be N x 3 with N = " + std::to_string(Q.rows()) + ", got " +
-                     std::to_string(P.rows()) + " x " + std::to_string(P.cols()));
+  const Eigen::Index K = static_cast<Eigen::Index>(tips0.size());
+  if (K < 1 || P.cols() != 3 * K || P.rows() != Q.rows())
+    throw InputError("identify: measured points must be N x 3K with N = " + std::to_string(Q.rows()) + " and K = " +
+                     std::to_string(K) + " (one start per point), got " + std::to_string(P.rows()) + " x " +
+                     std::to_string(P.cols()));
   if (!Q.allFinite() || !P.allFinite()) throw InputError("identify: joints or points have non-finite values");
-  const std::vector<Param> params = make_params(nominal, o);
+  for (const Vector3& t : tips0)
+    if (!t.allFinite()) throw InputError("identify: a measured point's start is not finite");
+  const std::vector<Param> params = make_params(nominal, o, static_cast<int>(K));
   const Eigen::Index N = Q.rows(), n_par = static_cast<Eigen::Index>(params.size());
-  if (3 * N < n_par + 3)
-    throw InputError("identify: " + std::to_string(N) + " poses give " + std::to_string(3 * N) + " equations for " +
+  if (3 * N * K < n_par + 3)
+    throw InputError("identify: " + std::to_string(N) + " poses give " + std::to_string(3 * N * K) + " equations for " +
                      std::to_string(n_par) + " parameters; measure more poses");
-  const Model model{nominal, params, T_meas_base0, p_tip0};
-  IdentificationResult res{nominal, T_meas_base0, p_tip0, {}, {}, {}, 0, 0, 0, 0, 0, 0, 0, {}, 0};
+  const VectorX w_pose = pose_weights(pose_std_m, N, "identify");
+  VectorX prior(N * K);
+  MatrixX Pr(N * K, 3);  // one row per measured point (Model::points' order)
+  for (Eigen::Index i = 0; i < N; ++i)
+    for (Eigen::Index k = 0; k < K; ++k) {
+      prior[i * K + k] = w_pose[i];
+      Pr.row(i * K + k) = P.block<1, 3>(i, 3 * k);
+    }
+  const Model model{nominal, params, T_meas_base0, tips0, prior};
+  IdentificationResult res{nominal, T_meas_base0, tips0[0], {}, {}, {}, 0, 0, 0, 0, 0, 0, 0, {}, 0, {}};
   Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
 
   std::vector<bool> registration_like(params.size(), false);
@@ -600,7 +659,7 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
   double rms_start = -1;
   for (std::size_t round = 0; round <= params.size(); ++round) {
     res.outliers.clear();
-    const Eigen::VectorXd rn = levenberg_marquardt(model, Q, P, ident, o, th, res);
+    const Eigen::VectorXd rn = levenberg_marquardt(model, Q, Pr, ident, o, th, res);
     if (rms_start < 0) rms_start = res.rms_start_m;
     uncertainty_and_outliers(model, Q, ident, o, th, rn, res);
     std::string why;
@@ -612,7 +671,7 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
     ident.erase(std::find(ident.begin(), ident.end(), worst));
     th[worst] = 0;
   }
-  if (o.ridge && !ident.empty()) ridge_toward_nominal(model, Q, P, ident, registration_like, o, th, res);
+  if (o.ridge && !ident.empty()) ridge_toward_nominal(model, Q, Pr, ident, registration_like, o, th, res);
   res.rms_start_m = rms_start;
   res.rank = static_cast<int>(ident.size());
   // angles wrapped to (-pi, pi]: a zero offset of -8293.7 rad is the same joint as one of 0.24 rad
@@ -622,7 +681,10 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
       v = std::remainder(v, 2.0 * M_PI);
       res.params[k].value = v;
     }
-  model.build(th, res.calibrated, res.T_meas_base, res.p_tip);
+  std::vector<Vector3> tips;
+  model.build(th, res.calibrated, res.T_meas_base, tips);
+  res.p_tip = tips[0];
+  res.other_points.assign(tips.begin() + 1, tips.end());
   res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
 }

@@ -44,6 +44,22 @@ bool parse_param(const RobotModel& chain, const std::string& name, ParamKind& ki
   return false;
 }
 
+std::string point_param_name(int k, const char* axis) {
+  return (k == 0 ? std::string("tool.") : "tool" + std::to_string(k + 1) + ".") + axis;
+}
+
+int measured_point_of(const std::string& name) noexcept {
+  const auto dot = name.find('.');
+  if (dot == std::string::npos || name.compare(0, 4, "tool") != 0 || dot + 2 != name.size()) return -1;
+  if (dot == 4) return 0;
+  int k = 0;
+  for (std::size_t i = 4; i < dot; ++i) {
+    if (name[i] < '0' || name[i] > '9' || k > 1000) return -1;
+    k = 10 * k + (name[i] - '0');
+  }
+  return k >= 2 ? k - 1 : -1;
+}
+
 void add_joint_param(JointPerturbation& jp, ParamKind kind, double v) noexcept {
   const int kd = static_cast<int>(kind);
   if (kind <= ParamKind::OZ) jp.origin_xyz_m[kd - static_cast<int>(ParamKind::OX)] += v;

@@ -6,6 +6,7 @@
 // first-stage columns. Not installed.
 #include <elmcal/kinematics/robot_model.hpp>
 
+#include <string>
 #include <vector>
 
 namespace elmcal::detail {
@@ -16,6 +17,12 @@ enum class ParamKind { OX, OY, OZ, ORX, ORY, ORZ, Zero, Scale, BX, BY, BZ, BRX, 
 inline bool is_joint_kind(ParamKind k) noexcept { return k <= ParamKind::Scale; }
 inline bool is_base_kind(ParamKind k) noexcept { return k >= ParamKind::BX && k <= ParamKind::BRZ; }
 inline bool is_tool_kind(ParamKind k) noexcept { return k >= ParamKind::TX; }
+
+//! The name of measured point k's offset along `axis` ("x", "y", "z"): tool.x for point 1 (k = 0),
+//! tool2.x, tool3.x .. for the other points of a rigid body.
+std::string point_param_name(int k, const char* axis);
+//! The measured point a parameter name moves: 0 for tool.*, k - 1 for toolk.*, -1 for any other name.
+int measured_point_of(const std::string& name) noexcept;
 
 //! Adds v of a joint kind (origin translation, origin rotation, zero, scale) to the joint's perturbation.
 void add_joint_param(JointPerturbation& jp, ParamKind kind, double v) noexcept;

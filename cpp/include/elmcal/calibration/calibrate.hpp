@@ -43,6 +43,9 @@ struct CalibrateOptions {
   //! A hint of the measured point on the tip link [m]: the registration starts from it and from
   //! others of its own (register_frame), so a wrong hint costs nothing.
   Vector3 tool_start_m = Vector3::Zero();
+  //! Per pose, the stated standard deviation of its measurement [m] (N, or empty: all alike): the
+  //! registration and the kinematic identification weigh a pose's points by (median / std)^2.
+  VectorX pose_std_m;
   IdentificationOptions identification;  //!< the kinematic stage (its huber_m is huber_m above)
   JointErrorOptions joint_errors;
   //! Learned residual: hidden sizes (capped at N/2). 320 is left out: on IPA Series A it gave the same
@@ -113,7 +116,12 @@ struct CalibrateResult {
 };
 
 //! Calibrate `nominal` from joints Q (N x dof) [rad] and measured points P (N x 3) [m]
-//! in the measurement frame. \throws InputError on bad shapes, non-finite values,
+//! in the measurement frame; or N x 3K: K points of one rigid body on the tip per pose (point 1,
+//! the TCP the models predict and compensate, in the first three columns), each with its own offset
+//! on the tip link found by the registration. All K points enter the registration and the kinematic
+//! identification; the joint-error fit, the learned residual and the scores are point 1's. A 6-D
+//! measurement (a point and an orientation) is such a body: the point and three points along the
+//! measured axes (orientation_points in the Python package). \throws InputError on bad shapes, non-finite values,
 //! too few poses or unknown candidates.
 CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                           const Eigen::Ref<const MatrixX>& P, const CalibrateOptions& options = {});
@@ -142,6 +150,12 @@ Transform kabsch(const Eigen::Ref<const MatrixX>& A, const Eigen::Ref<const Matr
 IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                                     const Eigen::Ref<const MatrixX>& P, const Vector3& tool_hint_m,
                                     double huber_m = 0.0);
+//! The same with K points of a rigid body per pose (P: N x 3K, point k in columns 3k..3k+2): point 1
+//! as above, then the others given that registration (linear: no start), then all together
+//! (IdentificationResult::other_points); `pose_std_m` (N or empty) weighs the poses as identify() does.
+IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                                    const Eigen::Ref<const MatrixX>& P, const Vector3& tool_hint_m, double huber_m,
+                                    const Eigen::Ref<const VectorX>& pose_std_m);
 
 //! A linear estimate of the measured point on the tip link [m]: P_i = R (R_i p + o_i) + t with
 //! w_al = R[:, a] p_l is linear in R, t and w (one least-squares problem per coordinate), R projected

@@ -83,6 +83,9 @@ class Calibration {
     std::vector<ParamEstimate> parameters;  //!< identified kinematic parameters (joint ones build the chain)
     Transform T_meas_base = Transform::Identity();
     Transform T_tip_tool = Transform::Identity();  //!< the measured point / TCP on the tip link [m]
+    //! The other measured points of the rigid body on the tip link [m] (points 2..K of measurements
+    //! with several points or a 6-D pose per pose; empty for one). The models predict point 1.
+    std::vector<Vector3> other_points;
     JointErrorModel joint_errors;
     std::optional<LearnedResidual> residual;
     CalibrationCell cell;
@@ -197,6 +200,7 @@ class Calibration {
   const std::vector<ParamEstimate>& parameters() const noexcept { return p_.parameters; }
   const Transform& T_meas_base() const noexcept { return p_.T_meas_base; }
   const Transform& T_tip_tool() const noexcept { return p_.T_tip_tool; }
+  const std::vector<Vector3>& other_points() const noexcept { return p_.other_points; }
   const JointErrorModel& joint_errors() const noexcept { return p_.joint_errors; }
   const std::optional<LearnedResidual>& residual() const noexcept { return p_.residual; }
   const CalibrationCell& cell() const noexcept { return p_.cell; }

@@ -83,7 +83,10 @@ struct IdentificationResult {
   double ridge = 0;               //!< the ridge GCV chose (relative to each joint parameter's column); 0: none
   std::vector<int> outliers;      //!< pose indices beyond outlier_sigmas robust sigmas
   double time_s = 0;
-  //! Predicted measured points (N x 3) [m] in the measurement frame for joints Q (N x dof).
+  //! The other measured points of the rigid body on the tip link (points 2..K) [m]; their parameters
+  //! are tool2.x .. toolK.z. Empty for one point per pose.
+  std::vector<Vector3> other_points;
+  //! Predicted measured points (N x 3) [m] in the measurement frame for joints Q (N x dof) (point 1).
   MatrixX predict(const Eigen::Ref<const MatrixX>& Q) const;
 };
 
@@ -116,5 +119,15 @@ Transform registration_change(const Vector3& rotation_rad, const Vector3& transl
 IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                               const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
                               const Vector3& p_tip0, const IdentificationOptions& options = {});
+
+//! The same with K points of one rigid body per pose: P is N x 3K (point k in columns 3k..3k+2), each
+//! point with its own offset on the tip link from its start `tips0[k]` (tool.* for point 1, tool2.* ..
+//! for the others), every point a residual of its own. `pose_std_m` (N, or empty: all alike) is each
+//! pose's stated measurement standard deviation [m]: its points weigh (median / std)^2, and the Huber
+//! threshold applies to the residual in units of it.
+IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                              const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
+                              const std::vector<Vector3>& tips0, const Eigen::Ref<const VectorX>& pose_std_m,
+                              const IdentificationOptions& options = {});
 
 }  // namespace elmcal
