@@ -920,6 +920,9 @@ class IdentificationResult:
     def observability_index(self) -> float:
         ...
     @property
+    def other_points(self) -> list[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]]:
+        ...
+    @property
     def outliers(self) -> list[int]:
         ...
     @property
@@ -1669,6 +1672,11 @@ class Calibration:
     def nominal_urdf_digest(self) -> str:
         ...
     @property
+    def other_points(self) -> list[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]]:
+        """
+        The rigid body's other measured points on the tip link [m] (points 2..K; empty for one)
+        """
+    @property
     def parameters(self) -> list[ParamEstimate]:
         ...
     @property
@@ -1769,6 +1777,12 @@ class CalibrateOptions:
         ...
     @max_residual_poses.setter
     def max_residual_poses(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def pose_std_m(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @pose_std_m.setter
+    def pose_std_m(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
         ...
     @property
     def progress(self) -> collections.abc.Callable[[str, typing.SupportsFloat | typing.SupportsIndex], None]:
@@ -2072,8 +2086,14 @@ def fit_candidate(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[
     ...
 def fit_joint_errors(robot: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], R: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], folds: collections.abc.Sequence[CvFold], parts: JointErrorParts = ..., options: JointErrorOptions = ...) -> JointErrorFit:
     ...
+@typing.overload
 def identify(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], T_meas_base0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], p_tip0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"], options: IdentificationOptions = ...) -> IdentificationResult:
     ...
+@typing.overload
+def identify(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], T_meas_base0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 4]"], tips0: collections.abc.Sequence[typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"]], pose_std_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], options: IdentificationOptions = ...) -> IdentificationResult:
+    """
+    K points of a rigid body per pose (P: N x 3K), each from its start tips0[k]; pose_std_m: per pose [m] or empty
+    """
 def kabsch(A: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], B: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 4]"]:
     ...
 def kfold_rmse(X: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], Y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], k: typing.SupportsInt | typing.SupportsIndex, options: ElmOptions, shuffle_seed: typing.SupportsInt | typing.SupportsIndex = 1) -> float:
@@ -2102,7 +2122,7 @@ def plan_poses(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[num
     ...
 def random_folds(N: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex = 0) -> list[CvFold]:
     ...
-def register_frame(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], tool_start_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> IdentificationResult:
+def register_frame(nominal: RobotModel, Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], P: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], tool_start_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ..., huber_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, pose_std_m: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] = ...) -> IdentificationResult:
     ...
 def rpy_to_matrix(roll: typing.SupportsFloat | typing.SupportsIndex, pitch: typing.SupportsFloat | typing.SupportsIndex, yaw: typing.SupportsFloat | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 3]"]:
     ...

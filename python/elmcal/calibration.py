@@ -34,8 +34,9 @@ def _T(R, t):
 
 def check_inputs(Q, P_mm, what="data"):
     Q, P = np.asarray(Q, float), np.asarray(P_mm, float)
-    if Q.ndim != 2 or P.shape != (len(Q), 3):
-        raise InputError(f"{what}: joints {Q.shape} and measured points {P.shape} do not match")
+    if Q.ndim != 2 or P.ndim != 2 or len(P) != len(Q) or P.shape[1] < 3 or P.shape[1] % 3:
+        raise InputError(f"{what}: joints {Q.shape} and measured points {P.shape} do not match (N x 3, or N x 3K "
+                         "for K points of a body)")
     if len(Q) < 12:
         raise InputError(f"{what}: {len(Q)} poses are too few to calibrate (need at least 12)")
     if not (np.isfinite(Q).all() and np.isfinite(P).all()):
@@ -103,14 +104,18 @@ def predict_mm(cal, Q):
 
 
 def calibrate_mm(nominal, Q, P_mm, tool_start_mm=(0, 0, 0), kinds=CANDIDATES, k=5, robust=False, seed=0, progress=None,
-                 holdout_every=0, data_name="", result=False):
+                 holdout_every=0, data_name="", result=False, pose_std_mm=None):
     """elmcal::calibrate with the measured points in mm: every candidate scored on random and blocked
     folds, the chosen one fitted on all the (training) data; with holdout_every = N every Nth pose is
-    held out and scored. Returns (Calibration, its report as a dict: the JSON the core wrote into it),
+    held out and scored. P_mm: N x 3, or N x 3K for K points of a rigid body per pose (point 1 first;
+    rigid_body.fit_inputs); pose_std_mm (N): each pose's stated standard deviation (weights).
+    Returns (Calibration, its report as a dict: the JSON the core wrote into it),
     with result=True (Calibration, report, the core's CalibrateResult: its kinematic candidate)."""
     Q, P_mm = check_inputs(Q, P_mm)
     o = options(kinds, k, robust, seed, tool_start_mm, progress)
     o.holdout_every, o.data_name = int(holdout_every), str(data_name)
+    if pose_std_mm is not None:
+        o.pose_std_m = np.asarray(pose_std_mm, float) / 1000.0
     res = core.calibrate(nominal, Q, P_mm / 1000.0, o)
     return (res.calibration, report_of(res.calibration)) + ((res,) if result else ())
 
@@ -162,27 +167,61 @@ def holdout_mask(n: int, every: int) -> np.ndarray:
     return (np.arange(n) % every == every - 1) if every > 1 else np.zeros(n, bool)
 
 
+def kinematic_cv_score(robot, Q, fit: dict, k, robust, seed, holdout_every, tool_start_mm) -> float:
+    """The kinematic stage's CV score on the training poses of these fit inputs (rigid_body.fit_inputs):
+    the geometric mean of its random- and blocked-fold mean errors of point 1 [mm], as calibrate scores
+    its candidates. What decides whether a measured orientation enters the fit."""
+    _, rep = calibrate_mm(robot, Q, fit["points_mm"], tool_start_mm, ("nominal", "kinematic"), k, robust, seed,
+                          holdout_every=holdout_every, pose_std_mm=fit["pose_std_mm"])
+    s = rep["cv"]["kinematic"]
+    return float(np.sqrt(s["mean_mm"] * s["blocked_mean_mm"]) if s.get("blocked_mean_mm") else s["mean_mm"])
+
+
 def calibrate_data(robot, data: dict, data_path="data", holdout_every=4, tool_start_mm=(0, 0, 0), kinds=CANDIDATES,
-                   k=None, robust=False, seed=0, progress=None, force=False):
+                   k=None, robust=False, seed=0, progress=None, force=False, orientation="auto",
+                   point_std_mm=None, orientation_std_deg=None):
     """`elmcal calibrate`: a measurement dict screened (elmcal.plausibility: joints, distinct poses,
     the nominal registration; gross outliers dropped; force=True takes the data as they are) and
     calibrated, every `holdout_every`-th kept pose held out for the report (0: none). A chosen model
     worse than the nominal robot registered on the data, on the held-out poses, is refused (the data,
     the robot or the tool are off) unless force=True. Returns (Calibration with its report inside, the
     report as a dict with "screening", the poses kept, the kinematic candidate identified alone or None:
-    what a URDF can hold)."""
+    what a URDF can hold). The fit uses every point of the body, the per-pose standard deviations the
+    file gives and its measured orientation (rigid_body.fit_inputs; point_std_mm, orientation_std_deg:
+    the stated uncertainties where the file has none): with orientation="auto" when it lowers the
+    kinematic stage's CV error of point 1 (kinematic_cv_score), "use": always, "ignore": never; the
+    report's "orientation" says which."""
     from . import measurements as M
     from . import plausibility
+    from . import rigid_body
 
     M.joints_for(data, robot, data_path, "calibration")
     if holdout_every < 0 or holdout_every == 1:
         raise InputError(f"--holdout-every must be 0 (none) or at least 2, got {holdout_every}")
     kept, notes = plausibility.screen_calibration(robot, data, data_path, tool_start_mm, force)
-    Q, P = kept["joints"], kept["measured_mm"]
+    Q = kept["joints"]
     k = core.CalibrateOptions().folds if k is None else k
-    cal, rep, res = calibrate_mm(robot, Q, P, tool_start_mm, kinds, k, robust, seed, progress, holdout_every, data_path,
-                                 result=True)
+    if orientation not in ("auto", "use", "ignore"):
+        raise InputError(f"orientation must be auto, use or ignore, got {orientation!r}")
+    fit = rigid_body.fit_inputs(kept, orientation != "ignore", point_std_mm, orientation_std_deg)
+    choice, orientation = orientation, None
+    if fit["lever_mm"] is not None and choice == "use":
+        orientation = {"used": True, "asked": True, "lever_mm": fit["lever_mm"]}
+    elif fit["lever_mm"] is not None:  # the orientation is a term like any other: kept where it pays
+        without = rigid_body.fit_inputs(kept, False)
+        cv = lambda f: kinematic_cv_score(robot, Q, f, k, robust, seed, holdout_every, tool_start_mm)
+        with_mm, without_mm = cv(fit), cv(without)
+        orientation = {"used": bool(with_mm < 0.995 * without_mm), "kinematic_cv_with_mm": with_mm,
+                       "kinematic_cv_without_mm": without_mm, "lever_mm": fit["lever_mm"]}
+        if not orientation["used"]:
+            fit = dict(without, used=without["used"] + ["not the orientation: the kinematic stage's CV error is no "
+                                                        f"lower with it ({with_mm:.4f} against {without_mm:.4f} mm)"])
+    cal, rep, res = calibrate_mm(robot, Q, fit["points_mm"], tool_start_mm, kinds, k, robust, seed, progress, holdout_every,
+                                 data_path, result=True, pose_std_mm=fit["pose_std_mm"])
     rep["screening"] = {"poses": int(len(data["joints"])), "kept": int(len(Q)), "notes": notes}
+    rep["measurements_used"] = fit["used"]
+    if orientation is not None:
+        rep["orientation"] = orientation
     held = rep.get("holdout") or {}
     if not force and "nominal" in held and rep["chosen"] in held and held[rep["chosen"]]["mean_mm"] > held["nominal"]["mean_mm"]:
         raise InputError(f"{data_path}: the chosen model '{rep['chosen']}' is worse on the held-out poses than the nominal "

@@ -23,7 +23,8 @@ from .io import excerpt, parse_number, read_text
 #: unit -> (kind, factor to the elmcal unit)
 UNITS = {"deg": ("angle", 1.0), "rad": ("angle", 180.0 / np.pi), "mm": ("length", 1.0), "m": ("length", 1000.0),
          "um": ("length", 1e-3)}
-_TARGET = re.compile(r"(j[1-9][0-9]?_deg|j[1-9][0-9]?_mm|[xyz]_mm|m[xyz]_mm|e[123]_deg|temperature_C|pose)")
+_TARGET = re.compile(r"(j[1-9][0-9]?_deg|j[1-9][0-9]?_mm|[xyz]_mm|m[xyz]_mm|m[1-9][0-9]?[xyz]_mm|e[123]_deg|mr[xyz]_deg|"
+                     r"std_mm|std_[xyz]_mm|std_deg|std_r[xyz]_deg|temperature_C|pose)")
 
 
 def parse_spec(spec: str) -> dict:
@@ -35,7 +36,8 @@ def parse_spec(spec: str) -> dict:
         target, expr = (s.strip() for s in item.split("=", 1))
         if not _TARGET.fullmatch(target):
             raise InputError(f"--columns: '{excerpt(target)}' is not an elmcal column (j1_deg.. or jK_mm, x_mm y_mm z_mm, "
-                             "e1_deg.., mx_mm my_mm mz_mm, temperature_C, pose)")
+                             "e1_deg.., mx_mm my_mm mz_mm, m2x_mm.., mrx_deg.., std_mm (std_x_mm..), std_deg "
+                             "(std_rx_deg..), temperature_C, pose)")
         if target in out:
             raise InputError(f"--columns: {target} is given twice")
         kind = "angle" if target.endswith("_deg") else "length" if target.endswith("_mm") else None
@@ -129,14 +131,35 @@ def read_table(path, spec: dict) -> dict:
         if got:
             out[key] = np.column_stack([vals[t] for t in names])
     out["temperature_C"] = vals.get("temperature_C")
+    ks = M._other_point_numbers(vals, "--columns")
+    if ks:
+        out["other_points_mm"] = np.stack([np.column_stack([vals[f"m{k}{a}_mm"] for a in "xyz"]) for k in ks], axis=1)
+    for key, names in (("measured_orientation_deg", M.MEAS_ORI), ("std_xyz", M.STD_XYZ), ("std_rxyz", M.STD_RXYZ)):
+        got = [t for t in names if t in vals]
+        if got and len(got) != 3:
+            raise InputError(f"--columns: {', '.join(names)} come together, got only {', '.join(got)}")
+        if got:
+            out[key] = np.column_stack([vals[t] for t in names])
+    for key, one, axes in (("std_mm", "std_mm", "std_xyz"), ("std_deg", "std_deg", "std_rxyz")):
+        if one in vals and axes in out:
+            raise InputError(f"--columns: give {one} or its three axes, not both")
+        v = vals.get(one) if one in vals else None if axes not in out else np.sqrt(np.mean(out.pop(axes) ** 2, axis=1))
+        if v is not None:
+            out[key] = v
     return out
 
 
-def convert(path, out_path, spec_text: str, measured_frame=None) -> tuple[int, str]:
+def convert(path, out_path, spec_text: str, measured_frame=None, orientation_convention=None) -> tuple[int, str]:
     """Write a table as a measurement CSV by a column map. measured_frame: "tracker" (the measured
     points need a registration: elmcal calibrate) or "user" (the commanded points' frame); None: user
-    when the map gives the commanded x_mm..z_mm, else tracker. Returns (poses, measured frame)."""
+    when the map gives the commanded x_mm..z_mm, else tracker. A measured orientation (mrx_deg..)
+    needs its Euler convention (rigid_body.CONVENTIONS). Returns (poses, measured frame)."""
+    from .rigid_body import CONVENTIONS
+
     d = read_table(path, parse_spec(spec_text))
+    if d.get("measured_orientation_deg") is not None and orientation_convention not in CONVENTIONS:
+        raise InputError("--columns: a measured orientation (mrx_deg..) needs --orientation-convention "
+                         f"({', '.join(CONVENTIONS)})")
     if d.get("measured_mm") is None:
         raise InputError("--columns: the measured point mx_mm, my_mm, mz_mm is needed")
     if d.get("joints") is None and d.get("xyz_mm") is None:
@@ -149,5 +172,7 @@ def convert(path, out_path, spec_text: str, measured_frame=None) -> tuple[int, s
         comments.append("measured_frame: tracker")
     M.write(out_path, joints=d.get("joints"), joint_units=d.get("joint_units"), xyz_mm=d.get("xyz_mm"), measured_mm=d["measured_mm"],
             orientation_deg=d.get("orientation_deg"), pose=d.get("pose"), temperature_C=d.get("temperature_C"),
-            comments=comments)
+            comments=comments, other_points_mm=d.get("other_points_mm"),
+            measured_orientation_deg=d.get("measured_orientation_deg"), orientation_convention=orientation_convention,
+            std_mm=d.get("std_mm"), std_deg=d.get("std_deg"))
     return len(d["measured_mm"]), frame

@@ -69,11 +69,42 @@ def _tracker_frame(cal, data: dict, data_path, reregister) -> dict:
     else:
         before = P - C.registered_nominal_mm(nominal, Q, P, Q, p0)
     return {"before_mm": before, "after_mm": P[ev] - C.predict_mm(cal, Q[ev]), "evaluated": ev, "Q": Q[ev],
+            **body_errors(cal, data, Q, ev, None if not reregister else ~ev),
             "calibration": cal, "reregistered_on": int(len(Q) - ev.sum()), "frame": "tracker",
             "before_is": "the nominal robot registered on the data" + (" (on the re-registration poses)" if reregister else ""),
             "hint": "The file was probably measured in another tracker set-up: register anew with --reregister N "
                     "(N >= 3 poses spread over the file, e.g. 31)" if not reregister else
                     "Was it made for another robot or tool?"}
+
+
+def body_errors(cal, data: dict, Q, ev, fit=None) -> dict:
+    """Beyond point 1, where the file and the calibration both have them: 'points_after_mm' (per
+    point 2..K of the body, its error vectors on the evaluated poses) and 'orientation_after_deg' (per
+    evaluated pose, the angle between the measured orientation and the calibration's). Both through
+    the calibrated chain and the registration: the joint errors and a learned residual are point 1's.
+    `fit` (a mask of the re-registration poses): the body's orientation on the tool is registered
+    anew there, as the frame is (another set-up may mount the probe otherwise)."""
+    from . import rigid_body
+
+    out = {}
+    F = cal.chain.fk_chain(Q[ev])
+    T = np.asarray(cal.T_meas_base)
+    others = np.asarray(cal.other_points, float).reshape(-1, 3)
+    more = data.get("other_points_mm")
+    if more is not None and more.shape[1] <= len(others):
+        out["points_after_mm"] = [
+            more[ev, k] - ((np.einsum("nij,j->ni", F[:, :3, :3], others[k]) + F[:, :3, 3]) @ T[:3, :3].T + T[:3, 3]) * 1000.0
+            for k in range(more.shape[1])]
+    if data.get("measured_orientation_deg") is not None:
+        R_all = rigid_body.euler_matrices(data["measured_orientation_deg"], data["orientation_convention"])
+        R_tool = rigid_body.tool_rotation(np.asarray(cal.T_tip_tool)[:3, 3], others)
+        if fit is not None or R_tool is None:  # registered on the re-registration poses, else on the evaluated ones
+            on = fit if fit is not None else ev
+            R_tool = rigid_body.mean_rotation(np.swapaxes(T[:3, :3] @ cal.chain.fk_chain(Q[on])[:, :3, :3], 1, 2) @ R_all[on])
+            out["orientation_registered_on"] = "the re-registration poses" if fit is not None else \
+                "the evaluated poses (the calibration has no orientation)"
+        out["orientation_after_deg"] = rigid_body.angle_deg(T[:3, :3] @ F[:, :3, :3] @ R_tool, R_all[ev])
+    return out
 
 
 def _user_frame(cal, data: dict, data_path) -> dict:
@@ -224,4 +255,11 @@ def evaluate_any(model_path, data: dict, data_path="data", reregister=0, force=F
         out["coverage"] = r["coverage"]
     if reregister:
         out["reregistered_on"] = r["reregistered_on"]
+    if "points_after_mm" in r:
+        out["points"] = [{"point": k + 2, **error_stats(e)} for k, e in enumerate(r["points_after_mm"])]
+    if "orientation_after_deg" in r:
+        d = r["orientation_after_deg"]
+        out["orientation"] = {"mean_deg": float(d.mean()), "rms_deg": float(np.sqrt(np.mean(d ** 2))),
+                              "p95_deg": float(np.percentile(d, 95)), "max_deg": float(d.max()),
+                              "tool_orientation_from": r.get("orientation_registered_on", "the calibration")}
     return out

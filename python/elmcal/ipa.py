@@ -2,7 +2,9 @@
 MIT licence): ';' separated, decimal commas, CRLF. Commanded T-Mac pose (Goal x, y, z
 [m], roll, pitch, yaw [rad]) in the robot's base_link frame, six UR joints [rad],
 temperature [deg C], measured T-Mac position [mm] and orientation [deg] in the
-tracker frame."""
+tracker frame (Euler XYZ, intrinsic: R = Rx Ry Rz, checked on Series A: the rotation between
+successive poses agrees with the nominal UR10's to 0.05 deg on average, other conventions by 8 deg),
+in Series B with the standard deviation of each (measurement_std_x .. _rz)."""
 from __future__ import annotations
 
 import numpy as np
@@ -67,6 +69,16 @@ def load(path) -> dict:
            "frame": "tracker"}
     if "measurement_temperature" in d:
         out["temperature_C"] = d["measurement_temperature"]
+    rot = ["measurement_rx", "measurement_ry", "measurement_rz"]
+    if all(c in d for c in rot) and all(np.isfinite(d[c]).all() for c in rot):
+        out["measured_orientation_deg"] = np.column_stack([d[c] for c in rot])
+        out["orientation_convention"] = "XYZ"
+    for key, cols in (("std_mm", ["measurement_std_x", "measurement_std_y", "measurement_std_z"]),
+                      ("std_deg", ["measurement_std_rx", "measurement_std_ry", "measurement_std_rz"])):
+        if all(c in d for c in cols) and (key == "std_mm" or "measured_orientation_deg" in out):
+            v = np.sqrt(np.mean(np.column_stack([d[c] for c in cols]) ** 2, axis=1))
+            if np.isfinite(v).all() and (v > 0).all():
+                out[key] = v
     return out
 
 
@@ -75,8 +87,10 @@ def convert(path, out):
     d = load(path)
     M.write(out, joints=d["joints"], xyz_mm=d["xyz_mm"], orientation_deg=d["orientation_deg"],
             measured_mm=d["measured_mm"], temperature_C=d.get("temperature_C"), pose=d["pose"],
+            measured_orientation_deg=d.get("measured_orientation_deg"),
+            orientation_convention=d.get("orientation_convention"), std_mm=d.get("std_mm"), std_deg=d.get("std_deg"),
             comments=[f"converted from IPA file {path} (Landgraf et al., IEEE CASE 2021, MIT licence)",
                       "frames: x_mm,y_mm,z_mm and e*_deg commanded T-Mac pose in base_link; "
-                      "mx_mm,my_mm,mz_mm measured in the TRACKER frame: register before comparing",
+                      "mx_mm,my_mm,mz_mm (and mr*_deg) measured in the TRACKER frame: register before comparing",
                       "measured_frame: tracker"])
     return len(d["pose"])

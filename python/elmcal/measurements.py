@@ -7,6 +7,12 @@ Columns (units in the names):
 - ``x_mm, y_mm, z_mm``: commanded TCP position;
 - ``mx_mm, my_mm, mz_mm``: measured TCP position, in the same frame;
 - optional ``e1_deg, e2_deg, e3_deg``: commanded TCP orientation (ZYZ, as POS);
+- optional ``m2x_mm, m2y_mm, m2z_mm``, ``m3x_mm`` ...: more measured points of the same rigid body
+  (markers on the tool), each with its own offset on the tip link (point 1 is ``mx_mm..``);
+- optional ``mrx_deg, mry_deg, mrz_deg``: the measured body's orientation (a 6-D measurement), in
+  the Euler convention a comment line ``# measured_orientation: XYZ`` names (rigid_body.CONVENTIONS);
+- optional ``std_mm`` (or ``std_x_mm, std_y_mm, std_z_mm``) and ``std_deg`` (or ``std_rx_deg,
+  std_ry_deg, std_rz_deg``): the measurement's standard deviation per pose (weights of the fit);
 - optional ``temperature_C``.
 A comment line ``# measured_frame: tracker`` says the measured columns are in the
 tracker's frame (unregistered, as ``elmcal convert`` writes them).
@@ -23,6 +29,7 @@ from .core import InputError
 from .io import atomic_path, excerpt, parse_number, read_text
 
 _FRAME = re.compile(r"#\s*measured[_ ]frame\s*:\s*(\w+)", re.IGNORECASE)
+_CONVENTION = re.compile(r"#\s*measured[_ ]orientation\s*:\s*(\w+)", re.IGNORECASE)
 #: Physical ranges of a measurement file's fields: beyond them a value is a corrupt field, not a measurement.
 MAX_ABS_MM = 1e6
 MAX_ABS_DEG = 1e5
@@ -30,6 +37,12 @@ MAX_ABS_DEG = 1e5
 XYZ = ["x_mm", "y_mm", "z_mm"]
 MEAS = ["mx_mm", "my_mm", "mz_mm"]
 ORI = ["e1_deg", "e2_deg", "e3_deg"]
+MEAS_ORI = ["mrx_deg", "mry_deg", "mrz_deg"]
+STD = ["std_mm"]
+STD_XYZ = ["std_x_mm", "std_y_mm", "std_z_mm"]
+STD_DEG = ["std_deg"]
+STD_RXYZ = ["std_rx_deg", "std_ry_deg", "std_rz_deg"]
+_POINT = re.compile(r"m([0-9]+)([xyz])_mm")
 #: A joint column's file unit -> SI (rad, m): degrees for a rotation, mm for a prismatic joint.
 JOINT_UNITS = {"deg": np.pi / 180.0, "mm": 1e-3}
 _JOINT = re.compile(r"j([0-9]+)_(deg|mm)")
@@ -108,10 +121,21 @@ def check_pose_id(pid, where: str) -> str:
 
 
 def write(path, *, joints=None, joint_units=None, xyz_mm=None, measured_mm=None, orientation_deg=None, pose=None,
-          comments=(), temperature_C=None):
+          comments=(), temperature_C=None, other_points_mm=None, measured_orientation_deg=None,
+          orientation_convention=None, std_mm=None, std_deg=None):
     """Write a measurement CSV atomically. Arrays have one row per pose; `joints` in SI (rad, m),
-    written in `joint_units` (per joint 'deg' or 'mm'; default: all 'deg'; joint_units(robot))."""
+    written in `joint_units` (per joint 'deg' or 'mm'; default: all 'deg'; joint_units(robot));
+    `other_points_mm` (N, K-1, 3) the body's points 2..K; `measured_orientation_deg` (N, 3) in the
+    Euler `orientation_convention`; `std_mm`, `std_deg` (N,) per pose."""
     cols, data = [], []
+    if measured_orientation_deg is not None:
+        if orientation_convention is None:
+            raise InputError("measurements.write: a measured orientation needs its Euler convention")
+        comments = list(comments) + [f"measured_orientation: {orientation_convention}"]
+    more = []
+    if other_points_mm is not None:
+        o = np.asarray(other_points_mm, float)
+        more = [([f"m{k + 2}x_mm", f"m{k + 2}y_mm", f"m{k + 2}z_mm"], o[:, k, :]) for k in range(o.shape[1])]
     n = None
     if joints is not None:
         joints = np.atleast_2d(np.asarray(joints, float))
@@ -120,7 +144,9 @@ def write(path, *, joints=None, joint_units=None, xyz_mm=None, measured_mm=None,
             raise InputError(f"measurements.write: {len(joint_units)} joint units for {joints.shape[1]} joints")
         joints = to_file_units(joints, joint_units)
     for names, arr in ((None if joints is None else joint_columns(joint_units), joints), (XYZ, xyz_mm),
-                       (ORI, orientation_deg), (MEAS, measured_mm),
+                       (ORI, orientation_deg), (MEAS, measured_mm), *more, (MEAS_ORI, measured_orientation_deg),
+                       (STD, None if std_mm is None else np.reshape(std_mm, (-1, 1))),
+                       (STD_DEG, None if std_deg is None else np.reshape(std_deg, (-1, 1))),
                        (["temperature_C"], None if temperature_C is None else np.reshape(temperature_C, (-1, 1)))):
         if arr is None:
             continue
@@ -151,12 +177,15 @@ def read(path) -> dict:
     Returns a dict with 'pose', and where present 'joints' (N, n) [rad, m] with 'joint_units' (per
     column 'deg' or 'mm'), 'xyz_mm', 'measured_mm', 'orientation_deg' (N, 3)."""
     lines = read_text(path, "measurement file").split("\n")  # only \n ends a line (not VT or U+2028)
-    header, rows, frame = None, [], "same"
+    header, rows, frame, convention = None, [], "same", None
     for no, line in enumerate(lines, 1):
         s = line.strip()
         m = _FRAME.match(s)
         if m:  # "# measured_frame: tracker", "#measured_frame:tracker", "# Measured_Frame: Tracker"
             frame = m.group(1).lower()
+        m = _CONVENTION.match(s)
+        if m:
+            convention = m.group(1)
         if not s or s.startswith("#"):
             continue
         fields = [t.strip() for t in s.split(",")]
@@ -174,11 +203,13 @@ def read(path) -> dict:
     if not rows:
         raise InputError(f"{path}: no data lines after the header (line {hline})")
     idx = {c: i for i, c in enumerate(header)}
-    known = {"pose", "temperature_C"} | set(XYZ) | set(MEAS) | set(ORI)
-    unknown = [c for c in header if c not in known and not _JOINT.fullmatch(c)]
+    known = {"pose", "temperature_C"} | set(XYZ) | set(MEAS) | set(ORI) | set(MEAS_ORI) | set(STD) | set(STD_XYZ) | \
+        set(STD_DEG) | set(STD_RXYZ)
+    unknown = [c for c in header if c not in known and not _JOINT.fullmatch(c) and not _POINT.fullmatch(c)]
     if unknown:
         raise InputError(f"{path}: line {hline}: unknown column(s) {unknown} (expected pose, j1_deg.. (jK_mm for a "
-                         "prismatic joint), x_mm,y_mm,z_mm, mx_mm,my_mm,mz_mm, e1_deg,e2_deg,e3_deg)")
+                         "prismatic joint), x_mm,y_mm,z_mm, mx_mm,my_mm,mz_mm, m2x_mm.. (more points of the body), "
+                         "mrx_deg,mry_deg,mrz_deg, std_mm (or std_x_mm..), std_deg (or std_rx_deg..), e1_deg,e2_deg,e3_deg)")
     jcols = ordered_joint_columns(header, f"{path}: line {hline}")
 
     def block(names):
@@ -209,6 +240,7 @@ def read(path) -> dict:
     if "joints" in res:
         res["joint_units"] = units_of(jcols)
         res["joints"] = to_si(res["joints"], res["joint_units"])
+    _read_body(res, header, block, convention, f"{path}: line {hline}")
     for key in ("xyz_mm", "measured_mm"):
         if key in res:
             big = np.abs(res[key]).max()
@@ -216,6 +248,57 @@ def read(path) -> dict:
                 raise InputError(f"{path}: {key[:-3]} columns look like metres (largest |value| {big:.3g}); "
                                  "elmcal measurement files are in millimetres")
     return res
+
+
+def _other_point_numbers(header, where: str) -> list:
+    """The numbers 2..K of the more points of the body (m2x_mm..), each with its three columns."""
+    found = {}
+    for c in header:
+        m = _POINT.fullmatch(c)
+        if m:
+            found.setdefault(int(m.group(1)), set()).add(m.group(2))
+    ks = sorted(found)
+    if ks and ks != list(range(2, len(ks) + 2)):
+        raise InputError(f"{where}: points of the body numbered {ks}: expected m2.., m3.. without gaps "
+                         "(point 1 is mx_mm,my_mm,mz_mm)")
+    for k in ks:
+        if found[k] != {"x", "y", "z"}:
+            raise InputError(f"{where}: point {k} needs m{k}x_mm, m{k}y_mm and m{k}z_mm, found {sorted(found[k])}")
+    return ks
+
+
+def _read_body(res: dict, header, block, convention, where: str) -> None:
+    """The columns beyond point 1 into `res`: 'other_points_mm' (N, K-1, 3), 'measured_orientation_deg'
+    with its 'orientation_convention', 'std_mm' and 'std_deg' (N,; per axis given: their RMS)."""
+    from .rigid_body import CONVENTIONS
+
+    ks = _other_point_numbers(header, where)
+    if ks:
+        if "measured_mm" not in res:
+            raise InputError(f"{where}: more points of the body (m2x_mm..) need point 1 (mx_mm,my_mm,mz_mm)")
+        res["other_points_mm"] = np.stack([block([f"m{k}x_mm", f"m{k}y_mm", f"m{k}z_mm"]) for k in ks], axis=1)
+    ori = block(MEAS_ORI)
+    if ori is not None:
+        if "measured_mm" not in res:
+            raise InputError(f"{where}: a measured orientation (mrx_deg..) needs the measured point (mx_mm,my_mm,mz_mm)")
+        if convention not in CONVENTIONS:
+            raise InputError(f"{where}: a measured orientation (mrx_deg..) needs its Euler convention named in a comment "
+                             f"line '# measured_orientation: XYZ' (one of {', '.join(CONVENTIONS)}), "
+                             f"{'found ' + repr(convention) if convention else 'found none'}")
+        res["measured_orientation_deg"], res["orientation_convention"] = ori, convention
+    for key, one, axes in (("std_mm", STD, STD_XYZ), ("std_deg", STD_DEG, STD_RXYZ)):
+        a, b = block(one), block(axes)
+        if a is not None and b is not None:
+            raise InputError(f"{where}: give {one[0]} or {', '.join(axes)}, not both")
+        v = a[:, 0] if a is not None else None if b is None else np.sqrt(np.mean(b ** 2, axis=1))
+        if v is None:
+            continue
+        if not (v > 0).all():
+            raise InputError(f"{where}: {one[0] if a is not None else axes[0] + '..'}: a standard deviation must be > 0 "
+                             f"(line {int(np.argmin(v > 0)) + 1} of the data)")
+        if key == "std_deg" and ori is None:
+            raise InputError(f"{where}: {one[0]} without a measured orientation (mrx_deg..)")
+        res[key] = v
 
 
 def select_rows(data: dict, mask) -> dict:

@@ -215,6 +215,16 @@ def positive(what):
     return parse
 
 
+def float_in(lo, hi, what):
+    """An argparse type: a plain decimal in [lo, hi] (the message names the option)."""
+    def parse(text):
+        v = plain_number(text, what)
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{what}: {v:g} is out of range ({lo:g}..{hi:g})")
+        return v
+    return parse
+
+
 def _setup(args):
     fr = comau.frames(args.base, args.uframe, args.tool)
     robot = load_robot(args.robot).with_base(fr.base).with_tool(fr.tool)

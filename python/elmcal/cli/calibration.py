@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import sys
 
-from .. import InputError, core, load_robot
-from ._args import _triple, add_chain_args, add_force, add_output_flags, add_reregister, add_seed, emit, int_in, progress
+from .. import InputError, core, load_robot, rigid_body
+from ._args import (_triple, add_chain_args, add_force, add_output_flags, add_reregister, add_seed, emit, float_in, int_in,
+                    progress)
 
 
 def register(sub) -> None:
@@ -22,6 +23,9 @@ def register(sub) -> None:
                    "'j1_deg=q1:rad,...,x_mm=x_t,y_mm=y_t,z_mm=z_t,mx_mm=x_t+x_dif,my_mm=y_t+y_dif,mz_mm=z_t+z_dif' "
                    "(units deg, rad, mm, m, um; a source by header name or as #N, its position); the separator "
                    "(',' ';' tab) and decimal commas are detected")
+    p.add_argument("--orientation-convention", choices=list(rigid_body.CONVENTIONS), default=None,
+                   help="--from csv: the Euler convention of a measured orientation mapped to mrx_deg,mry_deg,mrz_deg "
+                        "(XYZ: intrinsic Rx Ry Rz; xyz: roll-pitch-yaw Rz Ry Rx; ZYZ)")
     p.add_argument("--measured-frame", choices=["tracker", "user"], default=None,
                    help="--from csv: the measured points' frame: tracker (registered by elmcal calibrate) or "
                         "user (the commanded points' frame) (default: user when x_mm,y_mm,z_mm are mapped, "
@@ -54,6 +58,16 @@ def register(sub) -> None:
                         "flange axis, and keeps the best (default 0,0,0)")
     p.add_argument("--robust", action="store_true", help="Huber loss (0.3 mm) against outliers (default: least "
                    "squares)")
+    p.add_argument("--measured-orientation", choices=["auto", "use", "ignore"], default="auto",
+                   help="the measured orientation (mrx_deg..) a 6-D file gives: 'auto' fits it when it lowers the "
+                        "kinematic stage's CV error of the point (default), 'use' always, 'ignore' never")
+    p.add_argument("--point-std-mm", type=float_in(1e-6, 1e3, "--point-std-mm"), metavar="MM",
+                   help="the measured points' standard deviation where the file states none (std_mm): with "
+                        "--orientation-std-deg it weighs the orientation (default: the file's median, else "
+                        f"{rigid_body.DEFAULT_POINT_STD_MM:g} mm)")
+    p.add_argument("--orientation-std-deg", type=float_in(1e-7, 10.0, "--orientation-std-deg"), metavar="DEG",
+                   help="the measured orientation's standard deviation where the file states none (std_deg; default: "
+                        f"the file's median, else {rigid_body.DEFAULT_ORIENTATION_STD_DEG:g} deg)")
     add_seed(p, "CV folds and learned residuals")
     add_force(p)
     p.add_argument("--report", metavar="DIR", help="also write the calibration report (HTML and PNGs) into this "
@@ -84,7 +98,8 @@ def cmd_convert(args) -> int:
     if args.source == "csv":
         if not args.columns:
             raise InputError("--from csv needs --columns SPEC (which source column is which elmcal column)")
-        n, frame = csv_import.convert(args.file, args.output, args.columns, args.measured_frame)
+        n, frame = csv_import.convert(args.file, args.output, args.columns, args.measured_frame,
+                                      args.orientation_convention)
     else:
         if args.columns or args.measured_frame:
             raise InputError("--columns and --measured-frame apply to --from csv (the IPA layout is fixed)")
@@ -109,7 +124,9 @@ def cmd_calibrate(args) -> int:
     kinds = tuple(args.candidates.split(",")) if args.candidates else C.CANDIDATES
     with progress(args, "calibrate") as show:
         cal, rep, data, kin = C.calibrate_data(robot, M.read(args.data), args.data, args.holdout_every, args.tool_start,
-                                               kinds, args.cv, args.robust, args.seed, progress=show, force=args.force)
+                                               kinds, args.cv, args.robust, args.seed, progress=show, force=args.force,
+                                               orientation=args.measured_orientation,
+                                               point_std_mm=args.point_std_mm, orientation_std_deg=args.orientation_std_deg)
     for note in rep["screening"]["notes"]:
         print(f"warning: {note}", file=sys.stderr)
     if args.report:  # from the calibration in memory: nothing written is read back

@@ -225,6 +225,13 @@ def cmd_evaluate(args) -> int:
     if nominal is not None:
         _print_stats("nominal (registered)", nominal, 22, "the nominal robot registered on the data: kinematics alone")
     _print_stats("calibrated", res["after"], 22, f"'{res.get('kind', 'elmcal-model')}'")
+    for pt in res.get("points", []):
+        _print_stats(f"  point {pt['point']}", pt, 22, "calibrated chain: the joint errors are point 1's")
+    if "orientation" in res:
+        o = res["orientation"]
+        print(f"  {'orientation':<22} mean {o['mean_deg']:.4f}  rms {o['rms_deg']:.4f}  p95 {o['p95_deg']:.4f}  "
+              f"max {o['max_deg']:.4f} deg  (calibrated chain; the probe's orientation on the tool from "
+              f"{o['tool_orientation_from']})")
     cov = res.get("coverage")
     if cov is not None:
         per = ", ".join(f"{j} {f * 100:.0f} %" for j, f in cov["joints"].items())

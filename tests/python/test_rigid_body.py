@@ -1,0 +1,187 @@
+"""Several points of a rigid body per pose, a 6-D pose, and per-pose uncertainty: what they give the
+fit, read and written by the measurement CSV, checked on twins made to show each."""
+import numpy as np
+import pytest
+
+import elmcal
+from elmcal import InputError
+from elmcal import calibration as C
+from elmcal import evaluation as E
+from elmcal import measurements as M
+from elmcal import rigid_body as RB
+from elmcal.twin import Twin
+from conftest import run_cli
+
+# The markers of one body on the flange [m] (point 1 first), as a motion-capture body gives them.
+MARKERS = np.array([[0.0, 0.0, 0.1], [0.08, 0.0, 0.12], [0.0, 0.08, 0.12], [-0.06, -0.05, 0.1]])
+GEOMETRY = {"shoulder_lift_joint": {"length_mm": 0.8, "zero_offset_deg": 0.05},
+            "elbow_joint": {"length_mm": -0.6, "origin_rpy_deg": [0.03, 0, 0.02]},
+            "wrist_1_joint": {"zero_offset_deg": -0.08},
+            "wrist_2_joint": {"zero_offset_deg": 0.06, "origin_rpy_deg": [0, 0.04, 0]},
+            "wrist_3_joint": {"origin_rpy_deg": [0.05, 0, 0]}}
+
+
+@pytest.fixture(scope="module")
+def ur10():
+    return elmcal.load_robot("ur10")
+
+
+def configurations(n, rng):
+    return np.column_stack([rng.uniform(-np.pi, np.pi, n), rng.uniform(-2.2, -0.9, n), rng.uniform(0.6, 2.2, n),
+                            rng.uniform(-np.pi, np.pi, (n, 3))])
+
+
+def tracker():
+    T = np.eye(4)
+    T[:3, :3] = elmcal.rpy_to_matrix(0.1, -0.2, 1.0)
+    T[:3, 3] = [2.0, -1.0, 0.3]
+    return T
+
+
+def measure(real, Q, rng, noise_mm, R_body=np.eye(3)):
+    """The markers (N, 4, 3) [mm] and the body's orientation (N, 3, 3) in the tracker frame."""
+    F, T = real.fk_chain(Q), tracker()
+    P = np.einsum("nij,kj->nki", F[:, :3, :3], MARKERS) + F[:, None, :3, 3]
+    P = (P @ T[:3, :3].T + T[:3, 3]) * 1000.0
+    return P + rng.normal(0, noise_mm, P.shape), T[:3, :3] @ F[:, :3, :3] @ R_body
+
+
+def held_out_error(cal, real, Q, rng):
+    P, _ = measure(real, Q, rng, 0.0)
+    return float(np.linalg.norm(P[:, 0] - C.predict_mm(cal, Q), axis=1).mean())
+
+
+def test_four_points_of_a_body_lower_the_error_of_point_1(ur10):
+    """The same 40 poses measured as 4 markers: calibrating on all 4 lowers the held-out error of point
+    1 against point 1 alone, each marker's offset found without a start; the per-point errors named."""
+    rng = np.random.default_rng(3)
+    real = Twin(ur10, {"geometry": GEOMETRY}).real
+    Q, Qe = configurations(40, rng), configurations(300, rng)
+    P, _ = measure(real, Q, rng, 0.1)
+    one, _ = C.calibrate_mm(ur10, Q, P[:, 0], kinds=("nominal", "kinematic"))
+    four, rep = C.calibrate_mm(ur10, Q, P.reshape(len(Q), -1), kinds=("nominal", "kinematic"))
+    e1, e4 = held_out_error(one, real, Qe, rng), held_out_error(four, real, Qe, rng)
+    assert rep["chosen"] == "kinematic"
+    assert e4 < 0.75 * e1, (e1, e4)
+    found = np.vstack([np.asarray(four.T_tip_tool)[:3, 3], np.asarray(four.other_points)])
+    assert np.abs(found - MARKERS).max() < 2e-3  # each marker within 2 mm (the chain's errors absorb the rest)
+    # evaluate: the error of each point beside point 1's
+    Pe, _ = measure(real, Qe, rng, 0.0)
+    data = {"joints": Qe, "joint_units": ["deg"] * 6, "measured_mm": Pe[:, 0], "other_points_mm": Pe[:, 1:],
+            "measured_frame": "tracker"}
+    res = E.evaluate_any(four, data, "twin")
+    assert [p["point"] for p in res["points"]] == [2, 3, 4]
+    assert abs(res["after"]["mean_mm"] - e4) < 1e-9
+    assert all(p["mean_mm"] < 3 * e4 for p in res["points"])
+
+
+def test_an_orientation_is_three_points_and_evaluate_reports_its_error(ur10, tmp_path):
+    """A 6-D measurement through the CSV (its Euler convention named), calibrate and evaluate: the
+    body's orientation on the tool recovered, the orientation error in degrees beside the position's."""
+    rng = np.random.default_rng(5)
+    real = Twin(ur10, {"geometry": GEOMETRY}).real
+    R_body = elmcal.rpy_to_matrix(0.3, -0.1, 0.7)
+    Q = configurations(120, rng)
+    P, R = measure(real, Q, rng, 0.02, R_body)
+    R_noisy = np.array([r @ elmcal.rpy_to_matrix(*rng.normal(0, np.radians(0.005), 3)) for r in R])
+    angles = _euler_xyz_deg(R_noisy)
+    assert np.abs(RB.euler_matrices(angles, "XYZ") - R_noisy).max() < 1e-9
+    M.write(tmp_path / "m.csv", joints=Q, measured_mm=P[:, 0], measured_orientation_deg=angles,
+            orientation_convention="XYZ", comments=["measured_frame: tracker"])
+    data = M.read(tmp_path / "m.csv")
+    assert data["orientation_convention"] == "XYZ"
+    np.testing.assert_allclose(data["measured_orientation_deg"], angles, atol=1e-6)
+    fit = RB.fit_inputs(data)
+    assert fit["points_mm"].shape == (120, 12) and fit["lever_mm"] == pytest.approx(0.05 / np.radians(0.01))
+    cal, rep = C.calibrate_mm(ur10, Q, fit["points_mm"], kinds=("nominal", "kinematic"))
+    R_tool = RB.tool_rotation(np.asarray(cal.T_tip_tool)[:3, 3], cal.other_points)
+    assert R_tool is not None and RB.angle_deg(R_tool[None], R_body[None])[0] < 0.02
+    res = E.evaluate_any(cal, data, "twin")
+    assert res["orientation"]["mean_deg"] < 0.02 and res["orientation"]["tool_orientation_from"] == "the calibration"
+    out = run_cli("evaluate", _saved(cal, tmp_path), tmp_path / "m.csv")
+    assert "orientation" in out.stdout and " deg " in out.stdout
+
+
+def _saved(cal, tmp_path):
+    cal.save(str(tmp_path / "cal.json"))
+    back = elmcal.core.Calibration.load(str(tmp_path / "cal.json"))
+    np.testing.assert_allclose(np.asarray(back.other_points), np.asarray(cal.other_points), atol=1e-12)
+    return tmp_path / "cal.json"
+
+
+def _euler_xyz_deg(R):
+    """Intrinsic XYZ angles of rotations R (R = Rx(a) Ry(b) Rz(c)), |b| < 90 deg."""
+    b = np.arcsin(np.clip(R[:, 0, 2], -1, 1))
+    a = np.arctan2(-R[:, 1, 2], R[:, 2, 2])
+    c = np.arctan2(-R[:, 0, 1], R[:, 0, 0])
+    return np.degrees(np.column_stack([a, b, c]))
+
+
+def test_per_pose_uncertainty_weighs_the_fit(ur10):
+    """Half the poses measured 10x noisier, the file saying so: the weighted kinematic fit's held-out
+    error is lower than the unweighted one's on the same poses."""
+    rng = np.random.default_rng(11)
+    real = Twin(ur10, {"geometry": GEOMETRY}).real
+    Q, Qe = configurations(80, rng), configurations(300, rng)
+    std = np.where(np.arange(80) % 2 == 0, 0.02, 0.5)
+    P, _ = measure(real, Q, rng, 0.0)
+    P1 = P[:, 0] + rng.normal(0, 1, (80, 3)) * std[:, None]
+    plain, _ = C.calibrate_mm(ur10, Q, P1, kinds=("nominal", "kinematic"))
+    weighted, _ = C.calibrate_mm(ur10, Q, P1, kinds=("nominal", "kinematic"), pose_std_mm=std)
+    ep, ew = held_out_error(plain, real, Qe, rng), held_out_error(weighted, real, Qe, rng)
+    assert ew < 0.6 * ep, (ep, ew)
+
+
+@pytest.mark.parametrize("header, rows, words", [
+    ("pose,j1_deg,mx_mm,my_mm,mz_mm,m2x_mm,m2y_mm", ["1,0,1,2,3,4,5"], "point 2 needs m2x_mm, m2y_mm and m2z_mm"),
+    ("pose,j1_deg,mx_mm,my_mm,mz_mm,m3x_mm,m3y_mm,m3z_mm", ["1,0,1,2,3,4,5,6"], "without gaps"),
+    ("pose,j1_deg,m2x_mm,m2y_mm,m2z_mm", ["1,0,4,5,6"], "need point 1"),
+    ("pose,j1_deg,mx_mm,my_mm,mz_mm,mrx_deg,mry_deg,mrz_deg", ["1,0,1,2,3,4,5,6"], "needs its Euler convention"),
+    ("pose,j1_deg,mx_mm,my_mm,mz_mm,std_mm", ["1,0,1,2,3,0"], "must be > 0"),
+    ("pose,j1_deg,mx_mm,my_mm,mz_mm,std_mm,std_x_mm,std_y_mm,std_z_mm", ["1,0,1,2,3,1,1,1,1"], "not both"),
+    ("pose,j1_deg,mx_mm,my_mm,mz_mm,std_deg", ["1,0,1,2,3,0.1"], "without a measured orientation"),
+])
+def test_bad_body_columns_are_named(tmp_path, header, rows, words):
+    f = tmp_path / "bad.csv"
+    f.write_text("\n".join([header] + rows) + "\n")
+    with pytest.raises(InputError, match=words):
+        M.read(f)
+
+
+def test_an_unknown_convention_is_named(tmp_path):
+    f = tmp_path / "bad.csv"
+    f.write_text("# measured_orientation: QQQ\npose,j1_deg,mx_mm,my_mm,mz_mm,mrx_deg,mry_deg,mrz_deg\n1,0,1,2,3,4,5,6\n")
+    with pytest.raises(InputError, match="found 'QQQ'"):
+        M.read(f)
+
+
+def test_the_core_names_mismatched_points_and_uncertainties(ur10):
+    rng = np.random.default_rng(1)
+    Q = configurations(20, rng)
+    with pytest.raises(InputError, match="N x 3K"):
+        elmcal.core.calibrate(ur10, Q, np.zeros((20, 4)), elmcal.core.CalibrateOptions())
+    o = elmcal.core.CalibrateOptions()
+    o.pose_std_m = np.ones(7)
+    with pytest.raises(InputError, match="7 standard deviations for 20 poses"):
+        elmcal.core.calibrate(ur10, Q, np.zeros((20, 3)), o)
+
+
+def test_convert_columns_keeps_points_orientation_and_uncertainty(tmp_path):
+    """convert --from csv maps the body's other points, its orientation (the convention named) and the
+    per-axis standard deviations; the written file reads back with each (std as the axes' RMS)."""
+    src = tmp_path / "theirs.csv"
+    src.write_text("id;q1;x;y;z;x2;y2;z2;a;b;c;sx;sy;sz\n"
+                   "p1;10;100;200;300;110;200;300;1;2;3;0,01;0,02;0,02\n"
+                   "p2;20;101;201;301;111;201;301;4;5;6;0,02;0,02;0,02\n")
+    spec = ("pose=id,j1_deg=q1,mx_mm=x,my_mm=y,mz_mm=z,m2x_mm=x2,m2y_mm=y2,m2z_mm=z2,mrx_deg=a,mry_deg=b,mrz_deg=c,"
+            "std_x_mm=sx,std_y_mm=sy,std_z_mm=sz")
+    out = run_cli("convert", "--from", "csv", src, "-o", tmp_path / "m.csv", "--columns", spec)
+    assert out.returncode == 2 and "--orientation-convention" in out.stderr
+    out = run_cli("convert", "--from", "csv", src, "-o", tmp_path / "m.csv", "--columns", spec,
+                  "--orientation-convention", "xyz")
+    assert out.returncode == 0, out.stderr
+    d = M.read(tmp_path / "m.csv")
+    np.testing.assert_allclose(d["other_points_mm"][:, 0], [[110, 200, 300], [111, 201, 301]])
+    np.testing.assert_allclose(d["measured_orientation_deg"], [[1, 2, 3], [4, 5, 6]])
+    assert d["orientation_convention"] == "xyz"
+    np.testing.assert_allclose(d["std_mm"], [np.sqrt((0.01 ** 2 + 2 * 0.02 ** 2) / 3), 0.02], atol=1e-6)
