@@ -8,6 +8,29 @@
 
 namespace elmcal::py_bind {
 
+namespace {
+
+// identify(): one point per pose, or K of a rigid body with per-pose standard deviations
+void bind_identify(py::module_& m) {
+  m.def("identify", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                       const Eigen::Matrix4d& T0, const Vector3& p0, const IdentificationOptions& o) {
+          py::gil_scoped_release r;
+          return identify(nominal, Q, P, to_transform(T0), p0, o);
+        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("p_tip0"),
+        py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"));
+  m.def("identify", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                       const Eigen::Matrix4d& T0, const std::vector<Vector3>& tips0, const VectorX& pose_std_m,
+                       const IdentificationOptions& o) {
+          py::gil_scoped_release r;
+          return identify(nominal, Q, P, to_transform(T0), tips0, pose_std_m, o);
+        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("tips0"), py::arg("pose_std_m"),
+        py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"),
+        "K points of a rigid body per pose (P: N x 3K), each from its start tips0[k]; pose_std_m: per pose [m] or empty");
+
+}
+
+}  // namespace
+
 // identify(): the kinematic parameters and their standard errors
 void bind_identification(py::module_& m) {
   py::class_<ParamEstimate>(m, "ParamEstimate")
@@ -76,20 +99,7 @@ void bind_identification(py::module_& m) {
       .def_readonly("outliers", &IdentificationResult::outliers)
       .def_readonly("time_s", &IdentificationResult::time_s)
       .def("predict", [](const IdentificationResult& r, const Eigen::Ref<const MatrixX>& Q) -> RowMat { return r.predict(Q); }, py::arg("Q"));
-  m.def("identify", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
-                       const Eigen::Matrix4d& T0, const Vector3& p0, const IdentificationOptions& o) {
-          py::gil_scoped_release r;
-          return identify(nominal, Q, P, to_transform(T0), p0, o);
-        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("p_tip0"),
-        py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"));
-  m.def("identify", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
-                       const Eigen::Matrix4d& T0, const std::vector<Vector3>& tips0, const VectorX& pose_std_m,
-                       const IdentificationOptions& o) {
-          py::gil_scoped_release r;
-          return identify(nominal, Q, P, to_transform(T0), tips0, pose_std_m, o);
-        }, py::arg("nominal"), py::arg("Q"), py::arg("P"), py::arg("T_meas_base0"), py::arg("tips0"), py::arg("pose_std_m"),
-        py::arg_v("options", IdentificationOptions(), "IdentificationOptions()"),
-        "K points of a rigid body per pose (P: N x 3K), each from its start tips0[k]; pose_std_m: per pose [m] or empty");
+  bind_identify(m);
 
   // --- measurement planning ---------------------------------------------------------------
 }

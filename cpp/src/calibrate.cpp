@@ -195,6 +195,13 @@ struct Pipeline {
   }
 };
 
+void check_pose_std(const VectorX& s, Eigen::Index n) {
+  if (s.size() != 0 && s.size() != n)
+    throw InputError("calibrate: " + std::to_string(s.size()) + " standard deviations for " + std::to_string(n) + " poses");
+  if (s.size() && (!s.allFinite() || (s.array() <= 0).any()))
+    throw InputError("calibrate: a pose's standard deviation must be finite and > 0");
+}
+
 void check(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
            const CalibrateOptions& o) {
   if (Q.cols() != nominal.dof())
@@ -203,11 +210,7 @@ void check(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const 
   if (P.cols() < 3 || P.cols() % 3 != 0 || P.rows() != Q.rows())
     throw InputError("calibrate: measured points must be N x 3 (or N x 3K: K points per pose) with N = " +
                      std::to_string(Q.rows()) + ", got " + std::to_string(P.rows()) + " x " + std::to_string(P.cols()));
-  if (o.pose_std_m.size() != 0 && o.pose_std_m.size() != Q.rows())
-    throw InputError("calibrate: " + std::to_string(o.pose_std_m.size()) + " standard deviations for " +
-                     std::to_string(Q.rows()) + " poses");
-  if (o.pose_std_m.size() && (!o.pose_std_m.allFinite() || (o.pose_std_m.array() <= 0).any()))
-    throw InputError("calibrate: a pose's standard deviation must be finite and > 0");
+  check_pose_std(o.pose_std_m, Q.rows());
   if (Q.rows() < 12)
     throw InputError("calibrate: " + std::to_string(Q.rows()) + " poses are too few (need at least 12)");
   if (!Q.allFinite() || !P.allFinite()) throw InputError("calibrate: non-finite joints or measured points");

@@ -131,6 +131,13 @@ def read_table(path, spec: dict) -> dict:
         if got:
             out[key] = np.column_stack([vals[t] for t in names])
     out["temperature_C"] = vals.get("temperature_C")
+    _body_columns(vals, out)
+    return out
+
+
+def _body_columns(vals: dict, out: dict) -> None:
+    """The mapped columns beyond point 1 into `out`, as measurements.read gives them: the body's other
+    points (N, K-1, 3), its orientation, std_mm and std_deg (per axis given: their RMS)."""
     ks = M._other_point_numbers(vals, "--columns")
     if ks:
         out["other_points_mm"] = np.stack([np.column_stack([vals[f"m{k}{a}_mm"] for a in "xyz"]) for k in ks], axis=1)
@@ -146,7 +153,6 @@ def read_table(path, spec: dict) -> dict:
         v = vals.get(one) if one in vals else None if axes not in out else np.sqrt(np.mean(out.pop(axes) ** 2, axis=1))
         if v is not None:
             out[key] = v
-    return out
 
 
 def convert(path, out_path, spec_text: str, measured_frame=None, orientation_convention=None) -> tuple[int, str]:

@@ -172,6 +172,12 @@ def write(path, *, joints=None, joint_units=None, xyz_mm=None, measured_mm=None,
             f.write("\n".join(lines) + "\n")
 
 
+def _comment_value(pattern, line: str, current):
+    """The value a comment line of `pattern` gives, else `current`."""
+    m = pattern.match(line)
+    return m.group(1) if m else current
+
+
 def read(path) -> dict:
     """Read a measurement CSV; errors name the file, the line and the column.
     Returns a dict with 'pose', and where present 'joints' (N, n) [rad, m] with 'joint_units' (per
@@ -180,12 +186,8 @@ def read(path) -> dict:
     header, rows, frame, convention = None, [], "same", None
     for no, line in enumerate(lines, 1):
         s = line.strip()
-        m = _FRAME.match(s)
-        if m:  # "# measured_frame: tracker", "#measured_frame:tracker", "# Measured_Frame: Tracker"
-            frame = m.group(1).lower()
-        m = _CONVENTION.match(s)
-        if m:
-            convention = m.group(1)
+        # "# measured_frame: tracker", "#measured_frame:tracker", "# Measured_Frame: Tracker"; "# measured_orientation: XYZ"
+        frame, convention = _comment_value(_FRAME, s, frame).lower(), _comment_value(_CONVENTION, s, convention)
         if not s or s.startswith("#"):
             continue
         fields = [t.strip() for t in s.split(",")]

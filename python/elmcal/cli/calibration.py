@@ -8,31 +8,8 @@ from ._args import (_triple, add_chain_args, add_force, add_output_flags, add_re
                     progress)
 
 
-def register(sub) -> None:
-    """The parsers of convert and calibrate."""
-    p = sub.add_parser("convert", help="convert a foreign measurement file to the elmcal measurement CSV",
-                       description="Read a measurement file of another tool or layout and write it as an elmcal "
-                                   "measurement CSV (joints [deg], commanded point [mm], measured point [mm]).")
-    p.add_argument("--from", dest="source", required=True, choices=["ipa", "csv"],
-                   help="source format: ipa (the IPA UR10 data set of Landgraf et al., 2021: ';'-separated, "
-                        "decimal commas, metres and radians; measured in the tracker frame) or csv (any table, "
-                        "mapped by --columns)")
-    p.add_argument("file", help="the file to convert")
-    p.add_argument("-o", "--output", required=True, metavar="CSV", help="the measurement CSV to write")
-    p.add_argument("--columns", metavar="SPEC", help="--from csv: COLUMN=SOURCE[+|-SOURCE][:UNIT],... e.g. "
-                   "'j1_deg=q1:rad,...,x_mm=x_t,y_mm=y_t,z_mm=z_t,mx_mm=x_t+x_dif,my_mm=y_t+y_dif,mz_mm=z_t+z_dif' "
-                   "(units deg, rad, mm, m, um; a source by header name or as #N, its position); the separator "
-                   "(',' ';' tab) and decimal commas are detected")
-    p.add_argument("--orientation-convention", choices=list(rigid_body.CONVENTIONS), default=None,
-                   help="--from csv: the Euler convention of a measured orientation mapped to mrx_deg,mry_deg,mrz_deg "
-                        "(XYZ: intrinsic Rx Ry Rz; xyz: roll-pitch-yaw Rz Ry Rx; ZYZ)")
-    p.add_argument("--measured-frame", choices=["tracker", "user"], default=None,
-                   help="--from csv: the measured points' frame: tracker (registered by elmcal calibrate) or "
-                        "user (the commanded points' frame) (default: user when x_mm,y_mm,z_mm are mapped, "
-                        "else tracker)")
-    add_output_flags(p)
-    p.set_defaults(func=cmd_convert)
-
+def _calibrate_parser(sub) -> None:
+    """The parser of calibrate."""
     p = sub.add_parser("calibrate", help="registration, kinematic identification, joint harmonics and learned "
                                          "residuals; the model chosen by cross-validation",
                        description="Calibrate a robot from real measurements (joints and tracker points): every "
@@ -74,6 +51,34 @@ def register(sub) -> None:
                    "folder (default: none; see elmcal report)")
     add_output_flags(p, quiet=True)
     p.set_defaults(func=cmd_calibrate)
+
+
+def register(sub) -> None:
+    """The parsers of convert and calibrate."""
+    p = sub.add_parser("convert", help="convert a foreign measurement file to the elmcal measurement CSV",
+                       description="Read a measurement file of another tool or layout and write it as an elmcal "
+                                   "measurement CSV (joints [deg], commanded point [mm], measured point [mm]).")
+    p.add_argument("--from", dest="source", required=True, choices=["ipa", "csv"],
+                   help="source format: ipa (the IPA UR10 data set of Landgraf et al., 2021: ';'-separated, "
+                        "decimal commas, metres and radians; measured in the tracker frame) or csv (any table, "
+                        "mapped by --columns)")
+    p.add_argument("file", help="the file to convert")
+    p.add_argument("-o", "--output", required=True, metavar="CSV", help="the measurement CSV to write")
+    p.add_argument("--columns", metavar="SPEC", help="--from csv: COLUMN=SOURCE[+|-SOURCE][:UNIT],... e.g. "
+                   "'j1_deg=q1:rad,...,x_mm=x_t,y_mm=y_t,z_mm=z_t,mx_mm=x_t+x_dif,my_mm=y_t+y_dif,mz_mm=z_t+z_dif' "
+                   "(units deg, rad, mm, m, um; a source by header name or as #N, its position); the separator "
+                   "(',' ';' tab) and decimal commas are detected")
+    p.add_argument("--orientation-convention", choices=list(rigid_body.CONVENTIONS), default=None,
+                   help="--from csv: the Euler convention of a measured orientation mapped to mrx_deg,mry_deg,mrz_deg "
+                        "(XYZ: intrinsic Rx Ry Rz; xyz: roll-pitch-yaw Rz Ry Rx; ZYZ)")
+    p.add_argument("--measured-frame", choices=["tracker", "user"], default=None,
+                   help="--from csv: the measured points' frame: tracker (registered by elmcal calibrate) or "
+                        "user (the commanded points' frame) (default: user when x_mm,y_mm,z_mm are mapped, "
+                        "else tracker)")
+    add_output_flags(p)
+    p.set_defaults(func=cmd_convert)
+
+    _calibrate_parser(sub)
 
     p = sub.add_parser("report", help="the calibration report (one self-contained HTML page and PNGs) on a "
                                       "validation set",
