@@ -145,6 +145,7 @@ void bind_calibrate_types(py::module_& m) {
       .def_readwrite("max_blocked_identification_poses", &CalibrateOptions::max_blocked_identification_poses)
       .def_readwrite("holdout_every", &CalibrateOptions::holdout_every)
       .def_readwrite("data_name", &CalibrateOptions::data_name)
+      .def_readwrite("measurements_note", &CalibrateOptions::measurements_note)
       .def_readwrite("max_identification_poses", &CalibrateOptions::max_identification_poses)
       .def_readwrite("max_residual_poses", &CalibrateOptions::max_residual_poses)
       .def_readwrite("huber_m", &CalibrateOptions::huber_m)

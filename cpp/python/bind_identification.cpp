@@ -158,6 +158,7 @@ void bind_planning(py::module_& m) {
       .def_readonly("predicted_rms_by_n_m", &PlanResult::predicted_rms_by_n_m)
       .def_readonly("coverage", &PlanResult::coverage)
       .def_readonly("travel_rad", &PlanResult::travel_rad)
+      .def_readonly("travel_m", &PlanResult::travel_m)
       .def_readonly("time_s", &PlanResult::time_s);
   m.def("plan_poses", [](const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Matrix4d& T,
                          const Vector3& p_tip, const PlanOptions& o) {

@@ -677,6 +677,9 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
     if (uses(with_bases(o.candidates), "kinematic") && r.report.chosen != "kinematic")
       r.kinematic = fit_candidate(nominal, Q, P, "kinematic", o);
     r.report.data_name = o.data_name;
+    r.report.measurements_note = o.measurements_note;
+    r.report.points_per_pose = static_cast<int>(P.cols() / 3);
+    r.report.pose_std = o.pose_std_m.size() > 0;
     r.report.time_s = seconds_since(t0);
     Calibration::Parts parts = r.calibration->parts();
     parts.report_json = r.report.to_json();
@@ -701,6 +704,9 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   rep.n_holdout = static_cast<int>(test.size());
   rep.holdout_every = o.holdout_every;
   rep.data_name = o.data_name;
+  rep.measurements_note = o.measurements_note;
+  rep.points_per_pose = static_cast<int>(P.cols() / 3);
+  rep.pose_std = o.pose_std_m.size() > 0;
   rep.time_s = seconds_since(t0);
   Calibration::Parts parts = r.calibration->parts();
   parts.report_json = rep.to_json();

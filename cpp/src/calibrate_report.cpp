@@ -94,6 +94,9 @@ std::string CalibrateReport::to_json() const {
   j["n_holdout"] = n_holdout;
   j["holdout_every"] = holdout_every;
   if (!data_name.empty()) j["data"] = data_name;
+  if (!measurements_note.empty()) j["measurements"] = measurements_note;
+  j["points_per_pose"] = points_per_pose;
+  j["weighted_by_pose_std"] = pose_std;
   return j.dump();
 }
 

@@ -37,8 +37,9 @@ void check_report(const Reader& r, const json& rep) {
       for (auto it = rep[table].begin(); it != rep[table].end(); ++it)
         numbers_of(it.value(), std::string("report.") + table + "." + it.key());
     }
-  for (const char* k : {"chosen", "reason", "data"}) text(rep, k, "report");
-  for (const char* k : {"n", "k", "n_holdout", "holdout_every"})
+  for (const char* k : {"chosen", "reason", "data", "measurements"}) text(rep, k, "report");
+  if (rep.contains("weighted_by_pose_std")) r.boolean(rep["weighted_by_pose_std"], "report.weighted_by_pose_std");
+  for (const char* k : {"n", "k", "n_holdout", "holdout_every", "points_per_pose"})
     if (rep.contains(k)) r.integer(rep[k], std::string("report.") + k, 0, 1 << 30);
   if (rep.contains("identification")) {
     const json& id = rep["identification"];

@@ -36,7 +36,7 @@ struct Model {
   const std::vector<Param>& params;
   Transform T_mb0;
   std::vector<Vector3> tips0;  // the measured points on the tip link at the start (K >= 1)
-  VectorX prior;               // per measured point (row i K + k): the weight its stated uncertainty gives (1: none stated)
+  VectorX stds;                // per measured point (row i K + k): its pose's stated standard deviation [m]; empty: none
 
   Eigen::Index points_per_pose() const { return static_cast<Eigen::Index>(tips0.size()); }
 
@@ -77,13 +77,26 @@ struct Model {
     }
   }
 
-  // Per measured point: the weight of its residual norm rn (its prior, times Huber's on the residual
-  // in units of its stated uncertainty).
+  // Per measured point: the weight of its residual norm rn. With stated standard deviations s_i, a
+  // residual is the measurement's error and what the model leaves (tau, per coordinate, the same for
+  // every point, estimated from the residuals: their mean square less the median s^2), so the weight
+  // is (tau^2 + median s^2) / (tau^2 + s_i^2): 1 for a pose of the median uncertainty, (median / s_i)^2
+  // where the model fits to the noise, and no more than the residuals can tell where the model's own
+  // error dominates (a tracker's 10 um repeatability against 0.4 mm left by the kinematics). Times
+  // Huber's on the residual in units of it.
   Eigen::VectorXd weights(const Eigen::VectorXd& rn, double huber_m) const {
-    Eigen::VectorXd w = prior;
+    Eigen::VectorXd w = Eigen::VectorXd::Ones(rn.size());
+    if (stds.size()) {
+      std::vector<double> s2(static_cast<std::size_t>(stds.size()));
+      for (Eigen::Index i = 0; i < stds.size(); ++i) s2[static_cast<std::size_t>(i)] = stds[i] * stds[i];
+      std::nth_element(s2.begin(), s2.begin() + static_cast<std::ptrdiff_t>(s2.size() / 2), s2.end());
+      const double med = s2[s2.size() / 2];
+      const double tau2 = std::max(0.0, rn.squaredNorm() / (3.0 * static_cast<double>(rn.size())) - med);
+      for (Eigen::Index i = 0; i < rn.size(); ++i) w[i] = (tau2 + med) / (tau2 + stds[i] * stds[i]);
+    }
     if (huber_m > 0)
       for (Eigen::Index i = 0; i < rn.size(); ++i) {
-        const double u = rn[i] * std::sqrt(prior[i]);
+        const double u = rn[i] * std::sqrt(w[i]);
         if (u > huber_m) w[i] *= huber_m / u;
       }
     return w;
@@ -582,7 +595,7 @@ IdentificationJacobian identification_jacobian(const RobotModel& nominal, const 
   if (!Q.allFinite()) throw InputError("identification_jacobian: joints have non-finite values");
   const std::vector<Param> params = make_params(nominal, o);
   if (params.empty()) throw InputError("identification_jacobian: the options select no parameter");
-  const Model model{nominal, params, T_meas_base, {p_tip}, VectorX::Ones(Q.rows())};
+  const Model model{nominal, params, T_meas_base, {p_tip}, VectorX()};
   IdentificationJacobian res;
   res.J = start_jacobian(model, Q);
   res.identified = identifiable(res.J, params, o, res);
@@ -601,24 +614,6 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
                               const Vector3& p_tip0, const IdentificationOptions& o) {
   return identify(nominal, Q, P, T_meas_base0, std::vector<Vector3>{p_tip0}, VectorX(), o);
 }
-
-namespace {
-
-// Per pose, the weight of its stated standard deviation: (median / std)^2, 1 for a pose of the median
-// uncertainty (so that huber_m and the residual RMS keep their meaning for a typical pose); all 1 without.
-VectorX pose_weights(const Eigen::Ref<const VectorX>& pose_std_m, Eigen::Index n, const std::string& who) {
-  if (pose_std_m.size() == 0) return VectorX::Ones(n);
-  if (pose_std_m.size() != n)
-    throw InputError(who + ": " + std::to_string(pose_std_m.size()) + " standard deviations for " + std::to_string(n) + " poses");
-  if (!pose_std_m.allFinite() || (pose_std_m.array() <= 0).any() || (pose_std_m.array() > 1.0).any())
-    throw InputError(who + ": a pose's standard deviation must be finite, > 0 and at most 1000 mm");
-  std::vector<double> v(pose_std_m.data(), pose_std_m.data() + n);
-  std::nth_element(v.begin(), v.begin() + n / 2, v.end());
-  const double median = v[static_cast<std::size_t>(n / 2)];
-  return (median / pose_std_m.array()).square().matrix();
-}
-
-}  // namespace
 
 IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                               const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
@@ -640,15 +635,18 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
   if (3 * N * K < n_par + 3)
     throw InputError("identify: " + std::to_string(N) + " poses give " + std::to_string(3 * N * K) + " equations for " +
                      std::to_string(n_par) + " parameters; measure more poses");
-  const VectorX w_pose = pose_weights(pose_std_m, N, "identify");
-  VectorX prior(N * K);
+  if (pose_std_m.size() != 0 && pose_std_m.size() != N)
+    throw InputError("identify: " + std::to_string(pose_std_m.size()) + " standard deviations for " + std::to_string(N) + " poses");
+  if (pose_std_m.size() && (!pose_std_m.allFinite() || (pose_std_m.array() <= 0).any() || (pose_std_m.array() > 1.0).any()))
+    throw InputError("identify: a pose's standard deviation must be finite, > 0 and at most 1000 mm");
+  VectorX stds(pose_std_m.size() ? N * K : 0);
   MatrixX Pr(N * K, 3);  // one row per measured point (Model::points' order)
   for (Eigen::Index i = 0; i < N; ++i)
     for (Eigen::Index k = 0; k < K; ++k) {
-      prior[i * K + k] = w_pose[i];
+      if (stds.size()) stds[i * K + k] = pose_std_m[i];
       Pr.row(i * K + k) = P.block<1, 3>(i, 3 * k);
     }
-  const Model model{nominal, params, T_meas_base0, tips0, prior};
+  const Model model{nominal, params, T_meas_base0, tips0, stds};
   IdentificationResult res{nominal, T_meas_base0, tips0[0], {}, {}, {}, 0, 0, 0, 0, 0, 0, 0, {}, 0, {}};
   Eigen::VectorXd th = Eigen::VectorXd::Zero(n_par);
 

@@ -227,14 +227,21 @@ void exchange(Design& design, Cells& cells, std::vector<Eigen::Index>& chosen, i
   }
 }
 
-// Travel between two configurations: the largest joint move (joints move together).
-double travel(const Eigen::Ref<const MatrixX>& Q, Eigen::Index a, Eigen::Index b) {
-  return (Q.row(a) - Q.row(b)).cwiseAbs().maxCoeff();
+// Travel between two configurations: the largest joint move (joints move together), over the joints
+// of `mask` (all when empty); the visiting order compares moves with a prismatic joint's metre counted
+// as a revolute joint's radian (as at 1 m/s against 1 rad/s).
+double travel(const Eigen::Ref<const MatrixX>& Q, Eigen::Index a, Eigen::Index b, const std::vector<bool>& mask = {}) {
+  double m = 0;
+  for (Eigen::Index j = 0; j < Q.cols(); ++j)
+    if (mask.empty() || mask[static_cast<std::size_t>(j)]) m = std::max(m, std::abs(Q(a, j) - Q(b, j)));
+  return m;
 }
 
 // Visiting order: nearest neighbour from the chosen pose nearest the pool's first row, then 2-opt.
+// `prismatic` (per joint) splits the travel of the order into the revolute joints' [rad] and the
+// prismatic ones' [m].
 std::vector<Eigen::Index> order_for_travel(const Eigen::Ref<const MatrixX>& Q, std::vector<Eigen::Index> chosen,
-                                           double& total) {
+                                           const std::vector<bool>& prismatic, double& total_rad, double& total_m) {
   const std::size_t n = chosen.size();
   MatrixX D(static_cast<Eigen::Index>(n), static_cast<Eigen::Index>(n));
   for (std::size_t a = 0; a < n; ++a)
@@ -269,8 +276,14 @@ std::vector<Eigen::Index> order_for_travel(const Eigen::Ref<const MatrixX>& Q, s
       }
     if (!better) break;
   }
-  total = 0;
-  for (std::size_t k = 1; k < n; ++k) total += d(k - 1, k);
+  std::vector<bool> revolute(prismatic.size());
+  for (std::size_t j = 0; j < prismatic.size(); ++j) revolute[j] = !prismatic[j];
+  total_rad = total_m = 0;
+  for (std::size_t k = 1; k < n; ++k) {
+    const Eigen::Index a = chosen[tour[k - 1]], b = chosen[tour[k]];
+    if (std::find(revolute.begin(), revolute.end(), true) != revolute.end()) total_rad += travel(Q, a, b, revolute);
+    if (std::find(prismatic.begin(), prismatic.end(), true) != prismatic.end()) total_m += travel(Q, a, b, prismatic);
+  }
   std::vector<Eigen::Index> out;
   for (std::size_t k : tour) out.push_back(chosen[k]);
   return out;
@@ -529,7 +542,9 @@ PlanResult plan_poses(const RobotModel& nominal, const Eigen::Ref<const MatrixX>
   res.predicted_measured_rms_m = std::sqrt(res.predicted_rms_m * res.predicted_rms_m + 3 * s2);
   observability(ij, chosen, res);
   res.coverage = coverage_of(nominal, Q, cells, chosen);
-  res.selected = order_for_travel(Q, chosen, res.travel_rad);
+  std::vector<bool> prismatic(static_cast<std::size_t>(nominal.dof()));
+  for (int j = 0; j < nominal.dof(); ++j) prismatic[static_cast<std::size_t>(j)] = nominal.joint(j).type == JointType::Prismatic;
+  res.selected = order_for_travel(Q, chosen, prismatic, res.travel_rad, res.travel_m);
   res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
 }

@@ -1089,6 +1089,9 @@ class PlanResult:
     def time_s(self) -> float:
         ...
     @property
+    def travel_m(self) -> float:
+        ...
+    @property
     def travel_rad(self) -> float:
         ...
 class DomainPolicy:
@@ -1698,6 +1701,7 @@ class CalibrateOptions:
     data_name: str
     identification: IdentificationOptions
     joint_errors: JointErrorOptions
+    measurements_note: str
     def __init__(self) -> None:
         ...
     @property

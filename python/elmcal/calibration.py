@@ -104,7 +104,7 @@ def predict_mm(cal, Q):
 
 
 def calibrate_mm(nominal, Q, P_mm, tool_start_mm=(0, 0, 0), kinds=CANDIDATES, k=5, robust=False, seed=0, progress=None,
-                 holdout_every=0, data_name="", result=False, pose_std_mm=None):
+                 holdout_every=0, data_name="", result=False, pose_std_mm=None, measurements_note=""):
     """elmcal::calibrate with the measured points in mm: every candidate scored on random and blocked
     folds, the chosen one fitted on all the (training) data; with holdout_every = N every Nth pose is
     held out and scored. P_mm: N x 3, or N x 3K for K points of a rigid body per pose (point 1 first;
@@ -113,7 +113,7 @@ def calibrate_mm(nominal, Q, P_mm, tool_start_mm=(0, 0, 0), kinds=CANDIDATES, k=
     with result=True (Calibration, report, the core's CalibrateResult: its kinematic candidate)."""
     Q, P_mm = check_inputs(Q, P_mm)
     o = options(kinds, k, robust, seed, tool_start_mm, progress)
-    o.holdout_every, o.data_name = int(holdout_every), str(data_name)
+    o.holdout_every, o.data_name, o.measurements_note = int(holdout_every), str(data_name), str(measurements_note)
     if pose_std_mm is not None:
         o.pose_std_m = np.asarray(pose_std_mm, float) / 1000.0
     res = core.calibrate(nominal, Q, P_mm / 1000.0, o)
@@ -167,12 +167,21 @@ def holdout_mask(n: int, every: int) -> np.ndarray:
     return (np.arange(n) % every == every - 1) if every > 1 else np.zeros(n, bool)
 
 
+#: The poses kinematic_cv_score decides on, at most (evenly spaced training poses): the decision costs
+#: two kinematic CVs, and on IPA Series A (8,933 training poses) all of them took 36 s of calibrate's 51.
+ORIENTATION_DECISION_POSES = 2000
+
+
 def kinematic_cv_score(robot, Q, fit: dict, k, robust, seed, holdout_every, tool_start_mm) -> float:
-    """The kinematic stage's CV score on the training poses of these fit inputs (rigid_body.fit_inputs):
-    the geometric mean of its random- and blocked-fold mean errors of point 1 [mm], as calibrate scores
-    its candidates. What decides whether a measured orientation enters the fit."""
-    _, rep = calibrate_mm(robot, Q, fit["points_mm"], tool_start_mm, ("nominal", "kinematic"), k, robust, seed,
-                          holdout_every=holdout_every, pose_std_mm=fit["pose_std_mm"])
+    """The kinematic stage's CV score on the training poses of these fit inputs (rigid_body.fit_inputs;
+    at most ORIENTATION_DECISION_POSES of them, evenly spaced): the geometric mean of its random- and
+    blocked-fold mean errors of point 1 [mm], as calibrate scores its candidates. What decides whether
+    a measured orientation enters the fit."""
+    train = np.flatnonzero(~holdout_mask(len(Q), holdout_every))
+    rows = train[np.unique(np.linspace(0, len(train) - 1, min(len(train), ORIENTATION_DECISION_POSES)).astype(int))]
+    std = None if fit["pose_std_mm"] is None else fit["pose_std_mm"][rows]
+    _, rep = calibrate_mm(robot, Q[rows], fit["points_mm"][rows], tool_start_mm, ("nominal", "kinematic"), k, robust,
+                          seed, pose_std_mm=std)
     s = rep["cv"]["kinematic"]
     return float(np.sqrt(s["mean_mm"] * s["blocked_mean_mm"]) if s.get("blocked_mean_mm") else s["mean_mm"])
 
@@ -217,7 +226,8 @@ def calibrate_data(robot, data: dict, data_path="data", holdout_every=4, tool_st
             fit = dict(without, used=without["used"] + ["not the orientation: the kinematic stage's CV error is no "
                                                         f"lower with it ({with_mm:.4f} against {without_mm:.4f} mm)"])
     cal, rep, res = calibrate_mm(robot, Q, fit["points_mm"], tool_start_mm, kinds, k, robust, seed, progress, holdout_every,
-                                 data_path, result=True, pose_std_mm=fit["pose_std_mm"])
+                                 data_path, result=True, pose_std_mm=fit["pose_std_mm"],
+                                 measurements_note="; ".join(fit["used"]))
     rep["screening"] = {"poses": int(len(data["joints"])), "kept": int(len(Q)), "notes": notes}
     rep["measurements_used"] = fit["used"]
     if orientation is not None:

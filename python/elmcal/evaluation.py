@@ -255,6 +255,15 @@ def evaluate_any(model_path, data: dict, data_path="data", reregister=0, force=F
         out["coverage"] = r["coverage"]
     if reregister:
         out["reregistered_on"] = r["reregistered_on"]
+    out.update(body_stats(r))
+    return out
+
+
+def body_stats(r: dict) -> dict:
+    """The statistics of errors_of's errors beyond point 1: 'points' (per other point of the body, its
+    number and error statistics [mm]) and 'orientation' (the angle's [deg], and where the probe's
+    orientation on the tool came from), each where there are such errors."""
+    out = {}
     if "points_after_mm" in r:
         out["points"] = [{"point": k + 2, **error_stats(e)} for k, e in enumerate(r["points_after_mm"])]
     if "orientation_after_deg" in r:

@@ -59,27 +59,38 @@ def check_distinct(values, path, need=12, what="calibration") -> None:
                          "different poses")
 
 
-def gross_outliers(residual_mm) -> np.ndarray:
-    """Mask of poses whose miss lies beyond the median by max(8 robust sigmas, GROSS_OUTLIER_MM)."""
+def gross_outliers(residual_mm, std_mm=None) -> np.ndarray:
+    """Mask of poses whose miss lies beyond the median by max(8 robust sigmas, GROSS_OUTLIER_MM); with
+    each pose's stated standard deviation `std_mm`, the misses in units of it (scaled to the median
+    pose's, beside what the nominal model leaves, as identify() weighs them): a pose the file says is
+    10 times less certain may miss by about 10 times more where its noise, not the model, decides."""
     r = np.asarray(residual_mm, float)
+    if std_mm is not None:
+        s2 = np.asarray(std_mm, float) ** 2  # per coordinate, as r^2 / 3 is
+        med = float(np.median(s2))
+        tau2 = max(0.0, float(np.median(r ** 2)) / 3.0 - med)  # the model's part (robust: outliers are sought)
+        r = r * np.sqrt((tau2 + med) / (tau2 + s2))
     med = np.median(r)
     sig = 1.4826 * np.median(np.abs(r - med))
     return r > med + max(8.0 * sig, GROSS_OUTLIER_MM)
 
 
-def screen_registration(robot, Q_rad, P_mm, tool_start_mm, path, force=False):
-    """The nominal robot registered on the poses (robustly): gross outliers named and dropped, then a
+def screen_registration(robot, Q_rad, P_mm, tool_start_mm, path, force=False, std_mm=None):
+    """The nominal robot registered on the poses (robustly; weighted by each pose's stated standard
+    deviation `std_mm`, where given): gross outliers (in units of it) named and dropped, then a
     mean miss or a scale that no robot has refused with what it probably is. Returns the mask of the
     poses kept and a list of warnings."""
     Q, P = np.asarray(Q_rad, float), np.asarray(P_mm, float)
+    S = None if std_mm is None else np.asarray(std_mm, float)
     keep = np.ones(len(Q), bool)
     warnings = []
     tool_m = np.asarray(tool_start_mm, float) / 1000.0
-    register = lambda rows: core.register_frame(robot, Q[rows], P[rows] / 1000.0, tool_m, ROBUST_HUBER_M)
+    register = lambda rows: core.register_frame(robot, Q[rows], P[rows] / 1000.0, tool_m, ROBUST_HUBER_M,
+                                                np.zeros(0) if S is None else S[rows] / 1000.0)
     reg = register(keep)
     pred = reg.predict(Q)
     miss = np.linalg.norm(P - pred * 1000.0, axis=1)
-    out = gross_outliers(miss)
+    out = gross_outliers(miss, S)
     if out.any() and out.sum() <= max(1, len(Q) // 20):  # a few gross outliers: named and dropped
         rows = np.flatnonzero(out)
         warnings.append(f"{path}: {len(rows)} gross outlier pose(s) dropped (miss {miss[rows].min():.4g} .. "
@@ -120,7 +131,7 @@ def screen_calibration(robot, data: dict, path, tool_start_mm=(0.0, 0.0, 0.0), f
     P = M.require(data, "measured_mm", path, "calibration")
     check_joints(robot, Q, path, force)
     check_distinct(Q, path)
-    keep, notes = screen_registration(robot, Q, P, tool_start_mm, path, force)
+    keep, notes = screen_registration(robot, Q, P, tool_start_mm, path, force, data.get("std_mm"))
     return (data if keep.all() else M.select_rows(data, keep)), notes
 
 

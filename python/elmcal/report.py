@@ -143,6 +143,7 @@ def gather(model, data: dict, data_path="data", reregister=0, mask=None, force=F
         "nominal_registered": error_stats(before) if ev["before_is"].startswith("the nominal robot registered") else
         error_stats(ev["nominal_registered_mm"]) if "nominal_registered_mm" in ev else None,
         "coverage": ev.get("coverage"),
+        "points": [], "orientation": None, **E.body_stats(ev),  # beyond point 1, where the file and the calibration have them
         "cv": _stats_rows(rep, "cv", rep.get("chosen")), "holdout": _stats_rows(rep, "holdout", rep.get("chosen")),
         "identified": [p for p in params if p["identified"]],
         "unidentified": [p for p in params if not p["identified"]],
@@ -156,6 +157,7 @@ def gather(model, data: dict, data_path="data", reregister=0, mask=None, force=F
                    "tool_mm": [float(v) for v in cal.T_tip_tool[:3, 3] * 1000.0],
                    "tool_found_mm": rep.get("tool_point_mm"), "tool_std_mm": rep.get("tool_point_std_mm"),
                    "calibration_data": rep.get("data"), "created": fj.get("created"),
+                   "measurements": rep.get("measurements"),
                    "software": f"elmcal {__version__}",
                    "report_created": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")},
     }
@@ -184,6 +186,7 @@ def write(model, data_path, out_dir, reregister=0, mask=None, title=None, data=N
     summary = {"n": int(len(g["after_mm"])), "before": g["before"], "after": g["after"],
                "as_measured": g["as_measured"], "nominal_registered": g["nominal_registered"],
                "in_domain_fraction": float(g["in_domain"].mean()) if len(g["in_domain"]) else 0.0,
+               "points": g["points"], "orientation": g["orientation"],
                "chosen": g["report"].get("chosen", g["source"]["kind"])}
     return ReportFiles(html=page, figures=figures, summary=summary)
 

@@ -89,6 +89,17 @@ def test_the_track_is_a_millimetre_column_everywhere(track):
     plan = M.read(d / "plan.csv")
     assert plan["joint_units"][0] == "mm"
     assert robot.within_limits(plan["joints"][0]), plan["joints"][0]
+    # ... and its travel in the joints' own units: the track's in mm, the arm's in deg (coverage: the arm's joints,
+    # whose series it plans for)
+    p = run_cli("plan", "--robot", urdf, "--box=-500,2500,400,900,100,700", "--poses", "40", "--pool-size", "300",
+                "-o", d / "plan.csv", "--quiet", "--floor", "none", "--json")
+    s = json.loads(p.stdout)
+    Q = plan["joints"]
+    hops = np.abs(np.diff(Q, axis=0))
+    assert s["travel_mm"] == pytest.approx(hops[:, 0].sum() * 1e3, rel=1e-6)
+    assert s["travel_deg"] == pytest.approx(np.degrees(hops[:, 1:].max(axis=1)).sum(), rel=1e-6)
+    cov = {c["joint"]: c for c in s["coverage"]}
+    assert "track" not in cov and "max_gap_deg" in cov["shoulder_pan_joint"]
 
 
 def test_calibrate_recovers_the_tracks_offset_scale_and_tilt(track):

@@ -1,5 +1,7 @@
 """Several points of a rigid body per pose, a 6-D pose, and per-pose uncertainty: what they give the
 fit, read and written by the measurement CSV, checked on twins made to show each."""
+import json
+
 import numpy as np
 import pytest
 
@@ -76,14 +78,15 @@ def test_four_points_of_a_body_lower_the_error_of_point_1(ur10):
 
 
 def test_an_orientation_is_three_points_and_evaluate_reports_its_error(ur10, tmp_path):
-    """A 6-D measurement through the CSV (its Euler convention named), calibrate and evaluate: the
-    body's orientation on the tool recovered, the orientation error in degrees beside the position's."""
+    """A 6-D measurement (0.1 mm, 0.002 deg) through the CSV (its Euler convention named): calibrate
+    fits the orientation where its own CV says it pays, which lowers the held-out error of the point;
+    the body's orientation on the tool recovered; evaluate and the report give the orientation error."""
     rng = np.random.default_rng(5)
     real = Twin(ur10, {"geometry": GEOMETRY}).real
     R_body = elmcal.rpy_to_matrix(0.3, -0.1, 0.7)
-    Q = configurations(120, rng)
-    P, R = measure(real, Q, rng, 0.02, R_body)
-    R_noisy = np.array([r @ elmcal.rpy_to_matrix(*rng.normal(0, np.radians(0.005), 3)) for r in R])
+    Q, Qe = configurations(80, rng), configurations(300, rng)
+    P, R = measure(real, Q, rng, 0.1, R_body)
+    R_noisy = np.array([r @ elmcal.rpy_to_matrix(*rng.normal(0, np.radians(0.002), 3)) for r in R])
     angles = _euler_xyz_deg(R_noisy)
     assert np.abs(RB.euler_matrices(angles, "XYZ") - R_noisy).max() < 1e-9
     M.write(tmp_path / "m.csv", joints=Q, measured_mm=P[:, 0], measured_orientation_deg=angles,
@@ -91,15 +94,30 @@ def test_an_orientation_is_three_points_and_evaluate_reports_its_error(ur10, tmp
     data = M.read(tmp_path / "m.csv")
     assert data["orientation_convention"] == "XYZ"
     np.testing.assert_allclose(data["measured_orientation_deg"], angles, atol=1e-6)
-    fit = RB.fit_inputs(data)
-    assert fit["points_mm"].shape == (120, 12) and fit["lever_mm"] == pytest.approx(0.05 / np.radians(0.01))
+    fit = RB.fit_inputs(data, True, 0.1, 0.002)
+    assert fit["points_mm"].shape == (80, 12) and fit["lever_mm"] == pytest.approx(0.1 / np.radians(0.002))
+    assert RB.fit_inputs(data)["lever_mm"] == pytest.approx(RB.DEFAULT_POINT_STD_MM / np.radians(RB.DEFAULT_ORIENTATION_STD_DEG))
     cal, rep = C.calibrate_mm(ur10, Q, fit["points_mm"], kinds=("nominal", "kinematic"))
+    plain, _ = C.calibrate_mm(ur10, Q, P[:, 0], kinds=("nominal", "kinematic"))
+    assert held_out_error(cal, real, Qe, rng) < 0.9 * held_out_error(plain, real, Qe, rng)
     R_tool = RB.tool_rotation(np.asarray(cal.T_tip_tool)[:3, 3], cal.other_points)
-    assert R_tool is not None and RB.angle_deg(R_tool[None], R_body[None])[0] < 0.02
+    assert R_tool is not None and RB.angle_deg(R_tool[None], R_body[None])[0] < 0.01
     res = E.evaluate_any(cal, data, "twin")
-    assert res["orientation"]["mean_deg"] < 0.02 and res["orientation"]["tool_orientation_from"] == "the calibration"
+    assert res["orientation"]["mean_deg"] < 0.01 and res["orientation"]["tool_orientation_from"] == "the calibration"
     out = run_cli("evaluate", _saved(cal, tmp_path), tmp_path / "m.csv")
     assert "orientation" in out.stdout and " deg " in out.stdout
+    # calibrate decides on the orientation and says so in the file; the report shows the orientation error
+    out = run_cli("calibrate", tmp_path / "m.csv", "--robot", "ur10", "-o", tmp_path / "c.json", "--json", "--quiet",
+                  "--candidates", "nominal,kinematic", "--report", tmp_path / "R", "--point-std-mm", "0.1",
+                  "--orientation-std-deg", "0.002")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["orientation"]["used"] is True
+    assert rep["orientation"]["kinematic_cv_with_mm"] < 0.995 * rep["orientation"]["kinematic_cv_without_mm"]
+    stored = C.report_of(elmcal.core.Calibration.load(str(tmp_path / "c.json")))
+    assert stored["points_per_pose"] == 4 and "the orientation (XYZ Euler" in stored["measurements"]
+    html = (tmp_path / "R" / "report.html").read_text()
+    assert 'id="row-orientation"' in html and 'id="row-measurements"' in html
 
 
 def _saved(cal, tmp_path):
@@ -185,3 +203,23 @@ def test_convert_columns_keeps_points_orientation_and_uncertainty(tmp_path):
     np.testing.assert_allclose(d["measured_orientation_deg"], [[1, 2, 3], [4, 5, 6]])
     assert d["orientation_convention"] == "xyz"
     np.testing.assert_allclose(d["std_mm"], [np.sqrt((0.01 ** 2 + 2 * 0.02 ** 2) / 3), 0.02], atol=1e-6)
+
+
+def test_the_screening_counts_in_stated_standard_deviations(ur10):
+    """Two poses 15 mm off: the one the file says is 0.05 mm certain is a gross outlier; the one it
+    says is 20 mm uncertain is not (its miss is within its own uncertainty), and without the stated
+    uncertainties both are dropped."""
+    from elmcal import plausibility
+
+    rng = np.random.default_rng(2)
+    real = Twin(ur10, {"geometry": GEOMETRY}).real
+    Q = configurations(60, rng)
+    P, _ = measure(real, Q, rng, 0.05)
+    P1 = P[:, 0].copy()
+    P1[[10, 20]] += [15.0, 0.0, 0.0]
+    std = np.full(60, 0.05)
+    std[20] = 20.0
+    keep, notes = plausibility.screen_registration(ur10, Q, P1, (0, 0, 0), "twin", std_mm=std)
+    assert not keep[10] and keep[20] and keep.sum() == 59 and "pose 11" in notes[0]
+    keep, _ = plausibility.screen_registration(ur10, Q, P1, (0, 0, 0), "twin")
+    assert not keep[10] and not keep[20]

@@ -215,9 +215,9 @@ def _summary(args, r, n_pool, n_visible) -> dict:
         "parameters": len(r.params), "observability_index": r.observability_index,
         "condition_number": r.condition_number, "noise_mm": args.noise_mm, "noise_source": args.noise_source,
         "predicted_rms_mm": r.predicted_rms_m * 1e3, "predicted_measured_rms_mm": r.predicted_measured_rms_m * 1e3,
-        "coverage": [{"joint": c.joint, "cells": c.cells, "covered": c.covered,
+        "coverage": [{"joint": c.joint, "cells": c.cells, "covered": c.covered,  # revolute joints only (series)
                       "max_gap_deg": float(np.degrees(c.max_gap_rad))} for c in r.coverage],
-        "travel_deg": float(np.degrees(r.travel_rad)), "time_s": r.time_s,
+        "travel_deg": float(np.degrees(r.travel_rad)), "travel_mm": float(r.travel_m * 1e3), "time_s": r.time_s,
         "std": {p.name: p.std * C.SHOWN_UNITS[p.unit][0] for p in ident},
         "output": args.output, "pdl": args.pdl, "program": args.program,
         "excluded": getattr(args, "excluded", None),  # the sampled pool: configurations drawn and left out, and why
@@ -252,5 +252,7 @@ def _print(s, r) -> None:
                    key=lambda p: -(p.std / {"m": io.prior_length_m, "rad": io.prior_angle_rad, "ratio": io.prior_scale}[p.unit]))
     print("  largest predicted standard errors: " + ", ".join(
         f"{p.name} {p.std * C.SHOWN_UNITS[p.unit][0]:.4f} {C.SHOWN_UNITS[p.unit][1]}" for p in worst[:3]))
-    print(f"  travel {s['travel_deg']:.0f} deg (sum of the largest joint move between poses)")
+    print(f"  travel {s['travel_deg']:.0f} deg" + (f" and {s['travel_mm']:.0f} mm of the prismatic joints"
+                                                     if s["travel_mm"] > 0 else "")
+          + " (sum of the largest joint move between poses)")
     print(f"wrote {s['output']}" + "".join(f" and {s[k]}" for k in ("pdl", "program") if s[k]))

@@ -36,6 +36,7 @@ struct CalibrateOptions {
   //! the chosen, nominal and kinematic models scored on them (CalibrateReport::holdout). 0: none.
   int holdout_every = 0;
   std::string data_name;                  //!< where the poses came from (the report names it)
+  std::string measurements_note;          //!< what the measured points are, in words (the report keeps it)
   int max_identification_poses = 3000;    //!< per fold, evenly spaced: bounds the time of a fold's identification
   int max_residual_poses = 3000;          //!< training rows of a learned residual, evenly spaced
   double huber_m = 0.0;                   //!< robust loss threshold [m] (0: least squares)
@@ -44,7 +45,8 @@ struct CalibrateOptions {
   //! others of its own (register_frame), so a wrong hint costs nothing.
   Vector3 tool_start_m = Vector3::Zero();
   //! Per pose, the stated standard deviation of its measurement [m] (N, or empty: all alike): the
-  //! registration and the kinematic identification weigh a pose's points by (median / std)^2.
+  //! registration and the kinematic identification weigh a pose's points by it, together with the
+  //! error the model leaves (identify()).
   VectorX pose_std_m;
   IdentificationOptions identification;  //!< the kinematic stage (its huber_m is huber_m above)
   JointErrorOptions joint_errors;
@@ -101,6 +103,9 @@ struct CalibrateReport {
   std::vector<HoldoutScore> holdout;  //!< nominal, kinematic and the chosen one on the held-out poses
   int n_holdout = 0, holdout_every = 0;
   std::string data_name;
+  std::string measurements_note;  //!< CalibrateOptions::measurements_note
+  int points_per_pose = 1;        //!< K: the measured points of the body per pose
+  bool pose_std = false;          //!< the poses were weighted by their stated standard deviations
   double time_s = 0;
   //! The report as the calibration file stores it (JSON, mm and degrees, units in the keys).
   std::string to_json() const;

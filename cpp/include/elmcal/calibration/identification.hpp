@@ -123,8 +123,10 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
 //! The same with K points of one rigid body per pose: P is N x 3K (point k in columns 3k..3k+2), each
 //! point with its own offset on the tip link from its start `tips0[k]` (tool.* for point 1, tool2.* ..
 //! for the others), every point a residual of its own. `pose_std_m` (N, or empty: all alike) is each
-//! pose's stated measurement standard deviation [m]: its points weigh (median / std)^2, and the Huber
-//! threshold applies to the residual in units of it.
+//! pose's stated measurement standard deviation s_i [m]: its points weigh (tau^2 + median s^2) /
+//! (tau^2 + s_i^2), tau the residuals' own level beyond the median noise (re-estimated each iteration),
+//! so that the stated noise weighs a pose where it, and not the model's error, decides its residual;
+//! the Huber threshold applies to the residual in units of it.
 IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                               const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
                               const std::vector<Vector3>& tips0, const Eigen::Ref<const VectorX>& pose_std_m,

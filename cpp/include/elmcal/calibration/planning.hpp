@@ -70,7 +70,9 @@ struct PlanResult {
   //! predicted_rms_m of the greedy sequence's first n poses, index n - 1 (inf while not all identified).
   std::vector<double> predicted_rms_by_n_m;
   std::vector<PlanCoverage> coverage;  //!< joints that move in the pool
-  double travel_rad = 0;               //!< sum over the order of the largest joint move between neighbours
+  //! Sum over the order of the largest move between neighbours of the revolute joints [rad] and of
+  //! the prismatic ones [m] (the order counts a metre as a radian: 1 m/s against 1 rad/s).
+  double travel_rad = 0, travel_m = 0;
   double time_s = 0;
 };
 
