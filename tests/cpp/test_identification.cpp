@@ -1,4 +1,5 @@
 #include <elmcal/core/error.hpp>
+#include <elmcal/calibration/calibrate.hpp>
 #include <elmcal/calibration/identification.hpp>
 #include "parameter_jacobian.hpp"
 
@@ -54,6 +55,34 @@ TEST(Identification, RecoversAnExactModelAndNamesWhatItCannot) {
   EXPECT_GT(dropped, 0);
   EXPECT_EQ(r.rank + dropped, static_cast<int>(r.params.size()));
   EXPECT_GT(r.observability_index, 0);
+}
+
+// Three points of one rigid body per pose: the registration finds every point's offset on the tip
+// link without a start for the others (linear given point 1's), and the identification with all of
+// them fits to the rounding; mismatched starts and standard deviations are named.
+TEST(Identification, SeveralPointsOfABodyFromOneStart) {
+  const Synthetic s(120);
+  const std::vector<Vector3> tips{s.p, Vector3(0.08, 0.0, 0.12), Vector3(0.0, -0.07, 0.11)};
+  MatrixX P(s.Q.rows(), 9);
+  for (Eigen::Index i = 0; i < s.Q.rows(); ++i)
+    for (std::size_t k = 0; k < tips.size(); ++k)
+      P.block<1, 3>(i, 3 * static_cast<Eigen::Index>(k)) = (s.T * (s.real.fk_chain(s.Q.row(i).transpose()) * tips[k])).transpose();
+  const IdentificationResult reg = register_frame(s.nominal, s.Q, P, Vector3::Zero(), 0.0, VectorX());
+  ASSERT_EQ(reg.other_points.size(), 2u);
+  for (std::size_t k = 1; k < tips.size(); ++k) EXPECT_LT((reg.other_points[k - 1] - tips[k]).norm(), 5e-3);  // nominal chain
+  std::vector<Vector3> starts{reg.p_tip};
+  starts.insert(starts.end(), reg.other_points.begin(), reg.other_points.end());
+  const IdentificationResult r = identify(s.nominal, s.Q, P, reg.T_meas_base, starts, VectorX(), IdentificationOptions());
+  EXPECT_LT(r.rms_final_m, 1e-8);
+  for (std::size_t k = 1; k < tips.size(); ++k) EXPECT_LT((r.other_points[k - 1] - tips[k]).norm(), 1e-6);
+  EXPECT_LT((r.predict(s.Q) - P.leftCols<3>()).cwiseAbs().maxCoeff(), 1e-7);
+  int named = 0;
+  for (const ParamEstimate& p : r.params) named += p.name == "tool2.x" || p.name == "tool3.z";
+  EXPECT_EQ(named, 2);
+  EXPECT_THROW(identify(s.nominal, s.Q, P, reg.T_meas_base, {s.p}, VectorX(), IdentificationOptions()), InputError);
+  EXPECT_THROW(identify(s.nominal, s.Q, P, reg.T_meas_base, starts, VectorX::Ones(7), IdentificationOptions()), InputError);
+  EXPECT_THROW(identify(s.nominal, s.Q, P, reg.T_meas_base, starts, VectorX::Zero(s.Q.rows()), IdentificationOptions()),
+               InputError);
 }
 
 TEST(Identification, BadInputAndOutliers) {
