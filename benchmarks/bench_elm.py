@@ -14,7 +14,8 @@ import warnings
 
 import numpy as np
 
-from elmcal import _core, bench, thesis
+from elmcal import _core
+from elmcal.twin import bench, thesis
 
 
 def numpy_elm_fit(X, T, L=20, seed=0):

@@ -10,7 +10,7 @@ import numpy as np
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import ipa
+from elmcal.data import ipa
 
 
 def main():

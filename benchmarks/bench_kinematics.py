@@ -8,7 +8,7 @@ import json
 import platform
 
 import elmcal
-from elmcal import bench
+from elmcal.twin import bench
 
 
 def main():

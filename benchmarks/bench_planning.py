@@ -24,8 +24,10 @@ import numpy as np
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import core, ipa, planning
-from elmcal.cell import Cell
+from elmcal import core
+from elmcal.data import ipa
+from elmcal.control import planning
+from elmcal.control.cell import Cell
 
 TOOL = (0.0, 0.0, 109.0)
 

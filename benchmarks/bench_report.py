@@ -11,10 +11,10 @@ import sys
 import tempfile
 import time
 
-from elmcal import ipa
-from elmcal import measurements as M
+from elmcal.data import ipa
+from elmcal.data import measurements as M
 from elmcal import report as R
-from elmcal import report_figures as F
+from elmcal.report import figures as F
 
 
 def timed(cal, data_path, out, repeats, reregister=0):

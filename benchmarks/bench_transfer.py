@@ -24,7 +24,7 @@ import numpy as np
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import ipa
+from elmcal.data import ipa
 
 TOOL = (0, 0, 109)
 KINDS = tuple(C.CANDIDATES)  # every candidate

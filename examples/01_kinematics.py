@@ -2,7 +2,7 @@
 import numpy as np
 
 import elmcal
-from elmcal import comau
+from elmcal.control import comau
 
 robot = elmcal.load_robot("ns12-185")
 uf = comau.pos_to_transform(*comau.THESIS_UFRAME)              # $UFRAME = POS(0,0,0,0,0,30,'')

@@ -4,8 +4,8 @@ import tempfile
 
 import numpy as np
 
-from elmcal import thesis
-from elmcal.elm import ELMRegressor, load, save
+from elmcal.twin import thesis
+from elmcal.calibration.elm import ELMRegressor, load, save
 
 ds = thesis.make_dataset(seed=1)                 # 1000 poses, e = measured - commanded [mm]
 X, E = ds["xyz_mm"] / 1000, ds["error_mm"]

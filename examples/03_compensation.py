@@ -5,9 +5,9 @@ import tempfile
 import numpy as np
 
 import elmcal
-from elmcal import cell as cells
-from elmcal import compensation
-from elmcal import validation
+from elmcal.control import cell as cells
+from elmcal.control import compensation
+from elmcal.twin import validation
 from elmcal.twin import Twin
 
 robot = elmcal.load_robot("ns12-185")

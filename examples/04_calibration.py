@@ -7,8 +7,8 @@ import numpy as np
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import ipa
-from elmcal import measurements as M
+from elmcal.data import ipa
+from elmcal.data import measurements as M
 
 data = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "data",
                     "ipa_ur10_landgraf2021", "Series_B", "measurements_joint_configurations.csv")

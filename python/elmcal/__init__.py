@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 
-from .core import (
+from elmcal.core import (
     CalibrateOptions,
     Calibration,
     CompensatorOptions,
@@ -37,9 +37,9 @@ from .core import (
     check_reachability,
     rpy_to_matrix,
 )
-from . import comau
+from elmcal.control import comau
 
-from .core import __version__  # the VERSION file, through the C++ core
+from elmcal.core import __version__  # the VERSION file, through the C++ core
 
 __all__ = [
     "CalibrateOptions", "Calibration", "CompensatorOptions", "Compensator", "CompStatus", "DomainPolicy",
@@ -59,7 +59,7 @@ def __getattr__(name):
     """The ELM estimators load on first use: they import scikit-learn (1-4 s), which no command needs
     until it makes one (PEP 562)."""
     if name in ("ELMClassifier", "ELMRegressor"):
-        from . import elm
+        from elmcal.calibration import elm
 
         return getattr(elm, name)
     raise AttributeError(f"module 'elmcal' has no attribute '{name}'")

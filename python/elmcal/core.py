@@ -5,6 +5,6 @@ The option structs (``CalibrateOptions``, ``CompensatorOptions``, ``ElmOptions``
 ``JointErrorOptions``, ``IdentificationOptions``) carry the one set of defaults."""
 from __future__ import annotations
 
-from ._core import *  # noqa: F401,F403  (every binding; _core.pyi lists them)
-from ._core import __version__  # noqa: F401  the VERSION file, through elmcal::version()
-from ._core import comau as comau_native  # noqa: F401  Comau conventions (elmcal.comau wraps them)
+from elmcal._core import *  # noqa: F401,F403  (every binding; _core.pyi lists them)
+from elmcal._core import __version__  # noqa: F401  the VERSION file, through elmcal::version()
+from elmcal._core import comau as comau_native  # noqa: F401  Comau conventions (elmcal.control.comau wraps them)

@@ -10,14 +10,14 @@ import tempfile
 
 import numpy as np
 
-from .core import InputError
+from elmcal.core import InputError
 
 
 def write_bytes_atomic(path, data: bytes, what="file"):
     """The core's one file writer (elmcal::AtomicFile): a regular file is replaced as one unit (a
     temporary file beside it, then a rename: a failure keeps the old one), a symlink's target
     likewise, a device or FIFO written through; a full disk or a size limit is a named error."""
-    from . import core
+    from elmcal import core
 
     try:
         with signals_deferred():
@@ -155,6 +155,6 @@ def read_bytes(path, what="file") -> bytes:
 def is_calibration_file(path) -> bool:
     """True for a calibration file (format elmcal-calibration), false for another file (an
     elmcal-model file): the core's one detector. \raises InputError when the file cannot be read."""
-    from . import core
+    from elmcal import core
 
     return core.detect_format(read_bytes(path, "calibration file")) == "elmcal-calibration"

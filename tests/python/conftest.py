@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import elmcal
-from elmcal import ipa
+from elmcal.data import ipa
 
 #: The IPA UR10 data beside the checkout (CI has a copy of shared/ there).
 IPA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ipa_ur10_landgraf2021"

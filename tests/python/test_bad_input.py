@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import elmcal
-from elmcal import io, ipa
-from elmcal import measurements as M
+from elmcal import io
+from elmcal.data import ipa
+from elmcal.data import measurements as M
 
 
 def run(*a):

@@ -8,8 +8,8 @@ import pytest
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import compensation as K
-from elmcal import measurements as M
+from elmcal.control import compensation as K
+from elmcal.data import measurements as M
 
 ROOT = Path(__file__).resolve().parents[2]
 IPA = ROOT.parent / "shared" / "data" / "ipa_ur10_landgraf2021"

@@ -12,8 +12,8 @@ import pytest
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import compensation as K
-from elmcal import measurements as M
+from elmcal.control import compensation as K
+from elmcal.data import measurements as M
 
 ROOT = Path(__file__).resolve().parents[2]
 IPA = ROOT.parent / "shared" / "data" / "ipa_ur10_landgraf2021"
@@ -79,7 +79,7 @@ def test_controller_runs_a_calibration_and_agrees_with_python(twin_data):
     cal = C.Calibration.load(d / "cal.json")
     Q = data["joints"]
     T = cal.T_meas_base @ cal.nominal.with_tool(cal.T_tip_tool).fk(Q)
-    E = np.array([elmcal.comau.transform_to_pos(t)[3:] for t in T])
+    E = np.array([elmcal.control.comau.transform_to_pos(t)[3:] for t in T])
     M.write(d / "targets.csv", xyz_mm=data["measured_mm"], orientation_deg=E, joints=data["joints"])
     p = subprocess.run([str(BIN), "--model", str(d / "cal.json"), "--targets", str(d / "targets.csv"), "--fast",
                         "--output", str(d / "ctl.csv"), "--json"], capture_output=True, text=True)

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 import elmcal
-from elmcal import measurements as M
-from elmcal import cell as cells
-from elmcal import compensation
-from elmcal import error_models
-from elmcal import simulation
-from elmcal import validation
+from elmcal.data import measurements as M
+from elmcal.control import cell as cells
+from elmcal.control import compensation
+from elmcal.calibration import error_models
+from elmcal.twin import simulation
+from elmcal.twin import validation
 from elmcal.twin import Twin
 
 

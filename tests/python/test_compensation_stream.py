@@ -14,11 +14,11 @@ import pytest
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import compensation as K
+from elmcal.control import compensation as K
 from elmcal import core
-from elmcal import measurements as M
-from elmcal import cell as cells
-from elmcal import simulation
+from elmcal.data import measurements as M
+from elmcal.control import cell as cells
+from elmcal.twin import simulation
 from elmcal.twin import Twin
 
 from conftest import IPA
@@ -172,7 +172,7 @@ def test_a_seven_joint_calibration_compensates_in_closed_loop(wam):
     Tm = np.linalg.inv(cal.T_meas_base)
     Qn = []
     for x, o, q in zip(targets[ok], v["orientation_deg"][ok], v["joints"][ok]):
-        r = ik.solve(Tm @ elmcal.comau.pos_to_transform(*x, *o), q)
+        r = ik.solve(Tm @ elmcal.control.comau.pos_to_transform(*x, *o), q)
         Qn.append(r.q)
     plain = np.linalg.norm(twin.measure(np.array(Qn), noise=False) * 1000.0 - targets[ok], axis=1).mean()
     assert plain > 5 * err.mean(), (plain, err.mean())

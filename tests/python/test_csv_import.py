@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from elmcal import InputError, csv_import
-from elmcal import measurements as M
+from elmcal import InputError
+from elmcal.data import csv_import
+from elmcal.data import measurements as M
 
 
 def run(*a):

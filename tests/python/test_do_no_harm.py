@@ -7,9 +7,9 @@ from hypothesis import given, settings, strategies as st
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import cell as cells
+from elmcal.control import cell as cells
 from elmcal import core
-from elmcal import simulation
+from elmcal.twin import simulation
 from elmcal.twin import Twin, load_config
 
 from test_extrapolation import assert_no_worse_on_the_other_half, mean_mm, simulate
@@ -262,7 +262,7 @@ def test_the_urdf_calibrate_writes_is_no_worse_than_a_kinematic_only_calibration
     import subprocess
     import sys
 
-    from elmcal import measurements as M
+    from elmcal.data import measurements as M
 
     Q, P, _ = simulate(UR10, "ur10", 600, 8)
     data = tmp_path / "m.csv"

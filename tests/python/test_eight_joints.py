@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import elmcal
-from elmcal import measurements as M
+from elmcal.data import measurements as M
 from elmcal.twin import Twin
 from conftest import preset_on_prismatic, run_cli
 
@@ -77,7 +77,7 @@ def chain(d: Path, noise_um: float) -> dict:
     cal = elmcal.core.Calibration.load(str(d / "cal.json"))
     out["landed_mm"] = np.linalg.norm(twin.measure(py["joints"][ok], noise=False) * 1000.0 - X[ok], axis=1).mean()
     ik, Tm = elmcal.core.NumericIK(robot.with_tool(cal.T_tip_tool)), np.linalg.inv(cal.T_meas_base)
-    plain = [ik.solve(Tm @ elmcal.comau.pos_to_transform(*x, *o), q).q
+    plain = [ik.solve(Tm @ elmcal.control.comau.pos_to_transform(*x, *o), q).q
              for x, o, q in zip(X[ok], py["orientation_deg"][ok], later["joints"][ok])]
     out["plain_mm"] = np.linalg.norm(twin.measure(np.array(plain), noise=False) * 1000.0 - X[ok], axis=1).mean()
     ctl = subprocess.run([str(BIN), "--model", str(d / "cal.json"), "--urdf", str(urdf), "--targets",

@@ -5,7 +5,7 @@ import pytest
 
 import elmcal
 from elmcal import _core
-from elmcal.elm import ELMClassifier, ELMRegressor, load, save
+from elmcal.calibration.elm import ELMClassifier, ELMRegressor, load, save
 
 
 def opts(**kw):

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from elmcal import measurements as M
+from elmcal.data import measurements as M
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("ELMCAL_CONTROLLER", ROOT / "build/cpp/cpp/tools/elmcal-controller"))

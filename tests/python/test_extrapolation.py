@@ -10,9 +10,9 @@ import pytest
 import elmcal
 from elmcal import calibration as C
 from elmcal import core
-from elmcal import measurements as M
-from elmcal import cell as cells
-from elmcal import simulation
+from elmcal.data import measurements as M
+from elmcal.control import cell as cells
+from elmcal.twin import simulation
 from elmcal.twin import Twin
 
 from conftest import IPA
@@ -137,7 +137,7 @@ def test_the_term_outside_its_domain_leaves_exactly_the_calibration_without_it(u
 
 
 def test_coverage_is_reported_per_joint(ur10_half):
-    from elmcal import evaluation as E
+    from elmcal.calibration import evaluation as E
 
     robot, Q, P, lower, cal, rep = ur10_half
     cov = E.coverage(cal, Q[~lower])

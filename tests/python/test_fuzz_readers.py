@@ -18,8 +18,10 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import elmcal
-from elmcal import comau, ipa, io, measurements, twin
-from elmcal import elm as elm_mod
+from elmcal.control import comau
+from elmcal.data import ipa, measurements
+from elmcal import io, twin
+from elmcal.calibration import elm as elm_mod
 
 settings.register_profile("ci", max_examples=150, deadline=None,
                           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])

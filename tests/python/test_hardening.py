@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import elmcal
-from elmcal import measurements as M
+from elmcal.data import measurements as M
 
 
 def run(*a, cwd=None):
@@ -172,7 +172,7 @@ def test_a_pool_of_too_few_configurations_is_refused(tmp_path, distinct):
 def test_joints_named_like_formulas_are_drawn_as_text_in_the_figures(tmp_path, name):
     # a URDF joint named like a broken formula ended `calibrate --report` in a mathtext traceback
     # after the whole fit (the calibration lost with it): every figure's text is text
-    from elmcal import report_figures as F
+    from elmcal.report import figures as F
 
     q = np.linspace(-90, 90, 50)
     g = {"joint_curves": [(name, q, 0.1 * np.sin(np.radians(q)), (-80.0, 80.0), 2.0)] * 2}
@@ -186,7 +186,7 @@ def test_joints_named_like_formulas_are_drawn_as_text_in_the_figures(tmp_path, n
                                       ("ns12-185", "pdl2"), ("NJ220", "pdl2"), ("comau_racer", "pdl2"),
                                       ("wam7", "csv"), ("fr3", "csv"), ("tiago_arm", "csv"), ("urdf_robot", "csv")])
 def test_the_program_format_follows_the_robot(name, fmt):
-    from elmcal import programs
+    from elmcal.control import programs
 
     assert programs.vendor_format(name) == fmt
 
@@ -201,7 +201,7 @@ def ur10cal(tmp_path_factory):
 
 
 def test_urscript_of_the_compensated_targets_reads_back_as_compensate_s_joints(ur10cal, tmp_path):
-    from elmcal import programs
+    from elmcal.control import programs
 
     d = ur10cal
     p = run("export", d / "cal.json", d / "t.csv", "-o", tmp_path / "c.script", "--json")
@@ -217,7 +217,7 @@ def test_urscript_of_the_compensated_targets_reads_back_as_compensate_s_joints(u
 
 
 def test_urscript_of_a_plan_reads_back_as_the_plan_s_joints(tmp_path):
-    from elmcal import programs
+    from elmcal.control import programs
 
     p = run("plan", "--robot", "ur10", "--poses", "30", "--pool-size", "300", "-o", tmp_path / "p.csv", "--program",
             tmp_path / "p.script")

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 import elmcal
-from elmcal import comau, thesis
+from elmcal.control import comau
+from elmcal.twin import thesis
 
 
 def random_q(robot, n, rng):

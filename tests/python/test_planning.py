@@ -1,4 +1,4 @@
-"""Measurement planning (`elmcal plan`, elmcal.planning, core.plan_poses): the planned poses
+"""Measurement planning (`elmcal plan`, elmcal.control.planning, core.plan_poses): the planned poses
 calibrate at least as well as twice as many random ones, the prediction holds within a stated
 factor, the outputs are what a cell runs, and bad input is named with nothing written."""
 import json
@@ -11,9 +11,10 @@ import pytest
 
 import elmcal
 from elmcal import calibration as C
-from elmcal import core, planning
-from elmcal import measurements as M
-from elmcal.cell import cell_of
+from elmcal import core
+from elmcal.control import planning
+from elmcal.data import measurements as M
+from elmcal.control.cell import cell_of
 from elmcal.twin import Twin
 
 UR10_URDF = elmcal.preset_path("ur10")
@@ -180,7 +181,7 @@ def test_a_plan_on_a_urdf_without_a_box_keeps_every_link_above_the_floor_and_apa
     link under the table and some fold the arm onto itself; the plan has none of them, and says so."""
     import shutil
 
-    from elmcal import planning
+    from elmcal.control import planning
 
     shutil.copy(elmcal.preset_path("ur10"), tmp_path / "my_arm.urdf")
     robot = elmcal.load_robot(str(tmp_path / "my_arm.urdf"))
@@ -202,7 +203,7 @@ def test_a_plan_on_a_urdf_without_a_box_keeps_every_link_above_the_floor_and_apa
 
 
 def test_the_capsule_distance_is_the_segments_distance():
-    from elmcal import planning
+    from elmcal.control import planning
 
     rng = np.random.default_rng(2)
     A0, A1, B0, B1 = (rng.normal(size=(400, 3)) for _ in range(4))
@@ -242,7 +243,8 @@ def test_the_promise_states_its_assumption_or_takes_a_previous_calibration_s(tmp
 @pytest.mark.parametrize("cnfg", ["", "W", "E W"])
 def test_a_plan_keeps_to_the_ik_branch_asked_for(tmp_path, cnfg):
     """--cnfg on a closed-form arm: every planned pose on that shoulder/elbow/wrist branch."""
-    from elmcal import AnalyticIK, comau
+    from elmcal import AnalyticIK
+    from elmcal.control import comau
 
     robot = elmcal.load_robot("ns12-185")
     p = run("plan", "--robot", "ns12-185", "--poses", "30", "--pool-size", "600", "--cnfg", cnfg, "-o",

@@ -1,4 +1,4 @@
-"""The measurement plausibility rules (elmcal.plausibility), as properties over generated data:
+"""The measurement plausibility rules (elmcal.data.plausibility), as properties over generated data:
 what each refuses, what it lets through, and what the message says the data probably are."""
 import numpy as np
 import pytest
@@ -6,7 +6,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import elmcal
-from elmcal import InputError, plausibility
+from elmcal import InputError
+from elmcal.data import plausibility
 from elmcal.io import parse_number
 
 UR10 = elmcal.load_robot("ur10")

@@ -11,7 +11,7 @@ import pytest
 
 import elmcal
 from elmcal import InputError
-from elmcal import measurements as M
+from elmcal.data import measurements as M
 from elmcal.twin import Twin
 from conftest import preset_on_prismatic, run_cli
 
@@ -147,7 +147,7 @@ def test_compensate_and_the_controller_close_the_loop_on_the_track(track):
     Q = configurations(robot, 60, 9)
     targets = twin.measure(Q, noise=False) * 1000.0  # where the real arm went: reachable points, measurement frame
     M.write(d / "targets.csv", xyz_mm=targets, joints=Q, joint_units=M.joint_units(robot),
-            orientation_deg=np.array([elmcal.comau.transform_to_pos(cal.T_meas_base @ robot.fk(q))[3:] for q in Q]))
+            orientation_deg=np.array([elmcal.control.comau.transform_to_pos(cal.T_meas_base @ robot.fk(q))[3:] for q in Q]))
     p = run_cli("compensate", d / "cal.json", d / "targets.csv", "-o", d / "py.csv", "--robot", urdf)
     assert p.returncode == 0, p.stderr
     py = M.read_commands(d / "py.csv")
@@ -160,7 +160,7 @@ def test_compensate_and_the_controller_close_the_loop_on_the_track(track):
     assert err.mean() < 2.0 * noise_mean, err.mean()
     # the nominal controller's own IK of the same targets (what the robot does without elmcal) misses by mm
     ik, Tm, E = elmcal.core.NumericIK(robot.with_tool(cal.T_tip_tool)), np.linalg.inv(cal.T_meas_base), py["orientation_deg"]
-    plain = [ik.solve(Tm @ elmcal.comau.pos_to_transform(*x, *o), q).q for x, o, q in zip(targets[ok], E[ok], Q[ok])]
+    plain = [ik.solve(Tm @ elmcal.control.comau.pos_to_transform(*x, *o), q).q for x, o, q in zip(targets[ok], E[ok], Q[ok])]
     plain_err = np.linalg.norm(twin.measure(np.array(plain), noise=False) * 1000.0 - targets[ok], axis=1)
     assert plain_err.mean() > 10 * err.mean(), (plain_err.mean(), err.mean())
     # the controller: the same commands from the same file, the track in mm

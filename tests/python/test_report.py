@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import elmcal
-from elmcal import measurements as M
+from elmcal.data import measurements as M
 from elmcal import report as R
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -80,7 +80,7 @@ def test_report_of_the_ipa_series_b_calibration(ipa_report):
 @pytest.fixture(scope="module")
 def twin_report(tmp_path_factory):
     """A UR10 twin calibration and a validation set that repeats five poses ten times (ISO 9283)."""
-    from elmcal import cell
+    from elmcal.control import cell
     from elmcal.twin import Twin
 
     d = tmp_path_factory.mktemp("twin_report")

@@ -8,9 +8,9 @@ import pytest
 import elmcal
 from elmcal import InputError
 from elmcal import calibration as C
-from elmcal import evaluation as E
-from elmcal import measurements as M
-from elmcal import rigid_body as RB
+from elmcal.calibration import evaluation as E
+from elmcal.data import measurements as M
+from elmcal.data import rigid_body as RB
 from elmcal.twin import Twin
 from conftest import run_cli
 
@@ -209,7 +209,7 @@ def test_the_screening_counts_in_stated_standard_deviations(ur10):
     """Two poses 15 mm off: the one the file says is 0.05 mm certain is a gross outlier; the one it
     says is 20 mm uncertain is not (its miss is within its own uncertainty), and without the stated
     uncertainties both are dropped."""
-    from elmcal import plausibility
+    from elmcal.data import plausibility
 
     rng = np.random.default_rng(2)
     real = Twin(ur10, {"geometry": GEOMETRY}).real

@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from elmcal import thesis
+from elmcal.twin import thesis
 
 
 @pytest.fixture(scope="module")

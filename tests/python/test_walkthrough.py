@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import elmcal
-from elmcal import measurements as M
+from elmcal.data import measurements as M
 from elmcal.twin import Twin
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -149,7 +149,7 @@ def test_the_readme_walkthrough_runs_on_a_twin(tmp_path):
                for o in py["outside"] if o)
     assert np.nanmax(np.abs(np.degrees(py["joints"]) - np.degrees(cpp["joints"]))) < 1e-6
     # the robot's program (a UR: URScript) visits compensate's joints
-    from elmcal import programs
+    from elmcal.control import programs
 
     script = programs.read_urscript_joints((tmp_path / "program.script").read_text())
     np.testing.assert_allclose(script, np.degrees(py["joints"])[~np.isnan(np.degrees(py["joints"])).any(axis=1)], atol=1e-6)

@@ -9,9 +9,9 @@ import sys
 import re
 import signal
 
-from .. import Error
-from . import calibration, elm, kinematics, planning, workflow
-from ._args import check_paths, robot_choice
+from elmcal import Error
+from elmcal.cli import calibration, elm, kinematics, planning, workflow
+from elmcal.cli._args import check_paths, robot_choice
 
 EPILOG = ("Files, options and reports use mm and degrees. Exit codes: 0 done, 2 bad input (the message names "
           "the file, line or option), 3 not reachable / outside the joint limits.")

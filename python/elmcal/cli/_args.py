@@ -8,13 +8,14 @@ import sys
 import json
 import os
 
-from .. import Error, InputError, comau, core, load_robot
+from elmcal import Error, InputError, core, load_robot
+from elmcal.control import comau
 
 
 def plain_number(text, what) -> float:
     """One option's value as a plain decimal (elmcal.io.parse_number: no '1_000', 'inf', hex, spaces),
     or an argparse error naming the option: the one strict parse of every numeric option."""
-    from ..io import parse_number
+    from elmcal.io import parse_number
 
     try:
         return parse_number(text, f"{what}: ")
@@ -144,7 +145,7 @@ def add_chain_args(p):
 
 def robot_choice(args) -> None:
     """args.robot as a RobotChoice carrying --base-link/--tip-link (one place for every command)."""
-    from .. import RobotChoice
+    from elmcal import RobotChoice
 
     base, tip = getattr(args, "base_link", ""), getattr(args, "tip_link", "")
     if not hasattr(args, "robot") or not (base or tip):
@@ -238,7 +239,7 @@ def _fmt(v, nd=3):
 def numbers(what, count, limit, names):
     """An argparse type: `count` comma-separated plain decimals, each finite and within +-limit (the
     message names the option and what the values are)."""
-    from ..io import parse_number
+    from elmcal.io import parse_number
 
     def parse(text):
         parts = text.split(",")
@@ -315,7 +316,7 @@ def _add_compensation_args(p: argparse.ArgumentParser) -> None:
 def _cell(args):
     """The cell of a command (cell.cell_of: the options given, the robot's defaults for the rest);
     None for fit without --robot. Sets args.box and args.twin to the robot's defaults where unset."""
-    from .. import cell
+    from elmcal.control import cell
 
     if args.robot is None:  # fit without a robot: no cell
         given = [k for k in ("uframe", "cnfg", "orientation") if getattr(args, k, None) is not None]
@@ -337,7 +338,7 @@ def _cell(args):
 
 
 def _twin(args, cell):
-    from ..twin import Twin
+    from elmcal.twin import Twin
 
     return Twin.from_preset(args.twin, cell.robot, seed=args.twin_seed)
 
@@ -349,7 +350,7 @@ def _print_stats(label, st, width=8, what=""):
 
 def progress(args, job):
     """The progress display of a command (elmcal.progress.Progress); silent with --quiet."""
-    from ..progress import Progress
+    from elmcal.progress import Progress
 
     return Progress(job, quiet=getattr(args, "quiet", False))
 

@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import sys
 
-from .. import InputError, core, load_robot, rigid_body
-from ._args import (_triple, add_chain_args, add_force, add_output_flags, add_reregister, add_seed, emit, float_in, int_in,
-                    progress)
+from elmcal import InputError, core, load_robot
+from elmcal.data import rigid_body
+from elmcal.cli._args import (_triple, add_chain_args, add_force, add_output_flags, add_reregister, add_seed, emit, float_in, int_in,
+                              progress)
 
 
 def _calibrate_parser(sub) -> None:
@@ -98,7 +99,7 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_report)
 
 def cmd_convert(args) -> int:
-    from .. import csv_import, ipa
+    from elmcal.data import csv_import, ipa
 
     if args.source == "csv":
         if not args.columns:
@@ -119,9 +120,9 @@ def cmd_convert(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from .. import calibration as C
-    from .. import measurements as M
-    from ..io import write_text_atomic
+    from elmcal import calibration as C
+    from elmcal.data import measurements as M
+    from elmcal.io import write_text_atomic
 
     robot = load_robot(args.robot)
     if args.report:
@@ -178,8 +179,8 @@ def _report_dir(path) -> None:
 
 def _write_report(args, data, cal) -> str:
     """calibrate --report: the report of the new calibration on its held-out poses."""
-    from .. import calibration as C
-    from .. import report
+    from elmcal import calibration as C
+    from elmcal import report
 
     n = len(data["measured_mm"])
     mask = C.holdout_mask(n, args.holdout_every)
@@ -190,7 +191,7 @@ def _write_report(args, data, cal) -> str:
 
 
 def cmd_report(args) -> int:
-    from .. import report
+    from elmcal import report
 
     _report_dir(args.output)
     r = report.write(args.model, args.data, args.output, reregister=args.reregister, title=args.title,
@@ -212,7 +213,7 @@ def _ranges_text(robot, joints) -> str:
     its blocked folds say (joint-series coverage is in the file and in evaluate)."""
     import numpy as np
 
-    from .. import measurements as M
+    from elmcal.data import measurements as M
 
     units = M.joint_units(robot)
     Q = M.to_file_units(joints, units)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import InputError, core
-from ._args import add_output_flags, emit, hidden_arg, int_in, progress
+from elmcal import InputError, core
+from elmcal.cli._args import add_output_flags, emit, hidden_arg, int_in, progress
 
 
 def register(sub) -> None:
@@ -59,7 +59,7 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_elm_predict)
 
 def cmd_thesis(args) -> int:
-    from .. import thesis
+    from elmcal.twin import thesis
 
     if args.seeds < 1:
         raise InputError(f"--seeds must be at least 1, got {args.seeds}")
@@ -67,7 +67,7 @@ def cmd_thesis(args) -> int:
         res = thesis.study(args.seeds, progress=show)
     plots = []
     if args.plots:
-        from .. import plots as P
+        from elmcal.report import plots as P
 
         plots = P.thesis_plots(res, args.plots)
     sims = res["simulations"]
@@ -101,8 +101,8 @@ def cmd_thesis(args) -> int:
 
 
 def cmd_elm_train(args) -> int:
-    from .. import io
-    from ..elm import ELMClassifier, ELMRegressor, save
+    from elmcal import io
+    from elmcal.calibration.elm import ELMClassifier, ELMRegressor, save
 
     t, X = io.read_elm_text(args.file)
     kw = dict(n_hidden=args.hidden, activation=args.activation, init=args.init, solver=args.solver,
@@ -132,8 +132,8 @@ def cmd_elm_train(args) -> int:
 def cmd_elm_predict(args) -> int:
     import time
 
-    from .. import io
-    from ..elm import load
+    from elmcal import io
+    from elmcal.calibration.elm import load
 
     elm, meta = load(args.model)
     t, X = io.read_elm_text(args.file)

@@ -5,8 +5,9 @@ import sys
 
 import numpy as np
 
-from .. import AnalyticIK, InputError, IkStatus, KinematicsError, NumericIK, check_reachability, comau, core, load_robot
-from ._args import _add_robot_args, _fmt, _setup, add_chain_args, emit
+from elmcal import AnalyticIK, InputError, IkStatus, KinematicsError, NumericIK, check_reachability, core, load_robot
+from elmcal.control import comau
+from elmcal.cli._args import _add_robot_args, _fmt, _setup, add_chain_args, emit
 
 
 def register(sub) -> None:
@@ -106,8 +107,8 @@ def cmd_jnt_to_pos(args) -> int:
 
 
 def cmd_info(args) -> int:
-    from .. import RobotModel, robot_urdf_path
-    from ..io import read_text
+    from elmcal import RobotModel, robot_urdf_path
+    from elmcal.io import read_text
 
     path = robot_urdf_path(str(args.robot))
     leaves = RobotModel.urdf_leaves(read_text(path, "URDF file"), args.base_link, path)
@@ -126,7 +127,7 @@ def cmd_info(args) -> int:
     if args.json:
         # limits in the file units their keys name: a rotation's in *_deg, a prismatic joint's in *_mm
         # (null in the other list)
-        from .. import measurements as M
+        from elmcal.data import measurements as M
 
         units = M.units_of(robot.joint_columns)
         limits = {}
@@ -150,7 +151,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from .. import bench, thesis
+    from elmcal.twin import bench, thesis
 
     robot = load_robot(thesis.ROBOT)
     print("== Robot model ==")

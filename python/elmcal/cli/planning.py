@@ -6,8 +6,8 @@ import sys
 
 import numpy as np
 
-from .. import InputError, core
-from ._args import _add_cell_args, _cell, _triple, add_output_flags, add_seed, emit, int_in, plain_number, positive, progress
+from elmcal import InputError, core
+from elmcal.cli._args import _add_cell_args, _cell, _triple, add_output_flags, add_seed, emit, int_in, plain_number, positive, progress
 
 
 def register(sub) -> None:
@@ -114,8 +114,9 @@ def _noise(args):
 
 
 def _pool(args, cell, show):
-    from .. import measurements as M
-    from .. import planning, plausibility
+    from elmcal.data import measurements as M
+    from elmcal.control import planning
+    from elmcal.data import plausibility
 
     # the one filter of a pool, sampled or given: the floor, the links' capsules, the IK branch; counted
     counts = {"floor": 0, "links": 0, "branch": 0, "drawn": 0}
@@ -154,12 +155,12 @@ def _pool(args, cell, show):
 
 
 def cmd_plan(args) -> int:
-    from .. import planning
+    from elmcal.control import planning
 
     if args.pool and args.box is not None:
         raise InputError("--box selects the sampled pool: with --pool the file's poses are the candidates")
-    from .. import cell as C
-    from .. import programs
+    from elmcal.control import cell as C
+    from elmcal.control import programs
 
     if args.pool or (args.box is None and C.cell_defaults(args.robot)["box"] is None):
         args.box = "unused"
@@ -207,7 +208,7 @@ def cmd_plan(args) -> int:
 
 
 def _summary(args, r, n_pool, n_visible) -> dict:
-    from .. import calibration as C  # the units reports show
+    from elmcal import calibration as C  # the units reports show
 
     ident = [p for p in r.params if p.identified]
     return {
@@ -226,7 +227,7 @@ def _summary(args, r, n_pool, n_visible) -> dict:
 
 
 def _print(s, r) -> None:
-    from .. import calibration as C  # the units reports show
+    from elmcal import calibration as C  # the units reports show
 
     print(f"planned {s['poses']} of {s['visible']} candidate poses"
           + (f" ({s['pool'] - s['visible']} not visible from the tracker)" if s['visible'] < s['pool'] else "")

@@ -7,9 +7,12 @@ import sys
 
 import numpy as np
 
-from .. import InputError, comau, compensation, error_models, pdl2, simulation, stats, validation
-from ._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats, _report_dropped, _twin, add_force,
-                    add_output_flags, add_reregister, add_seed, emit, fraction, hidden_arg, int_in, progress)
+from elmcal import InputError
+from elmcal.control import comau, compensation, pdl2
+from elmcal.calibration import error_models, stats
+from elmcal.twin import simulation, validation
+from elmcal.cli._args import (_add_cell_args, _add_compensation_args, _cell, _print_stats, _report_dropped, _twin, add_force,
+                              add_output_flags, add_reregister, add_seed, emit, fraction, hidden_arg, int_in, progress)
 
 
 def register(sub) -> None:
@@ -139,7 +142,7 @@ def _register_models(sub) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from .. import measurements as M
+    from elmcal.data import measurements as M
 
     cell = _cell(args)
     twin = _twin(args, cell)
@@ -163,7 +166,7 @@ def cmd_simulate(args) -> int:
 def cmd_fit(args) -> int:
     import warnings
 
-    from .. import measurements as M
+    from elmcal.data import measurements as M
 
     cell = _cell(args)
     data, notes = error_models.screen(M.read(args.data), args.data, cell, args.force)  # tracker-frame files first
@@ -203,8 +206,8 @@ def cmd_fit(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from .. import evaluation as E
-    from .. import measurements as M
+    from elmcal.calibration import evaluation as E
+    from elmcal.data import measurements as M
 
     res = E.evaluate_any(args.model, M.read(args.data), args.data, args.reregister, force=args.force)
     if args.json:
@@ -250,7 +253,7 @@ def _calibration(args):
 
 def _compensated(args, cal=None):
     """The calibration (`cal`, else loaded with the cell options given), the targets file and its compensation."""
-    from .. import measurements as M
+    from elmcal.data import measurements as M
 
     cal = cal if cal is not None else _calibration(args)
     data = M.read(args.targets)
@@ -273,7 +276,7 @@ def _target_hints(data, cal, out, args) -> None:
 
 
 def cmd_compensate(args) -> int:
-    from .. import measurements as M
+    from elmcal.data import measurements as M
 
     data, cal, out = _compensated(args)
     _target_hints(data, cal, out, args)
@@ -315,7 +318,7 @@ def cmd_validate(args) -> int:
         res["model"] = None  # not kept
     plot = None
     if args.plots:
-        from .. import plots as P
+        from elmcal.report import plots as P
 
         plot = P.validation_plot(res, f"{args.plots}/validation_{args.twin if args.twin in ('thesis', 'realistic') else 'twin'}.png",
                                  f"Krypton protocol on twin '{args.twin}': {res['n_identification']} identification, "
@@ -358,8 +361,8 @@ def cmd_iso9283(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .. import measurements as M
-    from .. import programs
+    from elmcal.data import measurements as M
+    from elmcal.control import programs
 
     asked = getattr(args, "format_asked", args.format != "auto")
     cal = _calibration(args)

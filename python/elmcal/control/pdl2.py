@@ -9,7 +9,7 @@ def export_pdl(path, name, xyz_mm, joints_deg, orientation_deg, cnfg, uframe, wh
     """A PDL2 program in the style of the thesis's Appendix A with the POS and JNTP arrays
     (`what` they are: compensated targets, planned measurement poses), visited in order;
     `cnfg` one string or one per pose. Written atomically."""
-    from .io import write_text_atomic
+    from elmcal.io import write_text_atomic
 
     n = len(xyz_mm)
     E = np.broadcast_to(np.asarray(orientation_deg, float), (n, 3))  # one orientation or one per target

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import AnalyticIK, IkStatus, InputError, core
-from . import comau
-from .progress import notify
+from elmcal import AnalyticIK, IkStatus, InputError, core
+from elmcal.control import comau
+from elmcal.progress import notify
 
 #: Default measurement volume [mm] in the user frame: the thesis's box.
 THESIS_BOX = (800.0, 1400.0, -600.0, 399.0, 312.0, 1311.0)
@@ -61,7 +61,7 @@ class Cell:
 
     def __init__(self, robot, uframe=comau.THESIS_UFRAME, cnfg="W", orientation_deg=THESIS_ORIENTATION,
                  home_deg=None):
-        from . import KinematicsError, NumericIK
+        from elmcal import KinematicsError, NumericIK
 
         self.robot = robot
         self.uframe = comau.pos_to_transform(*uframe) if uframe is not None else np.eye(4)
@@ -121,7 +121,7 @@ def calibration_cell(cell: Cell):
 def cell_of(robot_arg, uframe=None, cnfg=None, orientation=None, box="unused"):
     """The cell of a command line: the robot (preset name or URDF path) with the options given and
     the robot's defaults for the rest. Returns (Cell, box or None, default twin or None)."""
-    from . import load_robot
+    from elmcal import load_robot
 
     robot = load_robot(robot_arg)
     d = cell_defaults(robot_arg)  # a preset name; a URDF path gets the generic defaults

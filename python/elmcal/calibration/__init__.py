@@ -14,7 +14,7 @@ import json
 
 import numpy as np
 
-from . import InputError, RobotModel, core
+from elmcal import InputError, RobotModel, core
 
 CANDIDATES = tuple(core.calibration_candidates())
 Calibration = core.Calibration
@@ -55,7 +55,7 @@ def points_base(robot: RobotModel, Q, p_tip_m):
 
 
 def _huber(robust):
-    from .plausibility import ROBUST_HUBER_M
+    from elmcal.data.plausibility import ROBUST_HUBER_M
 
     return ROBUST_HUBER_M if robust else 0.0
 
@@ -189,7 +189,7 @@ def kinematic_cv_score(robot, Q, fit: dict, k, robust, seed, holdout_every, tool
 def calibrate_data(robot, data: dict, data_path="data", holdout_every=4, tool_start_mm=(0, 0, 0), kinds=CANDIDATES,
                    k=None, robust=False, seed=0, progress=None, force=False, orientation="auto",
                    point_std_mm=None, orientation_std_deg=None):
-    """`elmcal calibrate`: a measurement dict screened (elmcal.plausibility: joints, distinct poses,
+    """`elmcal calibrate`: a measurement dict screened (elmcal.data.plausibility: joints, distinct poses,
     the nominal registration; gross outliers dropped; force=True takes the data as they are) and
     calibrated, every `holdout_every`-th kept pose held out for the report (0: none). A chosen model
     worse than the nominal robot registered on the data, on the held-out poses, is refused (the data,
@@ -200,9 +200,9 @@ def calibrate_data(robot, data: dict, data_path="data", holdout_every=4, tool_st
     the stated uncertainties where the file has none): with orientation="auto" when it lowers the
     kinematic stage's CV error of point 1 (kinematic_cv_score), "use": always, "ignore": never; the
     report's "orientation" says which."""
-    from . import measurements as M
-    from . import plausibility
-    from . import rigid_body
+    from elmcal.data import measurements as M
+    from elmcal.data import plausibility
+    from elmcal.data import rigid_body
 
     M.joints_for(data, robot, data_path, "calibration")
     if holdout_every < 0 or holdout_every == 1:

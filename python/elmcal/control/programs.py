@@ -1,13 +1,13 @@
 """Robot programs for the robot at hand, one place: the format a robot takes (PDL2 for a Comau,
 URScript for a Universal Robots arm, the joint CSV for the rest), the URScript writer and its
-reader (the tests read programs back). PDL2 is elmcal.pdl2."""
+reader (the tests read programs back). PDL2 is elmcal.control.pdl2."""
 from __future__ import annotations
 
 import re
 
 import numpy as np
 
-from .core import InputError
+from elmcal.core import InputError
 
 #: The program formats `export` and `plan --program` write.
 FORMATS = ("pdl2", "urscript", "csv")
@@ -54,7 +54,7 @@ def write_urscript(path, name: str, joints_deg, what: str = "compensated", a: fl
     """A URScript program that visits the joints (N, 6) [deg] in order with movej (radians, joint
     acceleration `a` [rad/s^2] and speed `v` [rad/s]), `dwell_s` at each: for the measurement or the
     compensated targets. Written atomically."""
-    from .io import write_text_atomic
+    from elmcal.io import write_text_atomic
 
     Q = np.atleast_2d(np.asarray(joints_deg, float))
     if Q.size == 0:

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import InputError, core
-from . import measurements as M
-from .cell import Cell, calibration_cell
-from .progress import notify
+from elmcal import InputError, core
+from elmcal.data import measurements as M
+from elmcal.control.cell import Cell, calibration_cell
+from elmcal.progress import notify
 
 
 def model_inputs(data: dict, inputs: str, path="data") -> tuple[np.ndarray, list[str]]:
@@ -33,10 +33,10 @@ def errors_mm(data: dict, path="data") -> np.ndarray:
 
 
 def screen(data: dict, path="data", cell: Cell | None = None, force=False):
-    """What fit checks before any work (elmcal.plausibility): the errors of a robot (mean below
+    """What fit checks before any work (elmcal.data.plausibility): the errors of a robot (mean below
     50 mm), enough distinct poses, with a robot its joints within the limits; gross outliers
     named and dropped. Returns (the measurement dict of the poses kept, notes)."""
-    from . import plausibility
+    from elmcal.data import plausibility
 
     E = errors_mm(data, path)
     if data.get("joints") is not None:
@@ -57,7 +57,7 @@ def fit(data: dict, inputs="xyz", hidden="auto", solver="ridge", seed=0, path="d
     E = errors_mm(data, path)
     if len(X) < 10:
         raise InputError(f"{path}: {len(X)} poses are too few to fit an error model (need at least 10)")
-    from .elm import ELMRegressor  # scikit-learn: loaded where an estimator is made
+    from elmcal.calibration.elm import ELMRegressor  # scikit-learn: loaded where an estimator is made
 
     est = ELMRegressor(n_hidden=hidden, init="standardized", solver=solver, random_state=seed)
     if hidden == "auto":

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import InputError
-from .cell import THESIS_BOX, Cell, sample_targets
-from .compensation import compensate, compensator, status_counts
-from .error_models import fit, save_fit
-from .progress import notify
-from .simulation import simulate
-from .stats import error_stats, iso9283_ap_rp
+from elmcal import InputError
+from elmcal.control.cell import THESIS_BOX, Cell, sample_targets
+from elmcal.control.compensation import compensate, compensator, status_counts
+from elmcal.calibration.error_models import fit, save_fit
+from elmcal.progress import notify
+from elmcal.twin.simulation import simulate
+from elmcal.calibration.stats import error_stats, iso9283_ap_rp
 
 
 def krypton_validate(cell: Cell, twin, model_path, n_programmed=150, n_validation=50, box_mm=THESIS_BOX,

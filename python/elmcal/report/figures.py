@@ -9,7 +9,7 @@ import os
 
 import numpy as np
 
-from .plots import _plt, _save
+from elmcal.report.plots import _plt, _save
 
 BEFORE, AFTER = "#c0504d", "#1f77b4"
 #: Every file a figure may be written to (a new report removes those it does not write).

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import core
-from .core import InputError
+from elmcal import core
+from elmcal.core import InputError
 
 #: A nominal robot registered on real measurements misses by a few mm at most; beyond this mean it
 #: is not this robot, tool or frame.
@@ -25,7 +25,7 @@ ROBUST_HUBER_M = 0.0003
 def check_joints(robot, joints, path, force=False) -> None:
     """Joints [rad, m] that were radians in columns labelled _deg, or beyond the robot's limits:
     refused, the pose and joint named (in the file's units: deg, mm for a prismatic joint)."""
-    from . import measurements as M
+    from elmcal.data import measurements as M
 
     if force or np.size(joints) == 0:
         return
@@ -125,7 +125,7 @@ def screen_calibration(robot, data: dict, path, tool_start_mm=(0.0, 0.0, 0.0), f
     """What calibrate checks before any work: joints in degrees and within the robot's limits, enough
     distinct poses, a nominal registration no robot would miss by more than 50 mm (scale named),
     gross outliers named and dropped. Returns (the measurement dict of the poses kept, notes)."""
-    from . import measurements as M
+    from elmcal.data import measurements as M
 
     Q = M.joints_for(data, robot, path, "calibration")
     P = M.require(data, "measured_mm", path, "calibration")

@@ -11,8 +11,8 @@ import warnings
 
 import numpy as np
 
-from . import core
-from .core import InputError
+from elmcal import core
+from elmcal.core import InputError
 
 try:  # scikit-learn is optional; with it the estimators are full sklearn citizens
     from sklearn.base import BaseEstimator, ClassifierMixin, RegressorMixin

@@ -5,7 +5,7 @@ import os
 
 import numpy as np
 
-from .io import atomic_path
+from elmcal.io import atomic_path
 
 
 def _plt():

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import comau, rpy_to_matrix
-from . import measurements as M
-from .core import InputError
-from .io import read_text
+from elmcal.control import comau
+from elmcal import rpy_to_matrix
+from elmcal.data import measurements as M
+from elmcal.core import InputError
+from elmcal.io import read_text
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
           "wrist_3_joint"]
@@ -52,7 +53,7 @@ SERIES = {"A": "Series_A/measurements_grid.csv", "B": "Series_B/measurements_joi
 
 
 def load(path) -> dict:
-    """An IPA file as the measurement dict `elmcal.measurements.read` returns: joints [deg],
+    """An IPA file as the measurement dict `elmcal.data.measurements.read` returns: joints [deg],
     commanded T-Mac point [mm] and orientation (ZYZ deg) in base_link, measured point [mm] in the
     tracker frame (frame "tracker": register before comparing), temperature, pose ids."""
     d = read(path)

@@ -49,7 +49,7 @@ def random_joints(robot, n: int, seed: int = 1) -> np.ndarray:
 def kinematics_timings(robot, n_single: int = 2000, n_batch: int = 10000, n_kdl: int = 300,
                        seed: int = 1) -> dict:
     """FK, analytic IK and KDL IK timed through Python (single calls and vectorised)."""
-    from . import AnalyticIK, NumericIK
+    from elmcal import AnalyticIK, NumericIK
 
     ik = AnalyticIK(robot)
     nik = NumericIK(robot)

@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, core
-from . import calibration as C
-from . import evaluation as E
-from . import measurements as M
-from .io import signals_deferred, write_text_atomic
-from .stats import error_stats, iso9283_ap_rp
+from elmcal import __version__, core
+from elmcal import calibration as C
+from elmcal.calibration import evaluation as E
+from elmcal.data import measurements as M
+from elmcal.io import signals_deferred, write_text_atomic
+from elmcal.calibration.stats import error_stats, iso9283_ap_rp
 
 
 #: The page and figure files of a report.
@@ -171,7 +171,7 @@ def write(model, data_path, out_dir, reregister=0, mask=None, title=None, data=N
     """Write the report of a calibration on a validation set into out_dir (an existing folder):
     report.html (self-contained) and one PNG per figure. `mask` restricts the set to some poses
     (calibrate --report: the held-out ones); `data` is the measurement dict if already read."""
-    from .core import InputError
+    from elmcal.core import InputError
 
     if not os.path.isdir(out_dir):
         raise InputError(f"report folder '{out_dir}' does not exist")
@@ -193,8 +193,8 @@ def write(model, data_path, out_dir, reregister=0, mask=None, title=None, data=N
 
 def _write_unit(g, out_dir, title) -> list:
     """The page and figures into a scratch folder, then over the old report's (see write)."""
-    from . import report_figures as F
-    from .core import InputError
+    from elmcal.report import figures as F
+    from elmcal.core import InputError
 
     try:
         scratch = tempfile.mkdtemp(prefix=".elmcal-report-", dir=out_dir)
@@ -222,7 +222,7 @@ def render(g: dict, figs: list, title: str) -> str:
     """The HTML page (Jinja2 template report.html.j2, autoescaped), figures embedded."""
     import jinja2
 
-    env = jinja2.Environment(loader=jinja2.PackageLoader("elmcal", "templates"),
+    env = jinja2.Environment(loader=jinja2.PackageLoader("elmcal.report", "templates"),
                              autoescape=jinja2.select_autoescape(["html", "j2"]), undefined=jinja2.StrictUndefined,
                              trim_blocks=True, lstrip_blocks=True)
     env.filters["mm"] = lambda v, nd=4: "–" if v is None else f"{v:.{nd}f}"

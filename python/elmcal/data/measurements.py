@@ -25,8 +25,8 @@ import re
 
 import numpy as np
 
-from .core import InputError
-from .io import atomic_path, excerpt, parse_number, read_text
+from elmcal.core import InputError
+from elmcal.io import atomic_path, excerpt, parse_number, read_text
 
 _FRAME = re.compile(r"#\s*measured[_ ]frame\s*:\s*(\w+)", re.IGNORECASE)
 _CONVENTION = re.compile(r"#\s*measured[_ ]orientation\s*:\s*(\w+)", re.IGNORECASE)
@@ -272,7 +272,7 @@ def _other_point_numbers(header, where: str) -> list:
 def _read_body(res: dict, header, block, convention, where: str) -> None:
     """The columns beyond point 1 into `res`: 'other_points_mm' (N, K-1, 3), 'measured_orientation_deg'
     with its 'orientation_convention', 'std_mm' and 'std_deg' (N,; per axis given: their RMS)."""
-    from .rigid_body import CONVENTIONS
+    from elmcal.data.rigid_body import CONVENTIONS
 
     ks = _other_point_numbers(header, where)
     if ks:
@@ -336,7 +336,7 @@ def write_commands(path, *, pose, status, joints, joint_units, xyz_mm, orientati
     string per target) its last column: the calibration's parts that fell back there. Every target has
     its row; a status that carries no executable joints (not_converged, unreachable, invalid_input)
     leaves the joint, pose and outside fields empty -- as elmcal-controller writes them."""
-    from .core import CompStatus, executable
+    from elmcal.core import CompStatus, executable
 
     Q = to_file_units(np.atleast_2d(np.asarray(joints, float)), joint_units)
     n, dof = Q.shape

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import InputError
-from .io import parse_number
-from .core import comau_native as _native
+from elmcal.core import InputError
+from elmcal.io import parse_number
+from elmcal.core import comau_native as _native
 
 Config, Frames = _native.Config, _native.Frames
 format_cnfg, matrix_to_zyz, parse_cnfg = _native.format_cnfg, _native.matrix_to_zyz, _native.parse_cnfg

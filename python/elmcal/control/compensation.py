@@ -7,11 +7,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import InputError, core
-from . import measurements as M
+from elmcal import InputError, core
+from elmcal.data import measurements as M
 
 if TYPE_CHECKING:
-    from .cell import Cell
+    from elmcal.control.cell import Cell
 
 
 def compensator(model_path, cell: "Cell | None", max_correction_mm=10.0, policy="skip"):
@@ -38,7 +38,7 @@ def compensate(model, targets_mm, orientation_deg=None, seed_q=None, options=Non
     target: the correction it needed), "executable" per target, and "outside": per target the
     calibration's parts that fell back to the stage they build on there ('' where all applied; see
     the core's outside_parts)."""
-    from . import comau
+    from elmcal.control import comau
 
     comp = model if isinstance(model, core.Compensator) else core.Compensator(model, options or core.CompensatorOptions())
     cal = comp.calibration
@@ -72,8 +72,9 @@ def load_for_cell(path, robot=None, uframe=None, cnfg=None, orientation=None):
     """The calibration in `path` with the cell options given (None: the file's). `robot` (a preset
     name or URDF path) is checked against the file's digest; an elmcal-model file of elmcal 0.1
     needs it (default ns12-185, the thesis's frame)."""
-    from . import comau, load_robot
-    from .io import is_calibration_file
+    from elmcal.control import comau
+    from elmcal import load_robot
+    from elmcal.io import is_calibration_file
 
     # the C++ loader does the digest check (calibration files) and the conversion (elmcal-model)
     r = load_robot(robot) if robot is not None else None if is_calibration_file(path) else load_robot("ns12-185")

@@ -8,9 +8,9 @@ from importlib import resources
 
 import numpy as np
 
-from . import AnalyticIK, IkStatus, load_robot
-from . import comau
-from .progress import notify
+from elmcal import AnalyticIK, IkStatus, load_robot
+from elmcal.control import comau
+from elmcal.progress import notify
 
 ROBOT = "ns12-185"
 
@@ -83,7 +83,7 @@ def make_dataset(seed: int, robot=None, perturbation=None) -> dict:
 
     Returns xyz_mm (commanded, user frame), q (rad), measured_mm, error_mm
     (e = measured - commanded), n_unreachable."""
-    from . import GeometricPerturbation
+    from elmcal import GeometricPerturbation
 
     robot = robot or load_robot(ROBOT)
     real = robot.perturbed(perturbation or GeometricPerturbation.thesis())
@@ -122,7 +122,7 @@ def _simulation_specs():
 
 def run_simulation(ds: dict, key: str, seed: int) -> dict:
     """One simulation on one dataset: first N_TRAIN rows train, the rest test."""
-    from .elm import ELMRegressor
+    from elmcal.calibration.elm import ELMRegressor
 
     spec = {s[0]: s for s in _simulation_specs()}[key]
     X, Y = spec[2](ds), spec[3](ds)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import InputError
+from elmcal.core import InputError
 
 CONVENTIONS = ("XYZ", "xyz", "ZYZ")
 #: What a 6-D measurement is assumed to be worth when its file states no uncertainty: a laser

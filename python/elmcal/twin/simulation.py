@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import measurements as M
-from .cell import THESIS_BOX, Cell, sample_targets
-from .progress import notify
+from elmcal.data import measurements as M
+from elmcal.control.cell import THESIS_BOX, Cell, sample_targets
+from elmcal.progress import notify
 
 
 def simulate(cell: Cell, twin, n: int, box_mm=THESIS_BOX, seed: int = 0, dropout: float = 0.0,

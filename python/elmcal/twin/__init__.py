@@ -11,8 +11,8 @@ from importlib import resources
 
 import numpy as np
 
-from . import GeometricPerturbation, InputError, JointPerturbation, JointType, RobotModel
-from .io import read_text
+from elmcal import GeometricPerturbation, InputError, JointPerturbation, JointType, RobotModel
+from elmcal.io import read_text
 
 try:
     import tomllib

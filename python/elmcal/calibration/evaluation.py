@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import calibration as C
-from . import core
-from . import measurements as M
-from .core import InputError
-from .stats import error_stats
+from elmcal import calibration as C
+from elmcal import core
+from elmcal.data import measurements as M
+from elmcal.core import InputError
+from elmcal.calibration.stats import error_stats
 
 #: An after-error beyond IMPLAUSIBLE_FACTOR x before + IMPLAUSIBLE_OFFSET_MM is no figure but a model
 #: that does not belong to the data.
@@ -84,7 +84,7 @@ def body_errors(cal, data: dict, Q, ev, fit=None) -> dict:
     the calibrated chain and the registration: the joint errors and a learned residual are point 1's.
     `fit` (a mask of the re-registration poses): the body's orientation on the tool is registered
     anew there, as the frame is (another set-up may mount the probe otherwise)."""
-    from . import rigid_body
+    from elmcal.data import rigid_body
 
     out = {}
     F = cal.chain.fk_chain(Q[ev])
@@ -109,7 +109,7 @@ def body_errors(cal, data: dict, Q, ev, fit=None) -> dict:
 
 def _user_frame(cal, data: dict, data_path) -> dict:
     """An error model of `fit`: before |measured - commanded|, after |measured - predicted|."""
-    from . import error_models
+    from elmcal.calibration import error_models
 
     E = error_models.errors_mm(data, data_path)
     everything = np.ones(len(E), bool)
@@ -128,9 +128,9 @@ def _user_frame(cal, data: dict, data_path) -> dict:
         Q = _joints(cal, data, data_path)
     else:  # the commanded poses through the nominal IK of the calibration's cell
         c = cal.cell
-        from . import comau
+        from elmcal.control import comau
 
-        from .cell import Cell
+        from elmcal.control.cell import Cell
 
         the_cell = Cell(cal.nominal.with_tool(cal.T_tip_tool), comau.transform_to_pos(c.T_base_uframe), c.cnfg,
                       tuple(c.orientation_zyz_deg))
@@ -143,7 +143,7 @@ def _user_frame(cal, data: dict, data_path) -> dict:
 
 def _legacy_model(model_path, data: dict, data_path) -> dict:
     """An elmcal-model file of elmcal 0.1 (an ELM on commanded xyz or joints)."""
-    from . import error_models
+    from elmcal.calibration import error_models
 
     E = error_models.errors_mm(data, data_path)
     elm, meta = core.load_model(str(model_path))
@@ -173,7 +173,7 @@ def coverage(cal, Q) -> dict:
 def load_model(path):
     """A calibration file as a Calibration; None for an elmcal-model file of elmcal 0.1 (the one
     format detector is the core's)."""
-    from .io import read_bytes
+    from elmcal.io import read_bytes
 
     fmt = core.detect_format(read_bytes(path, "calibration file"))
     if fmt == "elmcal-model":
@@ -222,9 +222,9 @@ def errors_of(model, data: dict, data_path="data", reregister=0, check=True, for
 
 
 def _screen(cal, data, data_path, reregister, force) -> None:
-    """elmcal.plausibility before an evaluation: the joints within the calibration robot's limits,
+    """elmcal.data.plausibility before an evaluation: the joints within the calibration robot's limits,
     enough distinct poses (12 to re-register on, else 3)."""
-    from . import plausibility
+    from elmcal.data import plausibility
 
     key = "joints" if data.get("joints") is not None else "xyz_mm"
     if data.get(key) is None:

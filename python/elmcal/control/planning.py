@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import AnalyticIK, InputError, KinematicsError, comau, core
-from . import measurements as M
-from .cell import Cell
+from elmcal import AnalyticIK, InputError, KinematicsError, core
+from elmcal.control import comau
+from elmcal.data import measurements as M
+from elmcal.control.cell import Cell
 
 #: Configurations sampled at most for a pool before the volume is declared out of reach (or too small).
 _MAX_TRIES = 2_000_000
@@ -189,7 +190,7 @@ def write(path, cell: Cell, Q, pose, result, comments=()):
 
 def write_pdl(path, name, cell: Cell, Q, T, E):
     """A PDL2 program that visits the planned poses (JNTP, with the POS for reference)."""
-    from .pdl2 import export_pdl
+    from elmcal.control.pdl2 import export_pdl
 
     cn = cnfg_strings(cell, Q)
     export_pdl(path, name, T[:, :3, 3] * 1000.0, np.degrees(Q), E, cn, comau.transform_to_pos(cell.uframe)[:6],

@@ -16,9 +16,9 @@ import re
 
 import numpy as np
 
-from . import measurements as M
-from .core import InputError
-from .io import excerpt, parse_number, read_text
+from elmcal.data import measurements as M
+from elmcal.core import InputError
+from elmcal.io import excerpt, parse_number, read_text
 
 #: unit -> (kind, factor to the elmcal unit)
 UNITS = {"deg": ("angle", 1.0), "rad": ("angle", 180.0 / np.pi), "mm": ("length", 1.0), "m": ("length", 1000.0),
@@ -160,7 +160,7 @@ def convert(path, out_path, spec_text: str, measured_frame=None, orientation_con
     points need a registration: elmcal calibrate) or "user" (the commanded points' frame); None: user
     when the map gives the commanded x_mm..z_mm, else tracker. A measured orientation (mrx_deg..)
     needs its Euler convention (rigid_body.CONVENTIONS). Returns (poses, measured frame)."""
-    from .rigid_body import CONVENTIONS
+    from elmcal.data.rigid_body import CONVENTIONS
 
     d = read_table(path, parse_spec(spec_text))
     if d.get("measured_orientation_deg") is not None and orientation_convention not in CONVENTIONS:
