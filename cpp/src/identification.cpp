@@ -615,11 +615,12 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
   return identify(nominal, Q, P, T_meas_base0, std::vector<Vector3>{p_tip0}, VectorX(), o);
 }
 
-IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
-                              const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
-                              const std::vector<Vector3>& tips0, const Eigen::Ref<const VectorX>& pose_std_m,
-                              const IdentificationOptions& o) {
-  const auto t0 = std::chrono::steady_clock::now();
+namespace {
+
+// identify()'s inputs: the joints' columns, P's points (one start each), the standard deviations (one per
+// pose, in (0, 1 m]), everything finite.
+void check_inputs(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref<const MatrixX>& P,
+                  const std::vector<Vector3>& tips0, const Eigen::Ref<const VectorX>& pose_std_m) {
   if (Q.cols() != nominal.dof())
     throw InputError("identify: expected " + std::to_string(nominal.dof()) + " joint columns, got " + std::to_string(Q.cols()));
   const Eigen::Index K = static_cast<Eigen::Index>(tips0.size());
@@ -630,15 +631,26 @@ IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const 
   if (!Q.allFinite() || !P.allFinite()) throw InputError("identify: joints or points have non-finite values");
   for (const Vector3& t : tips0)
     if (!t.allFinite()) throw InputError("identify: a measured point's start is not finite");
+  if (pose_std_m.size() != 0 && pose_std_m.size() != Q.rows())
+    throw InputError("identify: " + std::to_string(pose_std_m.size()) + " standard deviations for " + std::to_string(Q.rows()) + " poses");
+  if (pose_std_m.size() && (!pose_std_m.allFinite() || (pose_std_m.array() <= 0).any() || (pose_std_m.array() > 1.0).any()))
+    throw InputError("identify: a pose's standard deviation must be finite, > 0 and at most 1000 mm");
+}
+
+}  // namespace
+
+IdentificationResult identify(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
+                              const Eigen::Ref<const MatrixX>& P, const Transform& T_meas_base0,
+                              const std::vector<Vector3>& tips0, const Eigen::Ref<const VectorX>& pose_std_m,
+                              const IdentificationOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  check_inputs(nominal, Q, P, tips0, pose_std_m);
+  const Eigen::Index K = static_cast<Eigen::Index>(tips0.size());
   const std::vector<Param> params = make_params(nominal, o, static_cast<int>(K));
   const Eigen::Index N = Q.rows(), n_par = static_cast<Eigen::Index>(params.size());
   if (3 * N * K < n_par + 3)
     throw InputError("identify: " + std::to_string(N) + " poses give " + std::to_string(3 * N * K) + " equations for " +
                      std::to_string(n_par) + " parameters; measure more poses");
-  if (pose_std_m.size() != 0 && pose_std_m.size() != N)
-    throw InputError("identify: " + std::to_string(pose_std_m.size()) + " standard deviations for " + std::to_string(N) + " poses");
-  if (pose_std_m.size() && (!pose_std_m.allFinite() || (pose_std_m.array() <= 0).any() || (pose_std_m.array() > 1.0).any()))
-    throw InputError("identify: a pose's standard deviation must be finite, > 0 and at most 1000 mm");
   VectorX stds(pose_std_m.size() ? N * K : 0);
   MatrixX Pr(N * K, 3);  // one row per measured point (Model::points' order)
   for (Eigen::Index i = 0; i < N; ++i)

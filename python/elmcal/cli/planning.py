@@ -1,7 +1,6 @@
 """`plan`: which poses to measure for a calibration, and what they promise."""
 from __future__ import annotations
 
-import json
 import sys
 
 import numpy as np
@@ -94,74 +93,12 @@ def _floor(text):
     return v
 
 
-def _noise(args):
-    """The unexplained level [mm per coordinate] and where it comes from (printed as the assumption)."""
-    if args.noise_mm is not None and args.from_calibration:
-        raise InputError("--noise-mm and --from-calibration both give the unexplained level: give one")
-    if args.noise_mm is not None:
-        return args.noise_mm, "--noise-mm"
-    if args.from_calibration:
-        rep = json.loads(core.Calibration.load(args.from_calibration).report_json)
-        for table in ("holdout", "cv"):
-            kin = (rep.get(table) or {}).get("kinematic")
-            if kin and kin.get("rms_mm"):
-                return float(kin["rms_mm"]) / np.sqrt(3.0), (f"the kinematic candidate's {table} RMS of "
-                                                            f"{args.from_calibration}")
-        raise InputError(f"--from-calibration {args.from_calibration}: the file's report has no kinematic candidate's "
-                         "held-out or CV error (a calibration of elmcal calibrate with the kinematic candidate)")
-    return core.PlanOptions().noise_m * 1e3, "a conservative level for real arms (--from-calibration FILE or " \
-                                              "--noise-mm for yours)"
-
-
-def _pool(args, cell, show):
-    from elmcal.data import measurements as M
-    from elmcal.control import planning
-    from elmcal.data import plausibility
-
-    # the one filter of a pool, sampled or given: the floor, the links' capsules, the IK branch; counted
-    counts = {"floor": 0, "links": 0, "branch": 0, "drawn": 0}
-    planning.in_branch(cell, np.zeros((1, cell.robot.dof)), args.branch_cnfg, args.near, args.within)  # bad options first
-
-    def safe(Q):
-        bad = planning.unsafe(cell.robot, Q, args.floor, args.link_radius)
-        branch = planning.in_branch(cell, Q, args.branch_cnfg, args.near, args.within)
-        counts["floor"] += int(bad["floor"].sum())
-        counts["links"] += int((bad["links"] & ~bad["floor"]).sum())
-        counts["branch"] += int((~branch & ~bad["floor"] & ~bad["links"]).sum())
-        counts["drawn"] += len(Q)
-        return ~(bad["floor"] | bad["links"]) & branch
-
-    if args.pool:
-        d = M.read(args.pool)
-        Q = M.joints_for(d, cell.robot, args.pool, "the pool's joint configurations")
-        # the checks calibrate makes of the same columns: radians labelled _deg, joints beyond the limits, and
-        # enough distinct configurations for the plan asked for (calibrate would refuse the plan otherwise)
-        plausibility.check_joints(cell.robot, Q, args.pool)
-        plausibility.check_distinct(Q, args.pool, need=max(12, args.poses or 0), what="the plan")
-        ids = np.asarray(d["pose"])
-        keep = safe(Q)
-        if not keep.all():
-            print(f"plan: {int((~keep).sum())} of {len(Q)} pool poses left out: {counts['floor']} below the floor, "
-                  f"{counts['links']} with two links closer than their capsules, {counts['branch']} on another IK "
-                  "branch (--floor none / --link-radius / --cnfg / --near to change)", file=sys.stderr)
-        if not keep.any():
-            raise InputError(f"{args.pool}: every pose of the pool lies below the floor, folds onto itself or lies on "
-                             "another IK branch (--floor none / --link-radius / --cnfg / --near to change)")
-        return Q[keep], ids[keep]
-    show("sampling the pool", 0.0)
-    Q = planning.sample_pool(cell, args.pool_size, args.box, seed=args.seed, safe=safe)
-    args.excluded = counts
-    return Q, np.arange(1, len(Q) + 1)
-
-
 def cmd_plan(args) -> int:
-    from elmcal.control import planning
+    from elmcal.control import cell as C
+    from elmcal.control import planning, programs
 
     if args.pool and args.box is not None:
         raise InputError("--box selects the sampled pool: with --pool the file's poses are the candidates")
-    from elmcal.control import cell as C
-    from elmcal.control import programs
-
     if args.pool or (args.box is None and C.cell_defaults(args.robot)["box"] is None):
         args.box = "unused"
     args.branch_cnfg = args.cnfg  # given: the pool's branch (the cell's default flags do not filter)
@@ -173,33 +110,28 @@ def cmd_plan(args) -> int:
     if program_format == "csv":
         raise InputError(f"plan --program: '{robot_name}' has no program format elmcal writes; the plan (-o) is its "
                          "joint CSV (or give --format urscript or pdl2)")
-    args.noise_mm, args.noise_source = _noise(args)
-    o = core.PlanOptions(poses=args.poses or 0, target_m=(args.target_mm or 0.0) / 1e3, noise_m=args.noise_mm / 1e3,
-                         harmonics=args.harmonics)
+    req = planning.PlanRequest(
+        poses=args.poses, target_mm=args.target_mm, pool=args.pool, pool_size=args.pool_size, box=args.box,
+        seed=args.seed, floor_mm=args.floor, link_radius_mm=args.link_radius, cnfg=args.branch_cnfg, near_deg=args.near,
+        within_deg=args.within, noise_mm=args.noise_mm, from_calibration=args.from_calibration, harmonics=args.harmonics,
+        tracker_mm=args.tracker, cone_deg=args.cone, tool_start_mm=args.tool_start)
     with progress(args, "plan") as show:
-        Q, ids = _pool(args, cell, show)
-        n_pool = len(Q)
-        if args.tracker is not None:
-            keep = planning.visible(cell, Q, args.tool_start, args.tracker, args.cone)
-            if not keep.any():
-                raise InputError(f"plan: none of the {n_pool} candidate poses is visible from the tracker at "
-                                 f"{','.join(f'{v:g}' for v in args.tracker)} mm (cone {args.cone:g} deg)")
-            Q, ids = Q[keep], ids[keep]
-        show(f"planning {args.poses or 'for ' + format(args.target_mm, 'g') + ' mm'} of {len(Q)} poses", 0.3)
-        o.progress = lambda stage, f: show(stage, 0.3 + 0.7 * f)  # also where Ctrl-C ends it
-        r = planning.plan(cell, Q, args.tool_start, o)
-    sel = np.asarray(r.selected, int)
-    T, E = planning.write(args.output, cell, Q[sel], ids[sel], r,
-                          comments=[f"elmcal plan: robot {args.robot}, {len(sel)} of {len(Q)} candidate poses, "
+        job = planning.plan_measurements(cell, req, show)
+    for note in job["notes"]:
+        print(note, file=sys.stderr)
+    r, Q, ids = job["result"], job["Q"], job["ids"]
+    args.noise_mm, args.noise_source, args.excluded = job["noise_mm"], job["noise_source"], job["excluded"]
+    T, E = planning.write(args.output, cell, Q, ids, r,
+                          comments=[f"elmcal plan: robot {args.robot}, {len(Q)} of {job['visible']} candidate poses, "
                                     f"noise {args.noise_mm:g} mm, harmonics {args.harmonics}"])
     if args.pdl:
-        planning.write_pdl(args.pdl, "elmcal_plan", cell, Q[sel], T, E)
+        planning.write_pdl(args.pdl, "elmcal_plan", cell, Q, T, E)
     if program_format == "pdl2":
-        planning.write_pdl(args.program, "elmcal_plan", cell, Q[sel], T, E)
+        planning.write_pdl(args.program, "elmcal_plan", cell, Q, T, E)
     elif program_format == "urscript":
-        programs.write_urscript(args.program, "elmcal_plan", np.degrees(Q[sel]), "planned measurement",
-                                comments=[f"elmcal plan: robot {args.robot}, {len(sel)} poses"])
-    summary = _summary(args, r, n_pool, len(Q))
+        programs.write_urscript(args.program, "elmcal_plan", np.degrees(Q), "planned measurement",
+                                comments=[f"elmcal plan: robot {args.robot}, {len(Q)} poses"])
+    summary = _summary(args, r, job["pool"], job["visible"])
     if args.json:
         emit(summary)
     else:

@@ -6,6 +6,8 @@ the candidate pool (a file of joint configurations, or configurations sampled wi
 limits and the measurement volume), keeps the poses a tracker can see, and writes the plan."""
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from elmcal import AnalyticIK, InputError, KinematicsError, core
@@ -195,3 +197,116 @@ def write_pdl(path, name, cell: Cell, Q, T, E):
     cn = cnfg_strings(cell, Q)
     export_pdl(path, name, T[:, :3, 3] * 1000.0, np.degrees(Q), E, cn, comau.transform_to_pos(cell.uframe)[:6],
                what="planned measurement poses")
+
+
+# --- the job `elmcal plan` runs ------------------------------------------------------------
+
+@dataclass
+class PlanRequest:
+    """What a plan is asked for, in the files' units (mm, deg): how many poses (or the error to reach),
+    the candidates (a pool file, or sampled in `box`), what keeps a pose safe (the floor, the links'
+    capsules, one IK branch), the unexplained level, the tracker's line of sight."""
+    poses: int | None = None
+    target_mm: float | None = None
+    pool: str | None = None
+    pool_size: int = 5000
+    box: tuple | None = None
+    seed: int = 0
+    floor_mm: float | None = 0.0
+    link_radius_mm: float | None = None
+    cnfg: str | None = None
+    near_deg: list | None = None
+    within_deg: float = 90.0
+    noise_mm: float | None = None
+    from_calibration: str | None = None
+    harmonics: int = field(default_factory=lambda: core.PlanOptions().harmonics)
+    tracker_mm: tuple | None = None
+    cone_deg: float = 30.0
+    tool_start_mm: tuple = (0.0, 0.0, 0.0)
+
+
+def unexplained_level(noise_mm=None, from_calibration=None) -> tuple:
+    """The unexplained level [mm per coordinate] a plan assumes, and where it comes from (printed as the
+    assumption): given, a previous calibration's kinematic candidate's held-out (else CV) RMS, or the core's
+    conservative default."""
+    import json
+
+    if noise_mm is not None and from_calibration:
+        raise InputError("--noise-mm and --from-calibration both give the unexplained level: give one")
+    if noise_mm is not None:
+        return noise_mm, "--noise-mm"
+    if from_calibration:
+        rep = json.loads(core.Calibration.load(from_calibration).report_json)
+        for table in ("holdout", "cv"):
+            kin = (rep.get(table) or {}).get("kinematic")
+            if kin and kin.get("rms_mm"):
+                return float(kin["rms_mm"]) / np.sqrt(3.0), f"the kinematic candidate's {table} RMS of {from_calibration}"
+        raise InputError(f"--from-calibration {from_calibration}: the file's report has no kinematic candidate's "
+                         "held-out or CV error (a calibration of elmcal calibrate with the kinematic candidate)")
+    return core.PlanOptions().noise_m * 1e3, "a conservative level for real arms (--from-calibration FILE or " \
+                                              "--noise-mm for yours)"
+
+
+def candidate_pool(cell: Cell, req: PlanRequest, show=lambda stage, f: None) -> tuple:
+    """The candidates: the pool file's configurations (checked as calibrate checks them) or sampled ones,
+    through the one filter (the floor, the links' capsules, the IK branch). Returns (Q [rad], pose ids,
+    the counts of what was left out and why, notes)."""
+    from elmcal.data import plausibility
+
+    counts = {"floor": 0, "links": 0, "branch": 0, "drawn": 0}
+    in_branch(cell, np.zeros((1, cell.robot.dof)), req.cnfg, req.near_deg, req.within_deg)  # bad options first
+
+    def safe(Q):
+        bad = unsafe(cell.robot, Q, req.floor_mm, req.link_radius_mm)
+        branch = in_branch(cell, Q, req.cnfg, req.near_deg, req.within_deg)
+        counts["floor"] += int(bad["floor"].sum())
+        counts["links"] += int((bad["links"] & ~bad["floor"]).sum())
+        counts["branch"] += int((~branch & ~bad["floor"] & ~bad["links"]).sum())
+        counts["drawn"] += len(Q)
+        return ~(bad["floor"] | bad["links"]) & branch
+
+    if req.pool:
+        d = M.read(req.pool)
+        Q = M.joints_for(d, cell.robot, req.pool, "the pool's joint configurations")
+        # the checks calibrate makes of the same columns: radians labelled _deg, joints beyond the limits, and
+        # enough distinct configurations for the plan asked for (calibrate would refuse the plan otherwise)
+        plausibility.check_joints(cell.robot, Q, req.pool)
+        plausibility.check_distinct(Q, req.pool, need=max(12, req.poses or 0), what="the plan")
+        ids = np.asarray(d["pose"])
+        keep = safe(Q)
+        change = "--floor none / --link-radius / --cnfg / --near to change"
+        if not keep.any():
+            raise InputError(f"{req.pool}: every pose of the pool lies below the floor, folds onto itself or lies on "
+                             f"another IK branch ({change})")
+        notes = [] if keep.all() else [
+            f"plan: {int((~keep).sum())} of {len(Q)} pool poses left out: {counts['floor']} below the floor, "
+            f"{counts['links']} with two links closer than their capsules, {counts['branch']} on another IK branch "
+            f"({change})"]
+        return Q[keep], ids[keep], None, notes
+    show("sampling the pool", 0.0)
+    Q = sample_pool(cell, req.pool_size, req.box, seed=req.seed, safe=safe)
+    return Q, np.arange(1, len(Q) + 1), counts, []
+
+
+def plan_measurements(cell: Cell, req: PlanRequest, show=lambda stage, f: None) -> dict:
+    """`elmcal plan`'s job: the candidates, those the tracker sees, the plan (core.plan_poses). Returns
+    'result' (the core's PlanResult), 'Q' and 'ids' of the planned poses in visiting order, 'pool' and
+    'visible' (candidate counts), 'noise_mm' and 'noise_source' (the assumption), 'excluded' (a sampled
+    pool's counts, else None) and 'notes'."""
+    noise_mm, source = unexplained_level(req.noise_mm, req.from_calibration)
+    o = core.PlanOptions(poses=req.poses or 0, target_m=(req.target_mm or 0.0) / 1e3, noise_m=noise_mm / 1e3,
+                         harmonics=req.harmonics)
+    Q, ids, excluded, notes = candidate_pool(cell, req, show)
+    n_pool = len(Q)
+    if req.tracker_mm is not None:
+        keep = visible(cell, Q, req.tool_start_mm, req.tracker_mm, req.cone_deg)
+        if not keep.any():
+            raise InputError(f"plan: none of the {n_pool} candidate poses is visible from the tracker at "
+                             f"{','.join(f'{v:g}' for v in req.tracker_mm)} mm (cone {req.cone_deg:g} deg)")
+        Q, ids = Q[keep], ids[keep]
+    show(f"planning {req.poses or 'for ' + format(req.target_mm, 'g') + ' mm'} of {len(Q)} poses", 0.3)
+    o.progress = lambda stage, f: show(stage, 0.3 + 0.7 * f)  # also where Ctrl-C ends it
+    r = plan(cell, Q, req.tool_start_mm, o)
+    sel = np.asarray(r.selected, int)
+    return {"result": r, "Q": Q[sel], "ids": ids[sel], "pool": n_pool, "visible": len(Q), "noise_mm": noise_mm,
+            "noise_source": source, "excluded": excluded, "notes": notes}
