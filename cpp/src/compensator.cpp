@@ -1,3 +1,7 @@
+// Compensator: one concept, the compensation engine -- the command that lands the calibrated robot on a
+// target (command = target - e(command), by fixed point through the closed-form IK, or by Newton in joint
+// space where there is none), its seeds, its per-target bounds and status; and CompensationStream, the
+// same engine over a stream of targets with the calibration's frames.
 #include "atomic_file.hpp"
 
 #include <elmcal/compensation/compensator.hpp>

@@ -1,4 +1,5 @@
-// fit_joint_errors: per-joint series and gravity compliance fitted through the Jacobian, together
+// fit_joint_errors: one concept, the joint-error fit's selection -- per-joint series and gravity
+// compliance fitted through the Jacobian, together
 // with a first-order correction of the first stage; K and the alphas chosen by CV on random and
 // blocked folds, each fold scored with the model's own domain rules (a series beyond its coverage
 // fades out with its correction, a compliance beyond the loads it saw likewise); a cell is eligible
