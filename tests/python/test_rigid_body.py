@@ -156,6 +156,11 @@ def test_per_pose_uncertainty_weighs_the_fit(ur10):
     ("pose,j1_deg,m2x_mm,m2y_mm,m2z_mm", ["1,0,4,5,6"], "need point 1"),
     ("pose,j1_deg,mx_mm,my_mm,mz_mm,mrx_deg,mry_deg,mrz_deg", ["1,0,1,2,3,4,5,6"], "needs its Euler convention"),
     ("pose,j1_deg,mx_mm,my_mm,mz_mm,std_mm", ["1,0,1,2,3,0"], "must be > 0"),
+    ("pose,j1_deg,mx_mm,my_mm,mz_mm,std_mm", ["1,0,1,2,3,5000"], "at most 1000 mm"),
+    ("# measured_orientation: XYZ\npose,j1_deg,mx_mm,my_mm,mz_mm,mrx_deg,mry_deg,mrz_deg,std_deg", ["1,0,1,2,3,4,5,6,45"],
+     "at most 10 deg"),
+    ("pose,j1_deg,mx_mm,my_mm,mz_mm," + ",".join(f"m{k}{a}_mm" for k in range(2, 64) for a in "xyz"),
+     ["1,0,1,2,3," + ",".join(["1"] * 186)], "at most 61 points"),
     ("pose,j1_deg,mx_mm,my_mm,mz_mm,std_mm,std_x_mm,std_y_mm,std_z_mm", ["1,0,1,2,3,1,1,1,1"], "not both"),
     ("pose,j1_deg,mx_mm,my_mm,mz_mm,std_deg", ["1,0,1,2,3,0.1"], "without a measured orientation"),
 ])
@@ -223,3 +228,13 @@ def test_the_screening_counts_in_stated_standard_deviations(ur10):
     assert not keep[10] and keep[20] and keep.sum() == 59 and "pose 11" in notes[0]
     keep, _ = plausibility.screen_registration(ur10, Q, P1, (0, 0, 0), "twin")
     assert not keep[10] and not keep[20]
+
+
+def test_convert_refuses_what_its_reader_would(tmp_path):
+    """A stated standard deviation of 0 is refused by convert, not written for calibrate to refuse."""
+    src = tmp_path / "theirs.csv"
+    src.write_text("q1,x,y,z,s\n10,100,200,300,0\n20,101,201,301,0.01\n")
+    out = run_cli("convert", "--from", "csv", src, "-o", tmp_path / "m.csv", "--columns",
+                  "j1_deg=q1,mx_mm=x,my_mm=y,mz_mm=z,std_mm=s")
+    assert out.returncode == 2 and "std_mm: a standard deviation must be > 0" in out.stderr, out.stderr
+    assert not (tmp_path / "m.csv").exists()

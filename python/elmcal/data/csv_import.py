@@ -152,6 +152,7 @@ def _body_columns(vals: dict, out: dict) -> None:
             raise InputError(f"--columns: give {one} or its three axes, not both")
         v = vals.get(one) if one in vals else None if axes not in out else np.sqrt(np.mean(out.pop(axes) ** 2, axis=1))
         if v is not None:
+            M.check_std(v, key, f"--columns: {key}")
             out[key] = v
 
 

@@ -33,6 +33,12 @@ _CONVENTION = re.compile(r"#\s*measured[_ ]orientation\s*:\s*(\w+)", re.IGNORECA
 #: Physical ranges of a measurement file's fields: beyond them a value is a corrupt field, not a measurement.
 MAX_ABS_MM = 1e6
 MAX_ABS_DEG = 1e5
+#: A rigid body's points per pose (point 1 and m2.. up to this: with an orientation's three, the 63 others the
+#: calibration file keeps), and
+#: the largest standard deviations a measurement may state (beyond them it is no measurement).
+MAX_BODY_POINTS = 61
+MAX_STD_MM = 1000.0
+MAX_STD_DEG = 10.0
 
 XYZ = ["x_mm", "y_mm", "z_mm"]
 MEAS = ["mx_mm", "my_mm", "mz_mm"]
@@ -260,6 +266,8 @@ def _other_point_numbers(header, where: str) -> list:
         if m:
             found.setdefault(int(m.group(1)), set()).add(m.group(2))
     ks = sorted(found)
+    if ks and ks[-1] > MAX_BODY_POINTS:
+        raise InputError(f"{where}: point m{ks[-1]}..: at most {MAX_BODY_POINTS} points of one body per pose")
     if ks and ks != list(range(2, len(ks) + 2)):
         raise InputError(f"{where}: points of the body numbered {ks}: expected m2.., m3.. without gaps "
                          "(point 1 is mx_mm,my_mm,mz_mm)")
@@ -267,6 +275,15 @@ def _other_point_numbers(header, where: str) -> list:
         if found[k] != {"x", "y", "z"}:
             raise InputError(f"{where}: point {k} needs m{k}x_mm, m{k}y_mm and m{k}z_mm, found {sorted(found[k])}")
     return ks
+
+
+def check_std(v, key: str, where: str) -> None:
+    """Stated standard deviations (std_mm or std_deg, per pose): each > 0 and at most MAX_STD_MM / MAX_STD_DEG."""
+    top = MAX_STD_MM if key == "std_mm" else MAX_STD_DEG
+    bad = ~((v > 0) & (v <= top))
+    if bad.any():
+        raise InputError(f"{where}: a standard deviation must be > 0 and at most {top:g} "
+                         f"{'mm' if key == 'std_mm' else 'deg'} (data row {int(np.argmax(bad)) + 1}: {v[bad][0]:g})")
 
 
 def _read_body(res: dict, header, block, convention, where: str) -> None:
@@ -295,9 +312,7 @@ def _read_body(res: dict, header, block, convention, where: str) -> None:
         v = a[:, 0] if a is not None else None if b is None else np.sqrt(np.mean(b ** 2, axis=1))
         if v is None:
             continue
-        if not (v > 0).all():
-            raise InputError(f"{where}: {one[0] if a is not None else axes[0] + '..'}: a standard deviation must be > 0 "
-                             f"(line {int(np.argmin(v > 0)) + 1} of the data)")
+        check_std(v, key, f"{where}: {one[0] if a is not None else axes[0] + '..'}")
         if key == "std_deg" and ori is None:
             raise InputError(f"{where}: {one[0]} without a measured orientation (mrx_deg..)")
         res[key] = v
