@@ -132,6 +132,33 @@ def test_pos_text_any_text(text):
 
 
 finite = st.floats(min_value=-1e5, max_value=1e5, allow_nan=False, allow_infinity=False)
+positive_std = st.floats(min_value=1e-9, max_value=1e3, allow_nan=False, allow_infinity=False)
+
+
+@given(st.integers(1, 20).flatmap(lambda n: st.tuples(
+    st.integers(0, 4), st.sampled_from(["XYZ", "xyz", "ZYZ"]),
+    st.lists(st.lists(finite, min_size=3 * 5 + 3, max_size=3 * 5 + 3), min_size=n, max_size=n),
+    st.lists(positive_std, min_size=n, max_size=n), st.lists(st.floats(1e-9, 10.0), min_size=n, max_size=n))))
+def test_body_columns_round_trip(tmp_path, cols):
+    """More points of a body, an orientation with its convention and stated standard deviations: what
+    measurements.write writes, measurements.read reads back (to the 1e-6 it prints)."""
+    k, conv, body, s_mm, s_deg = cols
+    body = np.array(body, float)
+    body[:, :3] += 1000.0  # millimetres (all-small columns are refused as "looks like metres")
+    m, others, ori = body[:, :3], body[:, 3:3 + 3 * k].reshape(len(body), k, 3), body[:, 15:18]
+    p = tmp_path / "m.csv"
+    measurements.write(p, joints=np.zeros((len(body), 2)), measured_mm=m, other_points_mm=others if k else None,
+                       measured_orientation_deg=ori, orientation_convention=conv, std_mm=s_mm, std_deg=s_deg)
+    r = measurements.read(p)
+    np.testing.assert_allclose(r["measured_mm"], m, atol=1e-6)
+    if k:
+        np.testing.assert_allclose(r["other_points_mm"], others, atol=1e-6)
+    else:
+        assert "other_points_mm" not in r
+    np.testing.assert_allclose(r["measured_orientation_deg"], ori, atol=1e-6)
+    assert r["orientation_convention"] == conv
+    np.testing.assert_allclose(r["std_mm"], s_mm, rtol=1e-5)  # 6 significant digits, however small
+    np.testing.assert_allclose(r["std_deg"], s_deg, rtol=1e-5)
 
 
 @given(st.integers(1, 30).flatmap(lambda n: st.tuples(

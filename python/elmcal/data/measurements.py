@@ -172,7 +172,9 @@ def write(path, *, joints=None, joint_units=None, xyz_mm=None, measured_mm=None,
         raise InputError(f"measurements.write: {len(ids)} pose ids for {n} poses")
     ids = [check_pose_id(p, f"{path}: pose {i + 1}") for i, p in enumerate(ids)]
     lines = [f"# {c}" for c in comments] + [",".join(["pose"] + cols)]
-    lines += [",".join([str(ids[i])] + [f"{v:.6f}" for v in body[i]]) for i in range(n)]
+    # values to the micrometre / micro-degree; a standard deviation to 6 significant digits (a tracker's are microns)
+    fmt = ["{:.6g}" if c.startswith("std_") else "{:.6f}" for c in cols]
+    lines += [",".join([str(ids[i])] + [f.format(v) for f, v in zip(fmt, body[i])]) for i in range(n)]
     with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             f.write("\n".join(lines) + "\n")
