@@ -238,3 +238,22 @@ def test_convert_refuses_what_its_reader_would(tmp_path):
                   "j1_deg=q1,mx_mm=x,my_mm=y,mz_mm=z,std_mm=s")
     assert out.returncode == 2 and "std_mm: a standard deviation must be > 0" in out.stderr, out.stderr
     assert not (tmp_path / "m.csv").exists()
+
+
+def test_ipa_files_keep_the_probes_orientation_and_b_its_deviations(ipa_series, ur10):
+    """convert --from ipa keeps the T-Mac's orientation (intrinsic XYZ) and Series B's standard
+    deviations; the convention is the one under which the measured rotation between poses is the
+    nominal robot's (other conventions are off by degrees)."""
+    _, files = ipa_series
+    a, b = M.read(files["A"]), M.read(files["B"])
+    assert a["orientation_convention"] == b["orientation_convention"] == "XYZ"
+    assert "std_mm" not in a and b["std_mm"].shape == (len(b["pose"]),) and 0 < np.median(b["std_mm"]) < 0.1
+    assert 0 < np.median(b["std_deg"]) < 0.01
+    rows = np.arange(0, len(a["pose"]), 50)
+    F = ur10.fk_chain(a["joints"][rows])[:, :3, :3]
+
+    def mismatch(conv):
+        R = RB.euler_matrices(a["measured_orientation_deg"][rows], conv)
+        return np.mean(np.abs(RB.angle_deg(R[:-1], R[1:]) - RB.angle_deg(F[:-1], F[1:])))
+
+    assert mismatch("XYZ") < 0.1 and mismatch("xyz") > 1.0 and mismatch("ZYZ") > 1.0
