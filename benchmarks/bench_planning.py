@@ -7,8 +7,8 @@ pool. For N = 50, 100, 200: `elmcal plan` chooses N of them (joints only); the c
 and evaluated on the rest of A (its own registration) and on Series B (re-registered on 31 poses,
 another set-up). The same for random choices of N and of 2N poses (mean of --draws draws).
 Then the prediction: plan's expected error on new poses, with its default assumption (the planned
-poses are those of the default), against the RMS the calibration reaches on the rest of A and on
-B; and with the noise taken as the per-coordinate residual of a kinematic calibration of Series B
+poses are those of the default), against the RMS the calibration reaches on the rest of A, and with
+--reregister 31 (the registration's own error added) against B's; and with the noise taken as the per-coordinate residual of a kinematic calibration of Series B
 (the level a UR10's kinematic model leaves), against what the kinematic stage of the planned
 calibration reaches on the rest of A.
 Last, the time to plan 100 of the pool's poses. Mean error of the measured point [mm].
@@ -77,10 +77,13 @@ def main():
     rows = []
     for N in (int(x) for x in a.sizes.split(",")):
         t = time.perf_counter()
-        r = planning.plan(cell, QA, TOOL, core.PlanOptions(poses=N))  # the default assumption, as `plan` runs
+        o = core.PlanOptions(poses=N)  # the default assumption, as `plan` runs (with --reregister 31 for B)
+        o.reregister_poses = 31
+        r = planning.plan(cell, QA, TOOL, o)
         plan_s = time.perf_counter() - t
         sel = np.asarray(r.selected, int)
         predicted_default = r.predicted_measured_rms_m * 1e3
+        predicted_default_b = r.predicted_reregistered_rms_m * 1e3
         r = planning.plan(cell, QA, TOOL, core.PlanOptions(poses=N, noise_m=sigma_mm / 1e3))  # B's level: its prediction
         planned = scores(robot, QA, PA, QB, PB, sel)
         kin = C.fit_candidate(robot, QA[sel], PA[sel], "kinematic", TOOL)
@@ -94,6 +97,7 @@ def main():
         rows.append({"N": N, "plan_s": plan_s, "planned": planned, "random_N": rand[1], "random_2N": rand[2],
                      "predicted_measured_rms_mm": r.predicted_measured_rms_m * 1e3,
                      "predicted_default_rms_mm": predicted_default,
+                     "predicted_default_reregistered_rms_mm": predicted_default_b,
                      "kinematic_reached_rms_mm": reached_kin,
                      "observability_index": r.observability_index, "condition_number": r.condition_number})
         if not a.json:
@@ -102,7 +106,9 @@ def main():
                   f"(sd {r1['sd_A_rest']:.4f})  random 2N {r2['A_rest']:.4f} | B: planned {p['B']:.4f}  random N "
                   f"{r1['B']:.4f}  random 2N {r2['B']:.4f} | chosen {p['chosen']} | predicted {rows[-1]['predicted_measured_rms_mm']:.4f}"
                   f" vs kinematic reached {reached_kin:.4f} mm rms | default assumption: expected {predicted_default:.3f}, "
-                  f"reached (RMS) rest of A {p['A_rest_rms']:.3f}, B {p['B_rms']:.3f}", flush=True)
+                  f"reached (RMS) rest of A {p['A_rest_rms']:.3f} ({100 * (1 - predicted_default / p['A_rest_rms']):.1f} % "
+                  f"low); re-registered on 31: expected {predicted_default_b:.3f}, reached B {p['B_rms']:.3f} "
+                  f"({100 * (1 - predicted_default_b / p['B_rms']):.1f} % low)", flush=True)
     t = time.perf_counter()
     planning.plan(cell, QA, TOOL, core.PlanOptions(poses=100))
     t100 = time.perf_counter() - t

@@ -137,6 +137,7 @@ void bind_planning(py::module_& m) {
       .def_readwrite("harmonics", &PlanOptions::harmonics)
       .def_readwrite("coverage_share", &PlanOptions::coverage_share)
       .def_readwrite("exchange_passes", &PlanOptions::exchange_passes)
+      .def_readwrite("reregister_poses", &PlanOptions::reregister_poses)
       .def_readwrite("criterion", &PlanOptions::criterion)
       .def_readwrite("identification", &PlanOptions::identification)
       .def_readwrite("progress", &PlanOptions::progress);
@@ -155,6 +156,7 @@ void bind_planning(py::module_& m) {
       .def_readonly("condition_number", &PlanResult::condition_number)
       .def_readonly("predicted_rms_m", &PlanResult::predicted_rms_m)
       .def_readonly("predicted_measured_rms_m", &PlanResult::predicted_measured_rms_m)
+      .def_readonly("predicted_reregistered_rms_m", &PlanResult::predicted_reregistered_rms_m)
       .def_readonly("predicted_rms_by_n_m", &PlanResult::predicted_rms_by_n_m)
       .def_readonly("coverage", &PlanResult::coverage)
       .def_readonly("travel_rad", &PlanResult::travel_rad)

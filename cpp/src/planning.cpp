@@ -383,6 +383,7 @@ void check_options(const PlanOptions& o, Eigen::Index pool) {
   if (o.harmonics < 0 || o.harmonics > 1024) bad("harmonics must be within 0..1024, got " + std::to_string(o.harmonics));
   if (!(o.coverage_share >= 0 && o.coverage_share <= 1)) bad("coverage_share must be within 0..1");
   if (o.exchange_passes < 0) bad("exchange_passes must be >= 0");
+  if (o.reregister_poses != 0 && (o.reregister_poses < 3 || o.reregister_poses > 1000000)) bad("reregister_poses must be 0 or in 3..1000000");
   if (o.max_poses < 0) bad("max_poses must be >= 0");
 }
 
@@ -540,6 +541,9 @@ PlanResult plan_poses(const RobotModel& nominal, const Eigen::Ref<const MatrixX>
   }
   res.predicted_rms_m = rms_of(design.mean_trace());
   res.predicted_measured_rms_m = std::sqrt(res.predicted_rms_m * res.predicted_rms_m + 3 * s2);
+  if (o.reregister_poses > 0)
+    res.predicted_reregistered_rms_m = std::sqrt(res.predicted_measured_rms_m * res.predicted_measured_rms_m +
+                                                 6.0 * s2 / static_cast<double>(o.reregister_poses));
   observability(ij, chosen, res);
   res.coverage = coverage_of(nominal, Q, cells, chosen);
   std::vector<bool> prismatic(static_cast<std::size_t>(nominal.dof()));

@@ -270,3 +270,35 @@ def test_a_plan_keeps_near_a_configuration_on_any_arm(tmp_path):
     assert p.returncode == 2 and "no closed-form IK branches" in p.stderr and not (tmp_path / "q.csv").exists()
     p = run("plan", "--robot", "ur10", "--poses", "30", "-o", tmp_path / "q.csv", "--near", "1,2,3")
     assert p.returncode == 2 and "--near: 3 joints" in p.stderr
+
+
+def test_the_reregistered_promise_adds_the_registrations_own_error(ur10_cell):
+    """plan --reregister R adds 6 sigma^2 / R to a new pose's mean squared error: what a rigid
+    registration fitted on R poses (Kabsch, 6 parameters) leaves, checked by Monte Carlo on an exact
+    model (another set-up each trial, R noisy poses, the error at 300 others)."""
+    cell, pool, _, val, _ = ur10_cell
+    robot = cell.robot
+    T0 = np.eye(4)
+    T0[:3, 3] = [1500.0, -200.0, 300.0]
+    exact = lambda Q, T: (robot.fk_chain(Q)[:, :3, 3] * 1000.0) @ T[:3, :3].T + T[:3, 3]
+    cal = C.fit_candidate(robot, pool[:200], exact(pool[:200], T0), "nominal")
+    rng = np.random.default_rng(4)
+    sigma, R = 0.2, 12
+    mse = []
+    for _ in range(60):
+        T = np.eye(4)
+        T[:3, :3] = elmcal.rpy_to_matrix(*rng.uniform(-np.pi, np.pi, 3))
+        T[:3, 3] = rng.uniform(-3000, 3000, 3)
+        fit = rng.choice(len(val), R, replace=False)
+        P_fit = exact(val[fit], T) + rng.normal(0, sigma, (R, 3))
+        moved = C.reregistered(cal, val[fit], P_fit)
+        ev = np.setdiff1d(np.arange(len(val)), fit)[:300]
+        mse.append(np.mean(np.sum((C.predict_mm(moved, val[ev]) - exact(val[ev], T)) ** 2, axis=1)))
+    assert np.mean(mse) == pytest.approx(6 * sigma ** 2 / R, rel=0.3)
+    r = planning.plan(cell, pool, (0, 0, 0), core.PlanOptions(poses=40, noise_m=sigma / 1e3))
+    o = core.PlanOptions(poses=40, noise_m=sigma / 1e3)
+    o.reregister_poses = R
+    rr = planning.plan(cell, pool, (0, 0, 0), o)
+    assert rr.predicted_reregistered_rms_m == pytest.approx(
+        np.sqrt(r.predicted_measured_rms_m ** 2 + 6 * (sigma / 1e3) ** 2 / R), rel=1e-9)
+    assert r.predicted_reregistered_rms_m == 0.0

@@ -39,6 +39,9 @@ def register(sub) -> None:
     p.add_argument("--from-calibration", metavar="FILE", dest="from_calibration",
                    help="take the unexplained level from a previous calibration of a robot of the type: its kinematic "
                         "candidate's held-out RMS per coordinate")
+    p.add_argument("--reregister", type=int_in(3, 10**6, "--reregister"), default=0, metavar="N",
+                   help="also promise the error in another set-up whose registration is fitted anew on N poses "
+                        "(evaluate --reregister N): the registration's own error added (default: the same set-up)")
     p.add_argument("--harmonics", type=int_in(0, 1024, "--harmonics"), default=d.harmonics, metavar="K",
                    help=f"cover each joint's range for a joint-error series of order K (default {d.harmonics}; "
                         "0: observability alone)")
@@ -114,7 +117,7 @@ def cmd_plan(args) -> int:
         poses=args.poses, target_mm=args.target_mm, pool=args.pool, pool_size=args.pool_size, box=args.box,
         seed=args.seed, floor_mm=args.floor, link_radius_mm=args.link_radius, cnfg=args.branch_cnfg, near_deg=args.near,
         within_deg=args.within, noise_mm=args.noise_mm, from_calibration=args.from_calibration, harmonics=args.harmonics,
-        tracker_mm=args.tracker, cone_deg=args.cone, tool_start_mm=args.tool_start)
+        tracker_mm=args.tracker, cone_deg=args.cone, tool_start_mm=args.tool_start, reregister=args.reregister)
     with progress(args, "plan") as show:
         job = planning.plan_measurements(cell, req, show)
     for note in job["notes"]:
@@ -148,6 +151,8 @@ def _summary(args, r, n_pool, n_visible) -> dict:
         "parameters": len(r.params), "observability_index": r.observability_index,
         "condition_number": r.condition_number, "noise_mm": args.noise_mm, "noise_source": args.noise_source,
         "predicted_rms_mm": r.predicted_rms_m * 1e3, "predicted_measured_rms_mm": r.predicted_measured_rms_m * 1e3,
+        "reregister": args.reregister,
+        "predicted_reregistered_rms_mm": r.predicted_reregistered_rms_m * 1e3 if args.reregister else None,
         "coverage": [{"joint": c.joint, "cells": c.cells, "covered": c.covered,  # revolute joints only (series)
                       "max_gap_deg": float(np.degrees(c.max_gap_rad))} for c in r.coverage],
         "travel_deg": float(np.degrees(r.travel_rad)), "travel_mm": float(r.travel_m * 1e3), "time_s": r.time_s,
@@ -174,6 +179,9 @@ def _print(s, r) -> None:
     print(f"  expected on new poses: {s['predicted_measured_rms_mm']:.3f} mm RMS as measured, of which the "
           f"identified model's own error {s['predicted_rms_mm']:.4f} mm (assuming {s['noise_mm']:.3g} mm per "
           f"coordinate unexplained by the kinematic model and the tracker: {s['noise_source']})")
+    if s["reregister"]:
+        print(f"  in another set-up registered anew on {s['reregister']} poses: {s['predicted_reregistered_rms_mm']:.3f} "
+              "mm RMS (the registration's own error added; what the set-up change does is not in it)")
     by_n = r.predicted_rms_by_n_m
     marks = sorted({m for m in (r.rank, 2 * r.rank, len(by_n) // 2, len(by_n)) if 1 <= m <= len(by_n)})
     print("  greedy sequence: " + ", ".join(f"N={m} {by_n[m - 1] * 1e3:.4f} mm" for m in marks))

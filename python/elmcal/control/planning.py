@@ -223,6 +223,7 @@ class PlanRequest:
     tracker_mm: tuple | None = None
     cone_deg: float = 30.0
     tool_start_mm: tuple = (0.0, 0.0, 0.0)
+    reregister: int = 0
 
 
 def unexplained_level(noise_mm=None, from_calibration=None) -> tuple:
@@ -296,6 +297,7 @@ def plan_measurements(cell: Cell, req: PlanRequest, show=lambda stage, f: None) 
     noise_mm, source = unexplained_level(req.noise_mm, req.from_calibration)
     o = core.PlanOptions(poses=req.poses or 0, target_m=(req.target_mm or 0.0) / 1e3, noise_m=noise_mm / 1e3,
                          harmonics=req.harmonics)
+    o.reregister_poses = req.reregister
     Q, ids, excluded, notes = candidate_pool(cell, req, show)
     n_pool = len(Q)
     if req.tracker_mm is not None:

@@ -42,6 +42,9 @@ struct PlanOptions {
   //! 1: coverage until every cell holds a pose, then the criterion alone.
   double coverage_share = 1.0;
   int exchange_passes = 1;      //!< exchange refinement passes over the chosen set (0: greedy only)
+  //! With N >= 3: the promise also for another set-up whose registration is fitted anew on N poses
+  //! (evaluate --reregister N): PlanResult::predicted_reregistered_rms_m. 0: none.
+  int reregister_poses = 0;
   //! Called as the plan goes (stage, fraction 0..1), from the calling thread, at least every few
   //! hundred candidate evaluations: a display, or a way out (an exception it throws ends plan_poses).
   std::function<void(const std::string&, double)> progress;
@@ -67,6 +70,11 @@ struct PlanResult {
   double predicted_rms_m = 0;
   //! Expected RMS of a held-out measured error: sqrt(predicted_rms^2 + 3 noise^2) [m].
   double predicted_measured_rms_m = 0;
+  //! With PlanOptions::reregister_poses = R: predicted_measured_rms_m with the registration's own error
+  //! added, its 6 parameters fitted on R poses: sqrt(predicted_measured^2 + 6 noise^2 / R) [m] (the
+  //! least-squares prediction variance, p / n per equation, of 6 parameters from 3R equations). What the
+  //! set-up change itself does (temperature, other loads) is not in it. 0 without.
+  double predicted_reregistered_rms_m = 0;
   //! predicted_rms_m of the greedy sequence's first n poses, index n - 1 (inf while not all identified).
   std::vector<double> predicted_rms_by_n_m;
   std::vector<PlanCoverage> coverage;  //!< joints that move in the pool
