@@ -138,7 +138,7 @@ def read_table(path, spec: dict) -> dict:
 def _body_columns(vals: dict, out: dict) -> None:
     """The mapped columns beyond point 1 into `out`, as measurements.read gives them: the body's other
     points (N, K-1, 3), its orientation, std_mm and std_deg (per axis given: their RMS)."""
-    ks = M._other_point_numbers(vals, "--columns")
+    ks = M.other_point_numbers(vals, "--columns")
     if ks:
         out["other_points_mm"] = np.stack([np.column_stack([vals[f"m{k}{a}_mm"] for a in "xyz"]) for k in ks], axis=1)
     for key, names in (("measured_orientation_deg", M.MEAS_ORI), ("std_xyz", M.STD_XYZ), ("std_rxyz", M.STD_RXYZ)):

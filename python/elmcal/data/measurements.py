@@ -260,7 +260,7 @@ def read(path) -> dict:
     return res
 
 
-def _other_point_numbers(header, where: str) -> list:
+def other_point_numbers(header, where: str) -> list:
     """The numbers 2..K of the more points of the body (m2x_mm..), each with its three columns."""
     found = {}
     for c in header:
@@ -293,7 +293,7 @@ def _read_body(res: dict, header, block, convention, where: str) -> None:
     with its 'orientation_convention', 'std_mm' and 'std_deg' (N,; per axis given: their RMS)."""
     from elmcal.data.rigid_body import CONVENTIONS
 
-    ks = _other_point_numbers(header, where)
+    ks = other_point_numbers(header, where)
     if ks:
         if "measured_mm" not in res:
             raise InputError(f"{where}: more points of the body (m2x_mm..) need point 1 (mx_mm,my_mm,mz_mm)")
