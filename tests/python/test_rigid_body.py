@@ -257,3 +257,36 @@ def test_ipa_files_keep_the_probes_orientation_and_b_its_deviations(ipa_series, 
         return np.mean(np.abs(RB.angle_deg(R[:-1], R[1:]) - RB.angle_deg(F[:-1], F[1:])))
 
     assert mismatch("XYZ") < 0.1 and mismatch("xyz") > 1.0 and mismatch("ZYZ") > 1.0
+
+
+def test_a_quaternion_is_an_orientation_too(ur10, tmp_path):
+    """A motion-capture rigid body's quaternion (mqw..): the same rotations as its Euler angles, the
+    same fit; its norm checked, one orientation per file; convert --columns maps it."""
+    rng = np.random.default_rng(9)
+    R = np.array([elmcal.rpy_to_matrix(*rng.uniform(-np.pi, np.pi, 3)) for _ in range(20)])
+    # w, x, y, z of R (Shepperd's method is not needed for a check: from the matrix's trace, w > 0 rows only)
+    w = np.sqrt(np.maximum(1e-12, 1 + np.trace(R, axis1=1, axis2=2))) / 2
+    q = np.column_stack([w, (R[:, 2, 1] - R[:, 1, 2]) / (4 * w), (R[:, 0, 2] - R[:, 2, 0]) / (4 * w),
+                         (R[:, 1, 0] - R[:, 0, 1]) / (4 * w)])
+    ok = w > 0.2
+    np.testing.assert_allclose(RB.quaternion_matrices(q[ok]), R[ok], atol=1e-9)
+    np.testing.assert_allclose(RB.quaternion_matrices(-q[ok]), R[ok], atol=1e-9)  # q and -q: one rotation
+    P = rng.uniform(500, 1500, (20, 3))
+    M.write(tmp_path / "q.csv", joints=np.zeros((20, 6)), measured_mm=P, measured_quaternion=q * 1.004)
+    d = M.read(tmp_path / "q.csv")
+    np.testing.assert_allclose(RB.measured_rotations(d), RB.quaternion_matrices(q), atol=1e-5)  # 6 decimals written
+    assert "quaternion" in RB.fit_inputs(d)["used"][1]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("pose,j1_deg,mx_mm,my_mm,mz_mm,mqw,mqx,mqy,mqz\n1,0,1000,2,3,0.5,0.5,0.5,0.2\n")
+    with pytest.raises(InputError, match="norm 0.8888"):
+        M.read(bad)
+    bad.write_text("# measured_orientation: XYZ\npose,j1_deg,mx_mm,my_mm,mz_mm,mqw,mqx,mqy,mqz,mrx_deg,mry_deg,mrz_deg\n"
+                   "1,0,1000,2,3,1,0,0,0,0,0,0\n")
+    with pytest.raises(InputError, match="not both"):
+        M.read(bad)
+    src = tmp_path / "mocap.csv"
+    src.write_text("frame,q1,X,Y,Z,QW,QX,QY,QZ\nF1,10,1.1,0.2,0.3,1,0,0,0\nF2,20,1.2,0.3,0.4,0,1,0,0\n")
+    out = run_cli("convert", "--from", "csv", src, "-o", tmp_path / "m.csv", "--columns",
+                  "pose=frame,j1_deg=q1,mx_mm=X:m,my_mm=Y:m,mz_mm=Z:m,mqw=QW,mqx=QX,mqy=QY,mqz=QZ")
+    assert out.returncode == 0, out.stderr
+    np.testing.assert_allclose(M.read(tmp_path / "m.csv")["measured_quaternion"], [[1, 0, 0, 0], [0, 1, 0, 0]])

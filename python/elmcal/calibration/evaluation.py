@@ -95,8 +95,8 @@ def body_errors(cal, data: dict, Q, ev, fit=None) -> dict:
         out["points_after_mm"] = [
             more[ev, k] - ((np.einsum("nij,j->ni", F[:, :3, :3], others[k]) + F[:, :3, 3]) @ T[:3, :3].T + T[:3, 3]) * 1000.0
             for k in range(more.shape[1])]
-    if data.get("measured_orientation_deg") is not None:
-        R_all = rigid_body.euler_matrices(data["measured_orientation_deg"], data["orientation_convention"])
+    R_all = rigid_body.measured_rotations(data)
+    if R_all is not None:
         R_tool = rigid_body.tool_rotation(np.asarray(cal.T_tip_tool)[:3, 3], others)
         if fit is not None or R_tool is None:  # registered on the re-registration poses, else on the evaluated ones
             on = fit if fit is not None else ev

@@ -23,7 +23,7 @@ from elmcal.io import excerpt, parse_number, read_text
 #: unit -> (kind, factor to the elmcal unit)
 UNITS = {"deg": ("angle", 1.0), "rad": ("angle", 180.0 / np.pi), "mm": ("length", 1.0), "m": ("length", 1000.0),
          "um": ("length", 1e-3)}
-_TARGET = re.compile(r"(j[1-9][0-9]?_deg|j[1-9][0-9]?_mm|[xyz]_mm|m[xyz]_mm|m[1-9][0-9]?[xyz]_mm|e[123]_deg|mr[xyz]_deg|"
+_TARGET = re.compile(r"(j[1-9][0-9]?_deg|j[1-9][0-9]?_mm|[xyz]_mm|m[xyz]_mm|m[1-9][0-9]?[xyz]_mm|e[123]_deg|mr[xyz]_deg|mq[wxyz]|"
                      r"std_mm|std_[xyz]_mm|std_deg|std_r[xyz]_deg|temperature_C|pose)")
 
 
@@ -36,7 +36,7 @@ def parse_spec(spec: str) -> dict:
         target, expr = (s.strip() for s in item.split("=", 1))
         if not _TARGET.fullmatch(target):
             raise InputError(f"--columns: '{excerpt(target)}' is not an elmcal column (j1_deg.. or jK_mm, x_mm y_mm z_mm, "
-                             "e1_deg.., mx_mm my_mm mz_mm, m2x_mm.., mrx_deg.., std_mm (std_x_mm..), std_deg "
+                             "e1_deg.., mx_mm my_mm mz_mm, m2x_mm.., mrx_deg.. or mqw.., std_mm (std_x_mm..), std_deg "
                              "(std_rx_deg..), temperature_C, pose)")
         if target in out:
             raise InputError(f"--columns: {target} is given twice")
@@ -126,7 +126,7 @@ def read_table(path, spec: dict) -> dict:
         out["joints"] = M.to_si(np.column_stack([vals[t] for t in joints]), out["joint_units"])
     for key, names in (("xyz_mm", M.XYZ), ("measured_mm", M.MEAS), ("orientation_deg", M.ORI)):
         got = [t for t in names if t in vals]
-        if got and len(got) != 3:
+        if got and len(got) != len(names):
             raise InputError(f"--columns: {', '.join(names)} come together, got only {', '.join(got)}")
         if got:
             out[key] = np.column_stack([vals[t] for t in names])
@@ -141,12 +141,15 @@ def _body_columns(vals: dict, out: dict) -> None:
     ks = M.other_point_numbers(vals, "--columns")
     if ks:
         out["other_points_mm"] = np.stack([np.column_stack([vals[f"m{k}{a}_mm"] for a in "xyz"]) for k in ks], axis=1)
-    for key, names in (("measured_orientation_deg", M.MEAS_ORI), ("std_xyz", M.STD_XYZ), ("std_rxyz", M.STD_RXYZ)):
+    for key, names in (("measured_orientation_deg", M.MEAS_ORI), ("measured_quaternion", M.MEAS_QUAT),
+                       ("std_xyz", M.STD_XYZ), ("std_rxyz", M.STD_RXYZ)):
         got = [t for t in names if t in vals]
-        if got and len(got) != 3:
+        if got and len(got) != len(names):
             raise InputError(f"--columns: {', '.join(names)} come together, got only {', '.join(got)}")
         if got:
             out[key] = np.column_stack([vals[t] for t in names])
+    if "measured_quaternion" in out:
+        M.check_quaternions(out["measured_quaternion"], "--columns")
     for key, one, axes in (("std_mm", "std_mm", "std_xyz"), ("std_deg", "std_deg", "std_rxyz")):
         if one in vals and axes in out:
             raise InputError(f"--columns: give {one} or its three axes, not both")
@@ -181,5 +184,5 @@ def convert(path, out_path, spec_text: str, measured_frame=None, orientation_con
             orientation_deg=d.get("orientation_deg"), pose=d.get("pose"), temperature_C=d.get("temperature_C"),
             comments=comments, other_points_mm=d.get("other_points_mm"),
             measured_orientation_deg=d.get("measured_orientation_deg"), orientation_convention=orientation_convention,
-            std_mm=d.get("std_mm"), std_deg=d.get("std_deg"))
+            std_mm=d.get("std_mm"), std_deg=d.get("std_deg"), measured_quaternion=d.get("measured_quaternion"))
     return len(d["measured_mm"]), frame

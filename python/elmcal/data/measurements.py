@@ -11,6 +11,7 @@ Columns (units in the names):
   (markers on the tool), each with its own offset on the tip link (point 1 is ``mx_mm..``);
 - optional ``mrx_deg, mry_deg, mrz_deg``: the measured body's orientation (a 6-D measurement), in
   the Euler convention a comment line ``# measured_orientation: XYZ`` names (rigid_body.CONVENTIONS);
+  or ``mqw, mqx, mqy, mqz``: the same as a unit quaternion (a motion-capture rigid body);
 - optional ``std_mm`` (or ``std_x_mm, std_y_mm, std_z_mm``) and ``std_deg`` (or ``std_rx_deg,
   std_ry_deg, std_rz_deg``): the measurement's standard deviation per pose (weights of the fit);
 - optional ``temperature_C``.
@@ -44,6 +45,7 @@ XYZ = ["x_mm", "y_mm", "z_mm"]
 MEAS = ["mx_mm", "my_mm", "mz_mm"]
 ORI = ["e1_deg", "e2_deg", "e3_deg"]
 MEAS_ORI = ["mrx_deg", "mry_deg", "mrz_deg"]
+MEAS_QUAT = ["mqw", "mqx", "mqy", "mqz"]
 STD = ["std_mm"]
 STD_XYZ = ["std_x_mm", "std_y_mm", "std_z_mm"]
 STD_DEG = ["std_deg"]
@@ -126,22 +128,34 @@ def check_pose_id(pid, where: str) -> str:
     return t
 
 
-def write(path, *, joints=None, joint_units=None, xyz_mm=None, measured_mm=None, orientation_deg=None, pose=None,
-          comments=(), temperature_C=None, other_points_mm=None, measured_orientation_deg=None,
-          orientation_convention=None, std_mm=None, std_deg=None):
-    """Write a measurement CSV atomically. Arrays have one row per pose; `joints` in SI (rad, m),
-    written in `joint_units` (per joint 'deg' or 'mm'; default: all 'deg'; joint_units(robot));
-    `other_points_mm` (N, K-1, 3) the body's points 2..K; `measured_orientation_deg` (N, 3) in the
-    Euler `orientation_convention`; `std_mm`, `std_deg` (N,) per pose."""
-    cols, data = [], []
+def _body_groups(other_points_mm, measured_orientation_deg, orientation_convention, measured_quaternion, std_mm,
+                 std_deg, comments):
+    """write's column groups beyond point 1 (names, values), and the comments with the orientation's convention."""
     if measured_orientation_deg is not None:
         if orientation_convention is None:
             raise InputError("measurements.write: a measured orientation needs its Euler convention")
         comments = list(comments) + [f"measured_orientation: {orientation_convention}"]
-    more = []
+    groups = []
     if other_points_mm is not None:
         o = np.asarray(other_points_mm, float)
-        more = [([f"m{k + 2}x_mm", f"m{k + 2}y_mm", f"m{k + 2}z_mm"], o[:, k, :]) for k in range(o.shape[1])]
+        groups = [([f"m{k + 2}x_mm", f"m{k + 2}y_mm", f"m{k + 2}z_mm"], o[:, k, :]) for k in range(o.shape[1])]
+    column = lambda v: None if v is None else np.reshape(v, (-1, 1))
+    groups += [(MEAS_ORI, measured_orientation_deg), (MEAS_QUAT, measured_quaternion), (STD, column(std_mm)),
+               (STD_DEG, column(std_deg))]
+    return groups, comments
+
+
+def write(path, *, joints=None, joint_units=None, xyz_mm=None, measured_mm=None, orientation_deg=None, pose=None,
+          comments=(), temperature_C=None, other_points_mm=None, measured_orientation_deg=None,
+          orientation_convention=None, std_mm=None, std_deg=None, measured_quaternion=None):
+    """Write a measurement CSV atomically. Arrays have one row per pose; `joints` in SI (rad, m),
+    written in `joint_units` (per joint 'deg' or 'mm'; default: all 'deg'; joint_units(robot));
+    `other_points_mm` (N, K-1, 3) the body's points 2..K; `measured_orientation_deg` (N, 3) in the
+    Euler `orientation_convention` (or `measured_quaternion` (N, 4): w, x, y, z); `std_mm`, `std_deg`
+    (N,) per pose."""
+    cols, data = [], []
+    body_groups, comments = _body_groups(other_points_mm, measured_orientation_deg, orientation_convention,
+                                         measured_quaternion, std_mm, std_deg, comments)
     n = None
     if joints is not None:
         joints = np.atleast_2d(np.asarray(joints, float))
@@ -150,9 +164,7 @@ def write(path, *, joints=None, joint_units=None, xyz_mm=None, measured_mm=None,
             raise InputError(f"measurements.write: {len(joint_units)} joint units for {joints.shape[1]} joints")
         joints = to_file_units(joints, joint_units)
     for names, arr in ((None if joints is None else joint_columns(joint_units), joints), (XYZ, xyz_mm),
-                       (ORI, orientation_deg), (MEAS, measured_mm), *more, (MEAS_ORI, measured_orientation_deg),
-                       (STD, None if std_mm is None else np.reshape(std_mm, (-1, 1))),
-                       (STD_DEG, None if std_deg is None else np.reshape(std_deg, (-1, 1))),
+                       (ORI, orientation_deg), (MEAS, measured_mm), *body_groups,
                        (["temperature_C"], None if temperature_C is None else np.reshape(temperature_C, (-1, 1)))):
         if arr is None:
             continue
@@ -213,13 +225,13 @@ def read(path) -> dict:
     if not rows:
         raise InputError(f"{path}: no data lines after the header (line {hline})")
     idx = {c: i for i, c in enumerate(header)}
-    known = {"pose", "temperature_C"} | set(XYZ) | set(MEAS) | set(ORI) | set(MEAS_ORI) | set(STD) | set(STD_XYZ) | \
-        set(STD_DEG) | set(STD_RXYZ)
+    known = {"pose", "temperature_C"} | set(XYZ) | set(MEAS) | set(ORI) | set(MEAS_ORI) | set(MEAS_QUAT) | set(STD) | \
+        set(STD_XYZ) | set(STD_DEG) | set(STD_RXYZ)
     unknown = [c for c in header if c not in known and not _JOINT.fullmatch(c) and not _POINT.fullmatch(c)]
     if unknown:
         raise InputError(f"{path}: line {hline}: unknown column(s) {unknown} (expected pose, j1_deg.. (jK_mm for a "
                          "prismatic joint), x_mm,y_mm,z_mm, mx_mm,my_mm,mz_mm, m2x_mm.. (more points of the body), "
-                         "mrx_deg,mry_deg,mrz_deg, std_mm (or std_x_mm..), std_deg (or std_rx_deg..), e1_deg,e2_deg,e3_deg)")
+                         "mrx_deg,mry_deg,mrz_deg or mqw,mqx,mqy,mqz, std_mm (or std_x_mm..), std_deg (or std_rx_deg..), e1_deg,e2_deg,e3_deg)")
     jcols = ordered_joint_columns(header, f"{path}: line {hline}")
 
     def block(names):
@@ -279,6 +291,15 @@ def other_point_numbers(header, where: str) -> list:
     return ks
 
 
+def check_quaternions(q, where: str) -> None:
+    """Measured quaternions (w, x, y, z per row): each of norm 1 to 1 % (a rotation, not a scaled one)."""
+    n = np.linalg.norm(q, axis=1)
+    bad = ~(np.abs(n - 1.0) <= 0.01)
+    if bad.any():
+        raise InputError(f"{where}: mqw,mqx,mqy,mqz: a quaternion of norm {n[bad][0]:.4g} (data row "
+                         f"{int(np.argmax(bad)) + 1}); a rotation's has norm 1")
+
+
 def check_std(v, key: str, where: str) -> None:
     """Stated standard deviations (std_mm or std_deg, per pose): each > 0 and at most MAX_STD_MM / MAX_STD_DEG."""
     top = MAX_STD_MM if key == "std_mm" else MAX_STD_DEG
@@ -289,24 +310,14 @@ def check_std(v, key: str, where: str) -> None:
 
 
 def _read_body(res: dict, header, block, convention, where: str) -> None:
-    """The columns beyond point 1 into `res`: 'other_points_mm' (N, K-1, 3), 'measured_orientation_deg'
-    with its 'orientation_convention', 'std_mm' and 'std_deg' (N,; per axis given: their RMS)."""
-    from elmcal.data.rigid_body import CONVENTIONS
-
+    """The columns beyond point 1 into `res`: 'other_points_mm' (N, K-1, 3), the orientation
+    (_read_orientation), 'std_mm' and 'std_deg' (N,; per axis given: their RMS)."""
     ks = other_point_numbers(header, where)
     if ks:
         if "measured_mm" not in res:
             raise InputError(f"{where}: more points of the body (m2x_mm..) need point 1 (mx_mm,my_mm,mz_mm)")
         res["other_points_mm"] = np.stack([block([f"m{k}x_mm", f"m{k}y_mm", f"m{k}z_mm"]) for k in ks], axis=1)
-    ori = block(MEAS_ORI)
-    if ori is not None:
-        if "measured_mm" not in res:
-            raise InputError(f"{where}: a measured orientation (mrx_deg..) needs the measured point (mx_mm,my_mm,mz_mm)")
-        if convention not in CONVENTIONS:
-            raise InputError(f"{where}: a measured orientation (mrx_deg..) needs its Euler convention named in a comment "
-                             f"line '# measured_orientation: XYZ' (one of {', '.join(CONVENTIONS)}), "
-                             f"{'found ' + repr(convention) if convention else 'found none'}")
-        res["measured_orientation_deg"], res["orientation_convention"] = ori, convention
+    oriented = _read_orientation(res, block, convention, where)
     for key, one, axes in (("std_mm", STD, STD_XYZ), ("std_deg", STD_DEG, STD_RXYZ)):
         a, b = block(one), block(axes)
         if a is not None and b is not None:
@@ -315,9 +326,34 @@ def _read_body(res: dict, header, block, convention, where: str) -> None:
         if v is None:
             continue
         check_std(v, key, f"{where}: {one[0] if a is not None else axes[0] + '..'}")
-        if key == "std_deg" and ori is None:
-            raise InputError(f"{where}: {one[0]} without a measured orientation (mrx_deg..)")
+        if key == "std_deg" and not oriented:
+            raise InputError(f"{where}: {one[0]} without a measured orientation (mrx_deg.. or mqw..)")
         res[key] = v
+
+
+def _read_orientation(res: dict, block, convention, where: str) -> bool:
+    """The measured body's orientation into `res`, where the file gives one: 'measured_orientation_deg'
+    with its 'orientation_convention', or 'measured_quaternion' (N, 4: w, x, y, z, normalised)."""
+    from elmcal.data.rigid_body import CONVENTIONS
+
+    ori, quat = block(MEAS_ORI), block(MEAS_QUAT)
+    if ori is None and quat is None:
+        return False
+    if "measured_mm" not in res:
+        raise InputError(f"{where}: a measured orientation ({'mrx_deg' if ori is not None else 'mqw'}..) needs the "
+                         "measured point (mx_mm,my_mm,mz_mm)")
+    if ori is not None and quat is not None:
+        raise InputError(f"{where}: give the measured orientation once: mrx_deg.. or mqw.., not both")
+    if quat is not None:
+        check_quaternions(quat, where)
+        res["measured_quaternion"] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+        return True
+    if convention not in CONVENTIONS:
+        raise InputError(f"{where}: a measured orientation (mrx_deg..) needs its Euler convention named in a comment "
+                         f"line '# measured_orientation: XYZ' (one of {', '.join(CONVENTIONS)}), "
+                         f"{'found ' + repr(convention) if convention else 'found none'}")
+    res["measured_orientation_deg"], res["orientation_convention"] = ori, convention
+    return True
 
 
 def select_rows(data: dict, mask) -> dict:

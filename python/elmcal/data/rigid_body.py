@@ -12,6 +12,7 @@ Euler conventions of the measured orientation (angles a, b, c in degrees, as the
 - ``XYZ``: intrinsic, R = Rx(a) Ry(b) Rz(c) (Leica trackers, the IPA files);
 - ``xyz``: extrinsic (roll, pitch, yaw), R = Rz(c) Ry(b) Rx(a);
 - ``ZYZ``: intrinsic, R = Rz(a) Ry(b) Rz(c) (Comau POS).
+Or as a unit quaternion ``mqw, mqx, mqy, mqz`` (motion-capture rigid bodies), no convention needed.
 """
 from __future__ import annotations
 
@@ -49,6 +50,26 @@ def euler_matrices(angles_deg, convention: str) -> np.ndarray:
     raise InputError(f"orientation: unknown Euler convention '{convention}' (known: {', '.join(CONVENTIONS)})")
 
 
+def quaternion_matrices(q_wxyz) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) of unit quaternions (N, 4) in the order w, x, y, z."""
+    q = np.atleast_2d(np.asarray(q_wxyz, float))
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+
+
+def measured_rotations(data: dict) -> np.ndarray | None:
+    """The measured body's orientations (N, 3, 3) a measurement dict gives (its Euler angles in their
+    convention, or its quaternions), else None."""
+    if data.get("measured_quaternion") is not None:
+        return quaternion_matrices(data["measured_quaternion"])
+    if data.get("measured_orientation_deg") is not None:
+        return euler_matrices(data["measured_orientation_deg"], data["orientation_convention"])
+    return None
+
+
 def orientation_points(P_mm, R, lever_mm: float) -> np.ndarray:
     """The three points (N, 9) [mm] at `lever_mm` along the axes of the measured orientations R
     (N, 3, 3) from the measured points P (N, 3): what a 6-D measurement adds to the fit."""
@@ -79,15 +100,15 @@ def fit_inputs(data: dict, use_orientation: bool = True, point_std_mm: float | N
         used.append(f"{other.shape[1]} more point(s) of the body")
     std = data.get("std_mm")
     lever = None
-    if use_orientation and data.get("measured_orientation_deg") is not None:
+    R = measured_rotations(data) if use_orientation else None
+    if R is not None:
         s_p = point_std_mm if point_std_mm is not None else (float(np.median(std)) if std is not None else DEFAULT_POINT_STD_MM)
         s_a = orientation_std_deg if orientation_std_deg is not None else (
             float(np.median(data["std_deg"])) if data.get("std_deg") is not None else DEFAULT_ORIENTATION_STD_DEG)
         lever = lever_mm(s_p, s_a)
-        R = euler_matrices(data["measured_orientation_deg"], data["orientation_convention"])
         blocks.append(orientation_points(P, R, lever))
-        used.append(f"the orientation ({data['orientation_convention']} Euler; lever {lever:.4g} mm = "
-                    f"{s_p:g} mm / {s_a:g} deg)")
+        form = "quaternion" if data.get("measured_quaternion") is not None else f"{data['orientation_convention']} Euler"
+        used.append(f"the orientation ({form}; lever {lever:.4g} mm = {s_p:g} mm / {s_a:g} deg)")
     if std is not None:
         used.append("per-pose standard deviations")
     return {"points_mm": np.hstack(blocks), "pose_std_mm": None if std is None else np.asarray(std, float),
