@@ -290,3 +290,44 @@ def test_a_quaternion_is_an_orientation_too(ur10, tmp_path):
                   "pose=frame,j1_deg=q1,mx_mm=X:m,my_mm=Y:m,mz_mm=Z:m,mqw=QW,mqx=QX,mqy=QY,mqz=QZ")
     assert out.returncode == 0, out.stderr
     np.testing.assert_allclose(M.read(tmp_path / "m.csv")["measured_quaternion"], [[1, 0, 0, 0], [0, 1, 0, 0]])
+
+
+def test_evaluate_tells_the_markers_from_the_orientations_points(ur10):
+    """A calibration of markers and an orientation keeps both among its other points (the orientation's
+    three last): evaluate compares the file's markers with the markers, never with those three, and a
+    file with more markers than the calibration knows gets no per-point errors."""
+    rng = np.random.default_rng(21)
+    real = Twin(ur10, {"geometry": GEOMETRY}).real
+    Q = configurations(60, rng)
+    P, R = measure(real, Q, rng, 0.02)
+    data = {"joints": Q, "joint_units": ["deg"] * 6, "measured_mm": P[:, 0], "other_points_mm": P[:, 1:2],
+            "measured_quaternion": _quaternions(R), "measured_frame": "tracker"}
+    fit = RB.fit_inputs(data, True, 0.02, 0.002)
+    assert fit["points_mm"].shape == (60, 3 * 5)  # point 1, one marker, the orientation's three
+    cal, _ = C.calibrate_mm(ur10, Q, fit["points_mm"], kinds=("nominal", "kinematic"))
+    assert len(cal.other_points) == 4
+    res = E.evaluate_any(cal, data, "twin")
+    assert [p["point"] for p in res["points"]] == [2] and res["points"][0]["mean_mm"] < 0.1
+    res = E.evaluate_any(cal, dict(data, other_points_mm=P[:, 1:]), "twin")  # 3 markers: the calibration knows 1
+    assert "points" not in res and res["orientation"]["mean_deg"] < 0.01
+
+
+def _quaternions(R):
+    """w, x, y, z of rotations R (N, 3, 3), through the largest of the four (any rotation)."""
+    out = []
+    for r in R:
+        t = np.trace(r)
+        if t > 0:
+            s = 2 * np.sqrt(1 + t)
+            out.append([s / 4, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s])
+        else:
+            i = int(np.argmax(np.diag(r)))
+            j, k = (i + 1) % 3, (i + 2) % 3
+            s = 2 * np.sqrt(1 + r[i, i] - r[j, j] - r[k, k])
+            q = np.zeros(4)
+            q[0] = (r[k, j] - r[j, k]) / s
+            q[1 + i], q[1 + j], q[1 + k] = s / 4, (r[j, i] + r[i, j]) / s, (r[k, i] + r[i, k]) / s
+            out.append(q)
+    q = np.array(out)
+    assert np.abs(RB.quaternion_matrices(q) - R).max() < 1e-9
+    return q

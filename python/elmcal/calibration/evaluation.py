@@ -90,14 +90,15 @@ def body_errors(cal, data: dict, Q, ev, fit=None) -> dict:
     F = cal.chain.fk_chain(Q[ev])
     T = np.asarray(cal.T_meas_base)
     others = np.asarray(cal.other_points, float).reshape(-1, 3)
+    R_tool = rigid_body.tool_rotation(np.asarray(cal.T_tip_tool)[:3, 3], others)
+    markers = others[:len(others) - 3] if R_tool is not None else others  # an orientation's three are last
     more = data.get("other_points_mm")
-    if more is not None and more.shape[1] <= len(others):
+    if more is not None and more.shape[1] <= len(markers):
         out["points_after_mm"] = [
-            more[ev, k] - ((np.einsum("nij,j->ni", F[:, :3, :3], others[k]) + F[:, :3, 3]) @ T[:3, :3].T + T[:3, 3]) * 1000.0
+            more[ev, k] - ((np.einsum("nij,j->ni", F[:, :3, :3], markers[k]) + F[:, :3, 3]) @ T[:3, :3].T + T[:3, 3]) * 1000.0
             for k in range(more.shape[1])]
     R_all = rigid_body.measured_rotations(data)
     if R_all is not None:
-        R_tool = rigid_body.tool_rotation(np.asarray(cal.T_tip_tool)[:3, 3], others)
         if fit is not None or R_tool is None:  # registered on the re-registration poses, else on the evaluated ones
             on = fit if fit is not None else ev
             R_tool = rigid_body.mean_rotation(np.swapaxes(T[:3, :3] @ cal.chain.fk_chain(Q[on])[:, :3, :3], 1, 2) @ R_all[on])
