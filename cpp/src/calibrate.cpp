@@ -63,30 +63,19 @@ struct Pipeline {
   Pipeline(const RobotModel& nominal, const CalibrateOptions& o) : nominal(nominal), o(o) {}
   const RobotModel& nominal;
   const CalibrateOptions& o;
-  Vector3 tool_m = Vector3::Zero();  // the measured point the registration on all the data found: each fold's start
-
-  std::vector<Vector3> other_m;      // ... and the rigid body's other measured points, when the poses have several
+  Stage start;  // the registration on all the data: its measured points start each fold's
 
   // The stated standard deviations of the poses `idx` (empty when none were stated).
-  VectorX std_of(const std::vector<Eigen::Index>& idx) const {
-    if (o.pose_std_m.size() == 0) return VectorX();
-    VectorX s(static_cast<Eigen::Index>(idx.size()));
-    for (std::size_t i = 0; i < idx.size(); ++i) s[static_cast<Eigen::Index>(i)] = o.pose_std_m[idx[i]];
-    return s;
-  }
+  VectorX std_of(const std::vector<Eigen::Index>& idx) const { return stated_rows(o.pose_std_m, idx); }
   // Registration (Q, P: all the measured points of the poses, S their standard deviations) from the
   // points the registration on all the data found.
   Stage registered(const MatrixX& Q, const MatrixX& P, const VectorX& S) const {
-    std::vector<Vector3> tips{tool_m};
-    tips.insert(tips.end(), other_m.begin(), other_m.end());
-    return stage_of(register_from(nominal, Q, P, tips, S, o.huber_m), true);
+    return stage_of(register_from(nominal, Q, P, start.tips(), S, o.huber_m), true);
   }
   std::pair<Stage, IdentificationResult> identified(const MatrixX& Q, const MatrixX& P, const VectorX& S, const Stage& reg) const {
     IdentificationOptions io = o.identification;
     io.huber_m = o.huber_m;
-    std::vector<Vector3> tips{reg.p_tip};
-    tips.insert(tips.end(), reg.other_points.begin(), reg.other_points.end());
-    IdentificationResult r = identify(nominal, Q, P, reg.T_meas_base, tips, S, io);
+    IdentificationResult r = identify(nominal, Q, P, reg.T_meas_base, reg.tips(), S, io);
     return {stage_of(r), std::move(r)};
   }
   Calibration::Parts parts(const std::string& kind, const Stage& s) const {
@@ -308,9 +297,7 @@ Stages stage1(Pipeline& pl, const Eigen::Ref<const MatrixX>& Q, const Eigen::Ref
   progress("registration", 0.0);
   const MatrixX Qm = Q, Pm = P;
   const IdentificationResult reg = register_frame(pl.nominal, Qm, Pm, o.tool_start_m, o.huber_m, o.pose_std_m);
-  st.reg_all = stage_of(reg, true);
-  pl.tool_m = reg.p_tip;
-  pl.other_m = reg.other_points;
+  st.reg_all = pl.start = stage_of(reg, true);
   rep.registration_rms_m = st.reg_all.rms_m;
   rep.tool_point_m = reg.p_tip;
   for (const ParamEstimate& pe : reg.params)
@@ -653,6 +640,14 @@ CalibrateResult calibrate_rows(const RobotModel& nominal, const Eigen::Ref<const
   return out;
 }
 
+// What the report says of the data: where they came from, what the measured points are.
+void describe_data(CalibrateReport& rep, const CalibrateOptions& o, const Eigen::Ref<const MatrixX>& P) {
+  rep.data_name = o.data_name;
+  rep.measurements_note = o.measurements_note;
+  rep.points_per_pose = static_cast<int>(P.cols() / 3);
+  rep.pose_std = o.pose_std_m.size() > 0;
+}
+
 HoldoutScore holdout_score(const std::string& kind, const Calibration& c, const MatrixX& Q, const MatrixX& P) {
   const MatrixX pred = c.predict(Q);
   std::vector<double> d(static_cast<std::size_t>(Q.rows()));
@@ -676,10 +671,7 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
     CalibrateResult r = calibrate_rows(nominal, Q, P, o);
     if (uses(with_bases(o.candidates), "kinematic") && r.report.chosen != "kinematic")
       r.kinematic = fit_candidate(nominal, Q, P, "kinematic", o);
-    r.report.data_name = o.data_name;
-    r.report.measurements_note = o.measurements_note;
-    r.report.points_per_pose = static_cast<int>(P.cols() / 3);
-    r.report.pose_std = o.pose_std_m.size() > 0;
+    describe_data(r.report, o, P);
     r.report.time_s = seconds_since(t0);
     Calibration::Parts parts = r.calibration->parts();
     parts.report_json = r.report.to_json();
@@ -690,7 +682,7 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   }
   const MatrixX Qtr = rows_of(Q, train), Ptr = rows_of(P, train), Qte = rows_of(Q, test), Pte = rows_of(P, test).leftCols<3>();
   CalibrateOptions o_train = o;  // the training poses' standard deviations
-  if (o.pose_std_m.size()) o_train.pose_std_m = Pipeline(nominal, o).std_of(train);
+  o_train.pose_std_m = stated_rows(o.pose_std_m, train);
   CalibrateResult r = calibrate_rows(nominal, Qtr, Ptr, o_train);
   CalibrateReport& rep = r.report;
   if (o.progress) o.progress("held-out poses", 0.99);
@@ -703,10 +695,7 @@ CalibrateResult calibrate(const RobotModel& nominal, const Eigen::Ref<const Matr
   rep.holdout.push_back(holdout_score(rep.chosen, *r.calibration, Qte, Pte));
   rep.n_holdout = static_cast<int>(test.size());
   rep.holdout_every = o.holdout_every;
-  rep.data_name = o.data_name;
-  rep.measurements_note = o.measurements_note;
-  rep.points_per_pose = static_cast<int>(P.cols() / 3);
-  rep.pose_std = o.pose_std_m.size() > 0;
+  describe_data(rep, o, P);
   rep.time_s = seconds_since(t0);
   Calibration::Parts parts = r.calibration->parts();
   parts.report_json = rep.to_json();
@@ -727,9 +716,7 @@ std::shared_ptr<const Calibration> fit_candidate(const RobotModel& nominal, cons
   const Recipe r = recipe(kind);
   Stages st;
   const IdentificationResult reg = register_frame(nominal, Qm, Pm, o.tool_start_m, o.huber_m, o.pose_std_m);
-  st.reg_all = stage_of(reg, true);
-  pl.tool_m = reg.p_tip;
-  pl.other_m = reg.other_points;
+  st.reg_all = pl.start = stage_of(reg, true);
   st.kin_all = r.kinematic ? pl.identified(Qm, Pm, o.pose_std_m, st.reg_all).first : st.reg_all;
   if (r.joint_errors != JointErrorParts::None) {
     const std::vector<CvFold> folds = make_folds(nominal, Q, P, o);

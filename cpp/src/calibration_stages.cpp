@@ -24,6 +24,10 @@ MatrixX rows_of(const Eigen::Ref<const MatrixX>& X, const std::vector<Eigen::Ind
   return out;
 }
 
+VectorX stated_rows(const VectorX& pose_std_m, const std::vector<Eigen::Index>& idx) {
+  return pose_std_m.size() ? VectorX(rows_of(pose_std_m, idx)) : VectorX();
+}
+
 std::vector<Eigen::Index> evenly(const std::vector<Eigen::Index>& idx, int at_most) {
   if (static_cast<int>(idx.size()) <= at_most) return idx;
   std::vector<Eigen::Index> out;
@@ -40,6 +44,12 @@ MatrixX to_base(const Transform& T_meas_base, const Eigen::Ref<const MatrixX>& P
   return out;
 }
 
+
+std::vector<Vector3> Stage::tips() const {
+  std::vector<Vector3> t{p_tip};
+  t.insert(t.end(), other_points.begin(), other_points.end());
+  return t;
+}
 
 Stage stage_of(const IdentificationResult& r, bool registration) {
   Stage s{{}, r.T_meas_base, r.p_tip, r.rms_final_m, r.other_points};

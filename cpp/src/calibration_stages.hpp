@@ -13,6 +13,8 @@ namespace elmcal::detail {
 MatrixX points_base(const RobotModel& chain, const Eigen::Ref<const MatrixX>& Q, const Vector3& p_tip);
 //! The rows `idx` of X.
 MatrixX rows_of(const Eigen::Ref<const MatrixX>& X, const std::vector<Eigen::Index>& idx);
+//! The entries `idx` of per-pose stated standard deviations (rows_of), or empty when none are stated.
+VectorX stated_rows(const VectorX& pose_std_m, const std::vector<Eigen::Index>& idx);
 //! At most `at_most` of `idx`, evenly spaced.
 std::vector<Eigen::Index> evenly(const std::vector<Eigen::Index>& idx, int at_most);
 //! Measurement frame -> base and the measured points (P: N x 3K, K points per pose), by least squares
@@ -21,6 +23,8 @@ std::vector<Eigen::Index> evenly(const std::vector<Eigen::Index>& idx, int at_mo
 IdentificationResult register_from(const RobotModel& nominal, const Eigen::Ref<const MatrixX>& Q,
                                    const Eigen::Ref<const MatrixX>& P, const std::vector<Vector3>& tips0,
                                    const Eigen::Ref<const VectorX>& pose_std_m, double huber_m);
+//! identify()'s options for a registration: the frame and the measured points, no chain parameter.
+IdentificationOptions registration_options(double huber_m);
 //! Measured points in the base frame of a registration.
 MatrixX to_base(const Transform& T_meas_base, const Eigen::Ref<const MatrixX>& P);
 
@@ -32,6 +36,8 @@ struct Stage {
   Vector3 p_tip = Vector3::Zero();
   double rms_m = 0;
   std::vector<Vector3> other_points;
+  //! Every measured point on the tip link, point 1 first: identify()'s starts.
+  std::vector<Vector3> tips() const;
 };
 //! The stage an identification gives: its parameters without the other points' (they are
 //! other_points), so that every name in a stage moves point 1; a registration's (`registration`)

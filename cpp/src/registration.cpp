@@ -35,11 +35,15 @@ IdentificationResult register_from(const RobotModel& nominal, const Eigen::Ref<c
                                    const Eigen::Ref<const MatrixX>& P, const std::vector<Vector3>& tips0,
                                    const Eigen::Ref<const VectorX>& pose_std_m, double huber_m) {
   const Transform T0 = kabsch(points_base(nominal, Q, tips0[0]), P.leftCols<3>());
+  return identify(nominal, Q, P, T0, tips0, pose_std_m, registration_options(huber_m));
+}
+
+IdentificationOptions registration_options(double huber_m) {
   IdentificationOptions io;
   io.joint_origins = io.zero_offsets = false;
   io.base = io.tool_point = true;
   io.huber_m = huber_m;
-  return identify(nominal, Q, P, T0, tips0, pose_std_m, io);
+  return io;
 }
 
 }  // namespace detail
@@ -127,25 +131,19 @@ IdentificationResult register_frame(const RobotModel& nominal, const Eigen::Ref<
   std::iota(all.begin(), all.end(), 0);
   const auto sub = evenly(all, 600);
   const MatrixX Qs = rows_of(Q, sub), Ps = rows_of(P1, sub);
-  VectorX Ss;
-  if (pose_std_m.size()) {
-    Ss.resize(static_cast<Eigen::Index>(sub.size()));
-    for (std::size_t i = 0; i < sub.size(); ++i) Ss[static_cast<Eigen::Index>(i)] = pose_std_m[sub[i]];
-  }
+  const VectorX Ss = detail::stated_rows(pose_std_m, sub);
   std::vector<std::optional<IdentificationResult>> fits(starts.size());
   parallel_for(starts.size(), 0, [&](std::size_t k) { fits[k] = detail::register_from(nominal, Qs, Ps, {starts[k]}, Ss, huber_m); });
   std::size_t best = 0;
   for (std::size_t k = 1; k < fits.size(); ++k)
     if (fits[k]->rms_final_m < fits[best]->rms_final_m * (1 - 1e-9)) best = k;
-  if (P.cols() == 3 && sub.size() == all.size()) return std::move(*fits[best]);
-  const IdentificationResult one = detail::register_from(nominal, Q, P1, {fits[best]->p_tip}, pose_std_m, huber_m);
+  // point 1 on all the poses (the best start's fit itself when it had them all)
+  IdentificationResult one = sub.size() == all.size() ? std::move(*fits[best])
+                                                      : detail::register_from(nominal, Q, P1, {fits[best]->p_tip}, pose_std_m, huber_m);
   if (P.cols() == 3) return one;
   std::vector<Vector3> tips{one.p_tip};
   for (const Vector3& p : other_points_given(nominal, Q, P, one.T_meas_base)) tips.push_back(p);
-  IdentificationOptions io;
-  io.joint_origins = io.zero_offsets = false;
-  io.huber_m = huber_m;
-  return identify(nominal, Q, P, one.T_meas_base, tips, pose_std_m, io);
+  return identify(nominal, Q, P, one.T_meas_base, tips, pose_std_m, detail::registration_options(huber_m));
 }
 
 }  // namespace elmcal
