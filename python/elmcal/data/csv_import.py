@@ -76,8 +76,9 @@ def _layout(header: str, first: str):
     return sep, comma
 
 
-def read_table(path, spec: dict) -> dict:
-    """The mapped columns of a table as a measurement dict (elmcal units)."""
+def read_table(path, spec: dict, orientation_convention=None) -> dict:
+    """The mapped columns of a table as a measurement dict (elmcal units), grouped as
+    measurements.read groups a file's (a measured orientation in `orientation_convention`)."""
     lines = [ln for ln in read_text(path, "table").split("\n") if ln.strip() and not ln.lstrip().startswith("#")]
     if len(lines) < 2:
         raise InputError(f"{path}: no data lines after the header")
@@ -124,39 +125,20 @@ def read_table(path, spec: dict) -> dict:
     if joints:
         out["joint_units"] = M.units_of(joints)
         out["joints"] = M.to_si(np.column_stack([vals[t] for t in joints]), out["joint_units"])
+
+    def block(names):  # a group of mapped columns, all of them or none
+        got = [t for t in names if t in vals]
+        if got and len(got) != len(names):
+            raise InputError(f"--columns: {', '.join(names)} come together, got only {', '.join(got)}")
+        return np.column_stack([vals[t] for t in names]) if got else None
+
     for key, names in (("xyz_mm", M.XYZ), ("measured_mm", M.MEAS), ("orientation_deg", M.ORI)):
-        got = [t for t in names if t in vals]
-        if got and len(got) != len(names):
-            raise InputError(f"--columns: {', '.join(names)} come together, got only {', '.join(got)}")
-        if got:
-            out[key] = np.column_stack([vals[t] for t in names])
+        b = block(names)
+        if b is not None:
+            out[key] = b
     out["temperature_C"] = vals.get("temperature_C")
-    _body_columns(vals, out)
+    M.read_body(out, list(vals), block, orientation_convention, "--columns")
     return out
-
-
-def _body_columns(vals: dict, out: dict) -> None:
-    """The mapped columns beyond point 1 into `out`, as measurements.read gives them: the body's other
-    points (N, K-1, 3), its orientation, std_mm and std_deg (per axis given: their RMS)."""
-    ks = M.other_point_numbers(vals, "--columns")
-    if ks:
-        out["other_points_mm"] = np.stack([np.column_stack([vals[f"m{k}{a}_mm"] for a in "xyz"]) for k in ks], axis=1)
-    for key, names in (("measured_orientation_deg", M.MEAS_ORI), ("measured_quaternion", M.MEAS_QUAT),
-                       ("std_xyz", M.STD_XYZ), ("std_rxyz", M.STD_RXYZ)):
-        got = [t for t in names if t in vals]
-        if got and len(got) != len(names):
-            raise InputError(f"--columns: {', '.join(names)} come together, got only {', '.join(got)}")
-        if got:
-            out[key] = np.column_stack([vals[t] for t in names])
-    if "measured_quaternion" in out:
-        M.check_quaternions(out["measured_quaternion"], "--columns")
-    for key, one, axes in (("std_mm", "std_mm", "std_xyz"), ("std_deg", "std_deg", "std_rxyz")):
-        if one in vals and axes in out:
-            raise InputError(f"--columns: give {one} or its three axes, not both")
-        v = vals.get(one) if one in vals else None if axes not in out else np.sqrt(np.mean(out.pop(axes) ** 2, axis=1))
-        if v is not None:
-            M.check_std(v, key, f"--columns: {key}")
-            out[key] = v
 
 
 def convert(path, out_path, spec_text: str, measured_frame=None, orientation_convention=None) -> tuple[int, str]:
@@ -166,10 +148,11 @@ def convert(path, out_path, spec_text: str, measured_frame=None, orientation_con
     needs its Euler convention (rigid_body.CONVENTIONS). Returns (poses, measured frame)."""
     from elmcal.data.rigid_body import CONVENTIONS
 
-    d = read_table(path, parse_spec(spec_text))
-    if d.get("measured_orientation_deg") is not None and orientation_convention not in CONVENTIONS:
+    spec = parse_spec(spec_text)
+    if any(t in spec for t in M.MEAS_ORI) and orientation_convention not in CONVENTIONS:
         raise InputError("--columns: a measured orientation (mrx_deg..) needs --orientation-convention "
                          f"({', '.join(CONVENTIONS)})")
+    d = read_table(path, spec, orientation_convention)
     if d.get("measured_mm") is None:
         raise InputError("--columns: the measured point mx_mm, my_mm, mz_mm is needed")
     if d.get("joints") is None and d.get("xyz_mm") is None:

@@ -262,7 +262,7 @@ def read(path) -> dict:
     if "joints" in res:
         res["joint_units"] = units_of(jcols)
         res["joints"] = to_si(res["joints"], res["joint_units"])
-    _read_body(res, header, block, convention, f"{path}: line {hline}")
+    read_body(res, header, block, convention, f"{path}: line {hline}")
     for key in ("xyz_mm", "measured_mm"):
         if key in res:
             big = np.abs(res[key]).max()
@@ -309,9 +309,11 @@ def check_std(v, key: str, where: str) -> None:
                          f"{'mm' if key == 'std_mm' else 'deg'} (data row {int(np.argmax(bad)) + 1}: {v[bad][0]:g})")
 
 
-def _read_body(res: dict, header, block, convention, where: str) -> None:
+def read_body(res: dict, header, block, convention, where: str) -> None:
     """The columns beyond point 1 into `res`: 'other_points_mm' (N, K-1, 3), the orientation
-    (_read_orientation), 'std_mm' and 'std_deg' (N,; per axis given: their RMS)."""
+    (_read_orientation), 'std_mm' and 'std_deg' (N,; per axis given: their RMS). `header`: the column
+    names there are; `block(names)`: their values (N, len(names)), None when none is there (a file's
+    reader, or csv_import's column map)."""
     ks = other_point_numbers(header, where)
     if ks:
         if "measured_mm" not in res:
