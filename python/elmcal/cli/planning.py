@@ -10,7 +10,9 @@ from elmcal.cli._args import _add_cell_args, _cell, _triple, add_output_flags, a
 
 
 def register(sub) -> None:
-    d = core.PlanOptions()  # the C++ defaults
+    from elmcal.control.planning import PlanRequest
+
+    d, r = core.PlanOptions(), PlanRequest()  # the C++ defaults, and the plan job's
     p = sub.add_parser("plan", help="choose the poses to measure: observable parameters, covered joint ranges, "
                                     "short travel; the accuracy they promise",
                        description="Choose N poses from a pool (a file of joint configurations, or configurations "
@@ -28,9 +30,9 @@ def register(sub) -> None:
                    help="plan the fewest poses whose expected position error (RMS, model) reaches this [mm]")
     p.add_argument("--pool", metavar="CSV", help="candidate poses: a measurement CSV with j*_deg (e.g. poses "
                    "already programmed or measured) (default: sampled)")
-    p.add_argument("--pool-size", type=int_in(1, 10**6, "--pool-size"), default=5000,
-                   help="sampled candidates without --pool (default 5000)")
-    p.add_argument("--tool-start", type=_triple("--tool-start", 1e4, "x,y,z [mm]"), default=(0.0, 0.0, 0.0),
+    p.add_argument("--pool-size", type=int_in(1, 10**6, "--pool-size"), default=r.pool_size,
+                   help=f"sampled candidates without --pool (default {r.pool_size})")
+    p.add_argument("--tool-start", type=_triple("--tool-start", 1e4, "x,y,z [mm]"), default=r.tool_start_mm,
                    metavar="X,Y,Z", help="the measured point (reflector) in the flange frame [mm] (default 0,0,0)")
     p.add_argument("--noise-mm", type=positive("--noise-mm"), default=None,
                    help="per-coordinate standard deviation of what the kinematic fit cannot explain [mm]: the tracker's "
@@ -47,9 +49,9 @@ def register(sub) -> None:
                         "0: observability alone)")
     p.add_argument("--tracker", type=_triple("--tracker", 1e6, "x,y,z [mm]"), metavar="X,Y,Z",
                    help="tracker position in the user frame [mm]: keep the poses whose reflector sees it")
-    p.add_argument("--cone", type=positive("--cone"), default=30.0, metavar="DEG",
+    p.add_argument("--cone", type=positive("--cone"), default=r.cone_deg, metavar="DEG",
                    help="with --tracker: the reflector's acceptance half-angle about the flange normal [deg] "
-                        "(default 30)")
+                        f"(default {r.cone_deg:g})")
     p.add_argument("-o", "--output", required=True, metavar="CSV", help="the planned poses (measurement CSV "
                    "without measured columns)")
     p.add_argument("--program", metavar="FILE", help="also write the program that visits the poses for the robot at "
@@ -62,9 +64,9 @@ def register(sub) -> None:
     p.add_argument("--near", type=_joints("--near"), default=None, metavar="J1,..,Jn",
                    help="keep the pool to one IK branch: every joint within --within of this configuration [deg] "
                         "(e.g. the program's home; with --cnfg on a closed-form arm: its flags as well)")
-    p.add_argument("--within", type=positive("--within"), default=90.0, metavar="DEG",
-                   help="with --near: the largest joint difference [deg] (default 90)")
-    p.add_argument("--floor", type=_floor, default=0.0, metavar="Z|none",
+    p.add_argument("--within", type=positive("--within"), default=r.within_deg, metavar="DEG",
+                   help=f"with --near: the largest joint difference [deg] (default {r.within_deg:g})")
+    p.add_argument("--floor", type=_floor, default=r.floor_mm, metavar="Z|none",
                    help="no pose with a joint origin or the TCP below the plane z = Z of the robot's base frame [mm] "
                         "(default 0: the base plane; 'none': no floor)")
     p.add_argument("--link-radius", type=positive("--link-radius"), default=None, metavar="MM",
