@@ -77,7 +77,7 @@ def load(path) -> dict:
     for key, cols in (("std_mm", ["measurement_std_x", "measurement_std_y", "measurement_std_z"]),
                       ("std_deg", ["measurement_std_rx", "measurement_std_ry", "measurement_std_rz"])):
         if all(c in d for c in cols) and (key == "std_mm" or "measured_orientation_deg" in out):
-            v = np.sqrt(np.mean(np.column_stack([d[c] for c in cols]) ** 2, axis=1))
+            v = M.combined_std(np.column_stack([d[c] for c in cols]))
             if np.isfinite(v).all() and (v > 0).all():
                 out[key] = v
     return out

@@ -291,6 +291,11 @@ def other_point_numbers(header, where: str) -> list:
     return ks
 
 
+def combined_std(per_axis) -> np.ndarray:
+    """One standard deviation per pose from per-axis ones (N, 3): their RMS (the isotropic equivalent)."""
+    return np.sqrt(np.mean(np.asarray(per_axis, float) ** 2, axis=1))
+
+
 def check_quaternions(q, where: str) -> None:
     """Measured quaternions (w, x, y, z per row): each of norm 1 to 1 % (a rotation, not a scaled one)."""
     n = np.linalg.norm(q, axis=1)
@@ -324,7 +329,7 @@ def read_body(res: dict, header, block, convention, where: str) -> None:
         a, b = block(one), block(axes)
         if a is not None and b is not None:
             raise InputError(f"{where}: give {one[0]} or {', '.join(axes)}, not both")
-        v = a[:, 0] if a is not None else None if b is None else np.sqrt(np.mean(b ** 2, axis=1))
+        v = a[:, 0] if a is not None else None if b is None else combined_std(b)
         if v is None:
             continue
         check_std(v, key, f"{where}: {one[0] if a is not None else axes[0] + '..'}")
